@@ -1,0 +1,1 @@
+"""Control laws, their shared types and the mixer (no I/O)."""

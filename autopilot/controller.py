@@ -1,0 +1,113 @@
+"""The flight controller core: supervisor + both laws + mixer, one step at a time.
+
+This is the piece the in-process simulator and the SITL autopilot process
+share. It takes a state (truth or estimate) and the reference of the step and
+returns rotor thrusts; no I/O, no clocks.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from autopilot.control.euler import EulerPD
+from autopilot.control.geometric import GeometricSE3
+from autopilot.control.mixer import Mixer
+from autopilot.control.rotation import quat_to_euler
+from autopilot.control.types import Command, Reference, State
+from autopilot.params import Preset
+from autopilot.supervisor import Law, Supervisor, SupervisorOutput, Variant
+
+__all__ = ["LAWS", "ControlLaw", "FlightController", "StepResult"]
+
+
+class ControlLaw(Protocol):
+    """What every law provides (see :class:`EulerPD`, :class:`GeometricSE3`)."""
+
+    name: str
+
+    def reset(self) -> None: ...
+
+    def update(self, t: float, state: State, ref: Reference) -> Command: ...
+
+
+@dataclass(frozen=True)
+class LawEntry:
+    """A registered law: how to build it from a preset, and its name."""
+
+    factory: Callable[[Preset], ControlLaw]
+    name: str
+
+
+LAWS: Mapping[Law, LawEntry] = {
+    Law.EULER: LawEntry(lambda p: EulerPD(p.euler, p.vehicle), "euler"),
+    Law.GEOMETRIC: LawEntry(lambda p: GeometricSE3(p.geometric, p.vehicle), "geometric"),
+}
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """One controller step: rotor thrusts [N] (4,), the law's command, the supervisor's view."""
+
+    rotor_thrusts_n: np.ndarray
+    command: Command
+    supervision: SupervisorOutput
+
+
+def _finite(state: State, ref: Reference) -> bool:
+    total = 0.0
+    for a in (state.x, state.v, state.q, state.w, ref.x, ref.x_dot, ref.x_ddot, ref.x_dddot):
+        total += float(a.sum())
+    return math.isfinite(total + ref.yaw + ref.yaw_dot)
+
+
+class FlightController:
+    """Supervisor-switched control: Euler PD in gentle flight, SE(3) when both indices agree.
+
+    Parameters
+    ----------
+    preset : Preset
+    variant : Variant
+        Switching rule, or a fixed law.
+    """
+
+    def __init__(self, preset: Preset, variant: Variant) -> None:
+        self.preset = preset
+        self.variant = variant
+        self.laws = {law: entry.factory(preset) for law, entry in LAWS.items()}
+        self.mixer = Mixer(preset.vehicle)
+        self.supervisor = Supervisor(
+            preset.supervisor, variant, preset.sim.ts_s, preset.vehicle.gravity_m_s2
+        )
+
+    def reset(self, t0: float = 0.0) -> None:
+        """Start a new flight at ``t0`` [s]."""
+        self.supervisor.reset(t0)
+        for law in self.laws.values():
+            law.reset()
+
+    def step(self, t: float, state: State, ref: Reference) -> StepResult:
+        """Rotor thrusts for this step at time ``t`` [s].
+
+        Raises
+        ------
+        ValueError
+            If the state or reference holds NaN or inf: nothing non-finite
+            reaches a law (the caller holds its last command or fails safe).
+        """
+        if not _finite(state, ref):
+            raise ValueError("non-finite state or reference given to the flight controller")
+        roll, pitch, _ = quat_to_euler(state.q)
+        before = self.supervisor.law
+        out = self.supervisor.step(t, ref.x, roll, pitch, state.w)
+        if out.events:
+            if any(e.kind == "warning" for e in out.events):
+                self.laws[Law.GEOMETRIC].reset()  # prepare it (Table 4, medium tier)
+            if out.law is not before:
+                self.laws[out.law].reset()
+        cmd = self.laws[out.law].update(t, state, ref)
+        return StepResult(self.mixer.mix(cmd), cmd, out)

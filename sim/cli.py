@@ -1,0 +1,155 @@
+"""``sim``: the simulator's command line.
+
+``sim run T2 --law switched --preset paper`` flies one trajectory in process
+(no sockets) and prints its metrics; ``sim run --all`` prints the paper's
+Table 8 layout (T1-T4 by the three laws) for one preset.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from autopilot.params import PRESETS, get_preset
+from autopilot.supervisor import Variant
+from autopilot.trajectory import TRAJECTORIES
+from sim.run import FlightResult, fly
+
+LAW_CHOICES = [v.value for v in Variant]
+TABLE8_TRAJECTORIES = ("T1", "T2", "T3", "T4")
+TABLE8_LAWS = (Variant.EULER, Variant.GEOMETRIC, Variant.DUAL)
+
+
+def _format_summary(r: FlightResult) -> str:
+    lines = [
+        f"{r.trajectory} | law {r.law} | preset {r.preset} | seed {r.seed} | {r.exit_status.value}",
+        f"  duration      {r.duration_s:8.2f} s",
+        f"  RMSE          {r.rmse_m:8.3f} m",
+        f"  energy        {r.energy_kj:8.3f} kJ   (hover floor {r.hover_floor_kj:.3f} kJ)",
+        f"  max thrust    {r.max_thrust_n:8.1f} N    (limit 80 N)",
+        f"  CPU           {r.cpu_ms:8.1f} ms   ({r.cpu_us_per_step:.1f} us/step, laws+supervisor)",
+        f"  real time     {r.realtime_factor:8.0f} x    (flight loop, {r.wall_s:.3f} s wall)",
+        f"  switches      {r.switches:8d}",
+    ]
+    if r.events:
+        lines.append("  events:")
+        for e in r.events:
+            lines.append(
+                f"    t={e.t:6.2f} s  {e.kind:<11} P={e.p:<9.3g} Psi={e.psi:<6.3f} "
+                f"tier={e.tier.name.lower():<6} law={e.law.value:<9} ({e.reason})"
+            )
+    return "\n".join(lines)
+
+
+def _table8(preset_name: str, seed: int) -> str:
+    preset = get_preset(preset_name)
+    rows = {tr: {v: fly(tr, v, preset, seed) for v in TABLE8_LAWS} for tr in TABLE8_TRAJECTORIES}
+    head = f"{'':16}" + "".join(f"{v.value:>12}" for v in TABLE8_LAWS)
+    out = [f"Table 8 layout, preset {preset_name}, seed {seed}, true state", head]
+    metrics = (
+        ("RMSE (m)", lambda r: f"{r.rmse_m:12.3f}"),
+        ("Energy (kJ)", lambda r: f"{r.energy_kj:12.2f}"),
+        ("CPU (ms)", lambda r: f"{r.cpu_ms:12.1f}"),
+        ("Switches", lambda r: f"{r.switches:12d}"),
+    )
+    for label, fmt in metrics:
+        out.append(label)
+        for tr, by_law in rows.items():
+            floor = (
+                f"   floor {by_law[Variant.EULER].hover_floor_kj:.2f}" if "Energy" in label else ""
+            )
+            out.append(f"  {tr:14}" + "".join(fmt(by_law[v]) for v in TABLE8_LAWS) + floor)
+    return "\n".join(out)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+def cli() -> None:
+    """The simulated vehicle: in-process flights (run); later the SITL vehicle (serve)."""
+
+
+@cli.command()
+@click.argument(
+    "trajectory", required=False, type=click.Choice(list(TRAJECTORIES), case_sensitive=False)
+)
+@click.option(
+    "--law",
+    type=click.Choice(LAW_CHOICES, case_sensitive=False),
+    default=Variant.DUAL.value,
+    show_default=True,
+    help="euler | geometric (fixed laws), switched (dual threshold), proactive | attitude "
+    "(single threshold, Sec. 4.3).",
+)
+@click.option(
+    "--preset",
+    type=click.Choice(list(PRESETS), case_sensitive=False),
+    default="paper",
+    show_default=True,
+    help="paper: the paper's values read literally; tuned: our gains.",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the start offsets.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead.")
+@click.option(
+    "--plot",
+    type=click.Path(dir_okay=False, writable=True, path_type=Path),
+    help="Write a PNG: track vs reference, P and Psi, active law.",
+)
+@click.option("--all", "all_", is_flag=True, help="Table 8 layout: T1-T4 by the three laws.")
+def run(
+    trajectory: str | None,
+    law: str,
+    preset: str,
+    seed: int,
+    as_json: bool,
+    plot: Path | None,
+    all_: bool,
+) -> None:
+    """Fly TRAJECTORY in process (no sockets) and print its metrics.
+
+    \b
+    Examples:
+      sim run T2 --law switched --preset paper
+      sim run T4 --law geometric --json
+      sim run T1F --plot t1f.png
+      sim run --all --preset tuned
+    """
+    if all_:
+        click.echo(_table8(preset.lower(), seed))
+        return
+    if trajectory is None:
+        raise click.UsageError(
+            "give a TRAJECTORY (one of " + ", ".join(TRAJECTORIES) + ") or --all"
+        )
+    result = fly(trajectory.upper(), Variant(law.lower()), get_preset(preset.lower()), seed)
+    if as_json:
+        click.echo(json.dumps(result.summary()))
+    else:
+        click.echo(_format_summary(result))
+    if plot is not None:
+        from sim.plot import plot_flight
+
+        plot_flight(result, plot)
+        if not as_json:
+            click.echo(f"  plot written to {plot}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: usage errors give one line and exit code 2, never a traceback."""
+    try:
+        cli.main(args=argv, prog_name="sim", standalone_mode=False)
+    except click.UsageError as exc:
+        click.echo(f"sim: error: {exc.format_message()}", err=True)
+        return 2
+    except click.Abort:
+        click.echo("sim: aborted", err=True)
+        return 130
+    except OSError as exc:
+        click.echo(f"sim: error: {exc}", err=True)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,196 @@
+"""The simulated quadrotor: SE(3) rigid body, four rotors, ground contact.
+
+Equations (paper Eq. 6-9, world NED, body FRD)::
+
+    x' = v
+    m v' = m g e3 - F R e3 + f_ext
+    R' = R hat(w)           (integrated as the quaternion q' = 1/2 q (x) [w, 0])
+    J w' = M - w x J w
+
+Rotor thrusts are clamped to [0, f_max] and, if ``motor_tau_s > 0``, follow
+their commands with first-order lag (exact discretisation, held over each RK4
+sub-step). (F, M) come from the '+' layout (see ``autopilot.control.mixer``
+for the inverse the controller uses). Integration is fixed-step RK4; the
+quaternion is re-normalised after each sub-step so R stays on SO(3) to
+machine precision.
+
+Ground: the plane z = 0 (NED, so z > 0 is below ground). A vehicle that
+reaches it with downward velocity stops: z = 0, v = 0, w = 0 (no bounce, no
+slide). It leaves the ground when thrust exceeds weight.
+
+This module knows only physics: it imports nothing from the autopilot.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Protocol
+
+import numpy as np
+from numba import njit
+
+__all__ = ["Airframe", "Vehicle", "hover_state"]
+
+STATE_SIZE = 13  # x(3) v(3) q(4, scalar-last) w(3)
+
+
+class Airframe(Protocol):
+    """Physical parameters the vehicle needs (names as in the presets; SI units)."""
+
+    @property
+    def mass_kg(self) -> float: ...
+
+    @property
+    def jx_kgm2(self) -> float: ...
+
+    @property
+    def jy_kgm2(self) -> float: ...
+
+    @property
+    def jz_kgm2(self) -> float: ...
+
+    @property
+    def arm_m(self) -> float: ...
+
+    @property
+    def rotor_max_thrust_n(self) -> float: ...
+
+    @property
+    def yaw_coeff_m(self) -> float: ...
+
+    @property
+    def motor_tau_s(self) -> float: ...
+
+    @property
+    def gravity_m_s2(self) -> float: ...
+
+
+@njit(cache=True)
+def _derivative(
+    s: np.ndarray, f: np.ndarray, f_ext: np.ndarray, p: np.ndarray
+) -> np.ndarray:  # pragma: no cover - compiled
+    """ds/dt; ``p`` = [m, jx, jy, jz, d, c, g]."""
+    m, jx, jy, jz, d, c, g = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
+    qx, qy, qz, qw = s[6], s[7], s[8], s[9]
+    wx, wy, wz = s[10], s[11], s[12]
+    thrust = f[0] + f[1] + f[2] + f[3]
+    mx = d * (f[3] - f[1])
+    my = d * (f[0] - f[2])
+    mz = c * (-f[0] + f[1] - f[2] + f[3])
+    # Third column of R(q): the body z axis in the world frame.
+    b3x = 2.0 * (qx * qz + qy * qw)
+    b3y = 2.0 * (qy * qz - qx * qw)
+    b3z = 1.0 - 2.0 * (qx * qx + qy * qy)
+    ds = np.empty(13)
+    ds[0] = s[3]
+    ds[1] = s[4]
+    ds[2] = s[5]
+    ds[3] = (-thrust * b3x + f_ext[0]) / m
+    ds[4] = (-thrust * b3y + f_ext[1]) / m
+    ds[5] = g + (-thrust * b3z + f_ext[2]) / m
+    ds[6] = 0.5 * (qw * wx + qy * wz - qz * wy)
+    ds[7] = 0.5 * (qw * wy + qz * wx - qx * wz)
+    ds[8] = 0.5 * (qw * wz + qx * wy - qy * wx)
+    ds[9] = -0.5 * (qx * wx + qy * wy + qz * wz)
+    ds[10] = (mx - (jz - jy) * wy * wz) / jx
+    ds[11] = (my - (jx - jz) * wz * wx) / jy
+    ds[12] = (mz - (jy - jx) * wx * wy) / jz
+    return ds
+
+
+@njit(cache=True)
+def _step(
+    s: np.ndarray,
+    f_actual: np.ndarray,
+    f_cmd: np.ndarray,
+    f_ext: np.ndarray,
+    p: np.ndarray,
+    dt: float,
+    substeps: int,
+    f_max: float,
+    tau: float,
+) -> np.ndarray:  # pragma: no cover - compiled
+    """Advance ``s`` by ``dt``; updates ``f_actual`` in place. Returns the new state."""
+    h = dt / substeps
+    alpha = 1.0 if tau <= 0.0 else 1.0 - math.exp(-h / tau)
+    for _ in range(substeps):
+        for i in range(4):
+            target = min(f_max, max(0.0, f_cmd[i]))
+            f_actual[i] += alpha * (target - f_actual[i])
+        k1 = _derivative(s, f_actual, f_ext, p)
+        k2 = _derivative(s + 0.5 * h * k1, f_actual, f_ext, p)
+        k3 = _derivative(s + 0.5 * h * k2, f_actual, f_ext, p)
+        k4 = _derivative(s + h * k3, f_actual, f_ext, p)
+        s = s + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        n = math.sqrt(s[6] ** 2 + s[7] ** 2 + s[8] ** 2 + s[9] ** 2)
+        s[6:10] /= n
+        if s[2] >= 0.0 and s[5] >= 0.0:
+            s[2] = 0.0
+            s[3:6] = 0.0
+            s[10:13] = 0.0
+    return s
+
+
+def hover_state(position_ned: np.ndarray | None = None) -> np.ndarray:
+    """A 13-vector at rest, level, heading north, at ``position_ned`` (default origin)."""
+    s = np.zeros(STATE_SIZE)
+    if position_ned is not None:
+        s[0:3] = position_ned
+    s[9] = 1.0
+    return s
+
+
+class Vehicle:
+    """Rigid-body quadrotor with rotor limits, optional motor lag and ground contact.
+
+    Parameters
+    ----------
+    airframe : Airframe
+        Mass, inertia, geometry and rotor limits.
+    state : ndarray (13,), optional
+        Initial ``[x, v, q(x, y, z, w), w]``, world NED / body FRD; default at
+        rest on the ground at the origin.
+    """
+
+    def __init__(self, airframe: Airframe, state: np.ndarray | None = None) -> None:
+        self._p = np.array(
+            [
+                airframe.mass_kg,
+                airframe.jx_kgm2,
+                airframe.jy_kgm2,
+                airframe.jz_kgm2,
+                airframe.arm_m,
+                airframe.yaw_coeff_m,
+                airframe.gravity_m_s2,
+            ]
+        )
+        self._f_max = airframe.rotor_max_thrust_n
+        self._tau = airframe.motor_tau_s
+        self.state = hover_state() if state is None else np.array(state, dtype=float)
+        if self.state.shape != (STATE_SIZE,):
+            raise ValueError(f"state must have {STATE_SIZE} elements, got {self.state.shape}")
+        self.rotor_thrusts = np.zeros(4)
+        self._zero_force = np.zeros(3)
+
+    def step(
+        self,
+        rotor_cmd_n: np.ndarray,
+        dt: float,
+        f_ext_n: np.ndarray | None = None,
+        substeps: int = 1,
+    ) -> np.ndarray:
+        """Advance by ``dt`` [s] under rotor thrust commands [N] and an external
+        world-frame force [N]; returns the new state (also in :attr:`state`)."""
+        force = self._zero_force if f_ext_n is None else f_ext_n
+        self.state = _step(
+            self.state, self.rotor_thrusts, np.asarray(rotor_cmd_n, dtype=float), force,
+            self._p, dt, substeps, self._f_max, self._tau,
+        )  # fmt: skip
+        return self.state
+
+    def wrench(self, rotor_thrusts_n: np.ndarray) -> tuple[float, np.ndarray]:
+        """Collective thrust [N] and body moment [N m] the rotors produce (clamped)."""
+        f = np.clip(rotor_thrusts_n, 0.0, self._f_max)
+        d, c = self._p[4], self._p[5]
+        moment = np.array([d * (f[3] - f[1]), d * (f[0] - f[2]), c * (-f[0] + f[1] - f[2] + f[3])])
+        return float(f.sum()), moment

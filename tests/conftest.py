@@ -1,0 +1,21 @@
+"""Shared fixtures: presets and a matplotlib that never opens a window."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+from autopilot.params import Preset, get_preset  # noqa: E402
+
+
+@pytest.fixture(params=["paper", "tuned"])
+def preset(request: pytest.FixtureRequest) -> Preset:
+    return get_preset(request.param)
+
+
+@pytest.fixture
+def paper() -> Preset:
+    return get_preset("paper")

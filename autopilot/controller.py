@@ -7,17 +7,15 @@ returns rotor thrusts; no I/O, no clocks.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
 from autopilot.control.euler import EulerPD
 from autopilot.control.geometric import GeometricSE3
 from autopilot.control.mixer import Mixer
-from autopilot.control.rotation import quat_to_euler
 from autopilot.control.types import Command, Reference, State
 from autopilot.params import Preset
 from autopilot.supervisor import Law, Supervisor, SupervisorOutput, Variant
@@ -49,20 +47,12 @@ LAWS: Mapping[Law, LawEntry] = {
 }
 
 
-@dataclass(frozen=True)
-class StepResult:
+class StepResult(NamedTuple):
     """One controller step: rotor thrusts [N] (4,), the law's command, the supervisor's view."""
 
     rotor_thrusts_n: np.ndarray
     command: Command
     supervision: SupervisorOutput
-
-
-def _finite(state: State, ref: Reference) -> bool:
-    total = 0.0
-    for a in (state.x, state.v, state.q, state.w, ref.x, ref.x_dot, ref.x_ddot, ref.x_dddot):
-        total += float(a.sum())
-    return math.isfinite(total + ref.yaw + ref.yaw_dot)
 
 
 class FlightController:
@@ -96,14 +86,12 @@ class FlightController:
         Raises
         ------
         ValueError
-            If the state or reference holds NaN or inf: nothing non-finite
-            reaches a law (the caller holds its last command or fails safe).
+            If the state or reference holds NaN or inf (the supervisor checks
+            first): nothing non-finite reaches a law or the supervisor's
+            history; the caller holds its last command or fails safe.
         """
-        if not _finite(state, ref):
-            raise ValueError("non-finite state or reference given to the flight controller")
-        roll, pitch, _ = quat_to_euler(state.q)
         before = self.supervisor.law
-        out = self.supervisor.step(t, ref.x, roll, pitch, state.w)
+        out = self.supervisor.step(t, state, ref)
         if out.events:
             if any(e.kind == "warning" for e in out.events):
                 self.laws[Law.GEOMETRIC].reset()  # prepare it (Table 4, medium tier)

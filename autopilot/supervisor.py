@@ -35,9 +35,13 @@ import enum
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
+from autopilot.control.rotation import quat_to_euler
+from autopilot.control.types import Reference, State
 from autopilot.params import SupervisorParams
 
 __all__ = [
@@ -91,6 +95,11 @@ class Condition(enum.Flag):
     PSI_LOW = enum.auto()  # Psi < psi_medium
 
 
+# The bit order Supervisor.step builds its masks in.
+_BITS = (Condition.P_HIGH, Condition.P_LOW, Condition.PSI_HIGH, Condition.PSI_LOW)
+assert [b.value for b in _BITS] == [1, 2, 4, 8]
+
+
 @dataclass(frozen=True)
 class Transition:
     """Go to ``target`` when every flag of ``triggers`` holds."""
@@ -142,21 +151,28 @@ def next_law(
     return current, None
 
 
+def _compile(
+    table: Mapping[Law, tuple[Transition, ...]],
+) -> dict[tuple[Law, int], tuple[Law, Transition | None]]:
+    """``next_law`` for every law and every condition bit mask, as a lookup."""
+    n = 1 << len(_BITS)
+    return {(law, m): next_law(table, law, Condition(m)) for law in Law for m in range(n)}
+
+
+def _mask(p: float, psi: float, p_th: float, p_back: float, psi_high: float, psi_med: float) -> int:
+    """The condition bits (order of ``_BITS``) of indices ``p`` and ``psi``."""
+    return (p > p_th) | (p < p_back) << 1 | (psi >= psi_high) << 2 | (psi < psi_med) << 3
+
+
 def conditions_of(p: float, psi: float, prm: SupervisorParams) -> Condition:
     """The :class:`Condition` flags of indices ``p`` and ``psi``."""
-    c = Condition.NONE
-    if p > prm.p_th:
-        c |= Condition.P_HIGH
-    if p < prm.hysteresis * prm.p_th:
-        c |= Condition.P_LOW
-    if psi >= prm.psi_high:
-        c |= Condition.PSI_HIGH
-    if psi < prm.psi_medium:
-        c |= Condition.PSI_LOW
-    return c
+    return Condition(
+        _mask(p, psi, prm.p_th, prm.hysteresis * prm.p_th, prm.psi_high, prm.psi_medium)
+    )
 
 
 def tier_of(psi: float, prm: SupervisorParams) -> Tier:
+    """The Table 4 tier of ``psi``."""
     if psi >= prm.psi_high:
         return Tier.HIGH
     if psi >= prm.psi_medium:
@@ -164,62 +180,124 @@ def tier_of(psi: float, prm: SupervisorParams) -> Tier:
     return Tier.LOW
 
 
+@njit(cache=True)
 def confirmation_index(
     t: float, roll: float, pitch: float, rates: np.ndarray, decay_lambda: float
-) -> float:
+) -> float:  # pragma: no cover - compiled
     """Psi (Eq. 39) at ``t`` [s] since start, from roll/pitch [rad] and body rates [rad/s]."""
     beta = math.exp(-decay_lambda * t)
-    rate = math.sqrt(float(rates[0]) ** 2 + float(rates[1]) ** 2 + float(rates[2]) ** 2)
+    rate = math.sqrt(rates[0] ** 2 + rates[1] ** 2 + rates[2] ** 2)
     return beta * max(abs(roll), abs(pitch)) + (1.0 - beta) * rate
+
+
+@njit(cache=True)
+def _proactive_update(
+    h: np.ndarray, window: np.ndarray, x: np.ndarray, c: np.ndarray
+) -> float:  # pragma: no cover - compiled
+    """Advance the proactive layer by one reference position ``x`` (3,).
+
+    ``h`` holds [x_prev(3), v_prev(3), a_prev(3), samples seen, window slot,
+    kappa_bar, j_bar, P]; ``c`` = [Ts, g, j_lim, w_kappa, w_jerk, v_min].
+    """
+    ts = c[0]
+    seen = int(h[9])
+    h[9] = min(seen + 1, 3)
+    v = (x - h[0:3]) / ts
+    a = (v - h[3:6]) / ts
+    ok = seen >= 3
+    if ok:
+        j = (a - h[6:9]) / ts
+        speed = max(math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2), c[5])
+        cx = v[1] * a[2] - v[2] * a[1]
+        cy = v[2] * a[0] - v[0] * a[2]
+        cz = v[0] * a[1] - v[1] * a[0]
+        h[11] = math.sqrt(cx * cx + cy * cy + cz * cz) / (speed * c[1])
+        slot = int(h[10])
+        window[slot] = (j[0] ** 2 + j[1] ** 2 + j[2] ** 2) / c[2] ** 2
+        h[10] = (slot + 1) % window.size
+        h[12] = window.sum() / window.size
+        h[13] = c[3] * h[11] + c[4] * h[12]
+    h[0:3] = x
+    if seen >= 1:
+        h[3:6] = v
+    if seen >= 2:
+        h[6:9] = a
+    return h[13]
+
+
+@njit(cache=True)
+def _both_indices(
+    h: np.ndarray,
+    window: np.ndarray,
+    c: np.ndarray,
+    s: np.ndarray,
+    r: np.ndarray,
+    t_rel: float,
+    decay_lambda: float,
+) -> float:  # pragma: no cover - compiled
+    """P (left in ``h``, see :func:`_proactive_update`) and Psi (returned) of one step
+    from a State vector ``s`` and a Reference vector ``r``; NaN, with the history
+    untouched, if either holds a NaN or inf."""
+    if not (np.isfinite(s).all() and np.isfinite(r).all()):
+        return np.nan
+    _proactive_update(h, window, r[0:3], c)
+    roll, pitch, _ = quat_to_euler(s[6:10])
+    return confirmation_index(t_rel, roll, pitch, s[10:13], decay_lambda)
 
 
 class ProactiveIndex:
     """P from successive reference positions (Eq. 35-38), one sample per step."""
 
     def __init__(self, prm: SupervisorParams, ts_s: float, gravity_m_s2: float) -> None:
-        self._prm = prm
-        self._ts = ts_s
-        self._g = gravity_m_s2
+        self._c = np.array(
+            [
+                ts_s,
+                gravity_m_s2,
+                prm.jerk_limit_m_s3,
+                prm.weight_curvature,
+                prm.weight_jerk,
+                prm.min_speed_m_s,
+            ]
+        )
+        self._window = np.zeros(prm.window_n)
+        self._h = np.zeros(14)
         self.reset()
 
     def reset(self) -> None:
-        self._x: tuple[float, float, float] | None = None
-        self._v: tuple[float, float, float] | None = None
-        self._a: tuple[float, float, float] | None = None
-        self._window = [0.0] * self._prm.window_n
-        self._next = 0
-        self.kappa_bar = 0.0
-        self.j_bar = 0.0
-        self.value = 0.0
+        self._h[:] = 0.0
+        self._window[:] = 0.0
+
+    def update_with_psi(
+        self, t_rel: float, state: State, ref: Reference, decay_lambda: float
+    ) -> tuple[float, float]:
+        """Advance P by ``ref`` and compute Psi of ``state`` at ``t_rel`` [s], in one call.
+
+        Raises ``ValueError`` (history untouched) if the state or reference is not finite.
+        """
+        psi = _both_indices(self._h, self._window, self._c, state.vector, ref.vector,
+                            t_rel, decay_lambda)  # fmt: skip
+        if psi != psi:
+            raise ValueError("non-finite state or reference given to the supervisor")
+        return float(self._h[13]), float(psi)
+
+    @property
+    def kappa_bar(self) -> float:
+        """Normalised curvature of the last step [-]."""
+        return float(self._h[11])
+
+    @property
+    def j_bar(self) -> float:
+        """Windowed normalised jerk of the last step [-]."""
+        return float(self._h[12])
+
+    @property
+    def value(self) -> float:
+        """P of the last step [-]."""
+        return float(self._h[13])
 
     def update(self, x: np.ndarray) -> float:
-        """Take the reference position (3,) [m] of this step; return P."""
-        ts = self._ts
-        xk = (float(x[0]), float(x[1]), float(x[2]))
-        xp, vp, ap = self._x, self._v, self._a
-        self._x = xk
-        if xp is None:
-            return self.value
-        v = ((xk[0] - xp[0]) / ts, (xk[1] - xp[1]) / ts, (xk[2] - xp[2]) / ts)
-        self._v = v
-        if vp is None:
-            return self.value
-        a = ((v[0] - vp[0]) / ts, (v[1] - vp[1]) / ts, (v[2] - vp[2]) / ts)
-        self._a = a
-        if ap is None:
-            return self.value
-        j2 = ((a[0] - ap[0]) ** 2 + (a[1] - ap[1]) ** 2 + (a[2] - ap[2]) ** 2) / ts**2
-        prm = self._prm
-        cx = v[1] * a[2] - v[2] * a[1]
-        cy = v[2] * a[0] - v[0] * a[2]
-        cz = v[0] * a[1] - v[1] * a[0]
-        speed = max(math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2), prm.min_speed_m_s)
-        self.kappa_bar = math.sqrt(cx * cx + cy * cy + cz * cz) / (speed * self._g)
-        self._window[self._next] = j2 / prm.jerk_limit_m_s3**2
-        self._next = (self._next + 1) % prm.window_n
-        self.j_bar = sum(self._window) / prm.window_n
-        self.value = prm.weight_curvature * self.kappa_bar + prm.weight_jerk * self.j_bar
-        return self.value
+        """Take the reference position (3,) NED [m] of this step; return P."""
+        return float(_proactive_update(self._h, self._window, x, self._c))
 
 
 @dataclass(frozen=True)
@@ -246,9 +324,8 @@ class Event:
         }
 
 
-@dataclass(frozen=True)
-class SupervisorOutput:
-    """What the supervisor decided this step."""
+class SupervisorOutput(NamedTuple):
+    """What the supervisor decided this step (built every step: a NamedTuple)."""
 
     law: Law
     p: float
@@ -275,6 +352,9 @@ class Supervisor:
         self.prm = prm
         self.variant = variant
         self._table = TABLES[variant]
+        self._compiled = _compile(self._table)
+        self._c = (prm.p_th, prm.hysteresis * prm.p_th, prm.psi_high, prm.psi_medium)
+        self._switching = self._table[Law.EULER] != ()
         self.proactive = ProactiveIndex(prm, ts_s, gravity_m_s2)
         self.events: list[Event] = []
         self.reset()
@@ -288,28 +368,28 @@ class Supervisor:
         self._tier = Tier.LOW
         self.events = []
 
-    def step(
-        self, t: float, ref_x: np.ndarray, roll: float, pitch: float, rates: np.ndarray
-    ) -> SupervisorOutput:
-        """One step at time ``t`` [s]: reference position NED [m], attitude [rad], rates [rad/s]."""
-        prm = self.prm
-        p = self.proactive.update(ref_x)
-        psi = confirmation_index(t - self._t0, roll, pitch, rates, prm.decay_lambda)
-        tier = tier_of(psi, prm)
+    def indices(self, t: float, state: State, ref: Reference) -> tuple[float, float]:
+        """P and Psi of this step (advances the proactive layer's history)."""
+        return self.proactive.update_with_psi(t - self._t0, state, ref, self.prm.decay_lambda)
+
+    def step(self, t: float, state: State, ref: Reference) -> SupervisorOutput:
+        """One step at time ``t`` [s] on the state (truth or estimate) and the reference."""
+        p, psi = self.indices(t, state, ref)
+        tier = tier_of(psi, self.prm)
+        p_high = p > self.prm.p_th
         new: list[Event] = []
-        switching = self._table[Law.EULER] != ()
-        if switching and self.law is Law.EULER:
-            p_high = p > prm.p_th
+        if self._switching and self.law is Law.EULER:
             if p_high and not self._p_high:
                 new.append(Event(t, "warning", p, psi, tier, self.law, "P above P_th"))
             if tier >= Tier.MEDIUM > self._tier:
                 new.append(Event(t, "warning", p, psi, tier, self.law, "Psi medium"))
-        self._p_high = p > prm.p_th
+        self._p_high = p_high
         self._tier = tier
-        law, tr = next_law(self._table, self.law, conditions_of(p, psi, prm))
+        law, tr = self._compiled[self.law, _mask(p, psi, *self._c)]
         if tr is not None:
             kind = "switch" if law is Law.GEOMETRIC else "switch_back"
             new.append(Event(t, kind, p, psi, tier, law, tr.reason))
             self.law = law
-        self.events.extend(new)
+        if new:
+            self.events.extend(new)
         return SupervisorOutput(self.law, p, psi, tier, tuple(new))

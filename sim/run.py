@@ -115,7 +115,7 @@ def initial_state(traj: Trajectory, preset: Preset, rng: np.random.Generator) ->
 def warm_up(preset: Preset) -> None:
     """Load (or compile) every numba kernel once, so no flight times the JIT."""
     vehicle = Vehicle(preset.vehicle)
-    state = State.from_vector(vehicle.state)
+    state = State(vehicle.state)
     ref = make_trajectory("T4").sample(0.0)
     for variant in (Variant.EULER, Variant.GEOMETRIC):
         res = FlightController(preset, variant).step(0.0, state, ref)
@@ -150,7 +150,7 @@ def fly(
     ctrl = FlightController(preset, variant)
     ctrl.reset(0.0)
 
-    x_log = np.full((n, 3), np.nan)
+    state_log = np.full((n, 13), np.nan)
     rotor_log = np.zeros((n, 4))
     law_log = np.zeros(n, dtype=np.int8)
     p_log = np.zeros(n)
@@ -159,38 +159,38 @@ def fly(
     substeps = preset.sim.substeps
     limit2 = preset.sim.diverged_error_m**2
     status = ExitStatus.COMPLETE
+    geometric = Law.GEOMETRIC
     cpu_ns = 0
-    k = 0
+    flown = 0
     clock = time.perf_counter_ns
     wall0 = time.perf_counter()
     for k in range(n):
         s = vehicle.state
         t = k * ts
-        state = State(s[0:3], s[3:6], s[6:10], s[10:13])
         ref = grid.at(k)
         c0 = clock()
-        res = ctrl.step(t, state, ref)
+        try:
+            res = ctrl.step(t, State(s), ref)
+        except ValueError:  # the vehicle state is no longer finite
+            status = ExitStatus.NONFINITE
+            break
         cpu_ns += clock() - c0
-        x_log[k] = s[0:3]
+        state_log[k] = s
         sup = res.supervision
-        law_log[k] = sup.law is Law.GEOMETRIC
+        law_log[k] = sup.law is geometric
         p_log[k] = sup.p
         psi_log[k] = sup.psi
         vehicle.step(res.rotor_thrusts_n, ts, zero if wind is None else wind.force(t), substeps)
         rotor_log[k] = vehicle.rotor_thrusts
-        e = s[0:3] - ref.x
-        if not math.isfinite(s[0] + s[1] + s[2]):
-            status = ExitStatus.NONFINITE
-            break
-        if e[0] * e[0] + e[1] * e[1] + e[2] * e[2] > limit2:
-            status = ExitStatus.DIVERGED
-            break
+        flown = k + 1
+        if k % 10 == 0:
+            e = s[0:3] - ref.x
+            if e.dot(e) > limit2:
+                status = ExitStatus.DIVERGED
+                break
     wall = time.perf_counter() - wall0
-    flown = k + 1 if n else 0
-    if status is ExitStatus.NONFINITE:
-        flown = k  # the last sample is not finite
     return _result(
-        traj, variant, preset, seed, status, flown, ts, grid.x, x_log, rotor_log,
+        traj, variant, preset, seed, status, flown, ts, grid.x, state_log[:, 0:3], rotor_log,
         law_log, p_log, psi_log, cpu_ns, wall, list(ctrl.supervisor.events),
     )  # fmt: skip
 

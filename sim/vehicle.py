@@ -109,8 +109,9 @@ def _step(
     substeps: int,
     f_max: float,
     tau: float,
-) -> np.ndarray:  # pragma: no cover - compiled
-    """Advance ``s`` by ``dt``; updates ``f_actual`` in place. Returns the new state."""
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """Advance ``s`` by ``dt`` into ``out``; updates ``f_actual`` in place."""
     h = dt / substeps
     alpha = 1.0 if tau <= 0.0 else 1.0 - math.exp(-h / tau)
     for _ in range(substeps):
@@ -128,7 +129,7 @@ def _step(
             s[2] = 0.0
             s[3:6] = 0.0
             s[10:13] = 0.0
-    return s
+    out[:] = s
 
 
 def hover_state(position_ned: np.ndarray | None = None) -> np.ndarray:
@@ -182,11 +183,13 @@ class Vehicle:
         """Advance by ``dt`` [s] under rotor thrust commands [N] and an external
         world-frame force [N]; returns the new state (also in :attr:`state`)."""
         force = self._zero_force if f_ext_n is None else f_ext_n
-        self.state = _step(
+        new = np.empty(STATE_SIZE)
+        _step(
             self.state, self.rotor_thrusts, np.asarray(rotor_cmd_n, dtype=float), force,
-            self._p, dt, substeps, self._f_max, self._tau,
+            self._p, dt, substeps, self._f_max, self._tau, new,
         )  # fmt: skip
-        return self.state
+        self.state = new
+        return new
 
     def wrench(self, rotor_thrusts_n: np.ndarray) -> tuple[float, np.ndarray]:
         """Collective thrust [N] and body moment [N m] the rotors produce (clamped)."""

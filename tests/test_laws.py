@@ -23,7 +23,7 @@ HOVER_AT = np.array([0.0, 0.0, -5.0])
 
 def _hover_ref() -> Reference:
     z = np.zeros(3)
-    return Reference(HOVER_AT.copy(), z, z, z, 0.0, 0.0)
+    return Reference.of(HOVER_AT, z, z, z, 0.0, 0.0)
 
 
 @pytest.mark.parametrize("law", list(Law))
@@ -32,7 +32,7 @@ def test_contract(preset: Preset, law: Law) -> None:
     params = list(inspect.signature(ctrl.update).parameters)
     assert params == ["t", "state", "ref"]
     assert ctrl.name == LAWS[law].name
-    s = State(HOVER_AT.copy(), np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3))
+    s = State.of(HOVER_AT, np.zeros(3), [0.0, 0.0, 0.0, 1.0], np.zeros(3))
     cmd = ctrl.update(0.0, s, _hover_ref())
     assert isinstance(cmd, Command) and cmd.law == LAWS[law].name
     assert cmd.moment_nm.shape == (3,) and np.all(np.isfinite(cmd.moment_nm))
@@ -48,7 +48,7 @@ def _fly_to_hover(
     worst_z = 0.0
     for k in range(int(seconds / TS)):
         s = veh.state
-        res = ctrl.step(k * TS, State.from_vector(s), ref)
+        res = ctrl.step(k * TS, State(s), ref)
         veh.step(res.rotor_thrusts_n, TS)
         worst_z = max(worst_z, veh.state[2])
     return veh, worst_z
@@ -73,9 +73,9 @@ def test_geometric_recovers_from_near_inverted(preset: Preset) -> None:
     veh = Vehicle(preset.vehicle, s0)
     ctrl = FlightController(preset, Variant.GEOMETRIC)
     z = np.zeros(3)
-    ref = Reference(np.array([0.0, 0.0, -50.0]), z, z, z, 0.0, 0.0)
+    ref = Reference.of([0.0, 0.0, -50.0], z, z, z, 0.0, 0.0)
     for k in range(int(40.0 / TS)):
-        res = ctrl.step(k * TS, State.from_vector(veh.state), ref)
+        res = ctrl.step(k * TS, State(veh.state), ref)
         veh.step(res.rotor_thrusts_n, TS)
     r = quat_to_rot(veh.state[6:10])
     assert r[2, 2] > math.cos(math.radians(2.0))  # upright within 2 deg
@@ -101,10 +101,10 @@ def test_euler_tracks_a_slow_circle(preset: Preset) -> None:
 
 def test_non_finite_state_never_reaches_a_law(paper: Preset) -> None:
     ctrl = FlightController(paper, Variant.DUAL)
-    bad = State(np.array([np.nan, 0.0, 0.0]), np.zeros(3), np.array([0, 0, 0, 1.0]), np.zeros(3))
+    bad = State.of([np.nan, 0.0, 0.0], np.zeros(3), [0, 0, 0, 1.0], np.zeros(3))
     with pytest.raises(ValueError, match="non-finite"):
         ctrl.step(0.0, bad, _hover_ref())
-    inf_ref = Reference(np.array([0.0, np.inf, 0.0]), np.zeros(3), np.zeros(3), np.zeros(3))
-    good = State(HOVER_AT.copy(), np.zeros(3), np.array([0, 0, 0, 1.0]), np.zeros(3))
+    inf_ref = Reference.of([0.0, np.inf, 0.0])
+    good = State.of(HOVER_AT, np.zeros(3), [0, 0, 0, 1.0], np.zeros(3))
     with pytest.raises(ValueError):
         ctrl.step(0.0, good, inf_ref)

@@ -9,6 +9,8 @@ import math
 import numpy as np
 import pytest
 
+from autopilot.control.rotation import euler_to_quat
+from autopilot.control.types import Reference, State
 from autopilot.params import Preset, SupervisorParams
 from autopilot.supervisor import (
     INITIAL_LAW,
@@ -146,16 +148,19 @@ def test_no_start_up_spike() -> None:
     assert max(ps) < 0.02
 
 
-def _scripted(variant: Variant, ps: list[float], psis: list[float]) -> Supervisor:
-    """Drive a supervisor with scripted P and Psi by stubbing the proactive layer."""
-    sup = Supervisor(PRM, variant, 0.01, 9.8)
-    values = iter(ps)
-    sup.proactive.update = lambda x: next(values)  # type: ignore[method-assign]
-    zero = np.zeros(3)
-    for k, psi in enumerate(psis):
-        # Psi = beta * angle at t = 0 (beta = 1): feed the angle as roll.
-        sup._t0 = k * 0.01  # keep beta = 1 so Psi equals the roll fed in
-        sup.step(k * 0.01, zero, psi, 0.0, zero)
+HOVER = State.of([0.0, 0.0, -5.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0])
+STILL = Reference.of([0.0, 0.0, -5.0])
+
+
+def _scripted(
+    variant: Variant, ps: list[float], psis: list[float], prm: SupervisorParams = PRM
+) -> Supervisor:
+    """Drive a supervisor's decision logic with scripted P and Psi values."""
+    sup = Supervisor(prm, variant, 0.01, 9.8)
+    values = iter(zip(ps, psis, strict=True))
+    sup.indices = lambda t, state, ref: next(values)  # type: ignore[method-assign]
+    for k in range(len(ps)):
+        sup.step(k * 0.01, HOVER, STILL)
     return sup
 
 
@@ -187,13 +192,16 @@ def test_hysteresis_prevents_chatter() -> None:
     changes = [e for e in sup.events if e.kind in ("switch", "switch_back")]
     assert len(changes) == 1
     flat = dataclasses.replace(PRM, hysteresis=1.0, psi_medium=PRM.psi_high)
-    sup2 = Supervisor(flat, Variant.DUAL, 0.01, 9.8)
-    values = iter(ps)
-    sup2.proactive.update = lambda x: next(values)  # type: ignore[method-assign]
-    for k, psi in enumerate(psis):
-        sup2._t0 = k * 0.01
-        sup2.step(k * 0.01, np.zeros(3), psi, 0.0, np.zeros(3))
+    sup2 = _scripted(Variant.DUAL, ps, psis, flat)
     assert sum(e.kind in ("switch", "switch_back") for e in sup2.events) > 10
+
+
+def test_indices_from_state_and_reference() -> None:
+    # Psi reads the state's attitude and rates; P the reference history.
+    sup = Supervisor(PRM, Variant.DUAL, 0.01, 9.8)
+    tilted = State.of([0, 0, -5.0], [0, 0, 0], euler_to_quat(0.3, -0.5, 1.0), [0.0, 0.0, 0.2])
+    p, psi = sup.indices(0.0, tilted, STILL)
+    assert p == 0.0 and psi == pytest.approx(0.5)
 
 
 def test_fixed_laws_emit_no_events(paper: Preset) -> None:

@@ -36,31 +36,23 @@ def _wrap(a: float) -> float:  # pragma: no cover - compiled
 
 @njit(cache=True)
 def euler_pd_step(
-    x: np.ndarray,
-    v: np.ndarray,
-    q: np.ndarray,
-    w: np.ndarray,
-    xd: np.ndarray,
-    vd: np.ndarray,
-    ad: np.ndarray,
-    yaw_d: float,
-    yaw_dot_d: float,
-    k: np.ndarray,
-    inertia: np.ndarray,
-    mass: float,
-    g: float,
-) -> tuple[float, np.ndarray]:  # pragma: no cover - compiled
-    """One step; ``k`` = [kp_xy, kp_z, kd_xy, kd_z, kp_att, kd_att, kp_yaw, kd_yaw,
-    max_tilt, tilt_comp]. Returns (thrust [N], moment FRD [N m])."""
-    qx, qy, qz, qw = q[0], q[1], q[2], q[3]
+    s: np.ndarray, r: np.ndarray, k: np.ndarray, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """One step on a State vector ``s`` (13,) and Reference vector ``r`` (14,).
+
+    ``k`` = [kp_xy, kp_z, kd_xy, kd_z, kp_att, kd_att, kp_yaw, kd_yaw, max_tilt,
+    tilt_comp, Jx, Jy, Jz, m, g]. Writes ``out`` = [thrust N, moment FRD (3) N m].
+    """
+    qx, qy, qz, qw = s[6], s[7], s[8], s[9]
     roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
     sinp = min(1.0, max(-1.0, 2.0 * (qw * qy - qz * qx)))
     pitch = math.asin(sinp)
     yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    mass, g = k[13], k[14]
 
-    an = ad[0] + k[0] * (xd[0] - x[0]) + k[2] * (vd[0] - v[0])
-    ae = ad[1] + k[0] * (xd[1] - x[1]) + k[2] * (vd[1] - v[1])
-    adn = ad[2] + k[1] * (xd[2] - x[2]) + k[3] * (vd[2] - v[2])
+    an = r[6] + k[0] * (r[0] - s[0]) + k[2] * (r[3] - s[3])
+    ae = r[7] + k[0] * (r[1] - s[1]) + k[2] * (r[4] - s[4])
+    adn = r[8] + k[1] * (r[2] - s[2]) + k[3] * (r[5] - s[5])
     cy, sy = math.cos(yaw), math.sin(yaw)
     a_fwd = cy * an + sy * ae
     a_right = -sy * an + cy * ae
@@ -71,13 +63,10 @@ def euler_pd_step(
     thrust = mass * (g - adn)
     if k[9] > 0.5:
         thrust /= max(0.2, math.cos(roll) * math.cos(pitch))
-    thrust = max(0.0, thrust)
-
-    m = np.empty(3)
-    m[0] = inertia[0] * (k[4] * (roll_d - roll) - k[5] * w[0])
-    m[1] = inertia[1] * (k[4] * (pitch_d - pitch) - k[5] * w[1])
-    m[2] = inertia[2] * (k[6] * _wrap(yaw_d - yaw) + k[7] * (yaw_dot_d - w[2]))
-    return thrust, m
+    out[0] = max(0.0, thrust)
+    out[1] = k[10] * (k[4] * (roll_d - roll) - k[5] * s[10])
+    out[2] = k[11] * (k[4] * (pitch_d - pitch) - k[5] * s[11])
+    out[3] = k[12] * (k[6] * _wrap(r[12] - yaw) + k[7] * (r[13] - s[12]))
 
 
 class EulerPD:
@@ -98,19 +87,19 @@ class EulerPD:
                 gains.kd_yaw,
                 gains.max_tilt_rad,
                 1.0 if gains.tilt_compensation else 0.0,
+                vehicle.jx_kgm2,
+                vehicle.jy_kgm2,
+                vehicle.jz_kgm2,
+                vehicle.mass_kg,
+                vehicle.gravity_m_s2,
             ]
         )
-        self._inertia = np.array([vehicle.jx_kgm2, vehicle.jy_kgm2, vehicle.jz_kgm2])
-        self._mass = vehicle.mass_kg
-        self._g = vehicle.gravity_m_s2
 
     def reset(self) -> None:
         """Nothing to clear (PD, no integrators)."""
 
     def update(self, t: float, state: State, ref: Reference) -> Command:
         """Thrust and moment for ``state`` to follow ``ref`` (``t`` [s] unused: time-invariant)."""
-        thrust, moment = euler_pd_step(
-            state.x, state.v, state.q, state.w, ref.x, ref.x_dot, ref.x_ddot,
-            ref.yaw, ref.yaw_dot, self._k, self._inertia, self._mass, self._g,
-        )  # fmt: skip
-        return Command(thrust, moment, NAME)
+        out = np.empty(4)
+        euler_pd_step(state.vector, ref.vector, self._k, out)
+        return Command(float(out[0]), out[1:4], NAME)

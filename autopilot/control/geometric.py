@@ -40,23 +40,17 @@ def _unit(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:  # pragma: no cove
 
 @njit(cache=True)
 def geometric_step(
-    x: np.ndarray,
-    v: np.ndarray,
-    q: np.ndarray,
-    w: np.ndarray,
-    xd: np.ndarray,
-    vd: np.ndarray,
-    ad: np.ndarray,
-    jd: np.ndarray,
-    yaw_d: float,
-    yaw_dot_d: float,
-    k: np.ndarray,
-    inertia: np.ndarray,
-    mass: float,
-    g: float,
-) -> tuple[float, np.ndarray]:  # pragma: no cover - compiled
-    """One step; ``k`` = [k_x, k_v, k_R, k_w, max_rate] (position gains already
-    scaled to force units). Returns (thrust [N], moment FRD [N m])."""
+    s: np.ndarray, ref: np.ndarray, k: np.ndarray, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """One step on a State vector ``s`` (13,) and Reference vector ``ref`` (14,).
+
+    ``k`` = [k_x, k_v, k_R, k_w, max_rate, Jx, Jy, Jz, m, g] (position gains
+    already in force units). Writes ``out`` = [thrust N, moment FRD (3) N m].
+    """
+    x, v, q, w = s[0:3], s[3:6], s[6:10], s[10:13]
+    xd, vd, ad, jd = ref[0:3], ref[3:6], ref[6:9], ref[9:12]
+    yaw_d, yaw_dot_d = ref[12], ref[13]
+    inertia, mass, g = k[5:8], k[8], k[9]
     r = quat_to_rot(q)
     e3 = np.array([0.0, 0.0, 1.0])
     a = -k[0] * (x - xd) - k[1] * (v - vd) - mass * g * e3 + mass * ad
@@ -91,7 +85,8 @@ def geometric_step(
     e_w = w - wd_body
     jw = inertia * w
     moment = -k[2] * e_r - k[3] * e_w + np.cross(w, jw) - inertia * (hat(w) @ wd_body)
-    return thrust, moment
+    out[0] = thrust
+    out[1:4] = moment
 
 
 class GeometricSE3:
@@ -102,19 +97,25 @@ class GeometricSE3:
     def __init__(self, gains: GeometricGains, vehicle: VehicleParams) -> None:
         scale = vehicle.mass_kg if gains.per_unit_mass else 1.0
         self._k = np.array(
-            [gains.kx * scale, gains.kv * scale, gains.kr, gains.kw, vehicle.max_rate_rad_s]
+            [
+                gains.kx * scale,
+                gains.kv * scale,
+                gains.kr,
+                gains.kw,
+                vehicle.max_rate_rad_s,
+                vehicle.jx_kgm2,
+                vehicle.jy_kgm2,
+                vehicle.jz_kgm2,
+                vehicle.mass_kg,
+                vehicle.gravity_m_s2,
+            ]
         )
-        self._inertia = np.array([vehicle.jx_kgm2, vehicle.jy_kgm2, vehicle.jz_kgm2])
-        self._mass = vehicle.mass_kg
-        self._g = vehicle.gravity_m_s2
 
     def reset(self) -> None:
         """Nothing to clear (no integral terms)."""
 
     def update(self, t: float, state: State, ref: Reference) -> Command:
         """Thrust and moment for ``state`` to follow ``ref`` (``t`` [s] unused: time-invariant)."""
-        thrust, moment = geometric_step(
-            state.x, state.v, state.q, state.w, ref.x, ref.x_dot, ref.x_ddot, ref.x_dddot,
-            ref.yaw, ref.yaw_dot, self._k, self._inertia, self._mass, self._g,
-        )  # fmt: skip
-        return Command(thrust, moment, NAME)
+        out = np.empty(4)
+        geometric_step(state.vector, ref.vector, self._k, out)
+        return Command(float(out[0]), out[1:4], NAME)

@@ -61,9 +61,10 @@ def _yaw_scale(
 
 @njit(cache=True)
 def mix(
-    thrust: float, moment: np.ndarray, d: float, c: float, f_max: float
-) -> np.ndarray:  # pragma: no cover - compiled
-    """Rotor thrusts [N] in [0, f_max] for the wanted thrust [N] and moment [N m]."""
+    thrust: float, moment: np.ndarray, d: float, c: float, f_max: float, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """Rotor thrusts [N] in [0, f_max], written to ``out`` (4,), for the wanted
+    thrust [N] and moment [N m]."""
     rp = np.empty(4)
     rp[0] = moment[1] / (2.0 * d)
     rp[1] = -moment[0] / (2.0 * d)
@@ -80,10 +81,8 @@ def mix(
         # Thrust cannot be kept with this roll/pitch: shift it as little as possible.
         base = min(max(base, -rp.min()), f_max - rp.max())
         scale = max(0.0, _yaw_scale(base, rp, yaw, f_max))
-    out = base + rp + scale * yaw
     for i in range(4):
-        out[i] = min(f_max, max(0.0, out[i]))
-    return out
+        out[i] = min(f_max, max(0.0, base + rp[i] + scale * yaw[i]))
 
 
 class Mixer:
@@ -96,4 +95,6 @@ class Mixer:
 
     def mix(self, cmd: Command) -> np.ndarray:
         """Rotor thrusts (4,) [N], each in [0, rotor_max_thrust_n]."""
-        return mix(cmd.thrust_n, cmd.moment_nm, self._d, self._c, self._f_max)
+        out = np.empty(4)
+        mix(cmd.thrust_n, cmd.moment_nm, self._d, self._c, self._f_max, out)
+        return out

@@ -90,9 +90,10 @@ def vee(m: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
     return out
 
 
-def quat_to_euler(q: np.ndarray) -> tuple[float, float, float]:
-    """Roll, pitch, yaw [rad] (ZYX) of ``q = [x, y, z, w]``; plain Python, no allocation."""
-    x, y, z, w = float(q[0]), float(q[1]), float(q[2]), float(q[3])
+@njit(cache=True)
+def quat_to_euler(q: np.ndarray) -> tuple[float, float, float]:  # pragma: no cover - compiled
+    """Roll, pitch, yaw [rad] (ZYX) of ``q = [x, y, z, w]``."""
+    x, y, z, w = q[0], q[1], q[2], q[3]
     roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     sinp = 2.0 * (w * y - z * x)
     pitch = math.asin(max(-1.0, min(1.0, sinp)))

@@ -25,22 +25,31 @@ def enu_to_ned(a: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class ReferenceGrid:
-    """A reference sampled at times ``t`` (N,): NED arrays (N, 3) and yaw (N,)."""
+    """A reference sampled at times ``t`` (N,): one (N, 14) array of
+    :class:`Reference` vectors, with NED views x, x_dot, x_ddot, x_dddot (N, 3)."""
 
     t: np.ndarray
-    x: np.ndarray
-    x_dot: np.ndarray
-    x_ddot: np.ndarray
-    x_dddot: np.ndarray
-    yaw: np.ndarray
-    yaw_dot: np.ndarray
+    vectors: np.ndarray
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.vectors[:, 0:3]
+
+    @property
+    def x_dot(self) -> np.ndarray:
+        return self.vectors[:, 3:6]
+
+    @property
+    def x_ddot(self) -> np.ndarray:
+        return self.vectors[:, 6:9]
+
+    @property
+    def x_dddot(self) -> np.ndarray:
+        return self.vectors[:, 9:12]
 
     def at(self, k: int) -> Reference:
-        """The :class:`Reference` of sample ``k``."""
-        return Reference(
-            self.x[k], self.x_dot[k], self.x_ddot[k], self.x_dddot[k],
-            float(self.yaw[k]), float(self.yaw_dot[k]),
-        )  # fmt: skip
+        """The :class:`Reference` of sample ``k`` (a view, no copy)."""
+        return Reference(self.vectors[k])
 
 
 class Trajectory(ABC):
@@ -61,10 +70,9 @@ class Trajectory(ABC):
         """The reference at times ``t``, converted to NED; yaw held at north."""
         t = np.asarray(t, dtype=float)
         p, v, a, j = self.eval_enu(t)
-        zeros = np.zeros_like(t)
-        return ReferenceGrid(
-            t, enu_to_ned(p), enu_to_ned(v), enu_to_ned(a), enu_to_ned(j), zeros, zeros
-        )
+        yaw = np.zeros((t.size, 2))  # heading north, no rate
+        parts = [enu_to_ned(p), enu_to_ned(v), enu_to_ned(a), enu_to_ned(j), yaw]
+        return ReferenceGrid(t, np.ascontiguousarray(np.hstack(parts)))
 
     def sample(self, t: float) -> Reference:
         """The reference at one time ``t`` [s]."""

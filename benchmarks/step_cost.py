@@ -1,0 +1,102 @@
+"""Per-step cost of each piece of the flight loop, measured side by side in one run.
+
+Prints, for one representative state and reference (T2 at t = 3 s):
+the Euler law, the geometric law, the supervisor, the mixer and one vehicle
+step (median of interleaved repeats, microseconds per call), the ratios that
+matter (geometric / Euler is what the paper's CPU claim rests on: 1297/266 =
+4.9x in its Table 8), then the in-process real-time factor of whole flights
+(``sim run``'s loop, sim seconds per wall second, median of several flights).
+
+Absolute times drift on a shared machine; the ratios, measured interleaved in
+the same process, are the figures to quote.
+
+    python benchmarks/step_cost.py [--repeats 15] [--flights 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import timeit
+from collections.abc import Callable
+
+import numpy as np
+
+from autopilot.control.types import State
+from autopilot.controller import FlightController
+from autopilot.params import get_preset
+from autopilot.supervisor import Law, Variant
+from autopilot.trajectory import make_trajectory
+from sim.run import fly, initial_state, warm_up
+from sim.vehicle import Vehicle
+
+
+def _pieces() -> dict[str, Callable[[], object]]:
+    preset = get_preset("paper")
+    warm_up(preset)
+    traj = make_trajectory("T2")
+    ref = traj.sample(3.0)
+    s0 = initial_state(traj, preset, np.random.default_rng(0))
+    state = State(s0)
+    ctrl = FlightController(preset, Variant.DUAL)
+    euler, geometric = ctrl.laws[Law.EULER], ctrl.laws[Law.GEOMETRIC]
+    cmd = geometric.update(3.0, state, ref)
+    vehicle = Vehicle(preset.vehicle, s0)
+    rotors = ctrl.mixer.mix(cmd)
+    sup = ctrl.supervisor
+
+    def vehicle_step() -> None:
+        vehicle.state = s0  # same start each call
+        vehicle.step(rotors, preset.sim.ts_s)
+
+    return {
+        "euler law": lambda: euler.update(3.0, state, ref),
+        "geometric law": lambda: geometric.update(3.0, state, ref),
+        "supervisor": lambda: sup.step(3.0, state, ref),
+        "mixer": lambda: ctrl.mixer.mix(cmd),
+        "vehicle step (RK4)": vehicle_step,
+        "controller step (sup+law+mix)": lambda: ctrl.step(3.0, state, ref),
+    }
+
+
+def measure(repeats: int, number: int = 2000) -> dict[str, float]:
+    """Median microseconds per call of each piece, interleaved repeats."""
+    pieces = _pieces()
+    samples: dict[str, list[float]] = {k: [] for k in pieces}
+    for _ in range(repeats):
+        for name, fn in pieces.items():
+            samples[name].append(timeit.timeit(fn, number=number) / number * 1e6)
+    return {k: statistics.median(v) for k, v in samples.items()}
+
+
+def realtime_factors(flights: int) -> dict[str, float]:
+    preset = get_preset("paper")
+    out = {}
+    for variant in (Variant.EULER, Variant.GEOMETRIC, Variant.DUAL):
+        rtf = [fly("T2", variant, preset, seed=i).realtime_factor for i in range(flights)]
+        out[f"sim run T2 --law {variant.value}"] = statistics.median(rtf)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--flights", type=int, default=5)
+    args = ap.parse_args()
+    us = measure(args.repeats)
+    print(f"per-step cost, median of {args.repeats} interleaved repeats (us/call)")
+    for name, v in us.items():
+        print(f"  {name:<32} {v:8.2f}")
+    print("ratios")
+    print(f"  geometric / euler law            {us['geometric law'] / us['euler law']:8.2f}x"
+          "   (paper Table 8 CPU: 1297 / 266 = 4.88x)")  # fmt: skip
+    print(f"  supervisor / euler law           {us['supervisor'] / us['euler law']:8.2f}x")
+    print(f"  vehicle step / controller step   "
+          f"{us['vehicle step (RK4)'] / us['controller step (sup+law+mix)']:8.2f}x")  # fmt: skip
+    print(f"in-process real-time factor, median of {args.flights} flights (sim s / wall s)")
+    for name, v in realtime_factors(args.flights).items():
+        print(f"  {name:<32} {v:8.0f}x")
+
+
+if __name__ == "__main__":
+    main()

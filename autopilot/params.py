@@ -26,10 +26,13 @@ from typing import Any
 
 __all__ = [
     "PRESETS",
+    "NOISE_PRESETS",
+    "EstimatorParams",
     "EulerGains",
     "GeometricGains",
     "InitialOffsets",
     "Preset",
+    "SensorParams",
     "SimParams",
     "SupervisorParams",
     "VehicleParams",
@@ -131,6 +134,9 @@ class SupervisorParams:
     jerk_limit_m_s3: float = _spec(15.0, "m/s^3", 0.1, 1000.0, "Eq. 37: j_lim = 15")
     weight_curvature: float = _spec(0.7, "-", 0.0, 1.0, "Eq. 38")
     weight_jerk: float = _spec(0.3, "-", 0.0, 1.0, "Eq. 38")
+    warning_rearm_s: float = _spec(
+        1.0, "s", 0.0, 60.0, "ours: a warning repeats only after its cause was absent this long"
+    )
     min_speed_m_s: float = _spec(
         1e-3, "m/s", 1e-9, 1.0, "ours: |v_d| floor in kappa_bar = |v x a| / (|v| g)"
     )
@@ -156,6 +162,62 @@ class SimParams:
 
 
 @dataclass(frozen=True)
+class SensorParams:
+    """Sensor models of the simulator (noise is per sample, white, unless 'random walk').
+
+    Defaults are realistic MEMS / consumer-GNSS figures (ours, order of
+    magnitude of an ICM-42688 IMU with frame vibration, a u-blox M8/M9 GPS,
+    a BMP388 barometer). The ``paper`` noise preset replaces the IMU noise by
+    the paper's own figures (Sec. 3.1: gyro +-0.3 rad/s; 5 deg attitude error,
+    read as accelerometer noise g tan(5 deg) = 0.86 m/s^2).
+    """
+
+    imu_rate_hz: float = _spec(100.0, "Hz", 10.0, 2000.0, "Sec. 3.1: 100 Hz IMU")
+    accel_noise_m_s2: float = _spec(0.03, "m/s^2", 0.0, 10.0, "ours: MEMS + vibration")
+    gyro_noise_rad_s: float = _spec(0.003, "rad/s", 0.0, 5.0, "ours: MEMS + vibration")
+    accel_bias_init_m_s2: float = _spec(0.05, "m/s^2", 0.0, 2.0, "ours: turn-on bias, 1 sigma")
+    gyro_bias_init_rad_s: float = _spec(0.005, "rad/s", 0.0, 0.5, "ours: turn-on bias, 1 sigma")
+    accel_bias_walk: float = _spec(1e-4, "m/s^2/sqrt(s)", 0.0, 0.1, "ours: random walk")
+    gyro_bias_walk: float = _spec(1e-5, "rad/s/sqrt(s)", 0.0, 0.01, "ours: random walk")
+    gps_rate_hz: float = _spec(10.0, "Hz", 1.0, 50.0, "ours: 5-10 Hz typical")
+    gps_pos_noise_m: float = _spec(0.3, "m", 0.0, 50.0, "ours: horizontal, 1 sigma")
+    gps_alt_noise_m: float = _spec(0.5, "m", 0.0, 50.0, "ours: vertical, 1 sigma")
+    gps_vel_noise_m_s: float = _spec(0.1, "m/s", 0.0, 10.0, "ours: 1 sigma")
+    gps_latency_s: float = _spec(0.0, "s", 0.0, 1.0, "ours: 0 = none")
+    gps_satellites: int = _spec(12, "-", 0, 64, "ours")
+    baro_rate_hz: float = _spec(20.0, "Hz", 1.0, 200.0, "ours")
+    baro_noise_m: float = _spec(0.1, "m", 0.0, 10.0, "ours")
+    baro_drift_walk: float = _spec(0.002, "m/sqrt(s)", 0.0, 1.0, "ours: random walk")
+    mag_rate_hz: float = _spec(20.0, "Hz", 1.0, 200.0, "ours")
+    mag_noise_gauss: float = _spec(0.005, "gauss", 0.0, 1.0, "ours: per axis")
+    mag_field_n_gauss: float = _spec(0.216, "gauss", -1.0, 1.0, "ours: near PX4 SITL home")
+    mag_field_e_gauss: float = _spec(0.006, "gauss", -1.0, 1.0, "ours: near PX4 SITL home")
+    mag_field_d_gauss: float = _spec(0.423, "gauss", -1.0, 1.0, "ours: near PX4 SITL home")
+
+    @property
+    def mag_field_ned(self) -> tuple[float, float, float]:
+        return (self.mag_field_n_gauss, self.mag_field_e_gauss, self.mag_field_d_gauss)
+
+
+@dataclass(frozen=True)
+class EstimatorParams:
+    """The error-state EKF's tuning (its noise model is the sensors' own figures)."""
+
+    gate_probability: float = _spec(
+        0.999, "-", 0.5, 0.999999, "ours: chi-square innovation gate per update"
+    )
+    align_s: float = _spec(2.0, "s", 0.1, 60.0, "ours: stationary data for initial alignment")
+    init_att_sigma_rad: float = _spec(0.02, "rad", 1e-4, 1.0, "ours: after alignment")
+    init_yaw_sigma_rad: float = _spec(0.05, "rad", 1e-4, 3.2, "ours: after alignment")
+    unhealthy_ratio: float = _spec(
+        1.0, "-", 0.1, 100.0, "ours: innovation test ratio (d^2 / gate) deemed a failure"
+    )
+    converged_att_sigma_rad: float = _spec(
+        0.035, "rad", 1e-4, 1.0, "ours: attitude sigma under which the filter is converged"
+    )
+
+
+@dataclass(frozen=True)
 class Preset:
     """Everything a flight needs, under one name."""
 
@@ -166,6 +228,8 @@ class Preset:
     supervisor: SupervisorParams
     sim: SimParams
     offsets: InitialOffsets
+    sensors: SensorParams
+    estimator: EstimatorParams
 
 
 _PAPER = Preset(
@@ -176,6 +240,8 @@ _PAPER = Preset(
     supervisor=SupervisorParams(),
     sim=SimParams(),
     offsets=InitialOffsets(),
+    sensors=SensorParams(),
+    estimator=EstimatorParams(),
 )
 
 # Tuned: one position loop for both laws, omega_n = 2.5 rad/s and damping 0.8
@@ -198,6 +264,12 @@ _TUNED = dataclasses.replace(
 )
 
 PRESETS: dict[str, Preset] = {p.name: p for p in (_PAPER, _TUNED)}
+
+#: sensor noise presets: realistic MEMS (default) and the paper's Sec. 3.1 figures
+NOISE_PRESETS: dict[str, SensorParams] = {
+    "mems": SensorParams(),
+    "paper": SensorParams(accel_noise_m_s2=0.86, gyro_noise_rad_s=0.3),
+}
 
 
 def get_preset(name: str) -> Preset:

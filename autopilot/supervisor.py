@@ -26,7 +26,9 @@ laws ``euler`` and ``geometric`` (no transitions; indices still computed).
 
 Events: ``warning`` when, flying Euler, P rises above P_th or Psi rises into
 the medium tier (the pre-switch warning of Table 4; the geometric law is
-prepared, i.e. reset); ``switch`` to geometric and ``switch_back`` to Euler.
+prepared, i.e. reset), debounced: the same cause warns again only after it has
+been absent for ``warning_rearm_s``; ``switch`` to geometric and
+``switch_back`` to Euler.
 """
 
 from __future__ import annotations
@@ -364,8 +366,9 @@ class Supervisor:
         self.proactive.reset()
         self._t0 = t0
         self.law = INITIAL_LAW[self.variant]
-        self._p_high = False
-        self._tier = Tier.LOW
+        # per warning cause: present last step, and since when it has been absent
+        self._present = {"P above P_th": False, "Psi medium": False}
+        self._absent_since = {"P above P_th": -math.inf, "Psi medium": -math.inf}
         self.events = []
 
     def indices(self, t: float, state: State, ref: Reference) -> tuple[float, float]:
@@ -378,13 +381,15 @@ class Supervisor:
         tier = tier_of(psi, self.prm)
         p_high = p > self.prm.p_th
         new: list[Event] = []
-        if self._switching and self.law is Law.EULER:
-            if p_high and not self._p_high:
-                new.append(Event(t, "warning", p, psi, tier, self.law, "P above P_th"))
-            if tier >= Tier.MEDIUM > self._tier:
-                new.append(Event(t, "warning", p, psi, tier, self.law, "Psi medium"))
-        self._p_high = p_high
-        self._tier = tier
+        for reason, present in (("P above P_th", p_high), ("Psi medium", tier >= Tier.MEDIUM)):
+            was = self._present[reason]
+            self._present[reason] = present
+            if present and not was:
+                rearmed = t - self._absent_since[reason] >= self.prm.warning_rearm_s
+                if rearmed and self._switching and self.law is Law.EULER:
+                    new.append(Event(t, "warning", p, psi, tier, self.law, reason))
+            elif was and not present:
+                self._absent_since[reason] = t
         law, tr = self._compiled[self.law, _mask(p, psi, *self._c)]
         if tr is not None:
             kind = "switch" if law is Law.GEOMETRIC else "switch_back"

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import click
 
-from autopilot.params import PRESETS, get_preset
+from autopilot.params import NOISE_PRESETS, PRESETS, get_preset
 from autopilot.supervisor import Variant
 from autopilot.trajectory import TRAJECTORIES
 from sim.run import FlightResult, fly
@@ -21,11 +21,14 @@ from sim.run import FlightResult, fly
 LAW_CHOICES = [v.value for v in Variant]
 TABLE8_TRAJECTORIES = ("T1", "T2", "T3", "T4")
 TABLE8_LAWS = (Variant.EULER, Variant.GEOMETRIC, Variant.DUAL)
+MAX_EVENTS = 20
 
 
 def _format_summary(r: FlightResult) -> str:
+    on = "truth" if r.estimator == "truth" else f"ekf ({r.noise} sensors)"
     lines = [
-        f"{r.trajectory} | law {r.law} | preset {r.preset} | seed {r.seed} | {r.exit_status.value}",
+        f"{r.trajectory} | law {r.law} | preset {r.preset} | seed {r.seed} | on {on} | "
+        f"{r.exit_status.value}",
         f"  duration      {r.duration_s:8.2f} s",
         f"  RMSE          {r.rmse_m:8.3f} m",
         f"  energy        {r.energy_kj:8.3f} kJ   (hover floor {r.hover_floor_kj:.3f} kJ)",
@@ -34,21 +37,35 @@ def _format_summary(r: FlightResult) -> str:
         f"  real time     {r.realtime_factor:8.0f} x    (flight loop, {r.wall_s:.3f} s wall)",
         f"  switches      {r.switches:8d}",
     ]
+    if r.estimator == "ekf":
+        rej = ", ".join(f"{k} {v}" for k, v in r.rejected.items())
+        lines += [
+            f"  estimate err  {r.est_pos_rmse_m:8.3f} m, {r.est_vel_rmse_m_s:.3f} m/s, "
+            f"{r.est_att_rmse_deg:.2f} deg RMSE (EKF vs truth)",
+            f"  EKF CPU       {r.est_cpu_ms:8.1f} ms   rejected: {rej}",
+        ]
     if r.events:
         lines.append("  events:")
-        for e in r.events:
+        shown = r.events if len(r.events) <= MAX_EVENTS else r.events[:MAX_EVENTS]
+        for e in shown:
             lines.append(
                 f"    t={e.t:6.2f} s  {e.kind:<11} P={e.p:<9.3g} Psi={e.psi:<6.3f} "
                 f"tier={e.tier.name.lower():<6} law={e.law.value:<9} ({e.reason})"
             )
+        if len(r.events) > MAX_EVENTS:
+            lines.append(f"    ... {len(r.events) - MAX_EVENTS} more (--json lists all)")
     return "\n".join(lines)
 
 
-def _table8(preset_name: str, seed: int) -> str:
+def _table8(preset_name: str, seed: int, estimator: str, noise: str) -> str:
     preset = get_preset(preset_name)
-    rows = {tr: {v: fly(tr, v, preset, seed) for v in TABLE8_LAWS} for tr in TABLE8_TRAJECTORIES}
+    rows = {
+        tr: {v: fly(tr, v, preset, seed, estimator=estimator, noise=noise) for v in TABLE8_LAWS}
+        for tr in TABLE8_TRAJECTORIES
+    }
     head = f"{'':16}" + "".join(f"{v.value:>12}" for v in TABLE8_LAWS)
-    out = [f"Table 8 layout, preset {preset_name}, seed {seed}, true state", head]
+    on = "true state" if estimator == "truth" else f"EKF estimate ({noise} sensors)"
+    out = [f"Table 8 layout, preset {preset_name}, seed {seed}, flown on {on}", head]
     metrics = (
         ("RMSE (m)", lambda r: f"{r.rmse_m:12.3f}"),
         ("Energy (kJ)", lambda r: f"{r.energy_kj:12.2f}"),
@@ -89,7 +106,23 @@ def cli() -> None:
     show_default=True,
     help="paper: the paper's values read literally; tuned: our gains.",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the start offsets.")
+@click.option(
+    "--estimator",
+    type=click.Choice(["ekf", "truth"], case_sensitive=False),
+    default="ekf",
+    show_default=True,
+    help="What the laws fly on: the EKF's estimate from simulated sensors, or true state.",
+)
+@click.option(
+    "--noise",
+    type=click.Choice(list(NOISE_PRESETS), case_sensitive=False),
+    default="mems",
+    show_default=True,
+    help="Sensor noise (with --estimator ekf): realistic MEMS, or the paper's Sec. 3.1 figures.",
+)
+@click.option(
+    "--seed", type=int, default=0, show_default=True, help="Seed of start offsets and sensor noise."
+)
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead.")
 @click.option(
     "--plot",
@@ -101,6 +134,8 @@ def run(
     trajectory: str | None,
     law: str,
     preset: str,
+    estimator: str,
+    noise: str,
     seed: int,
     as_json: bool,
     plot: Path | None,
@@ -116,13 +151,16 @@ def run(
       sim run --all --preset tuned
     """
     if all_:
-        click.echo(_table8(preset.lower(), seed))
+        click.echo(_table8(preset.lower(), seed, estimator.lower(), noise.lower()))
         return
     if trajectory is None:
         raise click.UsageError(
             "give a TRAJECTORY (one of " + ", ".join(TRAJECTORIES) + ") or --all"
         )
-    result = fly(trajectory.upper(), Variant(law.lower()), get_preset(preset.lower()), seed)
+    result = fly(
+        trajectory.upper(), Variant(law.lower()), get_preset(preset.lower()), seed,
+        estimator=estimator.lower(), noise=noise.lower(),
+    )  # fmt: skip
     if as_json:
         click.echo(json.dumps(result.summary()))
     else:

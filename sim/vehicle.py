@@ -29,7 +29,7 @@ from typing import Protocol
 import numpy as np
 from numba import njit
 
-__all__ = ["Airframe", "Vehicle", "hover_state"]
+__all__ = ["Airframe", "Vehicle", "hover_state", "world_to_body"]
 
 STATE_SIZE = 13  # x(3) v(3) q(4, scalar-last) w(3)
 
@@ -132,6 +132,38 @@ def _step(
     out[:] = s
 
 
+@njit(cache=True)
+def world_to_body(q: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """R(q)^T, the world->body rotation, for q = [x, y, z, w]."""
+    x, y, z, w = q[0], q[1], q[2], q[3]
+    r = np.empty((3, 3))
+    r[0, 0] = 1 - 2 * (y * y + z * z)
+    r[0, 1] = 2 * (x * y + z * w)
+    r[0, 2] = 2 * (x * z - y * w)
+    r[1, 0] = 2 * (x * y - z * w)
+    r[1, 1] = 1 - 2 * (x * x + z * z)
+    r[1, 2] = 2 * (y * z + x * w)
+    r[2, 0] = 2 * (x * z + y * w)
+    r[2, 1] = 2 * (y * z - x * w)
+    r[2, 2] = 1 - 2 * (x * x + y * y)
+    return r
+
+
+@njit(cache=True)
+def _specific_force(
+    s: np.ndarray, thrust: float, f_ext: np.ndarray, mass: float, g: float, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    rt = world_to_body(s[6:10])
+    on_ground = s[2] >= 0.0 and s[3] == 0.0 and s[4] == 0.0 and s[5] == 0.0
+    for i in range(3):
+        if on_ground:
+            out[i] = -g * rt[i, 2]
+        else:
+            out[i] = (rt[i, 0] * f_ext[0] + rt[i, 1] * f_ext[1] + rt[i, 2] * f_ext[2]) / mass
+    if not on_ground:
+        out[2] -= thrust / mass
+
+
 def hover_state(position_ned: np.ndarray | None = None) -> np.ndarray:
     """A 13-vector at rest, level, heading north, at ``position_ned`` (default origin)."""
     s = np.zeros(STATE_SIZE)
@@ -190,6 +222,25 @@ class Vehicle:
         )  # fmt: skip
         self.state = new
         return new
+
+    @property
+    def on_ground(self) -> bool:
+        """Resting on the ground plane (held by the contact model)."""
+        s = self.state
+        return bool(s[2] >= 0.0 and not s[3:6].any())
+
+    def specific_force(self, f_ext_n: np.ndarray | None = None) -> np.ndarray:
+        """What an ideal accelerometer reads now: R^T (a - g e3), body FRD [m/s^2].
+
+        In flight that is (-F e3 + R^T f_ext) / m with the rotor thrusts being
+        applied; resting on the ground the normal force makes it R^T (-g e3).
+        """
+        out = np.empty(3)
+        force = self._zero_force if f_ext_n is None else f_ext_n
+        _specific_force(
+            self.state, float(self.rotor_thrusts.sum()), force, self._p[0], self._p[6], out
+        )
+        return out
 
     def wrench(self, rotor_thrusts_n: np.ndarray) -> tuple[float, np.ndarray]:
         """Collective thrust [N] and body moment [N m] the rotors produce (clamped)."""

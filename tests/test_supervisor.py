@@ -168,7 +168,7 @@ def test_event_order_and_times_on_a_scripted_sequence() -> None:
     #        k: 0    1    2    3    4    5    6    7    8    9
     ps = [0.1, 0.7, 0.7, 0.7, 0.7, 0.6, 0.5, 0.5, 0.5, 0.5]
     psis = [0.1, 0.1, 0.45, 0.62, 0.5, 0.3, 0.3, 0.3, 0.5, 0.3]
-    sup = _scripted(Variant.DUAL, ps, psis)
+    sup = _scripted(Variant.DUAL, ps, psis, dataclasses.replace(PRM, warning_rearm_s=0.0))
     got = [(round(e.t, 2), e.kind, e.reason) for e in sup.events]
     assert got == [
         (0.01, "warning", "P above P_th"),
@@ -178,6 +178,16 @@ def test_event_order_and_times_on_a_scripted_sequence() -> None:
         (0.08, "warning", "Psi medium"),  # back on Euler, a new warning
     ]
     assert sup.events[2].law is G and sup.events[3].law is E
+
+
+def test_warnings_are_debounced() -> None:
+    # Psi flickering across 0.4 every step for 3 s warns once; after 1.5 s
+    # without the cause (re-arm time 1 s) it warns again.
+    flicker = [0.45, 0.35] * 150
+    psis = flicker + [0.1] * 150 + [0.45]
+    sup = _scripted(Variant.DUAL, [0.0] * len(psis), psis)
+    warns = [e for e in sup.events if e.kind == "warning"]
+    assert [round(e.t, 2) for e in warns] == [0.0, 4.5]
 
 
 def test_hysteresis_prevents_chatter() -> None:

@@ -13,7 +13,16 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["euler_to_quat", "hat", "quat_to_euler", "quat_to_rot", "rot_to_quat", "vee"]
+__all__ = [
+    "euler_to_quat",
+    "hat",
+    "quat_from_rotvec",
+    "quat_multiply",
+    "quat_to_euler",
+    "quat_to_rot",
+    "rot_to_quat",
+    "vee",
+]
 
 
 @njit(cache=True)
@@ -114,3 +123,31 @@ def euler_to_quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
             cr * cp * cy + sr * sp * sy,
         ]
     )
+
+
+@njit(cache=True)
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """Hamilton product a (x) b of scalar-last quaternions (R(a b) = R(a) R(b))."""
+    ax, ay, az, aw = a[0], a[1], a[2], a[3]
+    bx, by, bz, bw = b[0], b[1], b[2], b[3]
+    out = np.empty(4)
+    out[0] = aw * bx + ax * bw + ay * bz - az * by
+    out[1] = aw * by - ax * bz + ay * bw + az * bx
+    out[2] = aw * bz + ax * by - ay * bx + az * bw
+    out[3] = aw * bw - ax * bx - ay * by - az * bz
+    return out
+
+
+@njit(cache=True)
+def quat_from_rotvec(phi: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """Unit quaternion [x, y, z, w] of the rotation vector ``phi`` [rad]."""
+    angle = math.sqrt(phi[0] ** 2 + phi[1] ** 2 + phi[2] ** 2)
+    out = np.empty(4)
+    if angle < 1e-12:
+        out[0:3] = 0.5 * phi
+        out[3] = 1.0
+    else:
+        s = math.sin(0.5 * angle) / angle
+        out[0:3] = s * phi
+        out[3] = math.cos(0.5 * angle)
+    return out / math.sqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2 + out[3] ** 2)

@@ -1,0 +1,1 @@
+"""State estimation: the error-state EKF and its alignment (no I/O)."""

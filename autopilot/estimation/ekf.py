@@ -1,0 +1,362 @@
+"""Error-state EKF on filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter`.
+
+Nominal state (kept outside filterpy's ``x``): position p and velocity v
+(world NED), attitude q (body->world, scalar-last), gyro bias b_g and
+accelerometer bias b_a (body FRD). filterpy's ``x`` (15, 1) is the error
+state ``[dp, dv, dtheta, db_g, db_a]`` with the attitude error in the world
+frame (R_true = (I + [dtheta]x) R); it is zero after every update, once the
+correction has been injected into the nominal state.
+
+Prediction, driven by the IMU (specific force f_m, body rate w_m, step dt)::
+
+    w = w_m - b_g,  a = R (f_m - b_a) + g e3
+    p += v dt + a dt^2 / 2,  v += a dt,  q = q (x) exp(w dt)
+    F = I + A dt:  d(dv)/d(dtheta) = -[R f]x,  d(dv)/d(db_a) = -R,  d(dtheta)/d(db_g) = -R
+
+The process noise is the sensors' own figures (white per-sample noise and
+bias random walks), so a correctly modelled run should be consistent (NEES).
+
+Updates, each through filterpy's ``update(z, HJacobian, Hx, R, residual=...)``
+after a chi-square gate on the Mahalanobis distance of the innovation:
+GPS position and velocity (6), barometric altitude (1), magnetometer body
+field (3, H = R^T [m]x). A gated-out or non-finite measurement is counted and
+never touches the filter.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+from numba import njit
+from scipy.stats import chi2
+
+from autopilot.control.rotation import hat, quat_from_rotvec, quat_multiply, quat_to_rot
+from autopilot.params import EstimatorParams, SensorParams
+
+__all__ = ["ErrorStateEKF", "SensorStats"]
+
+DIM = 15
+P_, V_, TH_, BG_, BA_ = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15)
+
+
+@njit(cache=True)
+def _propagate_nominal(
+    nom: np.ndarray, jac: np.ndarray, f_m: np.ndarray, w_m: np.ndarray, dt: float, g: float
+) -> None:  # pragma: no cover - compiled
+    """In place: the error-state Jacobian ``jac`` at the current nominal, then the
+    nominal ``nom`` = [p, v, q, b_g, b_a] (16,) one IMU step on."""
+    q = nom[6:10]
+    r = quat_to_rot(q)
+    f = f_m - nom[13:16]
+    rf = r @ f
+    jac[:, :] = 0.0
+    for i in range(DIM):
+        jac[i, i] = 1.0
+    for i in range(3):
+        jac[i, 3 + i] = dt
+        for j in range(3):
+            jac[3 + i, 12 + j] = -r[i, j] * dt
+            jac[6 + i, 9 + j] = -r[i, j] * dt
+    skew = hat(rf)
+    for i in range(3):
+        for j in range(3):
+            jac[3 + i, 6 + j] = -skew[i, j] * dt
+    a = rf.copy()
+    a[2] += g
+    for i in range(3):
+        nom[i] += nom[3 + i] * dt + 0.5 * a[i] * dt * dt
+        nom[3 + i] += a[i] * dt
+    nom[6:10] = quat_multiply(q, quat_from_rotvec((w_m - nom[10:13]) * dt))
+
+
+@njit(cache=True)
+def _mm(a: np.ndarray, b: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """a @ b by loops, skipping zeros of ``a``: for these small, sparse matrices
+    it beats a BLAS call, whose set-up alone costs more than the arithmetic."""
+    n, k = a.shape
+    m = b.shape[1]
+    out = np.zeros((n, m))
+    for i in range(n):
+        for c in range(k):
+            aic = a[i, c]
+            if aic != 0.0:
+                for j in range(m):
+                    out[i, j] += aic * b[c, j]
+    return out
+
+
+@njit(cache=True)
+def _inv(s: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """Inverse of a small symmetric positive-definite matrix (Gauss-Jordan, pivoting)."""
+    n = s.shape[0]
+    a = s.copy()
+    inv = np.eye(n)
+    for c in range(n):
+        piv = c
+        for r in range(c + 1, n):
+            if abs(a[r, c]) > abs(a[piv, c]):
+                piv = r
+        if piv != c:
+            for j in range(n):
+                a[c, j], a[piv, j] = a[piv, j], a[c, j]
+                inv[c, j], inv[piv, j] = inv[piv, j], inv[c, j]
+        d = a[c, c]
+        for j in range(n):
+            a[c, j] /= d
+            inv[c, j] /= d
+        for r in range(n):
+            if r != c and a[r, c] != 0.0:
+                f = a[r, c]
+                for j in range(n):
+                    a[r, j] -= f * a[c, j]
+                    inv[r, j] -= f * inv[c, j]
+    return inv
+
+
+@njit(cache=True)
+def _propagate_cov(cov: np.ndarray, jac: np.ndarray, qdiag: np.ndarray) -> None:  # pragma: no cover
+    """In place: cov = F cov F^T + diag(qdiag)."""
+    cov[:, :] = _mm(_mm(jac, cov), jac.T.copy())
+    for i in range(DIM):
+        cov[i, i] += qdiag[i]
+
+
+@njit(cache=True)
+def _update(
+    cov: np.ndarray,
+    x: np.ndarray,
+    h: np.ndarray,
+    r: np.ndarray,
+    y: np.ndarray,
+    gate: float,
+    s_out: np.ndarray,
+    si_out: np.ndarray,
+    k_out: np.ndarray,
+) -> float:  # pragma: no cover - compiled
+    """One gated EKF update in place; returns the squared Mahalanobis distance d2.
+
+    S = H P H^T + R and S^-1 go to ``s_out``/``si_out``. If d2 <= ``gate``:
+    K = P H^T S^-1 to ``k_out``, x += K y and the Joseph form
+    P <- (I-KH) P (I-KH)^T + K R K^T; otherwise P and x are left untouched.
+    """
+    s_out[:, :] = _mm(_mm(h, cov), h.T.copy()) + r
+    si_out[:, :] = _inv(s_out)
+    d2 = float(y @ (si_out @ y))
+    if not d2 <= gate:
+        return d2
+    k_out[:, :] = _mm(_mm(cov, h.T.copy()), si_out)
+    ikh = -_mm(k_out, h)
+    for i in range(DIM):
+        ikh[i, i] += 1.0
+    cov[:, :] = _mm(_mm(ikh, cov), ikh.T.copy()) + _mm(_mm(k_out, r), k_out.T.copy())
+    dx = k_out @ y
+    for i in range(DIM):
+        x[i, 0] += dx[i]
+    return d2
+
+
+@njit(cache=True)
+def _inject(nom: np.ndarray, x: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Move the error estimate ``x`` (15, 1) into the nominal state and zero it."""
+    for i in range(6):
+        nom[i] += x[i, 0]
+    nom[6:10] = quat_multiply(quat_from_rotvec(x[6:9, 0].copy()), nom[6:10].copy())
+    for i in range(6):
+        nom[10 + i] += x[9 + i, 0]
+    x[:, 0] = 0.0
+
+
+@dataclass
+class SensorStats:
+    """Per-sensor bookkeeping of the updates."""
+
+    accepted: int = 0
+    rejected: int = 0  # failed the innovation gate
+    non_finite: int = 0  # NaN or inf in the measurement
+    test_ratio: float = 0.0  # last d^2 / gate (> 1 means rejected)
+
+
+class ErrorStateEKF(ExtendedKalmanFilter):
+    """15-state error-state EKF for position, velocity, attitude and IMU biases.
+
+    Parameters
+    ----------
+    sensors : SensorParams
+        Noise figures (the filter's Q and R come from them).
+    est : EstimatorParams
+        Gate probability and initial uncertainties.
+    gravity_m_s2 : float
+    """
+
+    def __init__(self, sensors: SensorParams, est: EstimatorParams, gravity_m_s2: float) -> None:
+        super().__init__(dim_x=DIM, dim_z=6)
+        self.sp, self.ep = sensors, est
+        self.g = gravity_m_s2
+        #: nominal state [p(3), v(3), q(4), b_g(3), b_a(3)]; p, v, q, bg, ba are views
+        self.nominal = np.zeros(16)
+        self.nominal[9] = 1.0
+        self.mag_ned = np.asarray(sensors.mag_field_ned, dtype=float)
+        self.stats = {k: SensorStats() for k in ("gps", "baro", "mag")}
+        self._gate = {m: float(chi2.ppf(est.gate_probability, m)) for m in (1, 3, 6)}
+        self._r_gps = np.diag(
+            [sensors.gps_pos_noise_m**2] * 2
+            + [sensors.gps_alt_noise_m**2]
+            + [sensors.gps_vel_noise_m_s**2] * 3
+        )
+        self._r_baro = np.array([[sensors.baro_noise_m**2]])
+        self._r_mag = np.eye(3) * sensors.mag_noise_gauss**2
+        self._h_gps = np.zeros((6, DIM))
+        self._h_gps[0:6, 0:6] = np.eye(6)
+        self._h_baro = np.zeros((1, DIM))
+        self._h_baro[0, 2] = -1.0
+        self._q_dt = math.nan
+        self._q_diag = np.zeros(DIM)
+        self._buffers: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._d2 = 0.0
+
+    p = property(lambda self: self.nominal[0:3], doc="position NED [m]")
+    v = property(lambda self: self.nominal[3:6], doc="velocity NED [m/s]")
+    q = property(lambda self: self.nominal[6:10], doc="attitude body->world [x, y, z, w]")
+    bg = property(lambda self: self.nominal[10:13], doc="gyro bias FRD [rad/s]")
+    ba = property(lambda self: self.nominal[13:16], doc="accelerometer bias FRD [m/s^2]")
+
+    # -- set-up ------------------------------------------------------------
+    def initialize(
+        self,
+        p: np.ndarray,
+        v: np.ndarray,
+        q: np.ndarray,
+        bg: np.ndarray,
+        ba: np.ndarray,
+        sigmas: np.ndarray,
+    ) -> None:
+        """Set the nominal state and a diagonal covariance of std deviations ``sigmas`` (15,)."""
+        self.nominal = np.concatenate([p, v, q, bg, ba]).astype(float)
+        self.x = np.zeros((DIM, 1))
+        self.P = np.diag(np.asarray(sigmas, float) ** 2)
+
+    # -- prediction -------------------------------------------------------
+    def predict_x(self, u: tuple[np.ndarray, np.ndarray, float] | None = None) -> None:
+        """Propagate the nominal state with one IMU sample ``u = (f_m, w_m, dt)``
+        and set ``F`` to the error-state Jacobian at the state it started from.
+
+        The error state ``x`` stays zero (its mean does not move between updates).
+        """
+        assert u is not None
+        f_m, w_m, dt = u
+        _propagate_nominal(self.nominal, self.F, f_m, w_m, dt, self.g)
+
+    def predict(self, u: tuple[np.ndarray, np.ndarray, float] | None = None) -> None:
+        """filterpy's predict (``predict_x``, then P = F P F^T + Q), compiled.
+
+        Q is the sensors' noise over ``dt``: per-sample accelerometer and gyro
+        noise integrated over one step, bias random walks over ``dt``.
+        """
+        assert u is not None
+        dt = u[2]
+        if dt != self._q_dt:
+            sp = self.sp
+            self._q_diag = np.zeros(DIM)
+            self._q_diag[V_] = (sp.accel_noise_m_s2 * dt) ** 2
+            self._q_diag[TH_] = (sp.gyro_noise_rad_s * dt) ** 2
+            self._q_diag[BG_] = sp.gyro_bias_walk**2 * dt
+            self._q_diag[BA_] = sp.accel_bias_walk**2 * dt
+            self.Q = np.diag(self._q_diag)
+            self._q_dt = dt
+        self.predict_x(u)
+        _propagate_cov(self.P, self.F, self._q_diag)
+        self.x_prior = self.x
+        self.P_prior = self.P.copy()
+
+    def propagate(self, f_m: np.ndarray, w_m: np.ndarray, dt: float) -> None:
+        """One prediction step on an IMU sample: specific force [m/s^2], rate [rad/s], dt [s]."""
+        self.predict(u=(f_m, w_m, dt))
+
+    # -- updates ----------------------------------------------------------
+    def update(
+        self,
+        z: np.ndarray,
+        HJacobian: Callable[..., np.ndarray],
+        Hx: Callable[..., np.ndarray],
+        R: np.ndarray | None = None,
+        args: tuple[object, ...] = (),
+        hx_args: tuple[object, ...] = (),
+        residual: Callable[[np.ndarray, np.ndarray], np.ndarray] = np.subtract,
+        gate: float | None = None,
+    ) -> bool:
+        """filterpy's EKF update (same arguments and attributes: y, S, SI, K,
+        Joseph-form P), compiled, plus an optional chi-square ``gate``: if the
+        squared Mahalanobis distance exceeds it nothing changes and it returns
+        False. ``z`` and ``Hx`` are flat (m,) here."""
+        if R is None:
+            R = self.R
+        h = HJacobian(self.x, *args)
+        y = residual(np.asarray(z, dtype=float), Hx(self.x, *hx_args))
+        m = y.size
+        if m not in self._buffers:
+            self._buffers[m] = (np.zeros((m, m)), np.zeros((m, m)), np.zeros((DIM, m)))
+        s, si, k = self._buffers[m]
+        d2 = _update(self.P, self.x, h, R, y, math.inf if gate is None else gate, s, si, k)
+        self._d2 = d2
+        if gate is not None and not d2 <= gate:
+            return False
+        # The arrays below are reused by the next update of the same size.
+        self.S, self.SI, self.K, self.y, self.z = s, si, k, y, z
+        self._mahalanobis = math.sqrt(d2)
+        self.x_post = self.x
+        self.P_post = self.P
+        return True
+
+    def update_gps(self, z: np.ndarray) -> bool:
+        """GPS NED position [m] and velocity [m/s] (6,); True if fused."""
+        return self._fuse("gps", z, self._h_gps, self.nominal[0:6].copy(), self._r_gps)
+
+    def update_baro(self, alt_m: float) -> bool:
+        """Barometric altitude above home [m]; True if fused."""
+        return self._fuse(
+            "baro", np.array([alt_m]), self._h_baro, np.array([-self.p[2]]), self._r_baro
+        )
+
+    def update_mag(self, m_body: np.ndarray) -> bool:
+        """Body-frame magnetic field [gauss] (3,); True if fused."""
+        r = quat_to_rot(self.q)
+        h = np.zeros((3, DIM))
+        h[:, TH_] = r.T @ hat(self.mag_ned)
+        return self._fuse("mag", m_body, h, r.T @ self.mag_ned, self._r_mag)
+
+    def _fuse(self, kind: str, z: np.ndarray, h: np.ndarray, hx: np.ndarray, r: np.ndarray) -> bool:
+        st = self.stats[kind]
+        z = np.asarray(z, dtype=float)
+        if not np.isfinite(z).all():
+            st.non_finite += 1
+            return False
+        gate = self._gate[z.size]
+        fused = self.update(z, HJacobian=lambda _x: h, Hx=lambda _x: hx, R=r, gate=gate)
+        st.test_ratio = self._d2 / gate
+        if not fused:
+            st.rejected += 1
+            return False
+        self._inject()
+        st.accepted += 1
+        return True
+
+    def _inject(self) -> None:
+        """Move the error estimate into the nominal state and zero it."""
+        _inject(self.nominal, self.x)
+
+    # -- outputs ----------------------------------------------------------
+    def sigma(self) -> np.ndarray:
+        """Standard deviations (15,) of the error state."""
+        return np.sqrt(np.maximum(np.diag(self.P), 0.0))
+
+    def attitude_sigma_rad(self) -> float:
+        """Largest 1-sigma attitude uncertainty [rad]."""
+        return float(self.sigma()[TH_].max())
+
+    def finite(self) -> bool:
+        """No NaN or inf in the nominal state or the covariance."""
+        return bool(np.isfinite(self.P).all() and np.isfinite(self.nominal).all())

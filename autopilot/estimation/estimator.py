@@ -1,0 +1,183 @@
+"""The estimator the flight controller flies on: alignment, then the EKF.
+
+Sensors push timestamped :class:`Measurement` s; :meth:`Estimator.step`
+drains the queue each control tick: IMU samples drive the prediction, GPS,
+barometer and magnetometer are updates. Before the filter runs it aligns:
+``align_s`` seconds of unaccelerated data (at rest, or a straight level
+run-in at constant velocity) give roll and pitch (mean specific force), yaw
+(tilt-compensated magnetometer), the gyro bias (mean rate) and position and
+velocity (GPS). A NaN or inf reading is counted and dropped, never fused.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from autopilot.control.rotation import euler_to_quat
+from autopilot.control.types import State
+from autopilot.estimation.ekf import ErrorStateEKF
+from autopilot.params import EstimatorParams, SensorParams
+
+__all__ = ["Estimator", "Kind", "Measurement", "align"]
+
+
+class Kind(enum.Enum):
+    """Sensor kinds and the layout of their ``z``."""
+
+    IMU = "imu"  # [specific force FRD (3) m/s^2, body rate FRD (3) rad/s]
+    GPS = "gps"  # [position NED (3) m, velocity NED (3) m/s]
+    BARO = "baro"  # [altitude above home m]
+    MAG = "mag"  # [body field FRD (3) gauss]
+
+
+class Measurement(NamedTuple):
+    """A timestamped sensor sample (``t`` [s] on the autopilot clock)."""
+
+    kind: Kind
+    t: float
+    z: np.ndarray
+    fix_type: int = 3
+
+
+class Alignment(NamedTuple):
+    """Initial state from unaccelerated data."""
+
+    p: np.ndarray
+    v: np.ndarray
+    q: np.ndarray
+    gyro_bias: np.ndarray
+
+
+def align(
+    imu: list[Measurement], mag: list[Measurement], gps: list[Measurement], t_now: float,
+    mag_ned: tuple[float, float, float],
+) -> Alignment:  # fmt: skip
+    """Roll/pitch from the mean specific force, yaw from the tilt-compensated mean
+    field (plus declination), gyro bias from the mean rate, position and velocity
+    from GPS (the last fix moved on to ``t_now`` at the mean velocity)."""
+    zi = np.array([m.z for m in imu])
+    f = zi[:, 0:3].mean(axis=0)
+    down = -f / np.linalg.norm(f)  # world down axis seen in the body
+    roll = math.atan2(down[1], down[2])
+    pitch = math.asin(max(-1.0, min(1.0, -down[0])))
+    m = np.array([x.z for x in mag]).mean(axis=0)
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    mx = cp * m[0] + sp * sr * m[1] + sp * cr * m[2]
+    my = cr * m[1] - sr * m[2]
+    yaw = math.atan2(-my, mx) + math.atan2(mag_ned[1], mag_ned[0])
+    zg = np.array([x.z for x in gps])
+    v = zg[:, 3:6].mean(axis=0)
+    p = zg[-1, 0:3] + v * (t_now - gps[-1].t)
+    return Alignment(p, v, euler_to_quat(roll, pitch, yaw), zi[:, 3:6].mean(axis=0))
+
+
+class Estimator:
+    """Alignment followed by the error-state EKF; the laws' view of the vehicle.
+
+    Parameters
+    ----------
+    sensors : SensorParams
+    est : EstimatorParams
+    gravity_m_s2 : float
+    """
+
+    def __init__(self, sensors: SensorParams, est: EstimatorParams, gravity_m_s2: float) -> None:
+        self.ekf = ErrorStateEKF(sensors, est, gravity_m_s2)
+        self.sp, self.ep = sensors, est
+        self._queue: list[Measurement] = []
+        self._collect: dict[Kind, list[Measurement]] = {k: [] for k in Kind}
+        self._t_first: float | None = None
+        self._t_imu: float | None = None
+        self._rate = np.zeros(3)
+        self.aligned = False
+        self.non_finite = 0  # readings dropped for NaN/inf (all kinds)
+
+    def push(self, m: Measurement) -> None:
+        """Queue a measurement for the next :meth:`step`."""
+        self._queue.append(m)
+
+    def step(self, t: float) -> State | None:
+        """Drain the queue; return the estimate at ``t`` [s] (``None`` until aligned)."""
+        queue, self._queue = self._queue, []
+        for m in queue:
+            if not math.isfinite(float(m.z.sum())):
+                self.non_finite += 1
+                if m.kind is not Kind.IMU:
+                    self.ekf.stats[m.kind.value].non_finite += 1
+                continue
+            if self.aligned:
+                self._fuse(m)
+            else:
+                self._gather(m, t)
+        return self.state() if self.aligned else None
+
+    def _gather(self, m: Measurement, t: float) -> None:
+        if self._t_first is None:
+            self._t_first = m.t
+        self._collect[m.kind].append(m)
+        c = self._collect
+        if (
+            m.t - self._t_first >= self.ep.align_s
+            and c[Kind.IMU] and c[Kind.MAG] and c[Kind.GPS]
+        ):  # fmt: skip
+            a = align(c[Kind.IMU], c[Kind.MAG], c[Kind.GPS], t, self.sp.mag_field_ned)
+            sp, ep = self.sp, self.ep
+            n_imu = len(c[Kind.IMU])
+            sig = np.concatenate(
+                [
+                    [sp.gps_pos_noise_m] * 2 + [sp.gps_alt_noise_m],
+                    [sp.gps_vel_noise_m_s] * 3,
+                    [ep.init_att_sigma_rad] * 2 + [ep.init_yaw_sigma_rad],
+                    [sp.gyro_noise_rad_s / math.sqrt(n_imu) + sp.gyro_bias_walk] * 3,
+                    [sp.accel_bias_init_m_s2] * 3,
+                ]
+            )
+            self.ekf.initialize(a.p, a.v, a.q, a.gyro_bias, np.zeros(3), sig)
+            self._t_imu = c[Kind.IMU][-1].t
+            self._rate = c[Kind.IMU][-1].z[3:6] - a.gyro_bias
+            self.aligned = True
+
+    def _fuse(self, m: Measurement) -> None:
+        ekf = self.ekf
+        if m.kind is Kind.IMU:
+            dt = m.t - self._t_imu if self._t_imu is not None else 0.0
+            self._t_imu = m.t
+            if dt > 0.0:
+                ekf.propagate(m.z[0:3], m.z[3:6], dt)
+            self._rate = m.z[3:6] - ekf.bg
+        elif m.kind is Kind.GPS:
+            if m.fix_type >= 3:
+                ekf.update_gps(m.z)
+        elif m.kind is Kind.BARO:
+            ekf.update_baro(float(m.z[0]))
+        elif m.kind is Kind.MAG:
+            ekf.update_mag(m.z)
+
+    def state(self) -> State:
+        """The current estimate as a :class:`State` (rate = gyro - estimated bias)."""
+        out = np.empty(13)
+        out[0:10] = self.ekf.nominal[0:10]
+        out[10:13] = self._rate
+        return State(out)
+
+    @property
+    def converged(self) -> bool:
+        """Aligned and the attitude uncertainty is under its threshold."""
+        return self.aligned and self.ekf.attitude_sigma_rad() < self.ep.converged_att_sigma_rad
+
+    @property
+    def healthy(self) -> bool:
+        """Converged, finite, and no sensor's last innovation test ratio over the limit."""
+        return (
+            self.converged
+            and self.ekf.finite()
+            and all(s.test_ratio <= self.ep.unhealthy_ratio for s in self.ekf.stats.values())
+        )
+
+    def rejected(self) -> dict[str, int]:
+        """Measurements not fused, by sensor: gated out plus non-finite."""
+        return {k: s.rejected + s.non_finite for k, s in self.ekf.stats.items()}

@@ -1,0 +1,139 @@
+"""Sensor models: IMU, GPS, barometer, magnetometer; seeded and deterministic.
+
+Every sensor reads the true vehicle state and returns a :class:`Reading` when
+it is due (its own rate). Noise is white per sample plus, where stated, a
+bias or drift that random-walks. Frames: world NED, body FRD.
+
+- IMU: specific force f = R^T (a - g e3) + b_a + n_a [m/s^2] and body rate
+  w + b_g + n_g [rad/s]; the biases start at a seeded turn-on value and walk.
+- GPS: NED position [m] and velocity [m/s] relative to home, white noise,
+  optional latency; reports fix type (3 = 3D) and satellites.
+- Barometer: altitude above home [m] (= -z) + drift (random walk) + noise.
+- Magnetometer: body-frame field R^T m_ned [gauss] + noise.
+
+This module knows only physics: it imports nothing from the autopilot at run
+time (the parameters object is duck-typed; its type is named for checkers).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from sim.vehicle import world_to_body
+
+if TYPE_CHECKING:
+    from autopilot.params import SensorParams
+
+__all__ = ["Reading", "SensorSuite"]
+
+
+class Reading(NamedTuple):
+    """One sensor sample. ``kind``: "imu" (z = [f(3), w(3)]), "gps" (z = [p(3), v(3)]),
+    "baro" (z = [alt]), "mag" (z = [m(3)])."""
+
+    kind: str
+    t: float
+    z: np.ndarray
+    fix_type: int = 0
+    satellites: int = 0
+
+
+class _Clock:
+    """Fires at a fixed rate on a simulation clock."""
+
+    def __init__(self, rate_hz: float) -> None:
+        self.period = 1.0 / rate_hz
+        self.next_t = 0.0
+
+    def due(self, t: float) -> bool:
+        if t + 1e-9 < self.next_t:
+            return False
+        self.next_t += self.period
+        if self.next_t <= t:  # a gap: realign instead of bursting
+            self.next_t = t + self.period
+        return True
+
+
+class _Normals:
+    """Standard normal numbers drawn from one generator in blocks (cheaper than
+    a call per sample; the sequence is still fixed by the seed)."""
+
+    def __init__(self, rng: np.random.Generator, block: int = 8192) -> None:
+        self._rng, self._block = rng, block
+        self._buf = rng.standard_normal(block)
+        self._i = 0
+
+    def take(self, n: int) -> np.ndarray:
+        if self._i + n > self._block:
+            self._buf = self._rng.standard_normal(self._block)
+            self._i = 0
+        out = self._buf[self._i : self._i + n]
+        self._i += n
+        return out
+
+
+class SensorSuite:
+    """All four sensors of one vehicle.
+
+    Parameters
+    ----------
+    prm : SensorParams
+        Rates and noise figures.
+    rng : numpy.random.Generator
+        The only source of randomness (seed it for repeatable flights).
+    """
+
+    def __init__(self, prm: SensorParams, rng: np.random.Generator) -> None:
+        self.prm = prm
+        self._n = _Normals(rng)
+        self.accel_bias = rng.normal(0.0, prm.accel_bias_init_m_s2, 3)
+        self.gyro_bias = rng.normal(0.0, prm.gyro_bias_init_rad_s, 3)
+        self.baro_drift = 0.0
+        self._mag_ned = np.asarray(prm.mag_field_ned, dtype=float)
+        self._imu = _Clock(prm.imu_rate_hz)
+        self._gps = _Clock(prm.gps_rate_hz)
+        self._baro = _Clock(prm.baro_rate_hz)
+        self._mag = _Clock(prm.mag_rate_hz)
+        self._gps_queue: deque[tuple[float, np.ndarray]] = deque()
+        self._last_t = 0.0
+        self.gps_enabled = True  # tests switch it off to simulate a dropout
+        self._gps_sigma = np.array(
+            [prm.gps_pos_noise_m] * 2 + [prm.gps_alt_noise_m] + [prm.gps_vel_noise_m_s] * 3
+        )
+
+    def sample(self, t: float, state: np.ndarray, specific_force: np.ndarray) -> list[Reading]:
+        """Readings due at ``t`` [s] for the true ``state`` (13,) and body specific force."""
+        prm, normal = self.prm, self._n.take
+        dt = max(0.0, t - self._last_t)
+        self._last_t = t
+        if dt > 0.0:
+            sq = math.sqrt(dt)
+            walk = normal(7)
+            self.accel_bias += (prm.accel_bias_walk * sq) * walk[0:3]
+            self.gyro_bias += (prm.gyro_bias_walk * sq) * walk[3:6]
+            self.baro_drift += prm.baro_drift_walk * sq * walk[6]
+        out: list[Reading] = []
+        if self._imu.due(t):
+            n = normal(6)
+            z = np.empty(6)
+            z[0:3] = specific_force + self.accel_bias + prm.accel_noise_m_s2 * n[0:3]
+            z[3:6] = state[10:13] + self.gyro_bias + prm.gyro_noise_rad_s * n[3:6]
+            out.append(Reading("imu", t, z))
+        if self._gps.due(t):
+            noise = normal(6) * self._gps_sigma
+            self._gps_queue.append((t, state[0:6] + noise))
+        while self._gps_queue and self._gps_queue[0][0] <= t - prm.gps_latency_s + 1e-9:
+            t_fix, z = self._gps_queue.popleft()
+            if self.gps_enabled:
+                out.append(Reading("gps", t_fix, z, 3, prm.gps_satellites))
+        if self._baro.due(t):
+            alt = -state[2] + self.baro_drift + prm.baro_noise_m * normal(1)[0]
+            out.append(Reading("baro", t, np.array([alt])))
+        if self._mag.due(t):
+            m = world_to_body(state[6:10]) @ self._mag_ned + prm.mag_noise_gauss * normal(3)
+            out.append(Reading("mag", t, m))
+        return out

@@ -1,0 +1,152 @@
+"""The EKF: alignment, consistency, outliers, dropouts, bad data, flying on it."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from autopilot.control.rotation import euler_to_quat
+from autopilot.estimation.estimator import Estimator
+from autopilot.params import NOISE_PRESETS, Preset, get_preset
+from autopilot.supervisor import Variant
+from sim.run import ExitStatus, attitude_error_rad, fly, to_measurement
+from sim.sensors import Reading, SensorSuite
+from sim.vehicle import Vehicle, hover_state
+
+MEMS = NOISE_PRESETS["mems"]
+PAPER = get_preset("paper")
+
+
+def test_stationary_start_converges(paper: Preset) -> None:
+    # Given 30 s on the ground with MEMS sensors (turn-on gyro bias 0.005 rad/s
+    # 1-sigma), the filter aligns and then holds attitude within 1 deg of truth,
+    # and its gyro-bias estimate is within 0.5 mrad/s and no longer moving.
+    s = hover_state()
+    s[6:10] = euler_to_quat(0.04, -0.03, 0.8)
+    veh = Vehicle(paper.vehicle, s)
+    sensors = SensorSuite(MEMS, np.random.default_rng(7))
+    est = Estimator(MEMS, paper.estimator, paper.vehicle.gravity_m_s2)
+    ts = paper.sim.ts_s
+    bias_hist = []
+    att_err = []
+    for k in range(int(30.0 / ts)):
+        t = k * ts
+        for r in sensors.sample(t, veh.state, veh.specific_force()):
+            est.push(to_measurement(r))
+        state = est.step(t)
+        if state is not None:
+            att_err.append(attitude_error_rad(state.q, veh.state[6:10]))
+            bias_hist.append(est.ekf.bg.copy())
+    assert est.aligned and est.converged and est.healthy
+    assert math.degrees(max(att_err[-1000:])) < 1.0
+    assert np.abs(est.ekf.bg - sensors.gyro_bias).max() < 5e-4
+    drift = np.abs(bias_hist[-1] - bias_hist[-500]).max()  # over the last 5 s
+    assert drift < 1e-4
+
+
+def _anees(filter_scale: float, runs: int = 20) -> float:
+    """Time average of the run-averaged position+velocity NEES on T2 (10 s, geometric law)."""
+    assumed = None
+    if filter_scale != 1.0:
+        fields = ("accel_noise_m_s2", "gyro_noise_rad_s", "gps_pos_noise_m", "gps_alt_noise_m",
+                  "gps_vel_noise_m_s", "baro_noise_m", "mag_noise_gauss")  # fmt: skip
+        assumed = dataclasses.replace(MEMS, **{f: getattr(MEMS, f) * filter_scale for f in fields})
+    nees = [
+        fly("T2", Variant.GEOMETRIC, PAPER, seed, duration_s=10.0, estimator="ekf",
+            record_nees=True, filter_noise=assumed).log.nees
+        for seed in range(runs)
+    ]  # fmt: skip
+    return float(np.mean(np.mean(nees, axis=0)[100:]))  # skip the first second
+
+
+def _interval(runs: int = 20, dof: int = 6) -> tuple[float, float]:
+    """95 % interval of the average NEES of ``runs`` runs (Bar-Shalom): chi2(runs*dof)/runs."""
+    return (
+        float(chi2.ppf(0.025, runs * dof)) / runs,
+        float(chi2.ppf(0.975, runs * dof)) / runs,
+    )
+
+
+def test_nees_is_consistent() -> None:
+    lo, hi = _interval()  # [4.58, 7.61] for 20 runs of 6 dof
+    assert lo == pytest.approx(4.58, abs=0.01) and hi == pytest.approx(7.61, abs=0.01)
+    assert lo < _anees(1.0) < hi
+
+
+def test_nees_flags_a_mistuned_filter() -> None:
+    # The same test would fail for a filter that assumes 3x too little noise
+    # (over-confident) or 3x too much (under-confident).
+    lo, hi = _interval()
+    assert _anees(1.0 / 3.0) > hi
+    assert _anees(3.0) < lo
+
+
+def _hooked(hook, trajectory: str = "T2", seconds: float = 15.0):  # type: ignore[no-untyped-def]
+    return fly(trajectory, Variant.GEOMETRIC, PAPER, 3, duration_s=seconds, estimator="ekf",
+               sensors_hook=hook)  # fmt: skip
+
+
+def test_gps_outlier_is_rejected() -> None:
+    # One GPS fix 50 m off at t = 5 s: rejected, counted; the estimate moves by
+    # less than 5 cm in that step.
+    hit: list[float] = []
+
+    def hook(t: float, readings: list[Reading]) -> list[Reading]:
+        out = []
+        for r in readings:
+            if r.kind == "gps" and t >= 5.0 and not hit:
+                hit.append(t)
+                r = r._replace(z=r.z + [50.0, 0, 0, 0, 0, 0])
+            out.append(r)
+        return out
+
+    clean, bad = _hooked(lambda t, r: r), _hooked(hook)
+    assert bad.rejected["gps"] == clean.rejected["gps"] + 1
+    k = int(round(hit[0] / PAPER.sim.ts_s))
+    jump = np.linalg.norm(bad.log.estimate[k, 0:3] - clean.log.estimate[k, 0:3])
+    assert jump < 0.05
+    assert bad.exit_status is ExitStatus.COMPLETE
+
+
+def test_gps_dropout_degrades_and_recovers() -> None:
+    # No GPS for 5 s (t = 5-10 s): the position error grows but stays under 3 m;
+    # 3 s after GPS returns it is back under 0.3 m; the flight completes.
+    def hook(t: float, readings: list[Reading]) -> list[Reading]:
+        return [r for r in readings if not (r.kind == "gps" and 5.0 <= t < 10.0)]
+
+    r = _hooked(hook, seconds=16.0)
+    err = np.linalg.norm(r.log.estimate[:, 0:3] - r.log.state[:, 0:3], axis=1)
+    assert r.exit_status is ExitStatus.COMPLETE
+    assert err[500:1000].max() > 2 * err[300:500].max()  # it did degrade
+    assert err[500:1000].max() < 3.0
+    assert err[1300:].max() < 0.3
+
+
+def test_bad_sensor_data_never_reaches_the_laws() -> None:
+    # NaN and inf readings from every sensor for one second: each is counted and
+    # dropped; what the laws fly on stays finite.
+    def hook(t: float, readings: list[Reading]) -> list[Reading]:
+        if 4.0 <= t < 5.0:
+            return [r._replace(z=np.full_like(r.z, np.nan if int(t * 100) % 2 else np.inf))
+                    for r in readings]  # fmt: skip
+        return readings
+
+    r = _hooked(hook, seconds=8.0)
+    assert r.exit_status is ExitStatus.COMPLETE
+    assert np.isfinite(r.log.estimate).all()
+    assert r.rejected["non_finite"] >= 100 + 10 + 20 + 20  # imu, gps, baro, mag in 1 s
+
+
+@pytest.mark.parametrize("trajectory", ["T2", "T4"])
+@pytest.mark.parametrize("variant", [Variant.GEOMETRIC, Variant.DUAL])
+def test_laws_fly_on_the_estimate_close_to_truth(trajectory: str, variant: Variant) -> None:
+    # Stated margin: flying on the EKF adds at most 0.15 m of RMSE to the truth-fed flight.
+    truth = fly(trajectory, variant, PAPER, 0, estimator="truth")
+    ekf = fly(trajectory, variant, PAPER, 0, estimator="ekf")
+    assert ekf.exit_status is ExitStatus.COMPLETE
+    assert ekf.rmse_m < truth.rmse_m + 0.15
+    assert ekf.est_pos_rmse_m < 0.15 and ekf.est_att_rmse_deg < 1.5

@@ -207,8 +207,12 @@ class EstimatorParams:
         0.999, "-", 0.5, 0.999999, "ours: chi-square innovation gate per update"
     )
     align_s: float = _spec(2.0, "s", 0.1, 60.0, "ours: stationary data for initial alignment")
-    init_att_sigma_rad: float = _spec(0.02, "rad", 1e-4, 1.0, "ours: after alignment")
-    init_yaw_sigma_rad: float = _spec(0.05, "rad", 1e-4, 3.2, "ours: after alignment")
+    init_att_sigma_rad: float = _spec(
+        0.002, "rad", 1e-5, 1.0, "ours: floor of the roll/pitch sigma the alignment computes"
+    )
+    init_yaw_sigma_rad: float = _spec(
+        0.002, "rad", 1e-5, 3.2, "ours: floor of the yaw sigma the alignment computes"
+    )
     unhealthy_ratio: float = _spec(
         1.0, "-", 0.1, 100.0, "ours: innovation test ratio (d^2 / gate) deemed a failure"
     )

@@ -24,11 +24,12 @@ import numpy as np
 
 from autopilot.control.types import State
 from autopilot.controller import FlightController
-from autopilot.params import get_preset
+from autopilot.estimation.estimator import Estimator
+from autopilot.params import NOISE_PRESETS, get_preset
 from autopilot.supervisor import Law, Variant
 from autopilot.trajectory import make_trajectory
 from sim.run import fly, initial_state, warm_up
-from sim.vehicle import Vehicle
+from sim.vehicle import Vehicle, world_to_body
 
 
 def _pieces() -> dict[str, Callable[[], object]]:
@@ -49,6 +50,13 @@ def _pieces() -> dict[str, Callable[[], object]]:
         vehicle.state = s0  # same start each call
         vehicle.step(rotors, preset.sim.ts_s)
 
+    sens = NOISE_PRESETS["mems"]
+    ekf = Estimator(sens, preset.estimator, preset.vehicle.gravity_m_s2).ekf
+    ekf.initialize(s0[0:3], s0[3:6], s0[6:10], np.zeros(3), np.zeros(3), np.full(15, 0.1))
+    f_body = vehicle.specific_force()
+    gps = np.concatenate([s0[0:3], s0[3:6]])
+    mag = world_to_body(s0[6:10]) @ np.asarray(sens.mag_field_ned)
+
     return {
         "euler law": lambda: euler.update(3.0, state, ref),
         "geometric law": lambda: geometric.update(3.0, state, ref),
@@ -56,6 +64,10 @@ def _pieces() -> dict[str, Callable[[], object]]:
         "mixer": lambda: ctrl.mixer.mix(cmd),
         "vehicle step (RK4)": vehicle_step,
         "controller step (sup+law+mix)": lambda: ctrl.step(3.0, state, ref),
+        "ekf predict (IMU)": lambda: ekf.propagate(f_body, s0[10:13], preset.sim.ts_s),
+        "ekf update gps": lambda: ekf.update_gps(gps),
+        "ekf update baro": lambda: ekf.update_baro(-s0[2]),
+        "ekf update mag": lambda: ekf.update_mag(mag),
     }
 
 
@@ -72,9 +84,13 @@ def measure(repeats: int, number: int = 2000) -> dict[str, float]:
 def realtime_factors(flights: int) -> dict[str, float]:
     preset = get_preset("paper")
     out = {}
-    for variant in (Variant.EULER, Variant.GEOMETRIC, Variant.DUAL):
-        rtf = [fly("T2", variant, preset, seed=i).realtime_factor for i in range(flights)]
-        out[f"sim run T2 --law {variant.value}"] = statistics.median(rtf)
+    for estimator in ("truth", "ekf"):
+        for variant in (Variant.EULER, Variant.GEOMETRIC, Variant.DUAL):
+            rtf = [
+                fly("T2", variant, preset, seed=i, estimator=estimator).realtime_factor
+                for i in range(flights)
+            ]
+            out[f"T2 --law {variant.value} --estimator {estimator}"] = statistics.median(rtf)
     return out
 
 
@@ -91,11 +107,16 @@ def main() -> None:
     print(f"  geometric / euler law            {us['geometric law'] / us['euler law']:8.2f}x"
           "   (paper Table 8 CPU: 1297 / 266 = 4.88x)")  # fmt: skip
     print(f"  supervisor / euler law           {us['supervisor'] / us['euler law']:8.2f}x")
+    updates = us["ekf update gps"] * 10 + (us["ekf update baro"] + us["ekf update mag"]) * 20
+    per_step_ekf = us["ekf predict (IMU)"] + updates / 100.0
+    ctrl_us = us["controller step (sup+law+mix)"]
+    print(f"  ekf per 10 ms step / controller  {per_step_ekf / ctrl_us:8.2f}x"
+          "   (predict + GPS 10 Hz, baro and mag 20 Hz)")  # fmt: skip
     print(f"  vehicle step / controller step   "
           f"{us['vehicle step (RK4)'] / us['controller step (sup+law+mix)']:8.2f}x")  # fmt: skip
     print(f"in-process real-time factor, median of {args.flights} flights (sim s / wall s)")
     for name, v in realtime_factors(args.flights).items():
-        print(f"  {name:<32} {v:8.0f}x")
+        print(f"  {name:<44} {v:8.0f}x")
 
 
 if __name__ == "__main__":

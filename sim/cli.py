@@ -129,6 +129,11 @@ def cli() -> None:
     type=click.Path(dir_okay=False, writable=True, path_type=Path),
     help="Write a PNG: track vs reference, P and Psi, active law.",
 )
+@click.option(
+    "--plot-estimate",
+    type=click.Path(dir_okay=False, writable=True, path_type=Path),
+    help="With --estimator ekf: write a PNG of the estimate against truth.",
+)
 @click.option("--all", "all_", is_flag=True, help="Table 8 layout: T1-T4 by the three laws.")
 def run(
     trajectory: str | None,
@@ -139,6 +144,7 @@ def run(
     seed: int,
     as_json: bool,
     plot: Path | None,
+    plot_estimate: Path | None,
     all_: bool,
 ) -> None:
     """Fly TRAJECTORY in process (no sockets) and print its metrics.
@@ -148,11 +154,14 @@ def run(
       sim run T2 --law switched --preset paper
       sim run T4 --law geometric --json
       sim run T1F --plot t1f.png
+      sim run T2 --plot-estimate ekf.png --noise paper
       sim run --all --preset tuned
     """
     if all_:
         click.echo(_table8(preset.lower(), seed, estimator.lower(), noise.lower()))
         return
+    if plot_estimate is not None and estimator.lower() != "ekf":
+        raise click.UsageError("--plot-estimate needs --estimator ekf")
     if trajectory is None:
         raise click.UsageError(
             "give a TRAJECTORY (one of " + ", ".join(TRAJECTORIES) + ") or --all"
@@ -171,6 +180,12 @@ def run(
         plot_flight(result, plot)
         if not as_json:
             click.echo(f"  plot written to {plot}")
+    if plot_estimate is not None:
+        from sim.plot import plot_estimate as draw_estimate
+
+        draw_estimate(result, plot_estimate)
+        if not as_json:
+            click.echo(f"  estimate plot written to {plot_estimate}")
 
 
 def main(argv: list[str] | None = None) -> int:

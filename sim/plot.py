@@ -78,3 +78,41 @@ def plot_flight(result: FlightResult, path: Path | str) -> None:
                 ax.axvline(e.t, color="gray", lw=0.6, alpha=0.6)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_estimate(result: FlightResult, path: Path | str) -> None:
+    """Write a PNG of the EKF against truth: position, velocity and attitude errors."""
+    from sim.run import attitude_error_rad
+
+    log = result.log
+    if log.estimate is None:
+        raise ValueError("this flight was flown on true state: there is no estimate to plot")
+    est, truth = log.estimate, log.state
+    fig, axes = plt.subplots(4, 1, figsize=(10, 8), sharex=True, constrained_layout=True)
+    names = ("north", "east", "down")
+    for i, name in enumerate(names):
+        axes[0].plot(log.t, truth[:, i], lw=1.2, label=f"{name} truth")
+        axes[0].plot(log.t, est[:, i], "--", lw=1.0, label=f"{name} EKF")
+    axes[0].set_ylabel("position [m]")
+    axes[0].legend(ncol=3, fontsize=8)
+    for i, name in enumerate(names):
+        axes[1].plot(log.t, est[:, i] - truth[:, i], lw=1.0, label=name)
+    axes[1].set_ylabel("position error [m]")
+    axes[1].legend(ncol=3, fontsize=8)
+    for i, name in enumerate(names):
+        axes[2].plot(log.t, est[:, 3 + i] - truth[:, 3 + i], lw=1.0, label=name)
+    axes[2].set_ylabel("velocity error [m/s]")
+    axes[2].legend(ncol=3, fontsize=8)
+    att = np.degrees(attitude_error_rad(est[:, 6:10], truth[:, 6:10]))
+    axes[3].plot(log.t, att, color="tab:purple", lw=1.0)
+    axes[3].set_ylabel("attitude error [deg]")
+    axes[3].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.suptitle(
+        f"EKF vs truth: {result.trajectory}, law {result.law}, {result.noise} sensors, "
+        f"seed {result.seed} (RMSE {result.est_pos_rmse_m:.3f} m, "
+        f"{result.est_vel_rmse_m_s:.3f} m/s, {result.est_att_rmse_deg:.2f} deg)"
+    )
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

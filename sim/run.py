@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from autopilot.control.rotation import euler_to_quat, quat_to_rot
+from autopilot.control.rotation import euler_to_quat
 from autopilot.control.types import State
 from autopilot.controller import FlightController
 from autopilot.estimation.estimator import Estimator, Kind, Measurement
@@ -228,6 +228,7 @@ def fly(
 
     warm_up(preset)
     vehicle = Vehicle(preset.vehicle, initial_state(traj, preset, rng))
+    vehicle.rotor_thrusts[:] = preset.vehicle.hover_thrust_n / 4.0  # it was flying: hovering thrust
     ctrl = FlightController(preset, variant)
     ctrl.reset(0.0)
     est: Estimator | None = None
@@ -339,10 +340,10 @@ def _nees(est: Estimator, truth: np.ndarray) -> float:
     return float(e @ np.linalg.solve(est.ekf.P[0:6, 0:6], e))
 
 
-def attitude_error_rad(q_est: np.ndarray, q_true: np.ndarray) -> float:
-    """Angle [rad] of the rotation between two attitudes."""
-    r = quat_to_rot(q_est).T @ quat_to_rot(q_true)
-    return math.acos(max(-1.0, min(1.0, (np.trace(r) - 1.0) / 2.0)))
+def attitude_error_rad(q_est: np.ndarray, q_true: np.ndarray) -> np.ndarray:
+    """Angle [rad] of the rotation between attitudes (..., 4): 2 acos |q_est . q_true|."""
+    dot = np.abs(np.sum(np.asarray(q_est) * np.asarray(q_true), axis=-1))
+    return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
 
 
 def _estimation_metrics(
@@ -350,9 +351,7 @@ def _estimation_metrics(
 ) -> None:
     result.est_pos_rmse_m = rmse(estimate[:, 0:3], truth[:, 0:3])
     result.est_vel_rmse_m_s = rmse(estimate[:, 3:6], truth[:, 3:6])
-    att = np.array(
-        [attitude_error_rad(a[6:10], b[6:10]) for a, b in zip(estimate, truth, strict=True)]
-    )
+    att = attitude_error_rad(estimate[:, 6:10], truth[:, 6:10])
     result.est_att_rmse_deg = math.degrees(float(np.sqrt(np.mean(att**2)))) if att.size else 0.0
     rejected = est.rejected()
     rejected["non_finite"] = est.non_finite

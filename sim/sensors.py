@@ -22,6 +22,7 @@ from collections import deque
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
+from numba import njit
 
 from sim.vehicle import world_to_body
 
@@ -58,6 +59,32 @@ class _Clock:
         return True
 
 
+@njit(cache=True)
+def _walk_and_imu(
+    biases: np.ndarray,
+    sig: np.ndarray,
+    walk: np.ndarray,
+    noise: np.ndarray,
+    dt: float,
+    f: np.ndarray,
+    w: np.ndarray,
+    imu: bool,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """Random-walk ``biases`` = [b_a(3), b_g(3), baro drift] over ``dt`` and, if
+    ``imu``, write the IMU sample [f + b_a + n_a, w + b_g + n_g] to ``out``.
+    ``sig`` = [accel walk, gyro walk, baro walk, accel noise, gyro noise]."""
+    sq = math.sqrt(dt)
+    for i in range(3):
+        biases[i] += sig[0] * sq * walk[i]
+        biases[3 + i] += sig[1] * sq * walk[3 + i]
+    biases[6] += sig[2] * sq * walk[6]
+    if imu:
+        for i in range(3):
+            out[i] = f[i] + biases[i] + sig[3] * noise[i]
+            out[3 + i] = w[i] + biases[3 + i] + sig[4] * noise[3 + i]
+
+
 class _Normals:
     """Standard normal numbers drawn from one generator in blocks (cheaper than
     a call per sample; the sequence is still fixed by the seed)."""
@@ -90,9 +117,23 @@ class SensorSuite:
     def __init__(self, prm: SensorParams, rng: np.random.Generator) -> None:
         self.prm = prm
         self._n = _Normals(rng)
-        self.accel_bias = rng.normal(0.0, prm.accel_bias_init_m_s2, 3)
-        self.gyro_bias = rng.normal(0.0, prm.gyro_bias_init_rad_s, 3)
-        self.baro_drift = 0.0
+        #: [accel bias FRD (3) m/s^2, gyro bias FRD (3) rad/s, baro drift m]
+        self.biases = np.concatenate(
+            [
+                rng.normal(0.0, prm.accel_bias_init_m_s2, 3),
+                rng.normal(0.0, prm.gyro_bias_init_rad_s, 3),
+                [0.0],
+            ]
+        )
+        self._sig = np.array(
+            [
+                prm.accel_bias_walk,
+                prm.gyro_bias_walk,
+                prm.baro_drift_walk,
+                prm.accel_noise_m_s2,
+                prm.gyro_noise_rad_s,
+            ]
+        )
         self._mag_ned = np.asarray(prm.mag_field_ned, dtype=float)
         self._imu = _Clock(prm.imu_rate_hz)
         self._gps = _Clock(prm.gps_rate_hz)
@@ -105,23 +146,27 @@ class SensorSuite:
             [prm.gps_pos_noise_m] * 2 + [prm.gps_alt_noise_m] + [prm.gps_vel_noise_m_s] * 3
         )
 
+    @property
+    def accel_bias(self) -> np.ndarray:
+        """True accelerometer bias now, FRD [m/s^2]."""
+        return self.biases[0:3]
+
+    @property
+    def gyro_bias(self) -> np.ndarray:
+        """True gyro bias now, FRD [rad/s]."""
+        return self.biases[3:6]
+
     def sample(self, t: float, state: np.ndarray, specific_force: np.ndarray) -> list[Reading]:
         """Readings due at ``t`` [s] for the true ``state`` (13,) and body specific force."""
         prm, normal = self.prm, self._n.take
         dt = max(0.0, t - self._last_t)
         self._last_t = t
-        if dt > 0.0:
-            sq = math.sqrt(dt)
-            walk = normal(7)
-            self.accel_bias += (prm.accel_bias_walk * sq) * walk[0:3]
-            self.gyro_bias += (prm.gyro_bias_walk * sq) * walk[3:6]
-            self.baro_drift += prm.baro_drift_walk * sq * walk[6]
         out: list[Reading] = []
-        if self._imu.due(t):
-            n = normal(6)
-            z = np.empty(6)
-            z[0:3] = specific_force + self.accel_bias + prm.accel_noise_m_s2 * n[0:3]
-            z[3:6] = state[10:13] + self.gyro_bias + prm.gyro_noise_rad_s * n[3:6]
+        imu_due = self._imu.due(t)
+        z = np.empty(6)
+        _walk_and_imu(self.biases, self._sig, normal(7), normal(6), dt, specific_force,
+                      state[10:13], imu_due, z)  # fmt: skip
+        if imu_due:
             out.append(Reading("imu", t, z))
         if self._gps.due(t):
             noise = normal(6) * self._gps_sigma
@@ -131,7 +176,7 @@ class SensorSuite:
             if self.gps_enabled:
                 out.append(Reading("gps", t_fix, z, 3, prm.gps_satellites))
         if self._baro.due(t):
-            alt = -state[2] + self.baro_drift + prm.baro_noise_m * normal(1)[0]
+            alt = -state[2] + self.biases[6] + prm.baro_noise_m * normal(1)[0]
             out.append(Reading("baro", t, np.array([alt])))
         if self._mag.due(t):
             m = world_to_body(state[6:10]) @ self._mag_ned + prm.mag_noise_gauss * normal(3)

@@ -9,7 +9,7 @@ correction has been injected into the nominal state.
 
 Prediction, driven by the IMU (specific force f_m, body rate w_m, step dt)::
 
-    w = w_m - b_g,  a = R (f_m - b_a) + g e3
+    w = w_m - b_g,  a = R(q (x) exp(w dt / 2)) (f_m - b_a) + g e3   (mid-step attitude)
     p += v dt + a dt^2 / 2,  v += a dt,  q = q (x) exp(w dt)
     F = I + A dt:  d(dv)/d(dtheta) = -[R f]x,  d(dv)/d(db_a) = -R,  d(dtheta)/d(db_g) = -R
 
@@ -65,12 +65,16 @@ def _propagate_nominal(
     for i in range(3):
         for j in range(3):
             jac[3 + i, 6 + j] = -skew[i, j] * dt
-    a = rf.copy()
+    # The body turns during the step: rotate the specific force with the
+    # mid-step attitude (second order in w dt) rather than the starting one.
+    rot = (w_m - nom[10:13]) * dt
+    q_mid = quat_multiply(q, quat_from_rotvec(0.5 * rot))
+    a = quat_to_rot(q_mid) @ f
     a[2] += g
     for i in range(3):
         nom[i] += nom[3 + i] * dt + 0.5 * a[i] * dt * dt
         nom[3 + i] += a[i] * dt
-    nom[6:10] = quat_multiply(q, quat_from_rotvec((w_m - nom[10:13]) * dt))
+    nom[6:10] = quat_multiply(q, quat_from_rotvec(rot))
 
 
 @njit(cache=True)
@@ -232,12 +236,13 @@ class ErrorStateEKF(ExtendedKalmanFilter):
         q: np.ndarray,
         bg: np.ndarray,
         ba: np.ndarray,
-        sigmas: np.ndarray,
+        cov: np.ndarray,
     ) -> None:
-        """Set the nominal state and a diagonal covariance of std deviations ``sigmas`` (15,)."""
+        """Set the nominal state and the error covariance: (15, 15), or (15,) std deviations."""
         self.nominal = np.concatenate([p, v, q, bg, ba]).astype(float)
         self.x = np.zeros((DIM, 1))
-        self.P = np.diag(np.asarray(sigmas, float) ** 2)
+        cov = np.asarray(cov, dtype=float)
+        self.P = cov.copy() if cov.ndim == 2 else np.diag(cov**2)
 
     # -- prediction -------------------------------------------------------
     def predict_x(self, u: tuple[np.ndarray, np.ndarray, float] | None = None) -> None:

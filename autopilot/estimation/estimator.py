@@ -16,6 +16,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from autopilot.control.rotation import euler_to_quat
 from autopilot.control.types import State
@@ -50,6 +51,37 @@ class Alignment(NamedTuple):
     v: np.ndarray
     q: np.ndarray
     gyro_bias: np.ndarray
+    mean_force: np.ndarray
+    mean_field: np.ndarray
+
+
+def attitude_from(f: np.ndarray, m: np.ndarray, mag_ned: tuple[float, float, float]) -> np.ndarray:
+    """Quaternion from a mean specific force ``f`` (roll, pitch) and a mean body
+    field ``m`` (yaw: tilt-compensated, plus the declination of ``mag_ned``)."""
+    down = -f / np.linalg.norm(f)  # world down axis seen in the body
+    roll = math.atan2(down[1], down[2])
+    pitch = math.asin(max(-1.0, min(1.0, -down[0])))
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    mx = cp * m[0] + sp * sr * m[1] + sp * cr * m[2]
+    my = cr * m[1] - sr * m[2]
+    yaw = math.atan2(-my, mx) + math.atan2(mag_ned[1], mag_ned[0])
+    return euler_to_quat(roll, pitch, yaw)
+
+
+def attitude_jacobian(
+    f: np.ndarray, m: np.ndarray, mag_ned: tuple[float, float, float]
+) -> np.ndarray:
+    """d(world rotation vector of :func:`attitude_from`) / d[f, m] (3, 6), central differences."""
+    q0 = Rotation.from_quat(attitude_from(f, m, mag_ned))
+    jac = np.zeros((3, 6))
+    for i in range(6):
+        step = 1e-6 * (np.linalg.norm(f) if i < 3 else np.linalg.norm(m))
+        d = np.zeros(6)
+        d[i] = step
+        plus = Rotation.from_quat(attitude_from(f + d[0:3], m + d[3:6], mag_ned))
+        minus = Rotation.from_quat(attitude_from(f - d[0:3], m - d[3:6], mag_ned))
+        jac[:, i] = ((plus * q0.inv()).as_rotvec() - (minus * q0.inv()).as_rotvec()) / (2 * step)
+    return jac
 
 
 def align(
@@ -58,21 +90,15 @@ def align(
 ) -> Alignment:  # fmt: skip
     """Roll/pitch from the mean specific force, yaw from the tilt-compensated mean
     field (plus declination), gyro bias from the mean rate, position and velocity
-    from GPS (the last fix moved on to ``t_now`` at the mean velocity)."""
+    from GPS (every fix moved on to ``t_now`` at the mean velocity, then averaged)."""
     zi = np.array([m.z for m in imu])
     f = zi[:, 0:3].mean(axis=0)
-    down = -f / np.linalg.norm(f)  # world down axis seen in the body
-    roll = math.atan2(down[1], down[2])
-    pitch = math.asin(max(-1.0, min(1.0, -down[0])))
     m = np.array([x.z for x in mag]).mean(axis=0)
-    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-    mx = cp * m[0] + sp * sr * m[1] + sp * cr * m[2]
-    my = cr * m[1] - sr * m[2]
-    yaw = math.atan2(-my, mx) + math.atan2(mag_ned[1], mag_ned[0])
     zg = np.array([x.z for x in gps])
     v = zg[:, 3:6].mean(axis=0)
-    p = zg[-1, 0:3] + v * (t_now - gps[-1].t)
-    return Alignment(p, v, euler_to_quat(roll, pitch, yaw), zi[:, 3:6].mean(axis=0))
+    ages = t_now - np.array([x.t for x in gps])
+    p = (zg[:, 0:3] + v * ages[:, None]).mean(axis=0)
+    return Alignment(p, v, attitude_from(f, m, mag_ned), zi[:, 3:6].mean(axis=0), f, m)
 
 
 class Estimator:
@@ -125,21 +151,43 @@ class Estimator:
             and c[Kind.IMU] and c[Kind.MAG] and c[Kind.GPS]
         ):  # fmt: skip
             a = align(c[Kind.IMU], c[Kind.MAG], c[Kind.GPS], t, self.sp.mag_field_ned)
-            sp, ep = self.sp, self.ep
-            n_imu = len(c[Kind.IMU])
-            sig = np.concatenate(
-                [
-                    [sp.gps_pos_noise_m] * 2 + [sp.gps_alt_noise_m],
-                    [sp.gps_vel_noise_m_s] * 3,
-                    [ep.init_att_sigma_rad] * 2 + [ep.init_yaw_sigma_rad],
-                    [sp.gyro_noise_rad_s / math.sqrt(n_imu) + sp.gyro_bias_walk] * 3,
-                    [sp.accel_bias_init_m_s2] * 3,
-                ]
-            )
-            self.ekf.initialize(a.p, a.v, a.q, a.gyro_bias, np.zeros(3), sig)
+            cov = self._alignment_covariance(a, len(c[Kind.IMU]), len(c[Kind.MAG]),
+                                             len(c[Kind.GPS]))  # fmt: skip
+            self.ekf.initialize(a.p, a.v, a.q, a.gyro_bias, np.zeros(3), cov)
             self._t_imu = c[Kind.IMU][-1].t
             self._rate = c[Kind.IMU][-1].z[3:6] - a.gyro_bias
             self.aligned = True
+
+    def _alignment_covariance(self, a: Alignment, n_imu: int, n_mag: int, n_gps: int) -> np.ndarray:
+        """Covariance (15, 15) of an alignment on this many samples.
+
+        The mean specific force errs by the accelerometer bias (not separable
+        from tilt at rest) plus averaged noise, the mean field by averaged noise;
+        both reach the attitude through the alignment's Jacobian, and the bias
+        part makes the attitude and accelerometer-bias errors correlated (so the
+        filter can later tell them apart in flight). Position and velocity:
+        averaged GPS noise; gyro bias: averaged rate noise plus its walk.
+        """
+        sp, ep = self.sp, self.ep
+        jac = attitude_jacobian(a.mean_force, a.mean_field, sp.mag_field_ned)
+        var_b = sp.accel_bias_init_m_s2**2
+        var_in = np.diag([var_b + sp.accel_noise_m_s2**2 / n_imu] * 3
+                         + [sp.mag_noise_gauss**2 / n_mag] * 3)  # fmt: skip
+        cov = np.zeros((15, 15))
+        root = math.sqrt(n_gps)
+        sig_pv = [sp.gps_pos_noise_m / root] * 2 + [sp.gps_alt_noise_m / root]
+        sig_pv += [sp.gps_vel_noise_m_s / root] * 3
+        cov[0:6, 0:6] = np.diag(np.square(sig_pv))
+        floor = np.diag([ep.init_att_sigma_rad**2] * 2 + [ep.init_yaw_sigma_rad**2])
+        cov[6:9, 6:9] = jac @ var_in @ jac.T + floor
+        cov[9:12, 9:12] = (
+            np.eye(3) * (sp.gyro_noise_rad_s / math.sqrt(n_imu) + sp.gyro_bias_walk) ** 2
+        )
+        cov[12:15, 12:15] = np.eye(3) * var_b
+        # error convention: true = estimate + error, and the attitude absorbed -bias
+        cov[6:9, 12:15] = -jac[:, 0:3] * var_b
+        cov[12:15, 6:9] = cov[6:9, 12:15].T
+        return cov
 
     def _fuse(self, m: Measurement) -> None:
         ekf = self.ekf

@@ -25,14 +25,16 @@ import numpy as np
 from autopilot.control.rotation import euler_to_quat
 from autopilot.control.types import State
 from autopilot.controller import FlightController
+from autopilot.core import Autopilot
 from autopilot.estimation.estimator import Estimator, Kind, Measurement
 from autopilot.params import NOISE_PRESETS, Preset, SensorParams
 from autopilot.supervisor import Event, Law, Variant
 from autopilot.trajectory import Trajectory, make_trajectory
 from sim.metrics import hover_power_w, rmse, rotor_power_w
-from sim.sensors import Reading, SensorSuite
-from sim.vehicle import Vehicle, world_to_body
+from sim.sensors import Reading
+from sim.vehicle import Vehicle
 from sim.wind import Gust, wind_for
+from sim.world import SimulatedVehicle
 
 __all__ = ["ExitStatus", "FlightLog", "FlightResult", "fly"]
 
@@ -43,6 +45,7 @@ class ExitStatus(enum.Enum):
     COMPLETE = "completed"
     DIVERGED = "diverged: tracking error over the limit"
     NONFINITE = "state became non-finite"
+    NOT_ARMED = "never armed: the estimator did not align"
 
 
 @dataclass
@@ -173,26 +176,6 @@ def to_measurement(r: Reading) -> Measurement:
     return Measurement(_KINDS[r.kind], r.t, r.z, r.fix_type)
 
 
-def align_on_run_in(sensors: SensorSuite, est: Estimator, s0: np.ndarray, preset: Preset) -> float:
-    """Feed the estimator a straight, level, constant-velocity run-in that ends
-    at ``s0`` (13,); returns its duration [s], the sensor time of the release."""
-    ts = preset.sim.ts_s
-    n = int(math.ceil(preset.estimator.align_s / ts)) + 1
-    t_release = n * ts
-    f_body = world_to_body(s0[6:10]) @ np.array([0.0, 0.0, -preset.vehicle.gravity_m_s2])
-    truth = s0.copy()
-    truth[10:13] = 0.0
-    for j in range(n):
-        tau = j * ts
-        truth[0:3] = s0[0:3] - s0[3:6] * (t_release - tau)
-        for r in sensors.sample(tau, truth, f_body):
-            est.push(to_measurement(r))
-        est.step(tau)
-    if not est.aligned:
-        raise RuntimeError("estimator did not align on the run-in")
-    return t_release
-
-
 def fly(
     trajectory: str | Trajectory,
     variant: Variant,
@@ -223,85 +206,89 @@ def fly(
         wind = wind_for(traj.name)
     ts = preset.sim.ts_s
     n = int(round((duration_s if duration_s is not None else traj.duration_s) / ts))
-    grid = traj.grid(np.arange(n) * ts)
     rng = np.random.default_rng(seed)
 
     warm_up(preset)
-    vehicle = Vehicle(preset.vehicle, initial_state(traj, preset, rng))
-    vehicle.rotor_thrusts[:] = preset.vehicle.hover_thrust_n / 4.0  # it was flying: hovering thrust
-    ctrl = FlightController(preset, variant)
-    ctrl.reset(0.0)
-    est: Estimator | None = None
-    sensors: SensorSuite | None = None
-    t_release = 0.0
-    if estimator == "ekf":
-        sens_prm = NOISE_PRESETS[noise]
-        sensors = SensorSuite(sens_prm, np.random.default_rng([seed, 1]))
-        assumed = sens_prm if filter_noise is None else filter_noise
-        est = Estimator(assumed, preset.estimator, preset.vehicle.gravity_m_s2)
-        t_release = align_on_run_in(sensors, est, vehicle.state, preset)
+    start = initial_state(traj, preset, rng)
+    sens_prm = NOISE_PRESETS[noise] if estimator == "ekf" else None
+    world = SimulatedVehicle(
+        preset.vehicle, start, sens_prm, np.random.default_rng([seed, 1]),
+        preset.estimator.align_s if sens_prm is not None else 0.0, wind,
+    )  # fmt: skip
+    assumed = filter_noise or sens_prm or NOISE_PRESETS[noise]
+    ap = Autopilot(preset, variant, traj, assumed, auto_arm=True, duration_s=n * ts)
+    est = ap.estimator if sens_prm is not None else None
+    if est is None:
+        ap.arm(0.0, require_aligned=False)
 
     state_log = np.full((n, 13), np.nan)
     est_log = np.full((n, 13), np.nan) if est is not None else None
     nees_log = np.full(n, np.nan) if record_nees and est is not None else None
     rotor_log = np.zeros((n, 4))
+    ref_log = np.zeros((n, 3))
     law_log = np.zeros(n, dtype=np.int8)
     p_log = np.zeros(n)
     psi_log = np.zeros(n)
-    zero = np.zeros(3)
     substeps = preset.sim.substeps
     limit2 = preset.sim.diverged_error_m**2
     status = ExitStatus.COMPLETE
     geometric = Law.GEOMETRIC
     cpu_ns = est_ns = 0
     flown = 0
+    max_steps = n + int(math.ceil(4.0 * preset.estimator.align_s / ts)) + 10
     clock = time.perf_counter_ns
     wall0 = time.perf_counter()
-    for k in range(n):
-        s = vehicle.state
-        t = k * ts
-        ref = grid.at(k)
-        force = zero if wind is None else wind.force(t)
-        if est is not None and sensors is not None:
-            readings = sensors.sample(t_release + t, s, vehicle.specific_force(force))
-            if sensors_hook is not None:
-                readings = sensors_hook(t, readings)
+    for j in range(max_steps):
+        t = j * ts
+        truth = world.truth(t)
+        if est is not None:
+            readings = world.sense(t)
+            if sensors_hook is not None and ap.armed:
+                readings = sensors_hook(t - (ap.t_arm or 0.0), readings)
             e0 = clock()
-            for r in readings:
-                est.push(to_measurement(r))
-            flown_on = est.step(t_release + t)
+            flown_on = ap.ingest(t, [to_measurement(r) for r in readings])
             est_ns += clock() - e0
-            assert flown_on is not None  # aligned before the loop
-            est_log[k] = flown_on.vector  # type: ignore[index]
-            if nees_log is not None:
-                nees_log[k] = _nees(est, s)
         else:
-            flown_on = State(s)
+            flown_on = State(truth)
+        k = ap.flight_step(t)
         c0 = clock()
         try:
-            res = ctrl.step(t, flown_on, ref)
+            act = ap.fly(t, flown_on)
         except ValueError:  # the state (or its estimate) is no longer finite
             status = ExitStatus.NONFINITE
             break
         cpu_ns += clock() - c0
-        state_log[k] = s
-        sup = res.supervision
+        world.actuate(t, act.armed, act.rotor_thrusts_n, ts, substeps)
+        if k < 0 or act.step is None:
+            continue
+        state_log[k] = truth
+        sup = act.step.supervision
         law_log[k] = sup.law is geometric
         p_log[k] = sup.p
         psi_log[k] = sup.psi
-        vehicle.step(res.rotor_thrusts_n, ts, force, substeps)
-        rotor_log[k] = vehicle.rotor_thrusts
+        rotor_log[k] = world.vehicle.rotor_thrusts
+        if est_log is not None and flown_on is not None:
+            est_log[k] = flown_on.vector
+            if nees_log is not None:
+                nees_log[k] = _nees(est, truth)  # type: ignore[arg-type]
+        ref_log[k] = ap.reference(k).x
         flown = k + 1
         if k % 10 == 0:
-            e = s[0:3] - ref.x
+            e = truth[0:3] - ref_log[k]
             if e.dot(e) > limit2:
                 status = ExitStatus.DIVERGED
                 break
+        if flown >= n:
+            break
+    else:
+        if not ap.armed:
+            status = ExitStatus.NOT_ARMED
     wall = time.perf_counter() - wall0
+    ctrl = ap.controller
 
     sl = slice(0, flown)
     log = FlightLog(
-        np.arange(flown) * ts, state_log[sl], grid.x[sl], rotor_log[sl], law_log[sl],
+        np.arange(flown) * ts, state_log[sl], ref_log[sl], rotor_log[sl], law_log[sl],
         p_log[sl], psi_log[sl],
         None if est_log is None else est_log[sl], None if nees_log is None else nees_log[sl],
     )  # fmt: skip

@@ -1,0 +1,132 @@
+"""The autopilot core: estimator, arming and the flight controller on a reference.
+
+One class, no I/O and no clock of its own: it is driven by sensor samples
+(their time stamps are the autopilot's clock) and answers each with rotor
+thrusts. The SITL process (``autopilot serve``) wraps it in MAVLink; the
+in-process harness (``sim run``) calls it directly, so both fly the same code.
+
+Sequence: the estimator aligns on the first ``align_s`` seconds of data; with
+``auto_arm`` the autopilot arms on the step the estimator is aligned, and the
+reference clock starts at that step (t = 0 of the flight). After the
+reference ends it holds its last point.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from autopilot.control.types import Reference, State
+from autopilot.controller import FlightController, StepResult
+from autopilot.estimation.estimator import Estimator, Measurement
+from autopilot.params import Preset, SensorParams
+from autopilot.supervisor import Variant
+from autopilot.trajectory import Trajectory
+
+__all__ = ["Actuation", "Autopilot"]
+
+
+class Actuation(NamedTuple):
+    """The answer to one sensor step: armed flag and rotor thrusts [N] (4,)."""
+
+    armed: bool
+    rotor_thrusts_n: np.ndarray
+    step: StepResult | None  # the controller's step, if it ran
+
+
+class Autopilot:
+    """Estimator + flight controller flying one reference.
+
+    Parameters
+    ----------
+    preset : Preset
+    variant : Variant
+    trajectory : Trajectory
+        The reference to fly once armed.
+    sensors : SensorParams
+        The noise figures the EKF assumes.
+    auto_arm : bool
+        Arm as soon as the estimator is aligned (tests, scripted flights).
+    duration_s : float, optional
+        How long to fly the reference (default its own duration; past its end
+        the reference holds its last point).
+    """
+
+    def __init__(
+        self,
+        preset: Preset,
+        variant: Variant,
+        trajectory: Trajectory,
+        sensors: SensorParams,
+        auto_arm: bool = True,
+        duration_s: float | None = None,
+    ) -> None:
+        self.preset = preset
+        self.ts = preset.sim.ts_s
+        self.trajectory = trajectory
+        seconds = trajectory.duration_s if duration_s is None else duration_s
+        self.n_steps = max(1, int(round(seconds / self.ts)))
+        self.grid = trajectory.grid(np.arange(self.n_steps) * self.ts)
+        self._hold = Reference.of(trajectory.sample(trajectory.duration_s).x)
+        self.estimator = Estimator(sensors, preset.estimator, preset.vehicle.gravity_m_s2)
+        self.controller = FlightController(preset, variant)
+        self.auto_arm = auto_arm
+        self.armed = False
+        self.t_arm: float | None = None
+        self.estimate: State | None = None
+        self._zero = np.zeros(4)
+        self._last_k = -1
+
+    # -- arming -------------------------------------------------------------
+    def arm(self, t: float, require_aligned: bool = True) -> bool:
+        """Arm at sensor time ``t`` [s] if the estimator is aligned (or if not
+        ``require_aligned``: truth-fed studies); the flight starts now."""
+        if self.armed or (require_aligned and not self.estimator.aligned):
+            return self.armed
+        self.armed, self.t_arm = True, t
+        self.controller.reset(0.0)
+        return True
+
+    def disarm(self) -> None:
+        self.armed = False
+
+    # -- the step ------------------------------------------------------------
+    def flight_step(self, t: float) -> int:
+        """Index of the reference sample for sensor time ``t`` (-1 before arming)."""
+        if self.t_arm is None:
+            return -1
+        return int(round((t - self.t_arm) / self.ts))
+
+    @property
+    def flight_done(self) -> bool:
+        """The reference has been flown to its end."""
+        return self.t_arm is not None and self._last_k >= self.n_steps - 1
+
+    def reference(self, k: int) -> Reference:
+        if k < self.n_steps and k * self.ts <= self.trajectory.duration_s:
+            return self.grid.at(k)
+        return self._hold
+
+    def on_sensors(self, t: float, measurements: list[Measurement]) -> Actuation:
+        """Take this step's measurements at sensor time ``t`` [s]; return the actuation."""
+        return self.fly(t, self.ingest(t, measurements))
+
+    def ingest(self, t: float, measurements: list[Measurement]) -> State | None:
+        """Feed the estimator this step's measurements; arm if due. Returns the estimate."""
+        est = self.estimator
+        for m in measurements:
+            est.push(m)
+        self.estimate = est.step(t)
+        if self.auto_arm and not self.armed and self.estimate is not None:
+            self.arm(t)
+        return self.estimate
+
+    def fly(self, t: float, state: State | None) -> Actuation:
+        """Run the controller on ``state`` (estimate, or truth in truth-fed studies)."""
+        if not self.armed or state is None:
+            return Actuation(self.armed, self._zero, None)
+        k = self.flight_step(t)
+        self._last_k = k
+        res = self.controller.step(k * self.ts, state, self.reference(k))
+        return Actuation(True, res.rotor_thrusts_n, res)

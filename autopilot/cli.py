@@ -9,11 +9,16 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+from pathlib import Path
 
 import click
 
 from autopilot import __version__
-from autopilot.params import PRESETS, get_preset, spec_of
+from autopilot.link.process import SPEED, HomeType, install_signal_stop
+from autopilot.link.udp import parse_url
+from autopilot.params import NOISE_PRESETS, PRESETS, Home, get_preset, spec_of
+from autopilot.supervisor import Variant
+from autopilot.trajectory import TRAJECTORIES
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -48,6 +53,84 @@ def presets(preset: str) -> None:
             )
 
 
+@cli.command()
+@click.option(
+    "--sim",
+    "sim_url",
+    default="udpout:127.0.0.1:4560",
+    show_default=True,
+    help="Link to the simulated vehicle.",
+)
+@click.option(
+    "--gcs",
+    "gcs_urls",
+    multiple=True,
+    default=["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540"],
+    show_default=True,
+    help="Ground-station links (repeat for several).",
+)
+@click.option("--no-gcs", is_flag=True, help="No ground-station links (tests).")
+@click.option(
+    "--fly",
+    "trajectory",
+    default="T2",
+    show_default=True,
+    type=click.Choice(list(TRAJECTORIES), case_sensitive=False),
+    help="Reference flown once the estimator has aligned (auto-arm).",
+)
+@click.option(
+    "--law", type=click.Choice([v.value for v in Variant]), default="switched", show_default=True
+)
+@click.option("--preset", type=click.Choice(list(PRESETS)), default="paper", show_default=True)
+@click.option(
+    "--noise",
+    type=click.Choice(list(NOISE_PRESETS)),
+    default="mems",
+    show_default=True,
+    help="The sensor noise the EKF assumes (match the vehicle's).",
+)
+@click.option(
+    "--speed",
+    type=SPEED,
+    default="1",
+    show_default=True,
+    help="The vehicle's speed-up (scales the sensor-loss timeout).",
+)
+@click.option("--home", type=HomeType(), default=None, help="Home LAT,LON,ALT (default PX4's).")
+@click.option(
+    "--log",
+    "log_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Write the flight log (.npz) at exit.",
+)
+def serve(
+    sim_url: str, gcs_urls: tuple[str, ...], no_gcs: bool, trajectory: str, law: str,
+    preset: str, noise: str, speed: float, home: tuple[float, float, float] | None,
+    log_path: Path | None,
+) -> None:  # fmt: skip
+    """The flight-controller process: HIL lockstep with the vehicle, MAVLink to ground stations.
+
+    \b
+    Example:
+      autopilot serve --fly T2 --law switched
+    """
+    from autopilot.serve import AutopilotOptions, serve_autopilot
+
+    for url, hint in [(sim_url, "--sim")] + [(u, "--gcs") for u in gcs_urls]:
+        try:
+            parse_url(url)
+        except ValueError as exc:
+            raise click.BadParameter(str(exc), param_hint=hint) from None
+    opts = AutopilotOptions(
+        preset=get_preset(preset), variant=Variant(law), trajectory=trajectory.upper(),
+        sim=sim_url, gcs=[] if no_gcs else list(gcs_urls),
+        home=Home(*home) if home else Home(), noise=noise,
+        speed=speed, log_path=log_path,
+    )  # fmt: skip
+    raise SystemExit(serve_autopilot(opts, install_signal_stop()))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: usage errors give one line and exit code 2."""
     try:
@@ -55,6 +138,11 @@ def main(argv: list[str] | None = None) -> int:
     except click.UsageError as exc:
         click.echo(f"autopilot: error: {exc.format_message()}", err=True)
         return 2
+    except OSError as exc:
+        click.echo(f"autopilot: error: {exc}", err=True)
+        return 1
+    except SystemExit as exc:
+        return int(exc.code or 0)
     return 0
 
 

@@ -18,7 +18,7 @@ from autopilot.control.geometric import GeometricSE3
 from autopilot.control.mixer import Mixer
 from autopilot.control.types import Command, Reference, State
 from autopilot.params import Preset
-from autopilot.supervisor import Law, Supervisor, SupervisorOutput, Variant
+from autopilot.supervisor import Law, Supervisor, SupervisorOutput, Tier, Variant
 
 __all__ = ["LAWS", "ControlLaw", "FlightController", "StepResult"]
 
@@ -73,6 +73,7 @@ class FlightController:
         self.supervisor = Supervisor(
             preset.supervisor, variant, preset.sim.ts_s, preset.vehicle.gravity_m_s2
         )
+        self._last = SupervisorOutput(self.supervisor.law, 0.0, 0.0, Tier.LOW, ())
 
     def reset(self, t0: float = 0.0) -> None:
         """Start a new flight at ``t0`` [s]."""
@@ -98,4 +99,13 @@ class FlightController:
             if out.law is not before:
                 self.laws[out.law].reset()
         cmd = self.laws[out.law].update(t, state, ref)
+        self._last = out
+        return StepResult(self.mixer.mix(cmd), cmd, out)
+
+    def step_fixed(self, t: float, state: State, ref: Reference, law: Law) -> StepResult:
+        """One step of ``law`` alone: the supervisor is not advanced (a hold)."""
+        if not np.isfinite(state.vector).all() or not np.isfinite(ref.vector).all():
+            raise ValueError("non-finite state or reference given to the flight controller")
+        cmd = self.laws[law].update(t, state, ref)
+        out = SupervisorOutput(law, self._last.p, self._last.psi, self._last.tier, ())
         return StepResult(self.mixer.mix(cmd), cmd, out)

@@ -8,7 +8,9 @@ in-process harness (``sim run``) calls it directly, so both fly the same code.
 Sequence: the estimator aligns on the first ``align_s`` seconds of data; with
 ``auto_arm`` the autopilot arms on the step the estimator is aligned, and the
 reference clock starts at that step (t = 0 of the flight). After the
-reference ends it holds its last point.
+reference ends it holds its last point with the geometric law and no more
+supervision (the jump from the reference's last velocity to a hold is not a
+manoeuvre to switch on).
 """
 
 from __future__ import annotations
@@ -20,11 +22,11 @@ import numpy as np
 from autopilot.control.types import Reference, State
 from autopilot.controller import FlightController, StepResult
 from autopilot.estimation.estimator import Estimator, Measurement
-from autopilot.params import Preset, SensorParams
-from autopilot.supervisor import Variant
+from autopilot.params import NOISE_PRESETS, Preset, SensorParams
+from autopilot.supervisor import Law, Variant
 from autopilot.trajectory import Trajectory
 
-__all__ = ["Actuation", "Autopilot"]
+__all__ = ["Actuation", "Autopilot", "warm_up"]
 
 
 class Actuation(NamedTuple):
@@ -128,5 +130,25 @@ class Autopilot:
             return Actuation(self.armed, self._zero, None)
         k = self.flight_step(t)
         self._last_k = k
-        res = self.controller.step(k * self.ts, state, self.reference(k))
+        if k >= self.n_steps:  # reference complete: hold its end, no more switching
+            res = self.controller.step_fixed(k * self.ts, state, self._hold, Law.GEOMETRIC)
+        else:
+            res = self.controller.step(k * self.ts, state, self.reference(k))
         return Actuation(True, res.rotor_thrusts_n, res)
+
+
+def warm_up(preset: Preset) -> None:
+    """Load (or compile) every numba kernel once, so no flight step waits for the JIT."""
+    state = State.of([0.0, 0.0, -5.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.1])
+    ref = Reference.of([0.0, 0.0, -5.0], [1.0, 0.0, 0.0], [0.0, 0.5, 0.0])
+    for variant in (Variant.EULER, Variant.GEOMETRIC):
+        ctrl = FlightController(preset, variant)
+        ctrl.step(0.0, state, ref)
+        ctrl.step(0.01, state, ref)
+    sens = NOISE_PRESETS["mems"]
+    ekf = Estimator(sens, preset.estimator, preset.vehicle.gravity_m_s2).ekf
+    ekf.initialize(state.x, state.v, state.q, np.zeros(3), np.zeros(3), np.ones(15))
+    ekf.propagate(np.array([0.0, 0.0, -preset.vehicle.gravity_m_s2]), np.zeros(3), preset.sim.ts_s)
+    ekf.update_gps(np.concatenate([state.x, state.v]))
+    ekf.update_baro(5.0)
+    ekf.update_mag(np.asarray(sens.mag_field_ned))

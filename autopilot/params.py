@@ -30,6 +30,7 @@ __all__ = [
     "EstimatorParams",
     "EulerGains",
     "GeometricGains",
+    "Home",
     "InitialOffsets",
     "Preset",
     "SensorParams",
@@ -219,6 +220,15 @@ class EstimatorParams:
     converged_att_sigma_rad: float = _spec(
         0.035, "rad", 1e-4, 1.0, "ours: attitude sigma under which the filter is converged"
     )
+
+
+@dataclass(frozen=True)
+class Home:
+    """Geodetic origin of the local NED frame (the SITL's home)."""
+
+    lat_deg: float = _spec(47.397742, "deg", -90.0, 90.0, "PX4 SITL default home")
+    lon_deg: float = _spec(8.545594, "deg", -180.0, 180.0, "PX4 SITL default home")
+    alt_m: float = _spec(488.0, "m AMSL", -500.0, 9000.0, "PX4 SITL default home")
 
 
 @dataclass(frozen=True)

@@ -6,11 +6,15 @@ from. Mission upload, flying and replay over MAVLink come with the GCS work.
 
 from __future__ import annotations
 
+import math
 import sys
 
 import click
 
 from autopilot import __version__
+from autopilot.link.process import SPEED, HomeType
+from autopilot.params import NOISE_PRESETS, PRESETS
+from autopilot.supervisor import Variant
 from autopilot.trajectory import TRAJECTORIES, make_trajectory
 
 
@@ -28,6 +32,93 @@ def trajectories() -> None:
         click.echo(f"{name:<6} {tr.duration_s:6.2f} s  {tr.description}")
 
 
+@cli.command()
+@click.option(
+    "--fly",
+    type=click.Choice(list(TRAJECTORIES), case_sensitive=False),
+    default="T2",
+    show_default=True,
+    help="Reference the autopilot flies once aligned.",
+)
+@click.option(
+    "--law", type=click.Choice([v.value for v in Variant]), default="switched", show_default=True
+)
+@click.option("--preset", type=click.Choice(list(PRESETS)), default="paper", show_default=True)
+@click.option(
+    "--scenario",
+    type=click.Choice(["calm", *TRAJECTORIES], case_sensitive=False),
+    default=None,
+    help="Disturbances (default: the reference's own; T3 adds the gust).",
+)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option(
+    "--speed", type=SPEED, default="1", show_default=True, help="N times real time, or 'max'."
+)
+@click.option("--noise", type=click.Choice(list(NOISE_PRESETS)), default="mems", show_default=True)
+@click.option("--home", type=HomeType(), default=None, help="Home LAT,LON,ALT (default PX4's).")
+@click.option(
+    "--sim-port",
+    type=click.IntRange(0, 65535),
+    default=4560,
+    show_default=True,
+    help="UDP port of the vehicle (PX4's simulator port; 0 = any free one).",
+)
+@click.option(
+    "--duration",
+    type=float,
+    default=None,
+    help="Sim seconds to run (default: run-in + reference + 2 s).",
+)
+def sitl(
+    fly: str, law: str, preset: str, scenario: str | None, seed: int, speed: float, noise: str,
+    home: tuple[float, float, float] | None, sim_port: int, duration: float | None,
+) -> None:  # fmt: skip
+    """Start the SITL: the vehicle and the autopilot, lockstep over UDP MAVLink.
+
+    Streams both processes' status lines (switch events included) and stops
+    both on Ctrl-C or when either exits.
+
+    \b
+    Examples:
+      gcs sitl                        # T2, real time: connect a ground station
+      gcs sitl --fly T3 --speed max   # the gust scenario, as fast as it goes
+    """
+    from gcs.sitl import Sitl, SitlConfig
+
+    cfg = SitlConfig(
+        fly=fly.upper(), law=law, preset=preset, scenario=scenario.upper() if scenario else None,
+        seed=seed, speed="max" if math.isinf(speed) else repr(speed), noise=noise,
+        sim_port=sim_port, duration_s=duration, home=",".join(map(repr, home)) if home else None,
+    )  # fmt: skip
+    sitl_run = Sitl(cfg)
+    try:
+        sitl_run.start()
+    except (RuntimeError, TimeoutError) as exc:
+        sitl_run.stop()
+        click.echo(f"gcs: error: {exc}", err=True)
+        click.echo(sitl_run.text("sim"), err=True)
+        raise SystemExit(1) from None
+    click.echo(f"gcs: SITL up: vehicle on udp 127.0.0.1:{sitl_run.sim_port}")
+    click.echo("gcs: QGroundControl: the autopilot sends to UDP 127.0.0.1:14550 (QGC's default)")
+    click.echo("gcs: MAVSDK: connect with udpin://0.0.0.0:14540")
+    code = 0
+    try:
+        while not sitl_run.dead():
+            for _name, line in sitl_run.lines(timeout_s=0.5):
+                click.echo(line)
+        for _name, line in sitl_run.lines(timeout_s=0.2):  # what is left in the pipes
+            click.echo(line)
+        for name, exit_code in sitl_run.exit_codes().items():
+            if exit_code not in (0, None):
+                click.echo(f"gcs: the {name} process died (exit code {exit_code})", err=True)
+                code = 1
+    except KeyboardInterrupt:
+        click.echo("gcs: stopping the SITL")
+    finally:
+        sitl_run.stop()
+    raise SystemExit(code)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: usage errors give one line and exit code 2."""
     try:
@@ -35,6 +126,8 @@ def main(argv: list[str] | None = None) -> int:
     except click.UsageError as exc:
         click.echo(f"gcs: error: {exc.format_message()}", err=True)
         return 2
+    except SystemExit as exc:
+        return int(exc.code or 0)
     return 0
 
 

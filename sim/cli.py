@@ -8,17 +8,22 @@ Table 8 layout (T1-T4 by the three laws) for one preset.
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
 import click
+import numpy as np
 
-from autopilot.params import NOISE_PRESETS, PRESETS, get_preset
+from autopilot.link.process import SPEED, HomeType, install_signal_stop
+from autopilot.link.udp import parse_url
+from autopilot.params import NOISE_PRESETS, PRESETS, Home, get_preset
 from autopilot.supervisor import Variant
 from autopilot.trajectory import TRAJECTORIES
 from sim.run import FlightResult, fly
 
 LAW_CHOICES = [v.value for v in Variant]
+SCENARIOS = ["calm", *TRAJECTORIES]
 TABLE8_TRAJECTORIES = ("T1", "T2", "T3", "T4")
 TABLE8_LAWS = (Variant.EULER, Variant.GEOMETRIC, Variant.DUAL)
 MAX_EVENTS = 20
@@ -188,6 +193,112 @@ def run(
             click.echo(f"  estimate plot written to {plot_estimate}")
 
 
+def _start_vector(text: str | None) -> np.ndarray | None:
+    if text is None:
+        return None
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise click.BadParameter(
+            f"{text!r} is not a list of numbers", param_hint="--start"
+        ) from None
+    if len(values) != 10:
+        raise click.BadParameter(
+            "give N,E,D,VN,VE,VD,QX,QY,QZ,QW (10 numbers)", param_hint="--start"
+        )
+    s = np.zeros(13)
+    s[0:10] = values
+    norm = float(np.linalg.norm(s[6:10]))
+    if not np.isfinite(s).all() or norm < 0.5:
+        raise click.BadParameter("not finite, or the quaternion is not unit", param_hint="--start")
+    s[6:10] /= norm
+    return s
+
+
+@cli.command()
+@click.option(
+    "--connect",
+    default="udpin:127.0.0.1:4560",
+    show_default=True,
+    help="Autopilot link: udpin:HOST:PORT (wait for it) or udpout:HOST:PORT.",
+)
+@click.option(
+    "--speed",
+    type=SPEED,
+    default="1",
+    show_default=True,
+    help="N times real time, or 'max' (as fast as the autopilot answers).",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Sensor noise seed.")
+@click.option(
+    "--scenario",
+    default="calm",
+    show_default=True,
+    type=click.Choice(SCENARIOS, case_sensitive=False),
+    help="Disturbances: T3/T3F add the lateral gust; others are calm air.",
+)
+@click.option("--home", type=HomeType(), default=None, help="Home LAT,LON,ALT (default PX4's).")
+@click.option(
+    "--start",
+    "start_text",
+    default=None,
+    metavar="N,E,D,VN,VE,VD,QX,QY,QZ,QW",
+    help="State at release (metres from home, m/s, quaternion); default: on the ground.",
+)
+@click.option(
+    "--run-in",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Seconds of straight level run-in before the start state (launch).",
+)
+@click.option("--noise", type=click.Choice(list(NOISE_PRESETS)), default="mems", show_default=True)
+@click.option("--duration", type=float, default=math.inf, help="Stop after this much sim time [s].")
+@click.option(
+    "--give-up",
+    type=float,
+    default=10.0,
+    show_default=True,
+    help="Exit (code 3) after this long without the autopilot [sim s].",
+)
+@click.option(
+    "--log",
+    "log_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Write the truth log (.npz) at exit.",
+)
+@click.option("--no-lockstep", is_flag=True, help="Step on the clock, not on actuator replies.")
+def serve(
+    connect: str, speed: float, seed: int, scenario: str, home: tuple[float, float, float] | None,
+    start_text: str | None, run_in: float, noise: str, duration: float, give_up: float,
+    log_path: Path | None, no_lockstep: bool,
+) -> None:  # fmt: skip
+    """The simulated vehicle process (PX4 HIL messages over UDP, lockstep).
+
+    \b
+    Examples:
+      sim serve                                   # wait for an autopilot on 127.0.0.1:4560
+      sim serve --scenario T3 --speed max --duration 30
+    """
+    from sim.hil import ServeOptions
+    from sim.hil import serve as serve_vehicle
+
+    try:
+        parse_url(connect)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--connect") from None
+    opts = ServeOptions(
+        connect=connect, speed=speed, seed=seed, scenario=scenario.upper(),
+        home=Home(*home) if home else Home(), start=_start_vector(start_text), run_in_s=run_in,
+        noise=noise, duration_s=duration, give_up_s=give_up, log_path=log_path,
+        lockstep=not no_lockstep,
+    )  # fmt: skip
+    code = serve_vehicle(opts, install_signal_stop())
+    if code:
+        raise SystemExit(code)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: usage errors give one line and exit code 2, never a traceback."""
     try:
@@ -201,6 +312,8 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         click.echo(f"sim: error: {exc}", err=True)
         return 1
+    except SystemExit as exc:
+        return int(exc.code or 0)
     return 0
 
 

@@ -19,20 +19,20 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from autopilot.control.rotation import euler_to_quat
 from autopilot.control.types import State
-from autopilot.controller import FlightController
-from autopilot.core import Autopilot
+from autopilot.core import Actuation, Autopilot, warm_up
 from autopilot.estimation.estimator import Estimator, Kind, Measurement
-from autopilot.params import NOISE_PRESETS, Preset, SensorParams
+from autopilot.link.hil import rotor_thrusts_from_controls
+from autopilot.params import NOISE_PRESETS, Home, Preset, SensorParams
 from autopilot.supervisor import Event, Law, Variant
 from autopilot.trajectory import Trajectory, make_trajectory
 from sim.metrics import hover_power_w, rmse, rotor_power_w
 from sim.sensors import Reading
-from sim.vehicle import Vehicle
 from sim.wind import Gust, wind_for
 from sim.world import SimulatedVehicle
 
@@ -150,22 +150,44 @@ def initial_state(traj: Trajectory, preset: Preset, rng: np.random.Generator) ->
     return s
 
 
-def warm_up(preset: Preset) -> None:
-    """Load (or compile) every numba kernel once, so no flight times the JIT."""
-    vehicle = Vehicle(preset.vehicle)
-    state = State(vehicle.state)
-    ref = make_trajectory("T4").sample(0.0)
-    for variant in (Variant.EULER, Variant.GEOMETRIC):
-        res = FlightController(preset, variant).step(0.0, state, ref)
-        vehicle.step(res.rotor_thrusts_n, preset.sim.ts_s)
-    sens = NOISE_PRESETS["mems"]
-    ekf = Estimator(sens, preset.estimator, preset.vehicle.gravity_m_s2).ekf
-    ekf.initialize(np.zeros(3), np.zeros(3), vehicle.state[6:10], np.zeros(3), np.zeros(3),
-                   np.ones(15))  # fmt: skip
-    ekf.propagate(vehicle.specific_force(), np.zeros(3), preset.sim.ts_s)
-    ekf.update_gps(np.zeros(6))
-    ekf.update_baro(0.0)
-    ekf.update_mag(np.asarray(sens.mag_field_ned))
+class _Wire:
+    """Both ends of the HIL link in one process: messages packed and decoded, no sockets."""
+
+    def __init__(self, ap: Autopilot, world: SimulatedVehicle, preset: Preset) -> None:
+        from autopilot.link.udp import mavlink
+        from autopilot.serve import COMPONENT_ID as AP_COMPONENT
+        from autopilot.serve import HilAnswerer
+        from sim.hil import COMPONENT_ID as SIM_COMPONENT
+
+        self.world, self.home = world, Home()
+        self.sim_mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=SIM_COMPONENT)
+        self.rx = mavlink.MAVLink(None)
+        self.answer = HilAnswerer(ap, self.home, mavlink.MAVLink(None, 1, AP_COMPONENT))
+        self.step_us = int(round(preset.sim.ts_s * 1e6))
+        self.f_max = preset.vehicle.rotor_max_thrust_n
+        self.ap = ap
+
+    def _over_the_wire(self, msg: Any, mav: Any) -> Any:
+        return self.rx.decode(bytearray(msg.pack(mav)))
+
+    def step(
+        self, j: int, t: float, truth: np.ndarray
+    ) -> tuple[Actuation, np.ndarray, State | None]:
+        from sim.hil import sensor_messages
+
+        t_us = j * self.step_us
+        act: Actuation | None = None
+        reply = None
+        for m in sensor_messages(self.sim_mav, self.world.sense(t), truth, t_us, self.home):
+            d = self._over_the_wire(m, self.sim_mav)
+            if d.get_type() == "HIL_GPS":
+                self.answer.gps(d)
+            elif d.get_type() == "HIL_SENSOR":
+                reply, act = self.answer.sensor(d)
+        assert reply is not None and act is not None
+        r = self._over_the_wire(reply, self.answer.mav)
+        rotors = rotor_thrusts_from_controls(r.controls, self.f_max)
+        return act._replace(armed=bool(r.mode & 128)), rotors, self.ap.estimate
 
 
 _KINDS = {k.value: k for k in Kind}
@@ -187,6 +209,7 @@ def fly(
     noise: str = "mems",
     record_nees: bool = False,
     filter_noise: SensorParams | None = None,
+    wire_codec: bool = False,
     sensors_hook: Callable[[float, list[Reading]], list[Reading]] | None = None,
 ) -> FlightResult:
     """Fly ``trajectory`` with the law ``variant`` under ``preset``.
@@ -198,7 +221,13 @@ def fly(
     (with the ``noise`` preset of the sensors; the filter assumes the same
     figures unless ``filter_noise`` says otherwise); ``sensors_hook(t, readings)``
     may alter the readings (tests inject outliers and dropouts with it).
+    With ``wire_codec`` every sensor sample and actuator reply goes through the
+    SITL's MAVLink messages (packed and decoded in process, no sockets): the
+    same float32/degE7/cm quantisation and code path as ``sim serve`` +
+    ``autopilot serve``, so a lockstep SITL flight reproduces it exactly.
     """
+    if wire_codec and estimator != "ekf":
+        raise ValueError("wire_codec needs estimator='ekf' (the SITL always flies on the EKF)")
     if estimator not in ("truth", "ekf"):
         raise ValueError(f"estimator must be 'truth' or 'ekf', not {estimator!r}")
     traj = make_trajectory(trajectory) if isinstance(trajectory, str) else trajectory
@@ -238,27 +267,35 @@ def fly(
     max_steps = n + int(math.ceil(4.0 * preset.estimator.align_s / ts)) + 10
     clock = time.perf_counter_ns
     wall0 = time.perf_counter()
+    wire = _Wire(ap, world, preset) if wire_codec else None
     for j in range(max_steps):
         t = j * ts
-        truth = world.truth(t)
-        if est is not None:
+        truth = world.truth(t).copy()
+        if wire is not None:
+            c0 = clock()
+            act, rotors, flown_on = wire.step(j, t, truth)
+            cpu_ns += clock() - c0
+            k = ap.flight_step(j * wire.step_us * 1e-6)
+            world.actuate(t, act.armed, rotors, ts, substeps)
+        elif est is not None:
             readings = world.sense(t)
             if sensors_hook is not None and ap.armed:
                 readings = sensors_hook(t - (ap.t_arm or 0.0), readings)
             e0 = clock()
             flown_on = ap.ingest(t, [to_measurement(r) for r in readings])
             est_ns += clock() - e0
-        else:
-            flown_on = State(truth)
-        k = ap.flight_step(t)
-        c0 = clock()
-        try:
-            act = ap.fly(t, flown_on)
-        except ValueError:  # the state (or its estimate) is no longer finite
-            status = ExitStatus.NONFINITE
-            break
-        cpu_ns += clock() - c0
-        world.actuate(t, act.armed, act.rotor_thrusts_n, ts, substeps)
+        if wire is None:
+            if est is None:
+                flown_on = State(truth)
+            k = ap.flight_step(t)
+            c0 = clock()
+            try:
+                act = ap.fly(t, flown_on)
+            except ValueError:  # the state (or its estimate) is no longer finite
+                status = ExitStatus.NONFINITE
+                break
+            cpu_ns += clock() - c0
+            world.actuate(t, act.armed, act.rotor_thrusts_n, ts, substeps)
         if k < 0 or act.step is None:
             continue
         state_log[k] = truth

@@ -1,0 +1,1 @@
+"""MAVLink links of the autopilot: transport, HIL contract, (next) the GCS link."""

@@ -1,0 +1,69 @@
+"""Process plumbing shared by the MAVLink processes (vehicle, autopilot, launcher)."""
+
+from __future__ import annotations
+
+import math
+import signal
+from collections.abc import Callable
+
+import click
+
+__all__ = ["SPEED", "HomeType", "install_signal_stop"]
+
+
+def install_signal_stop() -> Callable[[], bool]:
+    """SIGINT/SIGTERM set a flag the main loop checks, so it ends cleanly (logs saved)."""
+    flag = {"stop": False}
+
+    def handler(signum: int, frame: object) -> None:
+        flag["stop"] = True
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+    return lambda: flag["stop"]
+
+
+class _Speed(click.ParamType):
+    """N times real time (N > 0), or ``max``."""
+
+    name = "N|max"
+
+    def convert(
+        self, value: object, param: click.Parameter | None, ctx: click.Context | None
+    ) -> float:
+        if isinstance(value, float):
+            return value
+        text = str(value).strip().lower()
+        if text == "max":
+            return math.inf
+        try:
+            speed = float(text)
+        except ValueError:
+            self.fail(f"{value!r} is not a number or 'max'", param, ctx)
+        if not speed > 0 or not math.isfinite(speed):
+            self.fail(f"speed must be > 0 (or 'max'), got {value!r}", param, ctx)
+        return speed
+
+
+class HomeType(click.ParamType):
+    """``LAT,LON,ALT`` in degrees and metres AMSL."""
+
+    name = "LAT,LON,ALT"
+
+    def convert(
+        self, value: object, param: click.Parameter | None, ctx: click.Context | None
+    ) -> tuple[float, float, float]:
+        if isinstance(value, tuple):
+            return value
+        try:
+            lat, lon, alt = (float(x) for x in str(value).split(","))
+        except ValueError:
+            self.fail(f"{value!r} is not LAT,LON,ALT (three numbers)", param, ctx)
+        if not (-90 <= lat <= 90 and -180 <= lon <= 180 and -500 <= alt <= 9000):
+            self.fail(
+                f"{value!r} is out of range (lat +-90, lon +-180, alt -500..9000 m)", param, ctx
+            )
+        return lat, lon, alt
+
+
+SPEED = _Speed()

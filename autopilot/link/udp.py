@@ -1,0 +1,133 @@
+"""A MAVLink 2 endpoint on one UDP socket, with pymavlink as the codec.
+
+Connection strings as pymavlink spells them:
+
+- ``udpin:HOST:PORT``  bind there; answer whoever talked last (a peer is
+  learnt from each datagram received, as ``mavudp(input=True)`` does);
+- ``udpout:HOST:PORT`` send to that address from an ephemeral port (replies
+  come back to it).
+
+Each datagram is parsed on its own, with a fresh parser state, so a truncated
+or corrupt datagram costs only itself: pymavlink's stream parser would
+otherwise wait for bytes that never come and swallow the next good frames.
+Bad frames are counted, never raised. Every socket has a timeout.
+
+This module is the MAVLink transport shared by the autopilot, the simulated
+vehicle and the ground tools; it holds no flight logic.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import select
+import socket
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+__all__ = ["Endpoint", "mavlink", "parse_url"]
+
+MAX_DATAGRAM = 65535
+
+
+def parse_url(url: str) -> tuple[str, str, int]:
+    """``(kind, host, port)`` of ``udpin:HOST:PORT`` / ``udpout:HOST:PORT``; ValueError if not."""
+    parts = url.split(":")
+    if len(parts) != 3 or parts[0] not in ("udpin", "udpout"):
+        raise ValueError(f"connection string {url!r} is not udpin:HOST:PORT or udpout:HOST:PORT")
+    kind, host, port_text = parts
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise ValueError(f"port {port_text!r} in {url!r} is not a number") from None
+    if not 0 <= port <= 65535 or (kind == "udpout" and port == 0):
+        raise ValueError(f"port {port} in {url!r} is out of range")
+    return kind, host or "0.0.0.0", port
+
+
+class Endpoint:
+    """One MAVLink endpoint.
+
+    Parameters
+    ----------
+    url : str
+        ``udpin:HOST:PORT`` or ``udpout:HOST:PORT``.
+    system_id, component_id : int
+        Our MAVLink identity for what we send.
+    """
+
+    def __init__(self, url: str, system_id: int, component_id: int) -> None:
+        self.url = url
+        kind, host, port = parse_url(url)
+        self.kind = kind
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.settimeout(1.0)
+        if kind == "udpin":
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            self.sock.bind((host, port))
+            self.peer: tuple[str, int] | None = None
+        else:
+            self.sock.bind(("127.0.0.1" if host.startswith("127.") else "0.0.0.0", 0))
+            self.peer = (host, port)
+        self.mav = mavlink.MAVLink(self, srcSystem=system_id, srcComponent=component_id)
+        self._rx = mavlink.MAVLink(None)
+        self._rx.robust_parsing = True
+        self.bad_frames = 0
+        self.frames_in = 0
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        """The bound (host, port): an ``udpin:...:0`` endpoint learns its port here."""
+        host, port = self.sock.getsockname()
+        return str(host), int(port)
+
+    # pymavlink calls write() from its *_send methods
+    def write(self, buf: bytes) -> None:
+        if self.peer is None:
+            return
+        with contextlib.suppress(OSError):  # peer gone: UDP is lossy, the protocols retry
+            self.sock.sendto(buf, self.peer)
+
+    def send(self, msg: Any) -> None:
+        """Send a message built with ``self.mav.<name>_encode(...)``."""
+        self.write(msg.pack(self.mav))
+
+    def recv(self, timeout_s: float) -> list[Any]:
+        """Messages of the next datagram (waiting at most ``timeout_s``); [] on timeout."""
+        ready, _, _ = select.select([self.sock], [], [], max(0.0, timeout_s))
+        if not ready:
+            return []
+        try:
+            data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+        except (BlockingIOError, TimeoutError, ConnectionRefusedError):
+            return []
+        if self.kind == "udpin":
+            self.peer = addr
+        return self.parse(data)
+
+    def parse(self, data: bytes) -> list[Any]:
+        """All good frames of one datagram, parsed with a fresh parser state."""
+        rx = self._rx
+        rx.buf = bytearray()
+        rx.buf_index = 0
+        rx.expected_length = mavlink.HEADER_LEN_V1 + 2
+        rx.have_prefix_error = False
+        try:
+            msgs = rx.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - any codec failure is one bad datagram
+            self.bad_frames += 1
+            return []
+        good = []
+        for m in msgs:
+            if isinstance(m, mavlink.MAVLink_bad_data):
+                self.bad_frames += 1
+            else:
+                good.append(m)
+        self.frames_in += len(good)
+        return good
+
+    def close(self) -> None:
+        self.sock.close()

@@ -1,0 +1,202 @@
+"""``autopilot serve``: the flight controller as a process on MAVLink.
+
+Sim link (default ``udpout:127.0.0.1:4560``, PX4's simulator port): it sends
+a HEARTBEAT (1 Hz) so the vehicle learns its address, then answers every
+HIL_SENSOR with the HIL_ACTUATOR_CONTROLS of the same ``time_usec``: the
+autopilot's clock is the sensor time stamp (lockstep). A HIL_SENSOR repeated
+with a time already answered (the vehicle re-requesting a lost reply) gets the
+same answer again without another control step; an older one is ignored.
+HIL_STATE_QUATERNION (truth) goes only to the flight log.
+
+If no HIL_SENSOR arrives for ``SENSOR_LOSS_S`` (wall seconds, over the
+``--speed`` it was started with) it reports sensor loss once and keeps
+waiting (socket timeouts, no busy loop); sensors returning are reported too.
+
+GCS link (this issue: heartbeat only) is added by the GCS-link work.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from autopilot.core import Actuation, Autopilot, warm_up
+from autopilot.estimation.estimator import Measurement
+from autopilot.link.hil import (
+    ARMED_FLAG,
+    CUSTOM_MODE_FLAG,
+    LOCKSTEP_FLAG,
+    geodetic_to_ned,
+    gps_measurement,
+    sensor_measurements,
+)
+from autopilot.link.udp import Endpoint, mavlink
+from autopilot.params import NOISE_PRESETS, Home, Preset
+from autopilot.supervisor import Law, Variant
+from autopilot.trajectory import make_trajectory
+
+__all__ = ["AutopilotOptions", "HilAnswerer", "serve_autopilot"]
+
+SYSTEM_ID = 1
+COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1
+SENSOR_LOSS_S = 1.0
+HEARTBEAT_S = 1.0
+
+
+@dataclass
+class AutopilotOptions:
+    """What ``autopilot serve`` is told on its command line."""
+
+    preset: Preset
+    variant: Variant
+    trajectory: str
+    sim: str = "udpout:127.0.0.1:4560"
+    gcs: list[str] = field(default_factory=lambda: ["udpout:127.0.0.1:14550"])
+    home: Home = Home()
+    noise: str = "mems"
+    speed: float = 1.0
+    log_path: Path | None = None
+
+
+class FlightLog:
+    """What the autopilot flew, one row per controller step, written as .npz at exit.
+
+    Columns: t_flight, estimate(13), truth(13, from HIL_STATE_QUATERNION),
+    reference x(3), rotor commands(4), law (0/1), P, Psi. Events go to a JSON
+    list beside it.
+    """
+
+    def __init__(self) -> None:
+        self.rows: list[np.ndarray] = []
+        self.events: list[dict[str, object]] = []
+
+    def save(self, path: Path) -> None:
+        data = np.array(self.rows) if self.rows else np.zeros((0, 38))
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez(tmp, log=data, events=np.array(json.dumps(self.events)))
+        tmp.replace(path)
+
+
+class HilAnswerer:
+    """The autopilot side of one lockstep step, without sockets.
+
+    Collects HIL_GPS until the step's HIL_SENSOR arrives, then runs the
+    autopilot core on all of them and builds the HIL_ACTUATOR_CONTROLS reply.
+    ``autopilot serve`` feeds it from the wire; ``sim run --wire`` feeds it
+    messages packed and decoded in process, so both take the same path.
+    """
+
+    def __init__(self, ap: Autopilot, home: Home, mav: Any) -> None:
+        self.ap, self.home, self.mav = ap, home, mav
+        self.f_max = ap.preset.vehicle.rotor_max_thrust_n
+        self.pending: list[Measurement] = []
+
+    def gps(self, msg: Any) -> None:
+        self.pending.append(gps_measurement(msg, self.home))
+
+    def sensor(self, msg: Any) -> tuple[Any, Actuation]:
+        """The reply to a (new) HIL_SENSOR, and what the autopilot did."""
+        t = msg.time_usec * 1e-6
+        measurements = self.pending + sensor_measurements(msg, self.home)
+        self.pending = []
+        act = self.ap.on_sensors(t, measurements)
+        controls = [0.0] * 16
+        controls[0:4] = [float(f) / self.f_max for f in act.rotor_thrusts_n]
+        mode = CUSTOM_MODE_FLAG | (ARMED_FLAG if act.armed else 0)
+        reply = self.mav.hil_actuator_controls_encode(msg.time_usec, controls, mode, LOCKSTEP_FLAG)
+        return reply, act
+
+
+def _truth_from(msg: Any, home: Home) -> np.ndarray:
+    s = np.zeros(13)
+    s[0:3] = geodetic_to_ned(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3, home)
+    s[3:6] = np.array([msg.vx, msg.vy, msg.vz], dtype=float) * 0.01
+    w, x, y, z = msg.attitude_quaternion
+    s[6:10] = [x, y, z, w]
+    s[10:13] = [msg.rollspeed, msg.pitchspeed, msg.yawspeed]
+    return s
+
+
+def _say(text: str) -> None:
+    print(f"autopilot: {text}", flush=True)
+
+
+def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: False) -> int:
+    """Run until stopped (signal or ``stop()``); returns the exit code."""
+    preset = opts.preset
+    traj = make_trajectory(opts.trajectory)
+    warm_up(preset)
+    ap = Autopilot(preset, opts.variant, traj, NOISE_PRESETS[opts.noise], auto_arm=True)
+    sim = Endpoint(opts.sim, SYSTEM_ID, COMPONENT_ID)
+    answer = HilAnswerer(ap, opts.home, sim.mav)
+    gcs = [Endpoint(url, SYSTEM_ID, COMPONENT_ID) for url in opts.gcs]
+    log = FlightLog()
+    speed = opts.speed if math.isfinite(opts.speed) else 20.0
+    loss_wall = SENSOR_LOSS_S / speed
+    last_us = -1
+    last_reply: Any = None
+    truth = np.full(13, np.nan)
+    last_sensor = time.monotonic()
+    sensors_lost = False
+    next_heartbeat = 0.0
+    _say(f"flying {traj.name} with law {opts.variant.value}, preset {preset.name}; "
+         f"sim link {opts.sim}")  # fmt: skip
+    try:
+        while not stop():
+            now = time.monotonic()
+            if now >= next_heartbeat:
+                mode = CUSTOM_MODE_FLAG | (ARMED_FLAG if ap.armed else 0)
+                for ep in (sim, *gcs):
+                    ep.mav.heartbeat_send(
+                        mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, mode, 0,
+                        mavlink.MAV_STATE_ACTIVE if ap.armed else mavlink.MAV_STATE_STANDBY,
+                    )  # fmt: skip
+                next_heartbeat = now + HEARTBEAT_S
+            if not sensors_lost and now - last_sensor > loss_wall and last_us >= 0:
+                sensors_lost = True
+                _say(f"sensor loss: no HIL_SENSOR for {SENSOR_LOSS_S:g} s after "
+                     f"t={last_us * 1e-6:.2f} s")  # fmt: skip
+            for m in sim.recv(min(0.1, max(0.0, next_heartbeat - now))):
+                kind = m.get_type()
+                if kind == "HIL_GPS":
+                    answer.gps(m)
+                elif kind == "HIL_STATE_QUATERNION":
+                    truth = _truth_from(m, opts.home)
+                elif kind == "HIL_SENSOR":
+                    last_sensor = time.monotonic()
+                    if sensors_lost:
+                        sensors_lost = False
+                        _say(f"sensors back at t={m.time_usec * 1e-6:.2f} s")
+                    if m.time_usec == last_us and last_reply is not None:
+                        sim.send(last_reply)  # a re-request: same answer
+                        continue
+                    if m.time_usec < last_us:
+                        continue  # stale
+                    last_us = m.time_usec
+                    t = m.time_usec * 1e-6
+                    last_reply, act = answer.sensor(m)
+                    sim.send(last_reply)
+                    if act.step is not None and ap.estimate is not None:
+                        k = ap.flight_step(t)
+                        sup = act.step.supervision
+                        log.rows.append(np.concatenate([
+                            [k * ap.ts], ap.estimate.vector, truth, ap.reference(k).x,
+                            act.rotor_thrusts_n, [sup.law is Law.GEOMETRIC, sup.p, sup.psi],
+                        ]))  # fmt: skip
+                        for e in sup.events:
+                            log.events.append(e.as_dict())
+                            _say(f"t={e.t:.2f} s {e.kind} P={e.p:.3g} Psi={e.psi:.3f} "
+                                 f"law={e.law.value} ({e.reason})")  # fmt: skip
+    finally:
+        if opts.log_path is not None:
+            log.save(opts.log_path)
+        for ep in (sim, *gcs):
+            ep.close()
+    return 0

@@ -48,6 +48,7 @@ SYSTEM_ID = 1
 COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1
 SENSOR_LOSS_S = 1.0
 HEARTBEAT_S = 1.0
+SPIN_S = 0.002  # at --speed max, poll this long for the next step before sleeping
 
 
 @dataclass
@@ -140,6 +141,7 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
     log = FlightLog()
     speed = opts.speed if math.isfinite(opts.speed) else 20.0
     loss_wall = SENSOR_LOSS_S / speed
+    spin = SPIN_S if not math.isfinite(opts.speed) else 0.0
     last_us = -1
     last_reply: Any = None
     truth = np.full(13, np.nan)
@@ -163,7 +165,7 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
                 sensors_lost = True
                 _say(f"sensor loss: no HIL_SENSOR for {SENSOR_LOSS_S:g} s after "
                      f"t={last_us * 1e-6:.2f} s")  # fmt: skip
-            for m in sim.recv(min(0.1, max(0.0, next_heartbeat - now))):
+            for m in sim.recv(min(0.1, max(0.0, next_heartbeat - now)), spin):
                 kind = m.get_type()
                 if kind == "HIL_GPS":
                     answer.gps(m)

@@ -139,6 +139,12 @@ def cli() -> None:
     type=click.Path(dir_okay=False, writable=True, path_type=Path),
     help="With --estimator ekf: write a PNG of the estimate against truth.",
 )
+@click.option(
+    "--wire",
+    is_flag=True,
+    help="Pass every sensor sample and actuator reply through the SITL's MAVLink messages "
+    "(packed and decoded in process): what a lockstep SITL flight gives, bit for bit.",
+)
 @click.option("--all", "all_", is_flag=True, help="Table 8 layout: T1-T4 by the three laws.")
 def run(
     trajectory: str | None,
@@ -150,6 +156,7 @@ def run(
     as_json: bool,
     plot: Path | None,
     plot_estimate: Path | None,
+    wire: bool,
     all_: bool,
 ) -> None:
     """Fly TRAJECTORY in process (no sockets) and print its metrics.
@@ -167,13 +174,15 @@ def run(
         return
     if plot_estimate is not None and estimator.lower() != "ekf":
         raise click.UsageError("--plot-estimate needs --estimator ekf")
+    if wire and estimator.lower() != "ekf":
+        raise click.UsageError("--wire needs --estimator ekf (the SITL flies on the EKF)")
     if trajectory is None:
         raise click.UsageError(
             "give a TRAJECTORY (one of " + ", ".join(TRAJECTORIES) + ") or --all"
         )
     result = fly(
         trajectory.upper(), Variant(law.lower()), get_preset(preset.lower()), seed,
-        estimator=estimator.lower(), noise=noise.lower(),
+        estimator=estimator.lower(), noise=noise.lower(), wire_codec=wire,
     )  # fmt: skip
     if as_json:
         click.echo(json.dumps(result.summary()))

@@ -1,7 +1,8 @@
 """``sim serve``: the simulated vehicle as a process that speaks PX4's HIL messages.
 
 Lockstep (the default): the vehicle sends one step of sensor data (HIL_GPS
-when due, HIL_SENSOR, HIL_STATE_QUATERNION) stamped with simulation time,
+when due, HIL_SENSOR, HIL_STATE_QUATERNION at 10 Hz; one datagram) stamped
+with simulation time,
 then waits for the HIL_ACTUATOR_CONTROLS of that ``time_usec`` before it
 steps the physics. ``--speed N`` paces simulation time at N x real time
 (``max``: as fast as the autopilot answers). All timeouts are simulation
@@ -57,6 +58,8 @@ MAX_SPEED_FOR_TIMEOUTS = 20.0
 # or holding for that would only add noise.
 MIN_RESEND_WALL_S = 0.025
 MIN_HOLD_WALL_S = 0.25
+SPIN_S = 0.002  # at --speed max, poll this long for the reply before sleeping
+TRUTH_PERIOD_US = 100_000  # HIL_STATE_QUATERNION at 10 Hz: logs only, and geodesy costs ~0.2 ms
 SYSTEM_ID = 1
 COMPONENT_ID = 51  # MAV_COMP_ID_SIM? no such id: a free one, not the autopilot's 1
 
@@ -102,7 +105,7 @@ def _say(text: str) -> None:
 def sensor_messages(
     mav: Any, readings: list[Reading], truth: np.ndarray, t_us: int, home: Home
 ) -> list[Any]:
-    """HIL_GPS (if any), HIL_SENSOR, HIL_STATE_QUATERNION for one step."""
+    """HIL_GPS (if any), HIL_SENSOR, and every ``TRUTH_PERIOD_US`` HIL_STATE_QUATERNION."""
     out = []
     acc = gyro = mag = np.zeros(3)
     alt_agl = 0.0
@@ -144,6 +147,8 @@ def sensor_messages(
             t_us, *acc, *gyro, *mag, pressure_hpa(alt_amsl), 0.0, alt_amsl, 20.0, bits, 0
         )
     )
+    if t_us % TRUTH_PERIOD_US:
+        return out
     lat, lon, alt = ned_to_geodetic(truth[0:3], home)
     q = truth[6:10]
     out.append(
@@ -185,6 +190,7 @@ def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
     hold_wall = max(HOLD_S / timeout_speed, MIN_HOLD_WALL_S)
     give_up_wall = max(opts.give_up_s / timeout_speed, hold_wall + MIN_HOLD_WALL_S)
     hold_pace = opts.speed if math.isfinite(opts.speed) else 1.0
+    spin = SPIN_S if not math.isfinite(opts.speed) else 0.0
     speed_text = "max" if not math.isfinite(opts.speed) else f"{opts.speed:g}"
     host, port = link.local_address
     _say(f"vehicle on {link.kind}:{host}:{port}, scenario {opts.scenario}, seed {opts.seed}, "
@@ -204,19 +210,19 @@ def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
     wall0 = time.monotonic()
     last_reply = wall0
     paced_at, step0 = opts.speed, 0
+    loop_start = time.monotonic()
     try:
         while step * ts < opts.duration_s and not stop():
             t = step * ts
             t_us = step * int(round(ts * 1e6))
             truth = world.truth(t).copy()
             msgs = sensor_messages(link.mav, world.sense(t), truth, t_us, opts.home)
-            for m in msgs:
-                link.send(m)
+            link.send_many(msgs)
             got = False
             deadline = time.monotonic() + (resend_wall if opts.lockstep and not holding else 0.0)
             while True:
                 now = time.monotonic()
-                for m in link.recv(max(0.0, deadline - now)):
+                for m in link.recv(max(0.0, deadline - now), spin):
                     if m.get_type() != "HIL_ACTUATOR_CONTROLS":
                         continue
                     if m.time_usec == t_us or holding:
@@ -239,8 +245,7 @@ def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
                     break
                 if now >= deadline:
                     _say(f"no actuator reply for t={t:.2f} s: sending the step again")
-                    for m in msgs:
-                        link.send(m)
+                    link.send_many(msgs)
                     deadline = now + resend_wall
             if holding and got:
                 holding = False
@@ -262,7 +267,8 @@ def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
         if opts.log_path is not None:
             log.save(opts.log_path)
         link.close()
-    _say(f"done at t={step * ts:.2f} s")
+    wall = time.monotonic() - loop_start
+    _say(f"done at t={step * ts:.2f} s ({step * ts / wall:.1f}x real time over {wall:.2f} s)")
     return code
 
 

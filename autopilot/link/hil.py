@@ -10,7 +10,8 @@ Vehicle -> autopilot, every step (lockstep: the autopilot's clock is HIL_SENSOR
   x/y/zmag [gauss] FRD, abs_pressure [hPa], pressure_alt [m AMSL],
   temperature [degC], fields_updated bits (accel 0x7, gyro 0x38, mag 0x1C0,
   baro 0x1A00), id 0.
-- HIL_STATE_QUATERNION (115): ground truth for logs and metrics, never for control.
+- HIL_STATE_QUATERNION (115), at 10 Hz: ground truth for logs, never for
+  control (the vehicle's own log has the truth of every step).
 
 Autopilot -> vehicle, one per HIL_SENSOR: HIL_ACTUATOR_CONTROLS (93) with the
 same ``time_usec``, controls[0..3] = rotor thrust / max rotor thrust in
@@ -95,6 +96,10 @@ def gps_measurement(msg: Any, home: Home) -> Measurement:
 
 
 def rotor_thrusts_from_controls(controls: Any, rotor_max_thrust_n: float) -> np.ndarray:
-    """Rotor thrusts [N] (4,) of HIL_ACTUATOR_CONTROLS controls[0..3]; NaN reads as 0."""
-    c = np.nan_to_num(np.asarray(controls[0:4], dtype=float), nan=0.0, posinf=1.0, neginf=0.0)
-    return np.clip(c, 0.0, 1.0) * rotor_max_thrust_n
+    """Rotor thrusts [N] (4,) of HIL_ACTUATOR_CONTROLS controls[0..3], each clamped
+    to [0, 1] of the maximum; NaN reads as 0."""
+    out = np.empty(4)
+    for i in range(4):
+        c = float(controls[i])
+        out[i] = (min(1.0, c) if c > 0.0 else 0.0) * rotor_max_thrust_n  # NaN > 0 is False
+    return out

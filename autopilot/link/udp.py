@@ -22,6 +22,7 @@ import contextlib
 import os
 import select
 import socket
+import time
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -95,15 +96,37 @@ class Endpoint:
         """Send a message built with ``self.mav.<name>_encode(...)``."""
         self.write(msg.pack(self.mav))
 
-    def recv(self, timeout_s: float) -> list[Any]:
-        """Messages of the next datagram (waiting at most ``timeout_s``); [] on timeout."""
-        ready, _, _ = select.select([self.sock], [], [], max(0.0, timeout_s))
-        if not ready:
-            return []
-        try:
-            data, addr = self.sock.recvfrom(MAX_DATAGRAM)
-        except (BlockingIOError, TimeoutError, ConnectionRefusedError):
-            return []
+    def send_many(self, msgs: list[Any]) -> None:
+        """Send several messages in one datagram (MAVLink frames back to back):
+        one wake-up for the receiver instead of one per message."""
+        self.write(b"".join(m.pack(self.mav) for m in msgs))
+
+    def recv(self, timeout_s: float, spin_s: float = 0.0) -> list[Any]:
+        """Messages of the next datagram (waiting at most ``timeout_s``); [] on timeout.
+
+        With ``spin_s`` > 0 it first polls without sleeping for that long: in a
+        lockstep ping-pong the reply usually comes within microseconds, and a
+        sleeping process takes far longer to be woken than to poll. Past
+        ``spin_s`` it sleeps in ``select`` (no busy loop when the peer is gone).
+        """
+        data = addr = None
+        if spin_s > 0.0:
+            end = time.perf_counter() + min(spin_s, timeout_s)
+            self.sock.setblocking(False)
+            try:
+                while data is None and time.perf_counter() < end:
+                    with contextlib.suppress(BlockingIOError, ConnectionRefusedError):
+                        data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+            finally:
+                self.sock.settimeout(1.0)
+        if data is None:
+            ready, _, _ = select.select([self.sock], [], [], max(0.0, timeout_s))
+            if not ready:
+                return []
+            try:
+                data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+            except (BlockingIOError, TimeoutError, ConnectionRefusedError):
+                return []
         if self.kind == "udpin":
             self.peer = addr
         return self.parse(data)

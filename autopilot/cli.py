@@ -71,6 +71,12 @@ def presets(preset: str) -> None:
 )
 @click.option("--no-gcs", is_flag=True, help="No ground-station links (tests).")
 @click.option(
+    "--state-dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Directory where set parameters persist (default: none, not kept).",
+)
+@click.option(
     "--fly",
     "trajectory",
     default="T2",
@@ -105,7 +111,8 @@ def presets(preset: str) -> None:
     help="Write the flight log (.npz) at exit.",
 )
 def serve(
-    sim_url: str, gcs_urls: tuple[str, ...], no_gcs: bool, trajectory: str, law: str,
+    sim_url: str, gcs_urls: tuple[str, ...], no_gcs: bool, state_dir: Path | None,
+    trajectory: str, law: str,
     preset: str, noise: str, speed: float, home: tuple[float, float, float] | None,
     log_path: Path | None,
 ) -> None:  # fmt: skip
@@ -126,7 +133,7 @@ def serve(
         preset=get_preset(preset), variant=Variant(law), trajectory=trajectory.upper(),
         sim=sim_url, gcs=[] if no_gcs else list(gcs_urls),
         home=Home(*home) if home else Home(), noise=noise,
-        speed=speed, log_path=log_path,
+        speed=speed, log_path=log_path, state_dir=state_dir,
     )  # fmt: skip
     raise SystemExit(serve_autopilot(opts, install_signal_stop()))
 

@@ -75,6 +75,14 @@ class FlightController:
         )
         self._last = SupervisorOutput(self.supervisor.law, 0.0, 0.0, Tier.LOW, ())
 
+    def retune(self, preset: Preset, variant: Variant) -> None:
+        """Apply new parameters from the next step on (the laws are stateless; the
+        supervisor keeps the law in charge and its history)."""
+        self.preset, self.variant = preset, variant
+        self.laws = {law: entry.factory(preset) for law, entry in LAWS.items()}
+        self.mixer = Mixer(preset.vehicle)
+        self.supervisor.retune(preset.supervisor, variant)
+
     def reset(self, t0: float = 0.0) -> None:
         """Start a new flight at ``t0`` [s]."""
         self.supervisor.reset(t0)

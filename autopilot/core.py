@@ -93,6 +93,11 @@ class Autopilot:
     def disarm(self) -> None:
         self.armed = False
 
+    def apply(self, preset: Preset, variant: Variant) -> None:
+        """New gains, thresholds or rule (from the parameter protocol), next step on."""
+        self.preset = preset
+        self.controller.retune(preset, variant)
+
     # -- the step ------------------------------------------------------------
     def flight_step(self, t: float) -> int:
         """Index of the reference sample for sensor time ``t`` (-1 before arming)."""

@@ -12,7 +12,8 @@ If no HIL_SENSOR arrives for ``SENSOR_LOSS_S`` (wall seconds, over the
 ``--speed`` it was started with) it reports sensor loss once and keeps
 waiting (socket timeouts, no busy loop); sensors returning are reported too.
 
-GCS link (this issue: heartbeat only) is added by the GCS-link work.
+GCS links (``autopilot.link.gcs``): heartbeat, commands, parameters,
+telemetry and switch events for every ground station.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import numpy as np
 
 from autopilot.core import Actuation, Autopilot, warm_up
 from autopilot.estimation.estimator import Measurement
+from autopilot.link.gcs import GcsLink, Snapshot
 from autopilot.link.hil import (
     ARMED_FLAG,
     CUSTOM_MODE_FLAG,
@@ -38,6 +40,7 @@ from autopilot.link.hil import (
     sensor_measurements,
 )
 from autopilot.link.udp import Endpoint, mavlink
+from autopilot.parameters import ParameterStore
 from autopilot.params import NOISE_PRESETS, Home, Preset
 from autopilot.supervisor import Law, Variant
 from autopilot.trajectory import make_trajectory
@@ -64,6 +67,7 @@ class AutopilotOptions:
     noise: str = "mems"
     speed: float = 1.0
     log_path: Path | None = None
+    state_dir: Path | None = None
 
 
 class FlightLog:
@@ -98,9 +102,12 @@ class HilAnswerer:
         self.ap, self.home, self.mav = ap, home, mav
         self.f_max = ap.preset.vehicle.rotor_max_thrust_n
         self.pending: list[Measurement] = []
+        self.last_fix = 0
+        self.satellites = 0
 
     def gps(self, msg: Any) -> None:
         self.pending.append(gps_measurement(msg, self.home))
+        self.last_fix, self.satellites = int(msg.fix_type), int(msg.satellites_visible)
 
     def sensor(self, msg: Any) -> tuple[Any, Actuation]:
         """The reply to a (new) HIL_SENSOR, and what the autopilot did."""
@@ -113,6 +120,40 @@ class HilAnswerer:
         mode = CUSTOM_MODE_FLAG | (ARMED_FLAG if act.armed else 0)
         reply = self.mav.hil_actuator_controls_encode(msg.time_usec, controls, mode, LOCKSTEP_FLAG)
         return reply, act
+
+
+def _snapshot(ap: Autopilot, act: Actuation, t: float, answer: HilAnswerer) -> Snapshot:
+    est = ap.estimator
+    sup = act.step.supervision if act.step is not None else None
+    return Snapshot(
+        t=t, armed=act.armed, flying=ap.armed, done=ap.flight_done,
+        state=None if ap.estimate is None else ap.estimate.vector, aligned=est.aligned,
+        healthy=est.healthy if est.aligned else False,
+        p=sup.p if sup else 0.0, psi=sup.psi if sup else 0.0,
+        law=sup.law if sup else ap.controller.supervisor.law,
+        tier=int(sup.tier) if sup else 0, gps_fix=answer.last_fix, satellites=answer.satellites,
+        innovation={k: v.test_ratio for k, v in est.ekf.stats.items()},
+    )  # fmt: skip
+
+
+def _arm_requests(ap: Autopilot, gcs: GcsLink, t: float) -> None:
+    """Carry out an ARM_DISARM the GCS link accepted."""
+    if gcs.arm_request is None:
+        return
+    want, gcs.arm_request = gcs.arm_request, None
+    if want and not ap.armed:
+        if ap.arm(t):
+            gcs.say("armed")
+        else:
+            gcs.say("arming refused: estimator not aligned", mavlink.MAV_SEVERITY_WARNING)
+    elif not want and ap.armed:
+        if gcs.force_disarm:
+            ap.disarm()
+            gcs.say("disarmed (forced)", mavlink.MAV_SEVERITY_WARNING)
+        else:
+            gcs.say(
+                "disarm refused in flight (force: param2 = 21196)", mavlink.MAV_SEVERITY_WARNING
+            )
 
 
 def _truth_from(msg: Any, home: Home) -> np.ndarray:
@@ -137,7 +178,14 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
     ap = Autopilot(preset, opts.variant, traj, NOISE_PRESETS[opts.noise], auto_arm=True)
     sim = Endpoint(opts.sim, SYSTEM_ID, COMPONENT_ID)
     answer = HilAnswerer(ap, opts.home, sim.mav)
-    gcs = [Endpoint(url, SYSTEM_ID, COMPONENT_ID) for url in opts.gcs]
+    params_path = opts.state_dir / "params.json" if opts.state_dir else None
+    store = ParameterStore(preset, opts.variant, params_path)
+    for warning in store.warnings:
+        _say(warning)
+    if store.version:
+        ap.apply(store.preset, store.variant)
+    applied = store.version
+    gcs = GcsLink(opts.gcs, store, opts.home, SYSTEM_ID, COMPONENT_ID)
     log = FlightLog()
     speed = opts.speed if math.isfinite(opts.speed) else 20.0
     loss_wall = SENSOR_LOSS_S / speed
@@ -155,12 +203,16 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
             now = time.monotonic()
             if now >= next_heartbeat:
                 mode = CUSTOM_MODE_FLAG | (ARMED_FLAG if ap.armed else 0)
-                for ep in (sim, *gcs):
-                    ep.mav.heartbeat_send(
-                        mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, mode, 0,
-                        mavlink.MAV_STATE_ACTIVE if ap.armed else mavlink.MAV_STATE_STANDBY,
-                    )  # fmt: skip
+                state = mavlink.MAV_STATE_ACTIVE if ap.armed else mavlink.MAV_STATE_STANDBY
+                sim.mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
+                                       mode, 0, state)  # fmt: skip
                 next_heartbeat = now + HEARTBEAT_S
+            gcs.heartbeat()
+            gcs.poll()
+            if store.version != applied:
+                ap.apply(store.preset, store.variant)
+                applied = store.version
+            _arm_requests(ap, gcs, last_us * 1e-6)
             if not sensors_lost and now - last_sensor > loss_wall and last_us >= 0:
                 sensors_lost = True
                 _say(f"sensor loss: no HIL_SENSOR for {SENSOR_LOSS_S:g} s after "
@@ -185,6 +237,7 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
                     t = m.time_usec * 1e-6
                     last_reply, act = answer.sensor(m)
                     sim.send(last_reply)
+                    gcs.telemetry(_snapshot(ap, act, t, answer))
                     if act.step is not None and ap.estimate is not None:
                         k = ap.flight_step(t)
                         sup = act.step.supervision
@@ -193,12 +246,13 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
                             act.rotor_thrusts_n, [sup.law is Law.GEOMETRIC, sup.p, sup.psi],
                         ]))  # fmt: skip
                         for e in sup.events:
+                            gcs.event(e)
                             log.events.append(e.as_dict())
                             _say(f"t={e.t:.2f} s {e.kind} P={e.p:.3g} Psi={e.psi:.3f} "
                                  f"law={e.law.value} ({e.reason})")  # fmt: skip
     finally:
         if opts.log_path is not None:
             log.save(opts.log_path)
-        for ep in (sim, *gcs):
-            ep.close()
+        sim.close()
+        gcs.close()
     return 0

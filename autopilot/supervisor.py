@@ -251,6 +251,7 @@ class ProactiveIndex:
     """P from successive reference positions (Eq. 35-38), one sample per step."""
 
     def __init__(self, prm: SupervisorParams, ts_s: float, gravity_m_s2: float) -> None:
+        self.ts_s, self.gravity_m_s2 = ts_s, gravity_m_s2
         self._c = np.array(
             [
                 ts_s,
@@ -268,6 +269,15 @@ class ProactiveIndex:
     def reset(self) -> None:
         self._h[:] = 0.0
         self._window[:] = 0.0
+
+    @property
+    def window_size(self) -> int:
+        return int(self._window.size)
+
+    def restore(self, other: ProactiveIndex) -> None:
+        """Take over the history of ``other`` (same window size)."""
+        self._h[:] = other._h
+        self._window[:] = other._window
 
     def update_with_psi(
         self, t_rel: float, state: State, ref: Reference, decay_lambda: float
@@ -360,6 +370,19 @@ class Supervisor:
         self.proactive = ProactiveIndex(prm, ts_s, gravity_m_s2)
         self.events: list[Event] = []
         self.reset()
+
+    def retune(self, prm: SupervisorParams, variant: Variant) -> None:
+        """New thresholds and rule from the next step on; the law in charge and the
+        reference history are kept (the history restarts if N_w changed)."""
+        window = self.proactive
+        self.prm, self.variant = prm, variant
+        self._table = TABLES[variant]
+        self._compiled = _compile(self._table)
+        self._c = (prm.p_th, prm.hysteresis * prm.p_th, prm.psi_high, prm.psi_medium)
+        self._switching = self._table[Law.EULER] != ()
+        self.proactive = ProactiveIndex(prm, window.ts_s, window.gravity_m_s2)
+        if prm.window_n == window.window_size:
+            self.proactive.restore(window)
 
     def reset(self, t0: float = 0.0) -> None:
         """Start over at time ``t0`` [s] (flight start): Euler law, empty history."""

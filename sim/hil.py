@@ -45,7 +45,7 @@ from autopilot.link.process import install_signal_stop
 from autopilot.link.udp import Endpoint
 from autopilot.params import NOISE_PRESETS, Home, get_preset
 from sim.sensors import Reading
-from sim.vehicle import hover_state
+from sim.vehicle import Vehicle, hover_state
 from sim.wind import wind_for
 from sim.world import SimulatedVehicle
 
@@ -170,6 +170,13 @@ def sensor_messages(
     return out
 
 
+def _warm_up(airframe: Any) -> None:
+    """Compile (or load) the vehicle's kernels before the first step waits on them."""
+    v = Vehicle(airframe, hover_state(np.array([0.0, 0.0, -5.0])))
+    v.step(np.full(4, 5.0), 0.01, np.zeros(3))
+    v.specific_force(np.zeros(3))
+
+
 def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
     """Run the vehicle until ``duration_s`` of simulation time, loss, or a signal.
 
@@ -183,6 +190,7 @@ def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
         np.random.default_rng([opts.seed, 1]), opts.run_in_s, wind_for(opts.scenario),
     )  # fmt: skip
     f_max = preset.vehicle.rotor_max_thrust_n
+    _warm_up(preset.vehicle)
     link = Endpoint(opts.connect, SYSTEM_ID, COMPONENT_ID)
     log = _Log()
     timeout_speed = opts.speed if math.isfinite(opts.speed) else MAX_SPEED_FOR_TIMEOUTS
@@ -219,6 +227,11 @@ def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
             msgs = sensor_messages(link.mav, world.sense(t), truth, t_us, opts.home)
             link.send_many(msgs)
             got = False
+            if not holding:
+                # In lockstep no simulation time passes between replies except
+                # while we wait for this one: our own work (a JIT compile, a
+                # busy machine) must not count as the autopilot's silence.
+                last_reply = max(last_reply, time.monotonic())
             deadline = time.monotonic() + (resend_wall if opts.lockstep and not holding else 0.0)
             while True:
                 now = time.monotonic()

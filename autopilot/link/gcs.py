@@ -1,0 +1,354 @@
+"""The ground-station side of the autopilot: identity, commands, parameters, telemetry.
+
+What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
+
+- HEARTBEAT from component 1 at 1 Hz (wall clock): MAV_TYPE_QUADROTOR,
+  MAV_AUTOPILOT_PX4, base_mode CUSTOM_MODE_ENABLED (| SAFETY_ARMED), PX4
+  custom mode (main << 16 | sub << 24), STANDBY on the ground, ACTIVE armed.
+- AUTOPILOT_VERSION on request: our version, capabilities MISSION_INT |
+  COMMAND_INT | PARAM_ENCODE_BYTEWISE | MAVLINK2.
+- COMMAND_LONG / COMMAND_INT: every one gets a COMMAND_ACK addressed to the
+  sender; REQUEST_MESSAGE, SET/GET_MESSAGE_INTERVAL, ARM_DISARM,
+  REQUEST_AUTOPILOT_CAPABILITIES are handled, anything else is UNSUPPORTED.
+- TIMESYNC answered (tc1 = our time in ns, ts1 echoed), PING echoed.
+- Parameters: PARAM_REQUEST_LIST, PARAM_REQUEST_READ (by name or index),
+  PARAM_SET (validated; the PARAM_VALUE reply is the acknowledgement and
+  carries the old value if refused), via :class:`ParameterStore`.
+- Telemetry at PX4's default rates, on the simulation clock: ATTITUDE,
+  ATTITUDE_QUATERNION, GLOBAL_POSITION_INT, LOCAL_POSITION_NED, VFR_HUD,
+  SYS_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION,
+  ESTIMATOR_STATUS; each rate settable with SET_MESSAGE_INTERVAL.
+- Switch telemetry: NAMED_VALUE_FLOAT ``P``, ``Psi``, ``law`` (0 Euler,
+  1 geometric) and ``tier`` (0-2) at 10 Hz, and a STATUSTEXT for every
+  warning, switch and switch-back, with its time, P and Psi.
+
+Several endpoints at once (by default UDP 14550 for ground stations and
+14540 for API clients, as PX4 SITL); each answers on the address that talked.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from autopilot import __version__
+from autopilot.control.rotation import quat_to_euler
+from autopilot.link.hil import ned_to_geodetic
+from autopilot.link.udp import Endpoint, mavlink
+from autopilot.parameters import ParameterStore
+from autopilot.params import Home
+from autopilot.supervisor import Event, Law
+
+__all__ = ["GcsLink", "Snapshot"]
+
+M = mavlink
+CAPABILITIES = (
+    M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+)
+# PX4 custom modes: main mode << 16 | sub mode << 24
+PX4_AUTO = 4
+PX4_AUTO_READY, PX4_AUTO_LOITER, PX4_AUTO_MISSION = 1, 3, 4
+
+#: message id -> default interval [s] (PX4 "normal" stream rates; ours for the switch values)
+DEFAULT_INTERVALS = {
+    M.MAVLINK_MSG_ID_ATTITUDE: 1 / 15,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 1 / 10,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1 / 5,
+    M.MAVLINK_MSG_ID_VFR_HUD: 1 / 4,
+    M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1.0,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    M.MAVLINK_MSG_ID_HOME_POSITION: 2.0,
+    M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 2.0,
+    M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 1 / 10,
+}
+SENSORS = (
+    M.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | M.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | M.MAV_SYS_STATUS_SENSOR_GPS
+)
+
+
+def flight_sw_version() -> int:
+    """major << 24 | minor << 16 | patch << 8 | 255 (official release)."""
+    major, minor, patch = (int(x) for x in __version__.split(".")[:3])
+    return major << 24 | minor << 16 | patch << 8 | 255
+
+
+@dataclass
+class Snapshot:
+    """What telemetry reports at one control step (sim time ``t`` [s])."""
+
+    t: float
+    armed: bool
+    flying: bool
+    done: bool
+    state: np.ndarray | None  # estimate (13,), NED / FRD
+    aligned: bool
+    healthy: bool
+    p: float
+    psi: float
+    law: Law
+    tier: int
+    gps_fix: int
+    satellites: int
+    innovation: dict[str, float]
+
+
+class GcsLink:
+    """All ground-station endpoints of one autopilot."""
+
+    def __init__(
+        self, urls: list[str], params: ParameterStore, home: Home, system_id: int = 1,
+        component_id: int = 1,
+    ) -> None:  # fmt: skip
+        self.endpoints = [Endpoint(u, system_id, component_id) for u in urls]
+        self.params = params
+        self.home = home
+        self.intervals = dict(DEFAULT_INTERVALS)
+        self._next_send: dict[int, float] = {}
+        self._next_heartbeat = 0.0
+        self._t0_wall = time.monotonic()
+        self.arm_request: bool | None = None  # set by ARM_DISARM, read by the autopilot
+        self.force_disarm = False
+        self._snapshot: Snapshot | None = None
+
+    def close(self) -> None:
+        for ep in self.endpoints:
+            ep.close()
+
+    # -- helpers -------------------------------------------------------------
+    def _boot_ms(self, t: float) -> int:
+        return int(t * 1000.0) & 0xFFFFFFFF
+
+    def _all(self, msg: Any) -> None:
+        for ep in self.endpoints:
+            ep.send(msg)
+
+    def custom_mode(self, snap: Snapshot | None) -> int:
+        if snap is None or not snap.armed:
+            sub = PX4_AUTO_READY
+        elif snap.done:
+            sub = PX4_AUTO_LOITER
+        else:
+            sub = PX4_AUTO_MISSION
+        return PX4_AUTO << 16 | sub << 24
+
+    # -- periodic ---------------------------------------------------------------
+    def heartbeat(self) -> None:
+        """HEARTBEAT to every endpoint if a second (wall) has passed."""
+        now = time.monotonic()
+        if now < self._next_heartbeat:
+            return
+        self._next_heartbeat = now + 1.0
+        snap = self._snapshot
+        armed = snap is not None and snap.armed
+        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (M.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+        status = M.MAV_STATE_ACTIVE if armed else M.MAV_STATE_STANDBY
+        for ep in self.endpoints:
+            ep.mav.heartbeat_send(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
+                                  self.custom_mode(snap), status)  # fmt: skip
+
+    def telemetry(self, snap: Snapshot) -> None:
+        """Send every stream that is due at sim time ``snap.t``."""
+        self._snapshot = snap
+        for msg_id, interval in self.intervals.items():
+            if interval <= 0:
+                continue
+            due = self._next_send.get(msg_id, 0.0)
+            if snap.t + 1e-9 < due:
+                continue
+            self._next_send[msg_id] = max(due + interval, snap.t)
+            for msg in self._stream(msg_id, snap):
+                self._all(msg)
+
+    def _stream(self, msg_id: int, s: Snapshot) -> list[Any]:
+        mav = self.endpoints[0].mav if self.endpoints else M.MAVLink(None)
+        ms = self._boot_ms(s.t)
+        if msg_id == M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
+            values = (("P", s.p), ("Psi", s.psi), ("law", float(s.law is Law.GEOMETRIC)),
+                      ("tier", float(s.tier)))  # fmt: skip
+            return [mav.named_value_float_encode(ms, name.encode(), float(v)) for name, v in values]
+        if msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
+            health = SENSORS if s.healthy else SENSORS & ~M.MAV_SYS_STATUS_SENSOR_GPS
+            if s.aligned and s.healthy:
+                health |= M.MAV_SYS_STATUS_PREARM_CHECK
+            return [mav.sys_status_encode(SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK, SENSORS,
+                                          health, 0, 16000, -1, -1, 0, 0, 0, 0, 0, 0)]  # fmt: skip
+        if msg_id == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+            landed = M.MAV_LANDED_STATE_IN_AIR if s.flying else M.MAV_LANDED_STATE_ON_GROUND
+            return [mav.extended_sys_state_encode(M.MAV_VTOL_STATE_UNDEFINED, landed)]
+        if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
+            return [self._home_position(mav)]
+        if msg_id == M.MAVLINK_MSG_ID_ESTIMATOR_STATUS:
+            r = s.innovation
+            flags = M.ESTIMATOR_ATTITUDE | M.ESTIMATOR_VELOCITY_HORIZ | M.ESTIMATOR_POS_HORIZ_ABS
+            return [mav.estimator_status_encode(
+                int(s.t * 1e6), flags if s.aligned else 0, r.get("gps", 0.0), r.get("gps", 0.0),
+                r.get("baro", 0.0), r.get("mag", 0.0), 0.0, 0.0, 0.0, 0.0)]  # fmt: skip
+        if s.state is None:
+            return []
+        x, v, q, w = s.state[0:3], s.state[3:6], s.state[6:10], s.state[10:13]
+        roll, pitch, yaw = quat_to_euler(q)
+        if msg_id == M.MAVLINK_MSG_ID_ATTITUDE:
+            return [mav.attitude_encode(ms, roll, pitch, yaw, *map(float, w))]
+        if msg_id == M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
+            return [mav.attitude_quaternion_encode(ms, float(q[3]), float(q[0]), float(q[1]),
+                                                   float(q[2]), *map(float, w))]  # fmt: skip
+        if msg_id == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            return [mav.local_position_ned_encode(ms, *map(float, x), *map(float, v))]
+        if msg_id in (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_GPS_RAW_INT):
+            lat, lon, alt = ned_to_geodetic(x, self.home)
+            hdg = int(round(math.degrees(yaw) % 360.0 * 100.0))
+            if msg_id == M.MAVLINK_MSG_ID_GPS_RAW_INT:
+                cog = int(round(math.degrees(math.atan2(v[1], v[0])) % 360.0 * 100.0))
+                return [mav.gps_raw_int_encode(
+                    int(s.t * 1e6), s.gps_fix, int(lat * 1e7), int(lon * 1e7), int(alt * 1000),
+                    30, 50, int(math.hypot(v[0], v[1]) * 100), cog, s.satellites)]  # fmt: skip
+            return [mav.global_position_int_encode(
+                ms, int(lat * 1e7), int(lon * 1e7), int(alt * 1000), int(-x[2] * 1000),
+                *(int(c * 100) for c in v), hdg)]  # fmt: skip
+        if msg_id == M.MAVLINK_MSG_ID_VFR_HUD:
+            return [mav.vfr_hud_encode(0.0, float(math.hypot(v[0], v[1])),
+                                       int(math.degrees(yaw) % 360), 0, float(-x[2]),
+                                       float(-v[2]))]  # fmt: skip
+        return []
+
+    def _home_position(self, mav: Any) -> Any:
+        h = self.home
+        return mav.home_position_encode(int(h.lat_deg * 1e7), int(h.lon_deg * 1e7),
+                                        int(h.alt_m * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
+                                        0.0, 0.0, 0.0)  # fmt: skip
+
+    def event(self, e: Event) -> None:
+        """A STATUSTEXT (severity NOTICE) for a supervisor event."""
+        text = f"{e.kind} t={e.t:.2f}s P={e.p:.3g} Psi={e.psi:.2f} {e.law.value}"[:50]
+        sev = M.MAV_SEVERITY_WARNING if e.kind == "warning" else M.MAV_SEVERITY_NOTICE
+        for ep in self.endpoints:
+            ep.mav.statustext_send(sev, text.encode())
+
+    def say(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
+        for ep in self.endpoints:
+            ep.mav.statustext_send(severity, text[:50].encode())
+
+    # -- incoming ------------------------------------------------------------------
+    def poll(self) -> None:
+        """Handle whatever the ground stations sent (no waiting)."""
+        for ep in self.endpoints:
+            for _ in range(50):  # bounded per call: a flood cannot starve the control loop
+                msgs = ep.recv(0.0)
+                if not msgs:
+                    break
+                for m in msgs:
+                    self._handle(ep, m)
+
+    def _handle(self, ep: Endpoint, m: Any) -> None:
+        kind = m.get_type()
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            self._command(ep, m)
+        elif kind == "PARAM_REQUEST_LIST":
+            for i in range(self.params.count):
+                self._param_value(ep, self.params.defs[i].name)
+        elif kind == "PARAM_REQUEST_READ":
+            self._param_read(ep, m)
+        elif kind == "PARAM_SET":
+            self._param_set(ep, m)
+        elif kind == "TIMESYNC" and m.tc1 == 0:
+            ep.mav.timesync_send(time.monotonic_ns(), m.ts1)
+        elif kind == "PING" and m.target_system == 0:
+            ep.mav.ping_send(m.time_usec, m.seq, m.get_srcSystem(), m.get_srcComponent())
+
+    # parameters
+    def _param_value(self, ep: Endpoint, name: str) -> None:
+        value, ptype = self.params.encode(name)
+        ep.mav.param_value_send(name.encode(), value, ptype, self.params.count,
+                                self.params.index(name))  # fmt: skip
+
+    def _param_read(self, ep: Endpoint, m: Any) -> None:
+        if m.param_index >= 0:
+            if m.param_index < self.params.count:
+                self._param_value(ep, self.params.defs[m.param_index].name)
+            return
+        name = _param_name(m.param_id)
+        if name in self.params._by_name:
+            self._param_value(ep, name)
+
+    def _param_set(self, ep: Endpoint, m: Any) -> None:
+        name = _param_name(m.param_id)
+        if name not in self.params._by_name:
+            return  # PX4 stays silent on unknown names; the client times out
+        value = self.params.decode(name, m.param_value, m.param_type)
+        reason = self.params.set(name, value)
+        self._param_value(ep, name)  # the new value, or the old one if refused
+        if reason:
+            self.say(f"param refused: {reason}", M.MAV_SEVERITY_WARNING)
+
+    # commands
+    def _command(self, ep: Endpoint, m: Any) -> None:
+        cmd = m.command
+        result = M.MAV_RESULT_UNSUPPORTED
+        then: list[Any] = []  # sent after the COMMAND_ACK, as clients expect
+        p = (m.param1, m.param2, m.param3, m.param4)
+        if cmd == M.MAV_CMD_REQUEST_MESSAGE:
+            result, then = self._request_message(ep, p[0])
+        elif cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            result, then = self._request_message(ep, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+        elif cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            result = self._set_interval(int(p[0]) if math.isfinite(p[0]) else -1, p[1])
+        elif cmd == M.MAV_CMD_GET_MESSAGE_INTERVAL:
+            msg_id = int(p[0]) if math.isfinite(p[0]) else -1
+            interval = self.intervals.get(msg_id)
+            us = -1 if interval is None or interval <= 0 else int(interval * 1e6)
+            then = [ep.mav.message_interval_encode(msg_id, us)]
+            result = M.MAV_RESULT_ACCEPTED
+        elif cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            self.arm_request = p[0] > 0.5
+            self.force_disarm = int(p[1]) == 21196
+            result = M.MAV_RESULT_ACCEPTED  # the autopilot may still refuse: see its STATUSTEXT
+        ep.mav.command_ack_send(cmd, result, 0, 0, m.get_srcSystem(), m.get_srcComponent())
+        for msg in then:
+            ep.send(msg)
+
+    def _request_message(self, ep: Endpoint, raw_id: float) -> tuple[int, list[Any]]:
+        msg_id = int(raw_id) if math.isfinite(raw_id) else -1
+        if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            version = ep.mav.autopilot_version_encode(
+                CAPABILITIES, flight_sw_version(), 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 1
+            )
+            return M.MAV_RESULT_ACCEPTED, [version]
+        if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
+            return M.MAV_RESULT_ACCEPTED, [self._home_position(ep.mav)]
+        if msg_id in self.intervals and self._snapshot is not None:
+            return M.MAV_RESULT_ACCEPTED, self._stream(msg_id, self._snapshot)
+        return M.MAV_RESULT_UNSUPPORTED, []
+
+    def _set_interval(self, msg_id: int, interval_us: float) -> int:
+        if msg_id not in DEFAULT_INTERVALS or not math.isfinite(interval_us):
+            return (
+                M.MAV_RESULT_UNSUPPORTED if msg_id not in DEFAULT_INTERVALS else M.MAV_RESULT_DENIED
+            )
+        if interval_us == 0:
+            self.intervals[msg_id] = DEFAULT_INTERVALS[msg_id]
+        elif interval_us < 0:
+            self.intervals[msg_id] = -1.0
+        else:
+            self.intervals[msg_id] = interval_us * 1e-6
+        self._next_send.pop(msg_id, None)
+        return M.MAV_RESULT_ACCEPTED
+
+
+def _param_name(raw: Any) -> str:
+    """param_id as text: null-padded, no terminator when it is 16 characters."""
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", errors="replace")
+    return str(raw).split("\x00", 1)[0]

@@ -18,6 +18,9 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   ATTITUDE_QUATERNION, GLOBAL_POSITION_INT, LOCAL_POSITION_NED, VFR_HUD,
   SYS_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION,
   ESTIMATOR_STATUS; each rate settable with SET_MESSAGE_INTERVAL.
+- Missions: the full upload/download/clear/set-current protocol with
+  re-requests and timeouts (``autopilot.flight.mission``), MISSION_CURRENT at
+  1 Hz. (Flying an uploaded mission is the next step.)
 - Switch telemetry: NAMED_VALUE_FLOAT ``P``, ``Psi``, ``law`` (0 Euler,
   1 geometric) and ``tier`` (0-2) at 10 Hz, and a STATUSTEXT for every
   warning, switch and switch-back, with its time, P and Psi.
@@ -37,6 +40,7 @@ import numpy as np
 
 from autopilot import __version__
 from autopilot.control.rotation import quat_to_euler
+from autopilot.flight.mission import MissionServer
 from autopilot.link.hil import ned_to_geodetic
 from autopilot.link.udp import Endpoint, mavlink
 from autopilot.parameters import ParameterStore
@@ -69,6 +73,7 @@ DEFAULT_INTERVALS = {
     M.MAVLINK_MSG_ID_HOME_POSITION: 2.0,
     M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 2.0,
     M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 1 / 10,
+    M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
 }
 SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO
@@ -119,6 +124,8 @@ class GcsLink:
         self._next_send: dict[int, float] = {}
         self._next_heartbeat = 0.0
         self._t0_wall = time.monotonic()
+        self.missions = MissionServer()
+        self._mission_ep: Endpoint | None = None  # where the upload in progress came from
         self.arm_request: bool | None = None  # set by ARM_DISARM, read by the autopilot
         self.force_disarm = False
         self._snapshot: Snapshot | None = None
@@ -190,6 +197,8 @@ class GcsLink:
             return [mav.extended_sys_state_encode(M.MAV_VTOL_STATE_UNDEFINED, landed)]
         if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
             return [self._home_position(mav)]
+        if msg_id == M.MAVLINK_MSG_ID_MISSION_CURRENT:
+            return [self._mission_current(mav, s)]
         if msg_id == M.MAVLINK_MSG_ID_ESTIMATOR_STATUS:
             r = s.innovation
             flags = M.ESTIMATOR_ATTITUDE | M.ESTIMATOR_VELOCITY_HORIZ | M.ESTIMATOR_POS_HORIZ_ABS
@@ -224,6 +233,16 @@ class GcsLink:
                                        float(-v[2]))]  # fmt: skip
         return []
 
+    def _mission_current(self, mav: Any, s: Snapshot | None) -> Any:
+        ms = self.missions
+        if not ms.items:
+            state = M.MISSION_STATE_NO_MISSION
+        elif s is not None and s.armed:
+            state = M.MISSION_STATE_COMPLETE if s.done else M.MISSION_STATE_ACTIVE
+        else:
+            state = M.MISSION_STATE_NOT_STARTED
+        return mav.mission_current_encode(ms.current, len(ms.items), state, 0)
+
     def _home_position(self, mav: Any) -> Any:
         h = self.home
         return mav.home_position_encode(int(h.lat_deg * 1e7), int(h.lon_deg * 1e7),
@@ -243,14 +262,19 @@ class GcsLink:
 
     # -- incoming ------------------------------------------------------------------
     def poll(self) -> None:
-        """Handle whatever the ground stations sent (no waiting)."""
+        """Handle whatever the ground stations sent (no waiting); mission re-requests."""
+        if self._mission_ep is not None:
+            self._reply(self._mission_ep, self.missions.tick(time.monotonic()))
+            if self.missions.upload is None:
+                self._mission_done(self._mission_ep)
         for ep in self.endpoints:
             for _ in range(50):  # bounded per call: a flood cannot starve the control loop
                 msgs = ep.recv(0.0)
                 if not msgs:
                     break
-                for m in msgs:
-                    self._handle(ep, m)
+                with ep.answering(ep.last_sender):
+                    for m in msgs:
+                        self._handle(ep, m)
 
     def _handle(self, ep: Endpoint, m: Any) -> None:
         kind = m.get_type()
@@ -263,10 +287,45 @@ class GcsLink:
             self._param_read(ep, m)
         elif kind == "PARAM_SET":
             self._param_set(ep, m)
+        elif kind.startswith("MISSION_"):
+            self._mission(ep, m, kind)
         elif kind == "TIMESYNC" and m.tc1 == 0:
             ep.mav.timesync_send(time.monotonic_ns(), m.ts1)
         elif kind == "PING" and m.target_system == 0:
             ep.mav.ping_send(m.time_usec, m.seq, m.get_srcSystem(), m.get_srcComponent())
+
+    # missions
+    def _reply(self, ep: Endpoint, out: list[tuple[str, dict]]) -> None:
+        for name, kwargs in out:
+            getattr(ep.mav, name + "_send")(**kwargs)
+
+    def _mission(self, ep: Endpoint, m: Any, kind: str) -> None:
+        peer = (m.get_srcSystem(), m.get_srcComponent())
+        ms = self.missions
+        now = time.monotonic()
+        if kind == "MISSION_COUNT":
+            self._reply(ep, ms.on_count(m, peer, now))
+            self._mission_ep = ep if ms.upload is not None else self._mission_ep
+            if ms.upload is None:
+                self._mission_done(ep)
+        elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            self._reply(ep, ms.on_item(m, peer, now))
+            if ms.upload is None:
+                self._mission_done(ep)
+        elif kind == "MISSION_REQUEST_LIST":
+            self._reply(ep, ms.on_request_list(m, peer))
+        elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            self._reply(ep, ms.on_request(m, peer, as_int=kind == "MISSION_REQUEST_INT"))
+        elif kind == "MISSION_CLEAR_ALL":
+            self._reply(ep, ms.on_clear(m, peer))
+        elif kind == "MISSION_SET_CURRENT" and ms.set_current(int(m.seq)):
+            ep.send(self._mission_current(ep.mav, self._snapshot))
+
+    def _mission_done(self, ep: Endpoint) -> None:
+        if self._mission_ep is not None and self.missions.last_result:
+            self.say(self.missions.last_result)
+            self.missions.last_result = ""
+        self._mission_ep = None
 
     # parameters
     def _param_value(self, ep: Endpoint, name: str) -> None:
@@ -311,6 +370,10 @@ class GcsLink:
             us = -1 if interval is None or interval <= 0 else int(interval * 1e6)
             then = [ep.mav.message_interval_encode(msg_id, us)]
             result = M.MAV_RESULT_ACCEPTED
+        elif cmd == M.MAV_CMD_DO_SET_MISSION_CURRENT:
+            ok = math.isfinite(p[0]) and self.missions.set_current(int(p[0]))
+            result = M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED
+            then = [self._mission_current(ep.mav, self._snapshot)] if ok else []
         elif cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
             self.arm_request = p[0] > 0.5
             self.force_disarm = int(p[1]) == 21196

@@ -23,6 +23,7 @@ import os
 import select
 import socket
 import time
+from collections.abc import Iterator
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -78,6 +79,7 @@ class Endpoint:
         self._rx.robust_parsing = True
         self.bad_frames = 0
         self.frames_in = 0
+        self.last_sender: tuple[str, int] | None = None
 
     @property
     def local_address(self) -> tuple[str, int]:
@@ -129,7 +131,20 @@ class Endpoint:
                 return []
         if self.kind == "udpin":
             self.peer = addr
+        self.last_sender = addr
         return self.parse(data)
+
+    @contextlib.contextmanager
+    def answering(self, addr: tuple[str, int] | None) -> Iterator[None]:
+        """Within the block, whatever is sent goes to ``addr`` (the requester),
+        not the configured peer: a second ground station gets its own answers."""
+        saved = self.peer
+        if addr is not None:
+            self.peer = addr
+        try:
+            yield
+        finally:
+            self.peer = saved if self.kind == "udpout" else self.peer
 
     def parse(self, data: bytes) -> list[Any]:
         """All good frames of one datagram, parsed with a fresh parser state."""

@@ -1,0 +1,1 @@
+"""Flight logic: missions (and, next, modes and failsafes); no I/O."""

@@ -1,0 +1,139 @@
+"""Mission protocol against pymavlink ground stations over UDP on 127.0.0.1."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+
+import autopilot.link.udp  # noqa: F401  (MAVLink 2 before pymavlink loads)
+from gcs.sitl import Sitl, SitlConfig
+from pymavlink import mavutil
+
+M = mavutil.mavlink
+HOME = (47.397742, 8.545594)
+
+
+@pytest.fixture(scope="module")
+def gcs() -> Iterator[tuple[Any, Sitl]]:
+    conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190)
+    port = conn.port.getsockname()[1]
+    cfg = SitlConfig(fly="T2", speed="1", gcs=[f"udpout:127.0.0.1:{port}"], duration_s=600.0)
+    with Sitl(cfg) as sitl:
+        assert conn.wait_heartbeat(timeout=30) is not None, sitl.text("autopilot")
+        yield conn, sitl
+    conn.close()
+
+
+def _items(n: int, command_at: dict[int, int] | None = None, frame: int = 6) -> list[Any]:
+    out = []
+    for seq in range(n):
+        cmd = M.MAV_CMD_NAV_TAKEOFF if seq == 0 else M.MAV_CMD_NAV_WAYPOINT
+        cmd = (command_at or {}).get(seq, cmd)
+        lat = int((HOME[0] + 1e-5 * seq) * 1e7)
+        lon = int((HOME[1] + 2e-5 * seq) * 1e7)
+        out.append(M.MAVLink_mission_item_int_message(
+            1, 1, seq, frame, cmd, 1 if seq == 0 else 0, 1, 0.0, 0.5, 0.0, float("nan"),
+            lat, lon, 5.0 + seq * 0.1, 0))  # fmt: skip
+    return out
+
+
+def _wait(conn: Any, kind: str | list[str], timeout: float = 5.0) -> Any:
+    return conn.recv_match(type=kind, blocking=True, timeout=timeout)
+
+
+def _upload(conn: Any, items: list[Any], skip_first_request_of: int | None = None) -> int:
+    conn.mav.mission_count_send(1, 1, len(items), 0)
+    skipped = False
+    end = time.monotonic() + 20
+    while time.monotonic() < end:
+        m = _wait(conn, ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"])
+        if m is None:
+            continue
+        if m.get_type() == "MISSION_ACK":
+            return int(m.type)
+        if m.seq == skip_first_request_of and not skipped:
+            skipped = True  # as if this request were lost
+            continue
+        conn.mav.send(items[m.seq])
+    raise TimeoutError("no MISSION_ACK")
+
+
+def _download(conn: Any) -> list[Any]:
+    conn.mav.mission_request_list_send(1, 1, 0)
+    count = _wait(conn, "MISSION_COUNT").count
+    got = []
+    for seq in range(count):
+        conn.mav.mission_request_int_send(1, 1, seq, 0)
+        got.append(_wait(conn, "MISSION_ITEM_INT"))
+    conn.mav.mission_ack_send(1, 1, 0, 0)
+    return got
+
+
+def _same(a: list[Any], b: list[Any]) -> bool:
+    keys = ("seq", "frame", "command", "x", "y", "autocontinue")
+    return len(a) == len(b) and all(
+        all(getattr(x, k) == getattr(y, k) for k in keys) and abs(x.z - y.z) < 1e-4
+        for x, y in zip(a, b, strict=True)
+    )
+
+
+def test_upload_download_round_trip(gcs: tuple[Any, Sitl]) -> None:
+    conn, _ = gcs
+    items = _items(25)
+    assert _upload(conn, items) == M.MAV_MISSION_ACCEPTED
+    assert _same(_download(conn), items)
+    cur = _wait(conn, "MISSION_CURRENT")
+    assert cur.total == 25
+
+
+def test_lost_request_is_sent_again(gcs: tuple[Any, Sitl]) -> None:
+    conn, _ = gcs
+    items = _items(8)
+    assert _upload(conn, items, skip_first_request_of=3) == M.MAV_MISSION_ACCEPTED
+    assert _same(_download(conn), items)
+
+
+def test_unsupported_item_rejected_old_mission_intact(gcs: tuple[Any, Sitl]) -> None:
+    conn, _ = gcs
+    good = _items(6)
+    assert _upload(conn, good) == M.MAV_MISSION_ACCEPTED
+    bad = _items(6, command_at={4: M.MAV_CMD_DO_SET_SERVO})
+    assert _upload(conn, bad) == M.MAV_MISSION_UNSUPPORTED
+    assert _same(_download(conn), good)
+    bad_frame = _items(6, frame=M.MAV_FRAME_BODY_FRD)
+    assert _upload(conn, bad_frame) == M.MAV_MISSION_UNSUPPORTED_FRAME
+    assert _same(_download(conn), good)
+
+
+def test_count_zero_clears(gcs: tuple[Any, Sitl]) -> None:
+    conn, _ = gcs
+    assert _upload(conn, _items(3)) == M.MAV_MISSION_ACCEPTED
+    conn.mav.mission_count_send(1, 1, 0, 0)
+    assert _wait(conn, "MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
+    assert _download(conn) == []
+
+
+def test_second_uploader_denied_and_stalled_upload_cancelled(gcs: tuple[Any, Sitl]) -> None:
+    conn, _ = gcs
+    good = _items(4)
+    assert _upload(conn, good) == M.MAV_MISSION_ACCEPTED
+    conn.mav.mission_count_send(1, 1, 5, 0)  # then never answers its requests
+    assert _wait(conn, "MISSION_REQUEST_INT") is not None
+    ap_addr = next(iter(conn.clients))  # the autopilot, as our udpin socket learnt it
+    other = mavutil.mavlink_connection(f"udpout:{ap_addr[0]}:{ap_addr[1]}", source_system=254,
+                                       source_component=190)  # fmt: skip
+    try:
+        other.mav.mission_count_send(1, 1, 3, 0)
+        ack = other.recv_match(type="MISSION_ACK", blocking=True, timeout=5)
+        assert ack is not None and ack.type == M.MAV_MISSION_DENIED
+    finally:
+        other.close()
+    ack = None
+    end = time.monotonic() + 10  # 5 re-requests at 0.25 s, then the vehicle gives up
+    while time.monotonic() < end and ack is None:
+        ack = conn.recv_match(type="MISSION_ACK", blocking=True, timeout=0.5)
+    assert ack is not None and ack.type == M.MAV_MISSION_OPERATION_CANCELLED
+    assert _same(_download(conn), good)

@@ -7,10 +7,10 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
+from pymavlink import mavutil
 
 import autopilot.link.udp  # noqa: F401  (MAVLink 2 before pymavlink loads)
 from gcs.sitl import Sitl, SitlConfig
-from pymavlink import mavutil
 
 M = mavutil.mavlink
 HOME = (47.397742, 8.545594)

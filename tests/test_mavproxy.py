@@ -1,0 +1,99 @@
+"""MAVProxy, headless, as a user drives it: wp load / wp list, param set / show, mode, arm."""
+
+from __future__ import annotations
+
+import queue
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from pymavlink import mavutil, mavwp
+
+import autopilot.link.udp  # noqa: F401  (MAVLink 2 before pymavlink loads)
+from gcs.sitl import Sitl, SitlConfig
+
+MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")
+pytestmark = pytest.mark.skipif(not Path(MAVPROXY).exists(), reason="MAVProxy not installed")
+
+
+class _Console:
+    """MAVProxy with stdin commands and its output read line by line."""
+
+    def __init__(self, port: int, cwd: Path) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, MAVPROXY, f"--master=udpin:127.0.0.1:{port}", "--nowait"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+            text=True, cwd=cwd, bufsize=1,
+        )  # fmt: skip
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.seen: list[str] = []
+        threading.Thread(target=self._pump, daemon=True).start()
+
+    def _pump(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.put(line)
+
+    def send(self, command: str) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(command + "\n")
+        self.proc.stdin.flush()
+
+    def expect(self, text: str, timeout: float = 30.0) -> str:
+        end = time.monotonic() + timeout
+        for line in self.seen:
+            if text in line:
+                self.seen.remove(line)
+                return line
+        while time.monotonic() < end:
+            try:
+                line = self.lines.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if text in line:
+                return line
+            self.seen.append(line)
+        raise AssertionError(f"MAVProxy never printed {text!r}; it printed:\n" + "".join(self.seen))
+
+    def close(self) -> None:
+        self.proc.kill()
+        self.proc.wait(timeout=10)
+
+
+def test_mavproxy_session(tmp_path: Path) -> None:
+    probe = mavutil.mavlink_connection("udpin:127.0.0.1:0")  # find a free port
+    port = probe.port.getsockname()[1]
+    probe.close()
+    wp = mavwp.MAVWPLoader()
+    for seq in range(5):
+        cmd = 22 if seq == 0 else 16
+        wp.add(mavutil.mavlink.MAVLink_mission_item_message(
+            1, 1, seq, 3, cmd, 0, 1, 0, 0, 0, 0, 47.397742 + 1e-5 * seq, 8.545594, 5.0))  # fmt: skip
+    mission = tmp_path / "m.waypoints"
+    wp.save(str(mission))
+    cfg = SitlConfig(fly="T2", speed="1", gcs=[f"udpout:127.0.0.1:{port}"], duration_s=600.0)
+    with Sitl(cfg):
+        mp = _Console(port, tmp_path)
+        try:
+            mp.expect("Detected vehicle 1:1")
+            mp.expect("Mode MISSION")  # PX4 AUTO.MISSION decoded once it flies its reference
+            mp.expect("Received", timeout=60)  # "Received N parameters"
+            mp.send(f"wp load {mission}")
+            mp.expect("Sent all 5 waypoints")
+            mp.expect("ACCEPTED")
+            mp.send("wp list")
+            mp.expect("Requesting 5 waypoints")
+            mp.send("param set SW_REARM 2.5")
+            time.sleep(1.0)
+            mp.send("param show SW_REARM")
+            assert "2.5" in mp.expect("SW_REARM")
+            mp.send("mode")
+            mp.expect("Available modes")
+            mp.send("arm throttle")
+            mp.expect("COMPONENT_ARM_DISARM: ACCEPTED")
+        finally:
+            mp.close()

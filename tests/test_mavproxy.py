@@ -71,8 +71,11 @@ def test_mavproxy_session(tmp_path: Path) -> None:
     wp = mavwp.MAVWPLoader()
     for seq in range(5):
         cmd = 22 if seq == 0 else 16
-        wp.add(mavutil.mavlink.MAVLink_mission_item_message(
-            1, 1, seq, 3, cmd, 0, 1, 0, 0, 0, 0, 47.397742 + 1e-5 * seq, 8.545594, 5.0))  # fmt: skip
+        lat = 47.397742 + 1e-5 * seq
+        item = mavutil.mavlink.MAVLink_mission_item_message(
+            1, 1, seq, 3, cmd, 0, 1, 0, 0, 0, 0, lat, 8.545594, 5.0
+        )
+        wp.add(item)
     mission = tmp_path / "m.waypoints"
     wp.save(str(mission))
     cfg = SitlConfig(fly="T2", speed="1", gcs=[f"udpout:127.0.0.1:{port}"], duration_s=600.0)

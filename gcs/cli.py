@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import sys
+from pathlib import Path
 
 import click
 
@@ -16,6 +17,9 @@ from autopilot.link.process import SPEED, HomeType
 from autopilot.params import NOISE_PRESETS, PRESETS
 from autopilot.supervisor import Variant
 from autopilot.trajectory import TRAJECTORIES, make_trajectory
+from gcs.link import LinkError, clear_mission, download_mission, upload_mission
+from gcs.link import connect as connect_vehicle
+from gcs.missionfile import FileItem, MissionFile, MissionFileError, make_mission, read, write
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -119,6 +123,101 @@ def sitl(
     raise SystemExit(code)
 
 
+CONNECT = click.option(
+    "--connect", default="udpin:0.0.0.0:14550", show_default=True,
+    help="pymavlink connection string of the vehicle link.",
+)  # fmt: skip
+TIMEOUT = click.option("--timeout", type=float, default=10.0, show_default=True,
+                       help="Seconds to wait for the vehicle.")  # fmt: skip
+
+
+@cli.group()
+def mission() -> None:
+    """Mission files and the vehicle's mission: make, show, upload, download, clear."""
+
+
+@mission.command("make")
+@click.argument("name", type=click.Choice(list(TRAJECTORIES), case_sensitive=False))
+@click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--step",
+    type=click.FloatRange(0.05, 10.0),
+    default=0.5,
+    show_default=True,
+    help="Seconds of the reference between waypoints.",
+)
+def mission_make(name: str, file: Path, step: float) -> None:
+    """Write trajectory NAME as a mission FILE (.waypoints: QGC WPL 110; .plan: QGC plan).
+
+    \b
+    Example:
+      gcs mission make T2 mission_files/T2.waypoints
+    """
+    m = make_mission(name.upper(), step)
+    write(file, m)
+    click.echo(f"wrote {file}: {len(m.items)} items ({m.notes[0]})")
+
+
+@mission.command("show")
+@click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
+def mission_show(file: Path) -> None:
+    """Print the items of a mission FILE."""
+    m = read(file)
+    for note in m.notes:
+        click.echo(f"note: {note}")
+    for i, it in enumerate(m.items):
+        p = " ".join(f"{v:g}" for v in it.params)
+        click.echo(f"{i:4d} cmd {it.command:3d} frame {it.frame} p [{p}] "
+                   f"{it.lat:.7f} {it.lon:.7f} {it.alt:.2f}")  # fmt: skip
+
+
+@mission.command("upload")
+@click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
+@CONNECT
+@TIMEOUT
+def mission_upload(file: Path, connect: str, timeout: float) -> None:
+    """Upload a mission FILE to the vehicle (the file is checked before anything is sent)."""
+    m = read(file)
+    for note in m.notes:
+        click.echo(f"note: {note}")
+    conn = connect_vehicle(connect, timeout)
+    try:
+        upload_mission(conn, m.items, timeout)
+    finally:
+        conn.close()
+    click.echo(f"uploaded {len(m.items)} items")
+
+
+@mission.command("download")
+@click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
+@CONNECT
+@TIMEOUT
+def mission_download(file: Path, connect: str, timeout: float) -> None:
+    """Download the vehicle's mission into FILE."""
+    conn = connect_vehicle(connect, timeout)
+    try:
+        msgs = download_mission(conn, timeout)
+    finally:
+        conn.close()
+    items = [FileItem(m.frame, m.command, (m.param1, m.param2, m.param3, m.param4),
+                      m.x * 1e-7, m.y * 1e-7, m.z, m.autocontinue) for m in msgs]  # fmt: skip
+    write(file, MissionFile(items))
+    click.echo(f"downloaded {len(items)} items to {file}")
+
+
+@mission.command("clear")
+@CONNECT
+@TIMEOUT
+def mission_clear(connect: str, timeout: float) -> None:
+    """Clear the vehicle's mission."""
+    conn = connect_vehicle(connect, timeout)
+    try:
+        clear_mission(conn, timeout)
+    finally:
+        conn.close()
+    click.echo("mission cleared")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: usage errors give one line and exit code 2."""
     try:
@@ -126,6 +225,12 @@ def main(argv: list[str] | None = None) -> int:
     except click.UsageError as exc:
         click.echo(f"gcs: error: {exc.format_message()}", err=True)
         return 2
+    except MissionFileError as exc:
+        click.echo(f"gcs: error: {exc}", err=True)
+        return 2
+    except LinkError as exc:
+        click.echo(f"gcs: error: {exc}", err=True)
+        return 1
     except SystemExit as exc:
         return int(exc.code or 0)
     return 0

@@ -16,6 +16,7 @@ from pymavlink import mavutil, mavwp
 import autopilot.link.udp  # noqa: F401  (MAVLink 2 before pymavlink loads)
 from gcs.sitl import Sitl, SitlConfig
 
+ROOT = Path(__file__).resolve().parents[1]
 MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")
 pytestmark = pytest.mark.skipif(not Path(MAVPROXY).exists(), reason="MAVProxy not installed")
 
@@ -90,6 +91,10 @@ def test_mavproxy_session(tmp_path: Path) -> None:
             mp.expect("ACCEPTED")
             mp.send("wp list")
             mp.expect("Requesting 5 waypoints")
+            # a file written by `gcs mission make` loads too (86 items, speed items included)
+            mp.send(f"wp load {ROOT / 'mission_files' / 'T4.waypoints'}")
+            mp.expect("Sent all 86 waypoints")
+            mp.expect("mission of 86 items accepted")
             mp.send("param set SW_REARM 2.5")
             time.sleep(1.0)
             mp.send("param show SW_REARM")

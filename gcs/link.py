@@ -1,0 +1,99 @@
+"""The ground station's side of MAVLink: connect, and the mission protocol as a client.
+
+Connections are pymavlink's (``udpin:0.0.0.0:14550`` waits for the vehicle's
+heartbeats, as QGroundControl does). Every wait has a timeout; an upload
+re-sends the count, and answers every item request, until the vehicle acks.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+from pymavlink import mavutil
+
+import autopilot.link.udp  # noqa: F401  (MAVLink 2 before pymavlink loads)
+from gcs.missionfile import FileItem
+
+__all__ = ["LinkError", "connect", "download_mission", "upload_mission"]
+
+M = mavutil.mavlink
+ACK_NAMES = {value: entry.name for value, entry in M.enums["MAV_MISSION_RESULT"].items()}
+
+
+class LinkError(RuntimeError):
+    """The vehicle did not answer, or refused."""
+
+
+def connect(url: str, timeout_s: float) -> Any:
+    """A pymavlink connection that has heard the autopilot's heartbeat."""
+    try:
+        conn = mavutil.mavlink_connection(url, source_system=255, source_component=190)
+    except (OSError, ValueError) as exc:
+        raise LinkError(f"cannot open {url}: {exc}") from None
+    hb = conn.wait_heartbeat(timeout=timeout_s)
+    if hb is None:
+        conn.close()
+        raise LinkError(f"no vehicle heartbeat on {url} within {timeout_s:g} s")
+    return conn
+
+
+def _to_msg(seq: int, it: FileItem) -> Any:
+    def deg(v: float) -> int:
+        return int(round(v * 1e7)) if math.isfinite(v) else 0
+
+    return M.MAVLink_mission_item_int_message(
+        1, 1, seq, it.frame, it.command, 1 if seq == 0 else 0, it.autocontinue,
+        *it.params, deg(it.lat), deg(it.lon), it.alt, 0,
+    )  # fmt: skip
+
+
+def upload_mission(conn: Any, items: list[FileItem], timeout_s: float = 10.0) -> None:
+    """Upload ``items``; raises :class:`LinkError` with the vehicle's MISSION_ACK reason."""
+    msgs = [_to_msg(i, it) for i, it in enumerate(items)]
+    target = conn.target_system, conn.target_component or 1
+    conn.mav.mission_count_send(*target, len(msgs), 0)
+    last = time.monotonic()
+    while time.monotonic() - last < timeout_s:
+        m = conn.recv_match(type=["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"],
+                            blocking=True, timeout=0.5)  # fmt: skip
+        if m is None:
+            continue
+        last = time.monotonic()
+        if m.get_type() == "MISSION_ACK":
+            if m.type != M.MAV_MISSION_ACCEPTED:
+                raise LinkError(f"vehicle refused the mission: {ACK_NAMES.get(m.type, m.type)}")
+            return
+        if 0 <= m.seq < len(msgs):
+            conn.mav.send(msgs[m.seq])
+    raise LinkError(f"mission upload: no answer for {timeout_s:g} s")
+
+
+def download_mission(conn: Any, timeout_s: float = 10.0) -> list[Any]:
+    """The vehicle's mission as MISSION_ITEM_INT messages."""
+    target = conn.target_system, conn.target_component or 1
+    conn.mav.mission_request_list_send(*target, 0)
+    count = conn.recv_match(type="MISSION_COUNT", blocking=True, timeout=timeout_s)
+    if count is None:
+        raise LinkError("mission download: no MISSION_COUNT")
+    items = []
+    for seq in range(count.count):
+        for _ in range(5):
+            conn.mav.mission_request_int_send(*target, seq, 0)
+            m = conn.recv_match(type="MISSION_ITEM_INT", blocking=True, timeout=1.0)
+            if m is not None and m.seq == seq:
+                items.append(m)
+                break
+        else:
+            raise LinkError(f"mission download: item {seq} never came")
+    conn.mav.mission_ack_send(*target, M.MAV_MISSION_ACCEPTED, 0)
+    return items
+
+
+def clear_mission(conn: Any, timeout_s: float = 5.0) -> None:
+    target = conn.target_system, conn.target_component or 1
+    conn.mav.mission_clear_all_send(*target, 0)
+    ack = conn.recv_match(type="MISSION_ACK", blocking=True, timeout=timeout_s)
+    if ack is None or ack.type != M.MAV_MISSION_ACCEPTED:
+        raise LinkError("the vehicle did not clear its mission")

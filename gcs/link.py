@@ -13,7 +13,6 @@ from typing import Any
 
 from pymavlink import mavutil
 
-import autopilot.link.udp  # noqa: F401  (MAVLink 2 before pymavlink loads)
 from gcs.missionfile import FileItem
 
 __all__ = ["LinkError", "connect", "download_mission", "upload_mission"]

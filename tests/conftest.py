@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import os
 
-import pytest
-
+os.environ.setdefault("MAVLINK20", "1")  # pymavlink speaks MAVLink 2 in every test
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+import pytest  # noqa: E402
 
 from autopilot.params import Preset, get_preset  # noqa: E402
 

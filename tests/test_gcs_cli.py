@@ -9,7 +9,6 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil, mavwp
 
-import autopilot.link.udp  # noqa: F401  (MAVLink 2 before pymavlink loads)
 from gcs.missionfile import MissionFileError, make_mission, read, write
 from gcs.sitl import Sitl, SitlConfig
 

@@ -13,7 +13,6 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil, mavwp
 
-import autopilot.link.udp  # noqa: F401  (MAVLink 2 before pymavlink loads)
 from gcs.sitl import Sitl, SitlConfig
 
 ROOT = Path(__file__).resolve().parents[1]

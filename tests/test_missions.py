@@ -9,7 +9,6 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
-import autopilot.link.udp  # noqa: F401  (MAVLink 2 before pymavlink loads)
 from gcs.sitl import Sitl, SitlConfig
 
 M = mavutil.mavlink

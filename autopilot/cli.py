@@ -1,8 +1,8 @@
 """``autopilot``: the flight controller's command line.
 
-Today: ``autopilot presets`` prints every parameter of a preset with unit,
-range and source. The MAVLink process (``autopilot serve``) comes with the
-SITL work.
+``autopilot presets`` prints every parameter of a preset with unit, range and
+source; ``autopilot serve`` is the flight-controller process (HIL lockstep
+with the vehicle, MAVLink to ground stations).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from pathlib import Path
 import click
 
 from autopilot import __version__
-from autopilot.link.process import SPEED, HomeType, install_signal_stop
+from autopilot.link.process import SPEED, HomeType, install_signal_stop, run_cli
 from autopilot.link.udp import parse_url
 from autopilot.params import NOISE_PRESETS, PRESETS, Home, get_preset, spec_of
 from autopilot.supervisor import Variant
@@ -139,18 +139,8 @@ def serve(
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: usage errors give one line and exit code 2."""
-    try:
-        cli.main(args=argv, prog_name="autopilot", standalone_mode=False)
-    except click.UsageError as exc:
-        click.echo(f"autopilot: error: {exc.format_message()}", err=True)
-        return 2
-    except OSError as exc:
-        click.echo(f"autopilot: error: {exc}", err=True)
-        return 1
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    return 0
+    """Entry point: usage errors give one line and exit code 2, never a traceback."""
+    return run_cli(cli, "autopilot", argv)
 
 
 if __name__ == "__main__":

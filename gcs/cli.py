@@ -1,7 +1,8 @@
 """``gcs``: the ground-station command line.
 
-Today: ``gcs trajectories`` lists the references that missions are made
-from. Mission upload, flying and replay over MAVLink come with the GCS work.
+``gcs sitl`` starts the SITL, ``gcs mission ...`` makes, reads and transfers
+mission files, ``gcs trajectories`` lists the references missions are made
+from. (Flying a mission, tlogs and replay come next.)
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from pathlib import Path
 import click
 
 from autopilot import __version__
-from autopilot.link.process import SPEED, HomeType
+from autopilot.link.process import SPEED, HomeType, run_cli
 from autopilot.params import NOISE_PRESETS, PRESETS
 from autopilot.supervisor import Variant
 from autopilot.trajectory import TRAJECTORIES, make_trajectory
@@ -219,21 +220,8 @@ def mission_clear(connect: str, timeout: float) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: usage errors give one line and exit code 2."""
-    try:
-        cli.main(args=argv, prog_name="gcs", standalone_mode=False)
-    except click.UsageError as exc:
-        click.echo(f"gcs: error: {exc.format_message()}", err=True)
-        return 2
-    except MissionFileError as exc:
-        click.echo(f"gcs: error: {exc}", err=True)
-        return 2
-    except LinkError as exc:
-        click.echo(f"gcs: error: {exc}", err=True)
-        return 1
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    return 0
+    """Entry point: one line and exit code 2 for usage or a bad file, 1 for no vehicle."""
+    return run_cli(cli, "gcs", argv, usage_errors=(MissionFileError,), runtime_errors=(LinkError,))
 
 
 if __name__ == "__main__":

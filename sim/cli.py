@@ -15,7 +15,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from autopilot.link.process import SPEED, HomeType, install_signal_stop
+from autopilot.link.process import SPEED, HomeType, install_signal_stop, run_cli
 from autopilot.link.udp import parse_url
 from autopilot.params import NOISE_PRESETS, PRESETS, Home, get_preset
 from autopilot.supervisor import Variant
@@ -310,20 +310,7 @@ def serve(
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: usage errors give one line and exit code 2, never a traceback."""
-    try:
-        cli.main(args=argv, prog_name="sim", standalone_mode=False)
-    except click.UsageError as exc:
-        click.echo(f"sim: error: {exc.format_message()}", err=True)
-        return 2
-    except click.Abort:
-        click.echo("sim: aborted", err=True)
-        return 130
-    except OSError as exc:
-        click.echo(f"sim: error: {exc}", err=True)
-        return 1
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    return 0
+    return run_cli(cli, "sim", argv)
 
 
 if __name__ == "__main__":

@@ -8,7 +8,36 @@ from collections.abc import Callable
 
 import click
 
-__all__ = ["SPEED", "HomeType", "install_signal_stop"]
+__all__ = ["SPEED", "HomeType", "install_signal_stop", "run_cli"]
+
+
+def run_cli(
+    cli: click.Group,
+    prog: str,
+    argv: list[str] | None,
+    usage_errors: tuple[type[Exception], ...] = (),
+    runtime_errors: tuple[type[Exception], ...] = (),
+) -> int:
+    """Run a click CLI the way every command of ours ends: one line on stderr, never
+    a traceback; exit code 2 for a usage error (or ``usage_errors``: a bad file),
+    1 for a runtime failure (``runtime_errors``, OSError), 130 on Ctrl-C."""
+    try:
+        cli.main(args=argv, prog_name=prog, standalone_mode=False)
+    except click.UsageError as exc:
+        click.echo(f"{prog}: error: {exc.format_message()}", err=True)
+        return 2
+    except usage_errors as exc:
+        click.echo(f"{prog}: error: {exc}", err=True)
+        return 2
+    except (click.Abort, KeyboardInterrupt):
+        click.echo(f"{prog}: aborted", err=True)
+        return 130
+    except (OSError, *runtime_errors) as exc:  # type: ignore[misc]
+        click.echo(f"{prog}: error: {exc}", err=True)
+        return 1
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    return 0
 
 
 def install_signal_stop() -> Callable[[], bool]:

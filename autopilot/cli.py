@@ -81,8 +81,9 @@ def presets(preset: str) -> None:
     "trajectory",
     default="T2",
     show_default=True,
-    type=click.Choice(list(TRAJECTORIES), case_sensitive=False),
-    help="Reference flown once the estimator has aligned (auto-arm).",
+    type=click.Choice([*TRAJECTORIES, "none"], case_sensitive=False),
+    help="Reference flown once the estimator has aligned (auto-arm); 'none': sit on the "
+    "ground and fly what a ground station asks (arm, takeoff, missions, land, RTL).",
 )
 @click.option(
     "--law", type=click.Choice([v.value for v in Variant]), default="switched", show_default=True
@@ -130,7 +131,8 @@ def serve(
         except ValueError as exc:
             raise click.BadParameter(str(exc), param_hint=hint) from None
     opts = AutopilotOptions(
-        preset=get_preset(preset), variant=Variant(law), trajectory=trajectory.upper(),
+        preset=get_preset(preset), variant=Variant(law),
+        trajectory=None if trajectory.lower() == "none" else trajectory.upper(),
         sim=sim_url, gcs=[] if no_gcs else list(gcs_urls),
         home=Home(*home) if home else Home(), noise=noise,
         speed=speed, log_path=log_path, state_dir=state_dir,

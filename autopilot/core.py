@@ -15,6 +15,7 @@ manoeuvre to switch on).
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -22,9 +23,11 @@ import numpy as np
 from autopilot.control.types import Reference, State
 from autopilot.controller import FlightController, StepResult
 from autopilot.estimation.estimator import Estimator, Measurement
+from autopilot.flight.manager import FlightManager, StepReport
+from autopilot.flight.modes import Mode
 from autopilot.params import NOISE_PRESETS, Preset, SensorParams
 from autopilot.supervisor import Law, Variant
-from autopilot.trajectory import Trajectory
+from autopilot.trajectory import Trajectory, make_trajectory
 
 __all__ = ["Actuation", "Autopilot", "warm_up"]
 
@@ -59,7 +62,7 @@ class Autopilot:
         self,
         preset: Preset,
         variant: Variant,
-        trajectory: Trajectory,
+        trajectory: Trajectory | None,
         sensors: SensorParams,
         auto_arm: bool = True,
         duration_s: float | None = None,
@@ -67,10 +70,22 @@ class Autopilot:
         self.preset = preset
         self.ts = preset.sim.ts_s
         self.trajectory = trajectory
+        self._ref_duration = trajectory.duration_s if trajectory is not None else 0.0
+        #: with no named reference, flight modes (takeoff, mission, land...) decide what to fly
+        self.manager: FlightManager | None = None
+        if trajectory is None:
+            veh = preset.vehicle
+            lateral = math.sqrt(
+                max(veh.max_total_thrust_n**2 / veh.mass_kg**2 - veh.gravity_m_s2**2, 1.0)
+            )
+            self.manager = FlightManager(2.5, 5.0, 0.5 * lateral)
+            trajectory = make_trajectory("T2")  # only to size the grid below; never flown
+            duration_s = self.ts
         seconds = trajectory.duration_s if duration_s is None else duration_s
         self.n_steps = max(1, int(round(seconds / self.ts)))
         self.grid = trajectory.grid(np.arange(self.n_steps) * self.ts)
         self._hold = Reference.of(trajectory.sample(trajectory.duration_s).x)
+        self.report: StepReport | None = None
         self.estimator = Estimator(sensors, preset.estimator, preset.vehicle.gravity_m_s2)
         self.controller = FlightController(preset, variant)
         self.auto_arm = auto_arm
@@ -88,10 +103,32 @@ class Autopilot:
             return self.armed
         self.armed, self.t_arm = True, t
         self.controller.reset(0.0)
+        if self.manager is not None:
+            self.manager.mode = Mode.STANDBY
         return True
 
     def disarm(self) -> None:
         self.armed = False
+        if self.manager is not None:
+            self.manager.mode = Mode.STANDBY
+
+    @property
+    def mode(self) -> Mode:
+        """The flight mode (a named reference flies as REFERENCE)."""
+        if self.manager is not None:
+            return self.manager.mode
+        return Mode.REFERENCE if self.armed else Mode.STANDBY
+
+    def _fly_modes(self, t: float, state: State) -> Actuation:
+        assert self.manager is not None and self.t_arm is not None
+        ref, self.report = self.manager.reference(t, state)
+        if self.report.landed:
+            self.disarm()
+            return Actuation(False, self._zero, None)
+        if self.manager.mode is Mode.STANDBY:  # armed on the ground: motors idle
+            return Actuation(True, self._zero, None)
+        res = self.controller.step(t - self.t_arm, state, ref)
+        return Actuation(True, res.rotor_thrusts_n, res)
 
     def apply(self, preset: Preset, variant: Variant) -> None:
         """New gains, thresholds or rule (from the parameter protocol), next step on."""
@@ -107,11 +144,11 @@ class Autopilot:
 
     @property
     def flight_done(self) -> bool:
-        """The reference has been flown to its end."""
-        return self.t_arm is not None and self._last_k >= self.n_steps - 1
+        """The named reference has been flown to its end."""
+        return self.manager is None and self.t_arm is not None and self._last_k >= self.n_steps - 1
 
     def reference(self, k: int) -> Reference:
-        if k < self.n_steps and k * self.ts <= self.trajectory.duration_s:
+        if k < self.n_steps and k * self.ts <= self._ref_duration:
             return self.grid.at(k)
         return self._hold
 
@@ -133,6 +170,8 @@ class Autopilot:
         """Run the controller on ``state`` (estimate, or truth in truth-fed studies)."""
         if not self.armed or state is None:
             return Actuation(self.armed, self._zero, None)
+        if self.manager is not None:
+            return self._fly_modes(t, state)
         k = self.flight_step(t)
         self._last_k = k
         if k >= self.n_steps:  # reference complete: hold its end, no more switching

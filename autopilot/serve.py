@@ -30,6 +30,7 @@ import numpy as np
 
 from autopilot.core import Actuation, Autopilot, warm_up
 from autopilot.estimation.estimator import Measurement
+from autopilot.flight.manager import MissionStep
 from autopilot.link.gcs import GcsLink, Snapshot
 from autopilot.link.hil import (
     ARMED_FLAG,
@@ -60,7 +61,7 @@ class AutopilotOptions:
 
     preset: Preset
     variant: Variant
-    trajectory: str
+    trajectory: str | None  # None: fly what the ground station asks (modes, missions)
     sim: str = "udpout:127.0.0.1:4560"
     gcs: list[str] = field(default_factory=lambda: ["udpout:127.0.0.1:14550"])
     home: Home = Home()
@@ -132,7 +133,7 @@ def _snapshot(ap: Autopilot, act: Actuation, t: float, answer: HilAnswerer) -> S
         p=sup.p if sup else 0.0, psi=sup.psi if sup else 0.0,
         law=sup.law if sup else ap.controller.supervisor.law,
         tier=int(sup.tier) if sup else 0, gps_fix=answer.last_fix, satellites=answer.satellites,
-        innovation={k: v.test_ratio for k, v in est.ekf.stats.items()},
+        innovation={k: v.test_ratio for k, v in est.ekf.stats.items()}, mode=ap.mode,
     )  # fmt: skip
 
 
@@ -156,6 +157,40 @@ def _arm_requests(ap: Autopilot, gcs: GcsLink, t: float) -> None:
             )
 
 
+def _mode_requests(ap: Autopilot, gcs: GcsLink, t: float) -> None:
+    """Carry out the mode changes the GCS link accepted (refusals as STATUSTEXT)."""
+    requests, gcs.mode_requests = gcs.mode_requests, []
+    for req, _ep in requests:
+        if ap.manager is None:
+            reason: str | None = "flying a named reference (started with --fly)"
+        elif not ap.armed:
+            reason = "not armed"
+        else:
+            reason = ap.manager.request(req, t, ap.estimate)
+        if reason:
+            gcs.say(f"{req.value} refused: {reason}", mavlink.MAV_SEVERITY_WARNING)
+            _say(f"{req.value} refused: {reason}")
+        else:
+            gcs.say(f"mode {ap.mode.value}")
+            _say(f"t={t:.2f} s mode {ap.mode.value}")
+
+
+def mission_steps(items: list[Any], home: Home) -> list[MissionStep]:
+    """Mission items (degE7, relative altitude) as local NED steps."""
+    kinds = {22: "takeoff", 16: "waypoint", 19: "loiter", 21: "land", 20: "rtl", 178: "speed"}
+    out = []
+    for it in items:
+        kind = kinds[it.command]
+        if kind == "speed":
+            out.append(MissionStep("speed", it.seq, None, float(it.params[1])))
+        elif kind == "rtl":
+            out.append(MissionStep("rtl", it.seq))
+        else:
+            ned = geodetic_to_ned(it.x * 1e-7, it.y * 1e-7, home.alt_m + it.z, home)
+            out.append(MissionStep(kind, it.seq, ned, float(it.params[0])))
+    return out
+
+
 def _truth_from(msg: Any, home: Home) -> np.ndarray:
     s = np.zeros(13)
     s[0:3] = geodetic_to_ned(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3, home)
@@ -173,9 +208,9 @@ def _say(text: str) -> None:
 def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: False) -> int:
     """Run until stopped (signal or ``stop()``); returns the exit code."""
     preset = opts.preset
-    traj = make_trajectory(opts.trajectory)
+    traj = make_trajectory(opts.trajectory) if opts.trajectory else None
     warm_up(preset)
-    ap = Autopilot(preset, opts.variant, traj, NOISE_PRESETS[opts.noise], auto_arm=True)
+    ap = Autopilot(preset, opts.variant, traj, NOISE_PRESETS[opts.noise], auto_arm=traj is not None)
     sim = Endpoint(opts.sim, SYSTEM_ID, COMPONENT_ID)
     answer = HilAnswerer(ap, opts.home, sim.mav)
     params_path = opts.state_dir / "params.json" if opts.state_dir else None
@@ -185,6 +220,7 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
     if store.version:
         ap.apply(store.preset, store.variant)
     applied = store.version
+    mission_version = -1
     gcs = GcsLink(opts.gcs, store, opts.home, SYSTEM_ID, COMPONENT_ID)
     log = FlightLog()
     speed = opts.speed if math.isfinite(opts.speed) else 20.0
@@ -196,7 +232,8 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
     last_sensor = time.monotonic()
     sensors_lost = False
     next_heartbeat = 0.0
-    _say(f"flying {traj.name} with law {opts.variant.value}, preset {preset.name}; "
+    what = f"flying {traj.name}" if traj else "waiting for a ground station (missions, modes)"
+    _say(f"{what} with law {opts.variant.value}, preset {preset.name}; "
          f"sim link {opts.sim}")  # fmt: skip
     try:
         while not stop():
@@ -213,6 +250,11 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
                 ap.apply(store.preset, store.variant)
                 applied = store.version
             _arm_requests(ap, gcs, last_us * 1e-6)
+            _mode_requests(ap, gcs, last_us * 1e-6)
+            if gcs.missions.version != mission_version and ap.manager is not None:
+                mission_version = gcs.missions.version
+                ap.manager.mission = mission_steps(gcs.missions.items, opts.home)
+                gcs.mission_complete = False
             if not sensors_lost and now - last_sensor > loss_wall and last_us >= 0:
                 sensors_lost = True
                 _say(f"sensor loss: no HIL_SENSOR for {SENSOR_LOSS_S:g} s after "
@@ -238,6 +280,16 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
                     last_reply, act = answer.sensor(m)
                     sim.send(last_reply)
                     gcs.telemetry(_snapshot(ap, act, t, answer))
+                    if ap.report is not None:
+                        for seq in ap.report.reached:
+                            gcs.item_reached(seq)
+                        for note in ap.report.notes:
+                            gcs.say(note)
+                            _say(note)
+                        if ap.report.mode_changed is not None:
+                            gcs.say(f"mode {ap.report.mode_changed.value}")
+                            _say(f"t={t:.2f} s mode {ap.report.mode_changed.value}")
+                        ap.report = None
                     if act.step is not None and ap.estimate is not None:
                         k = ap.flight_step(t)
                         sup = act.step.supervision

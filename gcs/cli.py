@@ -40,10 +40,11 @@ def trajectories() -> None:
 @cli.command()
 @click.option(
     "--fly",
-    type=click.Choice(list(TRAJECTORIES), case_sensitive=False),
+    type=click.Choice([*TRAJECTORIES, "none"], case_sensitive=False),
     default="T2",
     show_default=True,
-    help="Reference the autopilot flies once aligned.",
+    help="Reference the autopilot flies once aligned; 'none': the vehicle waits on the "
+    "ground for a ground station (arm, takeoff, mission, land).",
 )
 @click.option(
     "--law", type=click.Choice([v.value for v in Variant]), default="switched", show_default=True
@@ -91,7 +92,8 @@ def sitl(
     from gcs.sitl import Sitl, SitlConfig
 
     cfg = SitlConfig(
-        fly=fly.upper(), law=law, preset=preset, scenario=scenario.upper() if scenario else None,
+        fly=fly if fly.lower() == "none" else fly.upper(), law=law, preset=preset,
+        scenario=scenario.upper() if scenario else None,
         seed=seed, speed="max" if math.isinf(speed) else repr(speed), noise=noise,
         sim_port=sim_port, duration_s=duration, home=",".join(map(repr, home)) if home else None,
     )  # fmt: skip

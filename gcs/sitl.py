@@ -11,6 +11,7 @@ the launcher people use.
 from __future__ import annotations
 
 import functools
+import math
 import queue
 import re
 import signal
@@ -77,18 +78,25 @@ class Sitl:
     # -- start / stop ---------------------------------------------------------
     def start(self, timeout_s: float = 60.0) -> None:
         cfg = self.cfg
-        start, run_in = start_state(cfg)
-        traj = make_trajectory(cfg.fly)
-        duration = cfg.duration_s if cfg.duration_s is not None else run_in + traj.duration_s + 2.0
-        scenario = cfg.scenario or traj.name
         sim_cmd = [
             sys.executable, "-m", "sim.cli", "serve",
             "--connect", f"udpin:127.0.0.1:{cfg.sim_port}", "--speed", cfg.speed,
-            "--seed", str(cfg.seed), "--scenario", scenario if scenario else "calm",
-            "--start", ",".join(repr(float(x)) for x in start[0:10]),
-            "--run-in", repr(run_in), "--noise", cfg.noise,
-            "--duration", repr(duration), "--give-up", repr(cfg.give_up_s),
+            "--seed", str(cfg.seed), "--noise", cfg.noise, "--give-up", repr(cfg.give_up_s),
         ]  # fmt: skip
+        if cfg.fly.lower() == "none":  # on the ground at home, for a ground station to fly
+            duration = cfg.duration_s if cfg.duration_s is not None else math.inf
+            sim_cmd += ["--scenario", (cfg.scenario or "calm")]
+        else:
+            start, run_in = start_state(cfg)
+            traj = make_trajectory(cfg.fly)
+            duration = cfg.duration_s if cfg.duration_s is not None else (
+                run_in + traj.duration_s + 2.0)  # fmt: skip
+            sim_cmd += [
+                "--scenario", cfg.scenario or traj.name,
+                "--start", ",".join(repr(float(x)) for x in start[0:10]), "--run-in", repr(run_in),
+            ]  # fmt: skip
+        if math.isfinite(duration):
+            sim_cmd += ["--duration", repr(duration)]
         if cfg.sim_log:
             sim_cmd += ["--log", str(cfg.sim_log)]
         if cfg.home:

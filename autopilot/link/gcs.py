@@ -41,6 +41,7 @@ import numpy as np
 from autopilot import __version__
 from autopilot.control.rotation import quat_to_euler
 from autopilot.flight.mission import MissionServer
+from autopilot.flight.modes import PX4_MODES, REQUEST_OF_PX4, Mode, Request
 from autopilot.link.hil import ned_to_geodetic
 from autopilot.link.udp import Endpoint, mavlink
 from autopilot.parameters import ParameterStore
@@ -56,9 +57,12 @@ CAPABILITIES = (
     | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
     | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
 )
-# PX4 custom modes: main mode << 16 | sub mode << 24
-PX4_AUTO = 4
-PX4_AUTO_READY, PX4_AUTO_LOITER, PX4_AUTO_MISSION = 1, 3, 4
+MODE_COMMANDS = {
+    M.MAV_CMD_NAV_TAKEOFF: Request.TAKEOFF,
+    M.MAV_CMD_NAV_LAND: Request.LAND,
+    M.MAV_CMD_NAV_RETURN_TO_LAUNCH: Request.RTL,
+    M.MAV_CMD_MISSION_START: Request.MISSION,
+}
 
 #: message id -> default interval [s] (PX4 "normal" stream rates; ours for the switch values)
 DEFAULT_INTERVALS = {
@@ -108,6 +112,7 @@ class Snapshot:
     gps_fix: int
     satellites: int
     innovation: dict[str, float]
+    mode: Mode = Mode.STANDBY
 
 
 class GcsLink:
@@ -127,6 +132,8 @@ class GcsLink:
         self.missions = MissionServer()
         self._mission_ep: Endpoint | None = None  # where the upload in progress came from
         self.arm_request: bool | None = None  # set by ARM_DISARM, read by the autopilot
+        self.mode_requests: list[tuple[Request, Endpoint]] = []  # read by the autopilot
+        self.mission_complete = False
         self.force_disarm = False
         self._snapshot: Snapshot | None = None
 
@@ -143,13 +150,13 @@ class GcsLink:
             ep.send(msg)
 
     def custom_mode(self, snap: Snapshot | None) -> int:
-        if snap is None or not snap.armed:
-            sub = PX4_AUTO_READY
-        elif snap.done:
-            sub = PX4_AUTO_LOITER
+        if snap is None:
+            main, sub = PX4_MODES[Mode.STANDBY]
+        elif snap.mode is Mode.REFERENCE and snap.done:
+            main, sub = PX4_MODES[Mode.HOLD]
         else:
-            sub = PX4_AUTO_MISSION
-        return PX4_AUTO << 16 | sub << 24
+            main, sub = PX4_MODES[snap.mode]
+        return main << 16 | sub << 24
 
     # -- periodic ---------------------------------------------------------------
     def heartbeat(self) -> None:
@@ -193,7 +200,8 @@ class GcsLink:
             return [mav.sys_status_encode(SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK, SENSORS,
                                           health, 0, 16000, -1, -1, 0, 0, 0, 0, 0, 0)]  # fmt: skip
         if msg_id == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
-            landed = M.MAV_LANDED_STATE_IN_AIR if s.flying else M.MAV_LANDED_STATE_ON_GROUND
+            flying = s.flying and s.mode is not Mode.STANDBY
+            landed = M.MAV_LANDED_STATE_IN_AIR if flying else M.MAV_LANDED_STATE_ON_GROUND
             return [mav.extended_sys_state_encode(M.MAV_VTOL_STATE_UNDEFINED, landed)]
         if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
             return [self._home_position(mav)]
@@ -237,8 +245,10 @@ class GcsLink:
         ms = self.missions
         if not ms.items:
             state = M.MISSION_STATE_NO_MISSION
-        elif s is not None and s.armed:
-            state = M.MISSION_STATE_COMPLETE if s.done else M.MISSION_STATE_ACTIVE
+        elif self.mission_complete:
+            state = M.MISSION_STATE_COMPLETE
+        elif s is not None and s.mode is Mode.MISSION:
+            state = M.MISSION_STATE_ACTIVE
         else:
             state = M.MISSION_STATE_NOT_STARTED
         return mav.mission_current_encode(ms.current, len(ms.items), state, 0)
@@ -289,6 +299,11 @@ class GcsLink:
             self._param_set(ep, m)
         elif kind.startswith("MISSION_"):
             self._mission(ep, m, kind)
+        elif kind == "SET_MODE":
+            mode = int(m.custom_mode)
+            req = REQUEST_OF_PX4.get(((mode >> 16) & 0xFF, (mode >> 24) & 0xFF))
+            if req is not None:
+                self.mode_requests.append((req, ep))
         elif kind == "TIMESYNC" and m.tc1 == 0:
             ep.mav.timesync_send(time.monotonic_ns(), m.ts1)
         elif kind == "PING" and m.target_system == 0:
@@ -320,6 +335,16 @@ class GcsLink:
             self._reply(ep, ms.on_clear(m, peer))
         elif kind == "MISSION_SET_CURRENT" and ms.set_current(int(m.seq)):
             ep.send(self._mission_current(ep.mav, self._snapshot))
+
+    def item_reached(self, seq: int) -> None:
+        """MISSION_ITEM_REACHED, and the next item becomes current."""
+        for ep in self.endpoints:
+            ep.mav.mission_item_reached_send(seq)
+        if seq + 1 < len(self.missions.items):
+            self.missions.current = seq + 1
+        nav = [it.seq for it in self.missions.items if it.command != 178]
+        if nav and seq >= nav[-1]:
+            self.mission_complete = True
 
     def _mission_done(self, ep: Endpoint) -> None:
         if self._mission_ep is not None and self.missions.last_result:
@@ -374,6 +399,16 @@ class GcsLink:
             ok = math.isfinite(p[0]) and self.missions.set_current(int(p[0]))
             result = M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED
             then = [self._mission_current(ep.mav, self._snapshot)] if ok else []
+        elif cmd in MODE_COMMANDS:
+            self.mode_requests.append((MODE_COMMANDS[cmd], ep))
+            result = M.MAV_RESULT_ACCEPTED  # carried out next step; refusals come as STATUSTEXT
+        elif cmd == M.MAV_CMD_DO_SET_MODE:
+            req = REQUEST_OF_PX4.get((int(p[1]), int(p[2])))
+            if req is None:
+                result = M.MAV_RESULT_UNSUPPORTED
+            else:
+                self.mode_requests.append((req, ep))
+                result = M.MAV_RESULT_ACCEPTED
         elif cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
             self.arm_request = p[0] > 0.5
             self.force_disarm = int(p[1]) == 21196

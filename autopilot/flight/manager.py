@@ -101,6 +101,12 @@ class FlightManager:
         seqs = [-1]
         speed = self.speed
         on_ground = x[2] > -0.3
+        first = next((st for st in self.mission if st.point is not None), None)
+        if on_ground and first is not None and first.kind != "takeoff":
+            # climb straight up to the first item's altitude before heading there
+            points.append(np.array([x[0], x[1], float(first.point[2])]))  # type: ignore[index]
+            speeds.append(CLIMB_M_S)
+            seqs.append(-1)
         for step in self.mission:
             if step.kind == "speed":
                 speed = step.value

@@ -134,6 +134,7 @@ class GcsLink:
         self.arm_request: bool | None = None  # set by ARM_DISARM, read by the autopilot
         self.mode_requests: list[tuple[Request, Endpoint]] = []  # read by the autopilot
         self.mission_complete = False
+        self.rejected = 0  # messages that could not be handled
         self.force_disarm = False
         self._snapshot: Snapshot | None = None
 
@@ -284,7 +285,12 @@ class GcsLink:
                     break
                 with ep.answering(ep.last_sender):
                     for m in msgs:
-                        self._handle(ep, m)
+                        try:
+                            self._handle(ep, m)
+                        except (ValueError, OverflowError, TypeError, KeyError) as exc:
+                            # a field out of range must not stop the link: count, say, go on
+                            self.rejected += 1
+                            self.say(f"ignored {m.get_type()}: {exc}"[:50], M.MAV_SEVERITY_WARNING)
 
     def _handle(self, ep: Endpoint, m: Any) -> None:
         kind = m.get_type()
@@ -388,22 +394,22 @@ class GcsLink:
         elif cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             result, then = self._request_message(ep, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
         elif cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            result = self._set_interval(int(p[0]) if math.isfinite(p[0]) else -1, p[1])
+            result = self._set_interval(_whole(p[0]), p[1])
         elif cmd == M.MAV_CMD_GET_MESSAGE_INTERVAL:
-            msg_id = int(p[0]) if math.isfinite(p[0]) else -1
+            msg_id = _whole(p[0])
             interval = self.intervals.get(msg_id)
             us = -1 if interval is None or interval <= 0 else int(interval * 1e6)
             then = [ep.mav.message_interval_encode(msg_id, us)]
             result = M.MAV_RESULT_ACCEPTED
         elif cmd == M.MAV_CMD_DO_SET_MISSION_CURRENT:
-            ok = math.isfinite(p[0]) and self.missions.set_current(int(p[0]))
+            ok = self.missions.set_current(_whole(p[0]))
             result = M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED
             then = [self._mission_current(ep.mav, self._snapshot)] if ok else []
         elif cmd in MODE_COMMANDS:
             self.mode_requests.append((MODE_COMMANDS[cmd], ep))
             result = M.MAV_RESULT_ACCEPTED  # carried out next step; refusals come as STATUSTEXT
         elif cmd == M.MAV_CMD_DO_SET_MODE:
-            req = REQUEST_OF_PX4.get((int(p[1]), int(p[2])))
+            req = REQUEST_OF_PX4.get((_whole(p[1]), _whole(p[2])))
             if req is None:
                 result = M.MAV_RESULT_UNSUPPORTED
             else:
@@ -411,14 +417,14 @@ class GcsLink:
                 result = M.MAV_RESULT_ACCEPTED
         elif cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
             self.arm_request = p[0] > 0.5
-            self.force_disarm = int(p[1]) == 21196
+            self.force_disarm = p[1] == 21196.0  # NaN (MAVSDK's "unset") is not a force
             result = M.MAV_RESULT_ACCEPTED  # the autopilot may still refuse: see its STATUSTEXT
         ep.mav.command_ack_send(cmd, result, 0, 0, m.get_srcSystem(), m.get_srcComponent())
         for msg in then:
             ep.send(msg)
 
     def _request_message(self, ep: Endpoint, raw_id: float) -> tuple[int, list[Any]]:
-        msg_id = int(raw_id) if math.isfinite(raw_id) else -1
+        msg_id = _whole(raw_id)
         if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             version = ep.mav.autopilot_version_encode(
                 CAPABILITIES, flight_sw_version(), 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 1
@@ -443,6 +449,11 @@ class GcsLink:
             self.intervals[msg_id] = interval_us * 1e-6
         self._next_send.pop(msg_id, None)
         return M.MAV_RESULT_ACCEPTED
+
+
+def _whole(value: float) -> int:
+    """A command parameter as a whole number (-1 for NaN, inf or a fraction)."""
+    return int(value) if math.isfinite(value) and value == int(value) else -1
 
 
 def _param_name(raw: Any) -> str:

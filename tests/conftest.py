@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import socket
 
 os.environ.setdefault("MAVLINK20", "1")  # pymavlink speaks MAVLink 2 in every test
 os.environ.setdefault("MPLBACKEND", "Agg")
@@ -20,3 +21,11 @@ def preset(request: pytest.FixtureRequest) -> Preset:
 @pytest.fixture
 def paper() -> Preset:
     return get_preset("paper")
+
+
+@pytest.fixture
+def udp_port() -> int:
+    """A UDP port on 127.0.0.1 that was free a moment ago (for a client to bind)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])

@@ -77,24 +77,20 @@ def test_bad_files_name_file_and_line(tmp_path: Path, content: str, message: str
     assert len(out.stderr.strip().splitlines()) == 1 and str(path) in out.stderr
 
 
-def test_cli_errors(tmp_path: Path) -> None:
+def test_cli_errors(tmp_path: Path, udp_port: int) -> None:
     missing = _gcs("mission", "show", str(tmp_path / "nope.waypoints"))
     assert missing.returncode == 2 and "cannot read" in missing.stderr
     unknown = _gcs("nosuchcommand")
     assert unknown.returncode == 2 and "Traceback" not in unknown.stderr
-    probe = mavutil.mavlink_connection("udpin:127.0.0.1:0")
-    port = probe.port.getsockname()[1]
-    probe.close()
+    port = udp_port
     silent = _gcs("mission", "upload", str(ROOT / "mission_files" / "T2.waypoints"),
                   "--connect", f"udpin:127.0.0.1:{port}", "--timeout", "1")  # fmt: skip
     assert silent.returncode == 1 and "no vehicle heartbeat" in silent.stderr
     assert "Traceback" not in silent.stderr
 
 
-def test_upload_download_through_the_cli(tmp_path: Path) -> None:
-    probe = mavutil.mavlink_connection("udpin:127.0.0.1:0")
-    port = probe.port.getsockname()[1]
-    probe.close()
+def test_upload_download_through_the_cli(tmp_path: Path, udp_port: int) -> None:
+    port = udp_port
     cfg = SitlConfig(fly="T2", speed="1", gcs=[f"udpout:127.0.0.1:{port}"], duration_s=600.0)
     with Sitl(cfg):
         link = ["--connect", f"udpin:127.0.0.1:{port}", "--timeout", "20"]

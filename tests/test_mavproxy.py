@@ -64,10 +64,8 @@ class _Console:
         self.proc.wait(timeout=10)
 
 
-def test_mavproxy_session(tmp_path: Path) -> None:
-    probe = mavutil.mavlink_connection("udpin:127.0.0.1:0")  # find a free port
-    port = probe.port.getsockname()[1]
-    probe.close()
+def test_mavproxy_session(tmp_path: Path, udp_port: int) -> None:
+    port = udp_port
     wp = mavwp.MAVWPLoader()
     for seq in range(5):
         cmd = 22 if seq == 0 else 16

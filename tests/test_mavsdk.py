@@ -12,7 +12,6 @@ import math
 import time
 
 import pytest
-from pymavlink import mavutil
 
 from gcs.sitl import Sitl, SitlConfig
 
@@ -49,10 +48,8 @@ def _wait(predicate, timeout_s: float) -> bool:  # type: ignore[no-untyped-def]
     return False
 
 
-def test_mavsdk_mission() -> None:
-    probe = mavutil.mavlink_connection("udpin:127.0.0.1:0")
-    port = probe.port.getsockname()[1]
-    probe.close()
+def test_mavsdk_mission(udp_port: int) -> None:
+    port = udp_port
     cfg = SitlConfig(fly="none", speed="4", gcs=[f"udpout:127.0.0.1:{port}"])
     with Sitl(cfg):
         sdk = mavsdk.Mavsdk(

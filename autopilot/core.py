@@ -24,7 +24,7 @@ from autopilot.control.types import Reference, State
 from autopilot.controller import FlightController, StepResult
 from autopilot.estimation.estimator import Estimator, Measurement
 from autopilot.flight.manager import FlightManager, StepReport
-from autopilot.flight.modes import Mode
+from autopilot.flight.modes import Mode, Request
 from autopilot.params import NOISE_PRESETS, Preset, SensorParams
 from autopilot.supervisor import Law, Variant
 from autopilot.trajectory import Trajectory, make_trajectory
@@ -119,9 +119,23 @@ class Autopilot:
             return self.manager.mode
         return Mode.REFERENCE if self.armed else Mode.STANDBY
 
+    def request(self, req: Request, t: float) -> str | None:
+        """A mode change asked by a ground station; None if done, else why not."""
+        if self.manager is None:
+            return "flying a named reference (started with --fly)"
+        if not self.armed:
+            return "not armed"
+        reason = self.manager.request(req, t, self.estimate)
+        if reason is None:
+            self.controller.supervisor.proactive.reset()  # a new reference, not a manoeuvre
+        return reason
+
     def _fly_modes(self, t: float, state: State) -> Actuation:
         assert self.manager is not None and self.t_arm is not None
         ref, self.report = self.manager.reference(t, state)
+        if self.report.mode_changed is not None:
+            # a new mode flies a new reference: its jump from the old one is no manoeuvre
+            self.controller.supervisor.proactive.reset()
         if self.report.landed:
             self.disarm()
             return Actuation(False, self._zero, None)

@@ -161,12 +161,7 @@ def _mode_requests(ap: Autopilot, gcs: GcsLink, t: float) -> None:
     """Carry out the mode changes the GCS link accepted (refusals as STATUSTEXT)."""
     requests, gcs.mode_requests = gcs.mode_requests, []
     for req, _ep in requests:
-        if ap.manager is None:
-            reason: str | None = "flying a named reference (started with --fly)"
-        elif not ap.armed:
-            reason = "not armed"
-        else:
-            reason = ap.manager.request(req, t, ap.estimate)
+        reason = ap.request(req, t)
         if reason:
             gcs.say(f"{req.value} refused: {reason}", mavlink.MAV_SEVERITY_WARNING)
             _say(f"{req.value} refused: {reason}")
@@ -249,12 +244,13 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
             if store.version != applied:
                 ap.apply(store.preset, store.variant)
                 applied = store.version
-            _arm_requests(ap, gcs, last_us * 1e-6)
-            _mode_requests(ap, gcs, last_us * 1e-6)
             if gcs.missions.version != mission_version and ap.manager is not None:
+                # before the mode requests: an upload and a mission start can come together
                 mission_version = gcs.missions.version
                 ap.manager.mission = mission_steps(gcs.missions.items, opts.home)
                 gcs.mission_complete = False
+            _arm_requests(ap, gcs, last_us * 1e-6)
+            _mode_requests(ap, gcs, last_us * 1e-6)
             if not sensors_lost and now - last_sensor > loss_wall and last_us >= 0:
                 sensors_lost = True
                 _say(f"sensor loss: no HIL_SENSOR for {SENSOR_LOSS_S:g} s after "

@@ -126,6 +126,107 @@ def sitl(
     raise SystemExit(code)
 
 
+@cli.command()
+@click.argument("target")
+@click.option("--connect", default=None,
+              help="Fly an existing vehicle at this pymavlink connection string; default: "
+              "start a SITL (vehicle on the ground at home).")  # fmt: skip
+@click.option(
+    "--speed",
+    type=SPEED,
+    default="max",
+    show_default=True,
+    help="SITL speed-up (N times real time, or 'max').",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="SITL sensor-noise seed.")
+@click.option(
+    "--scenario",
+    type=click.Choice(["calm", *TRAJECTORIES], case_sensitive=False),
+    default=None,
+    help="SITL disturbances (default: the trajectory's, e.g. T3's gust).",
+)
+@click.option(
+    "--law", type=click.Choice([v.value for v in Variant]), default="switched", show_default=True
+)
+@click.option(
+    "--tlog",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Where to record the tlog (default logs/<date>-<target>.tlog).",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
+@click.option(
+    "--timeout",
+    type=float,
+    default=30.0,
+    show_default=True,
+    help="Seconds the vehicle may stay silent.",
+)
+def fly(
+    target: str, connect: str | None, speed: float, seed: int, scenario: str | None, law: str,
+    tlog: Path | None, as_json: bool, timeout: float,
+) -> None:  # fmt: skip
+    """Fly TARGET (T1-T4, BRAKE, T1F... or a mission file): upload, arm, fly, land, disarm.
+
+    Streams the mission progress and every switch event; records a tlog;
+    exits 0 only if the whole mission was flown.
+
+    \b
+    Examples:
+      gcs fly T3                       # SITL at max speed, T3's gust on
+      gcs fly mission_files/T4.waypoints --speed 1
+      gcs fly T2 --connect udpin:0.0.0.0:14550
+    """
+    import datetime
+    import json
+
+    from gcs.fly import fly_mission
+    from gcs.sitl import Sitl, SitlConfig
+
+    name = target.upper()
+    if name in TRAJECTORIES:
+        plan = make_mission(name)
+    else:
+        plan = read(Path(target))  # MissionFileError -> exit 2 before anything starts
+        name = Path(target).stem
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    tlog = tlog or Path("logs") / f"{stamp}-{name}.tlog"
+    say = (lambda _text: None) if as_json else click.echo
+    sitl_run = None
+    url = connect
+    if url is None:
+        port = _free_udp_port()
+        scen = scenario.upper() if scenario else (name if name in TRAJECTORIES else "calm")
+        cfg = SitlConfig(fly="none", law=law, scenario=scen, seed=seed,
+                         speed="max" if math.isinf(speed) else repr(speed),
+                         gcs=[f"udpout:127.0.0.1:{port}"])  # fmt: skip
+        sitl_run = Sitl(cfg)
+        sitl_run.start()
+        url = f"udpin:127.0.0.1:{port}"
+        say(f"SITL up (scenario {scen}, seed {seed}); flying {name}")
+    try:
+        summary = fly_mission(url, plan, tlog, timeout, say)
+    finally:
+        if sitl_run is not None:
+            sitl_run.stop()
+    if as_json:
+        click.echo(json.dumps(summary.as_dict()))
+    else:
+        click.echo(f"{'completed' if summary.completed else 'NOT completed'}: "
+                   f"{len(summary.reached)} items reached, {summary.switches} switches, "
+                   f"{summary.duration_s:.1f} s, max altitude {summary.max_alt_m:.1f} m; "
+                   f"tlog {summary.tlog}")  # fmt: skip
+    raise SystemExit(0 if summary.completed else 1)
+
+
+def _free_udp_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
 CONNECT = click.option(
     "--connect", default="udpin:0.0.0.0:14550", show_default=True,
     help="pymavlink connection string of the vehicle link.",

@@ -1,0 +1,164 @@
+"""``gcs fly``: upload a mission, arm, fly it, land, disarm; watch the switched law.
+
+The flight is driven as a ground station drives a PX4 vehicle: MISSION upload,
+ARM_DISARM, DO_SET_MODE AUTO.MISSION, then it watches MISSION_ITEM_REACHED,
+the switch events (STATUSTEXT) and the switch values (NAMED_VALUE_FLOAT P,
+Psi, law, tier), and waits for the landing and the disarm. Everything the
+link brings in is recorded as a tlog (pymavlink's format: 8-byte big-endian
+microsecond time stamp, then the raw frame), through a pymavlink message hook
+(its own ``setup_logfile`` records nothing on UDP links).
+"""
+
+from __future__ import annotations
+
+import struct
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pymavlink import mavutil
+
+from gcs.link import LinkError, connect, upload_mission
+from gcs.missionfile import MissionFile
+
+__all__ = ["FlightSummary", "fly_mission"]
+
+M = mavutil.mavlink
+LAWS = {0.0: "euler", 1.0: "geometric"}
+TIERS = {0.0: "low", 1.0: "medium", 2.0: "high"}
+
+
+@dataclass
+class FlightSummary:
+    completed: bool = False
+    duration_s: float = 0.0  # vehicle time from mission start to disarm
+    items: int = 0
+    last_nav: int = 0  # seq of the last navigation item: reaching it completes the mission
+    nav_items: int = 0
+    reached: list[int] = field(default_factory=list)
+    switches: int = 0
+    events: list[str] = field(default_factory=list)
+    max_alt_m: float = 0.0
+    tlog: str | None = None
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "completed": self.completed, "duration_s": round(self.duration_s, 2),
+            "items": self.items, "reached": len(self.reached), "switches": self.switches,
+            "events": self.events, "max_alt_m": round(self.max_alt_m, 2), "tlog": self.tlog,
+        }  # fmt: skip
+
+
+def _command(conn: Any, cmd: int, *p: float) -> int:
+    conn.mav.command_long_send(conn.target_system, 1, cmd, 0, *(list(p) + [0.0] * (7 - len(p))))
+    ack = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=5,
+                          condition=f"COMMAND_ACK.command=={cmd}")  # fmt: skip
+    if ack is None:
+        raise LinkError(f"no answer to command {cmd}")
+    return int(ack.result)
+
+
+def fly_mission(
+    url: str, mission: MissionFile, tlog: Path | None, timeout_s: float,
+    say: Callable[[str], None],
+) -> FlightSummary:  # fmt: skip
+    """Fly ``mission`` on the vehicle at ``url``; ``say`` gets every line to show."""
+    conn = connect(url, timeout_s)
+    nav = [i for i, it in enumerate(mission.items) if it.command != 178]
+    summary = FlightSummary(items=len(mission.items), last_nav=nav[-1] if nav else 0,
+                            nav_items=len(nav),
+                            tlog=str(tlog) if tlog else None)  # fmt: skip
+    log_file = None
+    if tlog is not None:
+        tlog.parent.mkdir(parents=True, exist_ok=True)
+        log_file = tlog.open("wb")
+
+        def record(_conn: Any, msg: Any) -> None:
+            # tlog record: big-endian microseconds (low 2 bits clear, as pymavlink) + frame
+            if msg.get_type() != "BAD_DATA":
+                usec = int(time.time() * 1e6) & ~3
+                log_file.write(struct.pack(">Q", usec) + msg.get_msgbuf())
+
+        conn.message_hooks.append(record)
+    try:
+        _wait_armable(conn, timeout_s)
+        upload_mission(conn, mission.items, timeout_s)
+        say(f"mission of {len(mission.items)} items uploaded")
+        if _command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) != M.MAV_RESULT_ACCEPTED:
+            raise LinkError("the vehicle refused to arm")
+        if _command(conn, M.MAV_CMD_DO_SET_MODE, 1 | 128, 4, 4) != M.MAV_RESULT_ACCEPTED:
+            raise LinkError("the vehicle refused AUTO.MISSION")
+        say("armed, AUTO.MISSION")
+        _watch(conn, summary, timeout_s, say)
+    finally:
+        if log_file is not None:
+            log_file.close()
+        conn.close()
+    return summary
+
+
+def _wait_armable(conn: Any, timeout_s: float) -> None:
+    end = time.monotonic() + max(timeout_s, 30.0)
+    while time.monotonic() < end:
+        st = conn.recv_match(type="SYS_STATUS", blocking=True, timeout=1)
+        if st is not None and st.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK:
+            return
+    raise LinkError("the vehicle never became ready to arm (estimator not aligned)")
+
+
+def _watch(conn: Any, s: FlightSummary, timeout_s: float, say: Callable[[str], None]) -> None:
+    values: dict[str, float] = {}
+    start_ms: int | None = None
+    last_ms = 0
+    next_status = 0.0
+    end = time.monotonic() + 3600.0
+    last_heard = time.monotonic()
+    kinds = ["MISSION_ITEM_REACHED", "STATUSTEXT", "NAMED_VALUE_FLOAT", "HEARTBEAT",
+             "GLOBAL_POSITION_INT"]  # fmt: skip
+    while time.monotonic() < end:
+        m = conn.recv_match(type=kinds, blocking=True, timeout=1)
+        if m is None:
+            if time.monotonic() - last_heard > timeout_s:
+                raise LinkError(f"the vehicle went silent for {timeout_s:g} s")
+            continue
+        last_heard = time.monotonic()
+        kind = m.get_type()
+        if kind == "GLOBAL_POSITION_INT":
+            last_ms = m.time_boot_ms
+            start_ms = start_ms if start_ms is not None else m.time_boot_ms
+            alt = m.relative_alt / 1000.0
+            s.max_alt_m = max(s.max_alt_m, alt)
+            if time.monotonic() >= next_status:
+                next_status = time.monotonic() + 1.0
+                law = LAWS.get(values.get("law", 0.0), "?")
+                tier = TIERS.get(values.get("tier", 0.0), "?")
+                say(f"  item {len(s.reached)}/{s.nav_items}  alt {alt:5.1f} m  law {law:<9} "
+                    f"P {values.get('P', 0.0):6.3f}  Psi {values.get('Psi', 0.0):5.2f}  "
+                    f"tier {tier}")  # fmt: skip
+        elif kind == "NAMED_VALUE_FLOAT":
+            values[m.name] = m.value
+        elif kind == "MISSION_ITEM_REACHED":
+            if m.seq not in s.reached:
+                s.reached.append(m.seq)
+        elif kind == "STATUSTEXT":
+            text = m.text
+            if text.startswith(("warning", "switch", "switch_back")):
+                s.events.append(text)
+                s.switches += text.startswith("switch")
+                say(f"event: {text}")
+            elif text.startswith(("mode", "mission")) or "refused" in text:
+                say(f"vehicle: {text}")
+                if "refused" in text:
+                    raise LinkError(f"the vehicle refused: {text}")
+        elif (
+            kind == "HEARTBEAT"
+            and m.get_srcComponent() == 1
+            and s.reached
+            and not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+        ):
+            s.completed = s.last_nav in s.reached
+            s.duration_s = (last_ms - (start_ms or last_ms)) / 1000.0
+            say("landed and disarmed")
+            return

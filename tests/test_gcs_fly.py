@@ -1,0 +1,38 @@
+"""gcs fly end to end: SITL in lockstep, a T1-T4 mission, switch events, a tlog others can read."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+GCS = [sys.executable, "-m", "gcs.cli"]
+MAVLOGDUMP = shutil.which("mavlogdump.py") or str(Path(sys.executable).parent / "mavlogdump.py")
+
+
+def test_gcs_fly_t3_completes_with_switches_and_a_tlog(tmp_path: Path) -> None:
+    tlog = tmp_path / "t3.tlog"
+    out = subprocess.run([*GCS, "fly", "T3", "--tlog", str(tlog), "--json"],
+                         capture_output=True, text=True, timeout=400)  # fmt: skip
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["completed"] and summary["switches"] >= 1
+    assert any(e.startswith("switch ") for e in summary["events"])
+    assert tlog.stat().st_size > 10_000
+    if not Path(MAVLOGDUMP).exists():
+        pytest.skip("mavlogdump.py not installed")
+    dump = subprocess.run([sys.executable, MAVLOGDUMP, "--types", "STATUSTEXT,NAMED_VALUE_FLOAT",
+                           str(tlog)], capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert dump.returncode == 0, dump.stderr
+    assert "STATUSTEXT" in dump.stdout and "switch t=" in dump.stdout
+    assert "NAMED_VALUE_FLOAT" in dump.stdout and "Psi" in dump.stdout
+
+
+def test_gcs_fly_bad_target_is_a_usage_error(tmp_path: Path) -> None:
+    out = subprocess.run([*GCS, "fly", str(tmp_path / "nope.waypoints")],
+                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert out.returncode == 2 and "cannot read" in out.stderr and "Traceback" not in out.stderr

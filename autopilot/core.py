@@ -25,9 +25,10 @@ from autopilot.controller import FlightController, StepResult
 from autopilot.estimation.estimator import Estimator, Measurement
 from autopilot.flight.manager import FlightManager, StepReport
 from autopilot.flight.modes import Mode, Request
+from autopilot.parameters import MISSION_SPEED_M_S, TAKEOFF_ALT_M
 from autopilot.params import NOISE_PRESETS, Preset, SensorParams
 from autopilot.supervisor import Law, Variant
-from autopilot.trajectory import Trajectory, make_trajectory
+from autopilot.trajectory import Trajectory
 
 __all__ = ["Actuation", "Autopilot", "warm_up"]
 
@@ -70,22 +71,25 @@ class Autopilot:
         self.preset = preset
         self.ts = preset.sim.ts_s
         self.trajectory = trajectory
-        self._ref_duration = trajectory.duration_s if trajectory is not None else 0.0
         #: with no named reference, flight modes (takeoff, mission, land...) decide what to fly
         self.manager: FlightManager | None = None
+        self.n_steps = 0
+        self._ref_duration = 0.0
         if trajectory is None:
             veh = preset.vehicle
             lateral = math.sqrt(
                 max(veh.max_total_thrust_n**2 / veh.mass_kg**2 - veh.gravity_m_s2**2, 1.0)
             )
-            self.manager = FlightManager(2.5, 5.0, 0.5 * lateral)
-            trajectory = make_trajectory("T2")  # only to size the grid below; never flown
-            duration_s = self.ts
-        seconds = trajectory.duration_s if duration_s is None else duration_s
-        self.n_steps = max(1, int(round(seconds / self.ts)))
-        self.grid = trajectory.grid(np.arange(self.n_steps) * self.ts)
-        self._hold = Reference.of(trajectory.sample(trajectory.duration_s).x)
+            self.manager = FlightManager(TAKEOFF_ALT_M, MISSION_SPEED_M_S, 0.5 * lateral)
+        else:
+            self._ref_duration = trajectory.duration_s
+            seconds = trajectory.duration_s if duration_s is None else duration_s
+            self.n_steps = max(1, int(round(seconds / self.ts)))
+            self.grid = trajectory.grid(np.arange(self.n_steps) * self.ts)
+            self._hold = Reference.of(trajectory.sample(trajectory.duration_s).x)
         self.report: StepReport | None = None
+        #: the reference of the last controller step (logs), whichever mode made it
+        self.last_reference: Reference | None = None
         self.estimator = Estimator(sensors, preset.estimator, preset.vehicle.gravity_m_s2)
         self.controller = FlightController(preset, variant)
         self.auto_arm = auto_arm
@@ -141,6 +145,7 @@ class Autopilot:
             return Actuation(False, self._zero, None)
         if self.manager.mode is Mode.STANDBY:  # armed on the ground: motors idle
             return Actuation(True, self._zero, None)
+        self.last_reference = ref
         res = self.controller.step(t - self.t_arm, state, ref)
         return Actuation(True, res.rotor_thrusts_n, res)
 
@@ -189,9 +194,11 @@ class Autopilot:
         k = self.flight_step(t)
         self._last_k = k
         if k >= self.n_steps:  # reference complete: hold its end, no more switching
+            self.last_reference = self._hold
             res = self.controller.step_fixed(k * self.ts, state, self._hold, Law.GEOMETRIC)
         else:
-            res = self.controller.step(k * self.ts, state, self.reference(k))
+            self.last_reference = self.reference(k)
+            res = self.controller.step(k * self.ts, state, self.last_reference)
         return Actuation(True, res.rotor_thrusts_n, res)
 
 

@@ -25,7 +25,14 @@ from pathlib import Path
 from autopilot.params import PRESETS, Preset, spec_of
 from autopilot.supervisor import Variant
 
-__all__ = ["MAV_PARAM_TYPE_INT32", "MAV_PARAM_TYPE_REAL32", "ParamDef", "ParameterStore"]
+__all__ = [
+    "MISSION_SPEED_M_S",
+    "TAKEOFF_ALT_M",
+    "MAV_PARAM_TYPE_INT32",
+    "MAV_PARAM_TYPE_REAL32",
+    "ParamDef",
+    "ParameterStore",
+]
 
 MAV_PARAM_TYPE_INT32 = 6
 MAV_PARAM_TYPE_REAL32 = 9
@@ -84,12 +91,15 @@ def _defs() -> list[ParamDef]:
     return out
 
 
+TAKEOFF_ALT_M = 2.5  # PX4's MIS_TAKEOFF_ALT default
+MISSION_SPEED_M_S = 5.0  # a mission's speed until its first DO_CHANGE_SPEED
+
 #: our own settings: (default, min, max, unit, meaning)
 OWN = {
     "preset": (0, 0, len(PRESET_NAMES) - 1, "-", "0 paper, 1 tuned: reloads every gain"),
     "variant": (VARIANTS.index(Variant.DUAL), 0, len(VARIANTS) - 1, "-",
-                "switching rule: " + ", ".join(f"{i} {v.value}" for i, v in enumerate(VARIANTS))),
-    "takeoff_alt_m": (2.5, 0.5, 100.0, "m", "takeoff altitude above home (PX4 MIS_TAKEOFF_ALT)"),
+                "rule: " + ", ".join(f"{i} {v.value}" for i, v in enumerate(VARIANTS))),
+    "takeoff_alt_m": (TAKEOFF_ALT_M, 0.5, 100.0, "m", "takeoff altitude above home"),
     "autostart": (0, 0, 0, "-", "PX4 airframe id QGC reads; fixed 0 (SITL quadrotor)"),
 }  # fmt: skip
 

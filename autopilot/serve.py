@@ -212,9 +212,7 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
     store = ParameterStore(preset, opts.variant, params_path)
     for warning in store.warnings:
         _say(warning)
-    if store.version:
-        ap.apply(store.preset, store.variant)
-    applied = store.version
+    applied = -1  # apply the stored values (and MIS_TAKEOFF_ALT) on the first pass
     mission_version = -1
     gcs = GcsLink(opts.gcs, store, opts.home, SYSTEM_ID, COMPONENT_ID)
     log = FlightLog()
@@ -243,6 +241,8 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
             gcs.poll()
             if store.version != applied:
                 ap.apply(store.preset, store.variant)
+                if ap.manager is not None:
+                    ap.manager.takeoff_alt_m = store.get("MIS_TAKEOFF_ALT")
                 applied = store.version
             if gcs.missions.version != mission_version and ap.manager is not None:
                 # before the mode requests: an upload and a mission start can come together
@@ -290,7 +290,7 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
                         k = ap.flight_step(t)
                         sup = act.step.supervision
                         log.rows.append(np.concatenate([
-                            [k * ap.ts], ap.estimate.vector, truth, ap.reference(k).x,
+                            [k * ap.ts], ap.estimate.vector, truth, ap.last_reference.x,  # type: ignore[union-attr]
                             act.rotor_thrusts_n, [sup.law is Law.GEOMETRIC, sup.p, sup.psi],
                         ]))  # fmt: skip
                         for e in sup.events:

@@ -308,7 +308,7 @@ def fly(
             est_log[k] = flown_on.vector
             if nees_log is not None:
                 nees_log[k] = _nees(est, truth)  # type: ignore[arg-type]
-        ref_log[k] = ap.reference(k).x
+        ref_log[k] = ap.last_reference.x  # type: ignore[union-attr]
         flown = k + 1
         if k % 10 == 0:
             e = truth[0:3] - ref_log[k]

@@ -89,8 +89,14 @@ class FlightController:
         for law in self.laws.values():
             law.reset()
 
-    def step(self, t: float, state: State, ref: Reference) -> StepResult:
+    def step(
+        self, t: float, state: State, ref: Reference, measured: Reference | None = None
+    ) -> StepResult:
         """Rotor thrusts for this step at time ``t`` [s].
+
+        ``measured`` is the reference as the supervisor measures it (default
+        ``ref``): the paper's Table 9 corrupts what the proactive layer sees with
+        trajectory measurement noise while the laws track the clean reference.
 
         Raises
         ------
@@ -100,7 +106,7 @@ class FlightController:
             history; the caller holds its last command or fails safe.
         """
         before = self.supervisor.law
-        out = self.supervisor.step(t, state, ref)
+        out = self.supervisor.step(t, state, ref if measured is None else measured)
         if out.events:
             if any(e.kind == "warning" for e in out.events):
                 self.laws[Law.GEOMETRIC].reset()  # prepare it (Table 4, medium tier)

@@ -57,6 +57,10 @@ class Autopilot:
     duration_s : float, optional
         How long to fly the reference (default its own duration; past its end
         the reference holds its last point).
+    supervisor_offsets : ndarray (n, 3), optional
+        NED position errors [m] added, step by step, to the reference the
+        supervisor measures (not the one the laws track): the trajectory
+        measurement noise of the paper's Table 9 scenario.
     """
 
     def __init__(
@@ -67,8 +71,10 @@ class Autopilot:
         sensors: SensorParams,
         auto_arm: bool = True,
         duration_s: float | None = None,
+        supervisor_offsets: np.ndarray | None = None,
     ) -> None:
         self.preset = preset
+        self.supervisor_offsets = supervisor_offsets
         self.ts = preset.sim.ts_s
         self.trajectory = trajectory
         #: with no named reference, flight modes (takeoff, mission, land...) decide what to fly
@@ -171,6 +177,15 @@ class Autopilot:
             return self.grid.at(k)
         return self._hold
 
+    def _measured(self, k: int, ref: Reference) -> Reference | None:
+        """The reference as the supervisor measures it at step ``k`` (None: exact)."""
+        offsets = self.supervisor_offsets
+        if offsets is None or k >= len(offsets):
+            return None
+        vector = ref.vector.copy()
+        vector[0:3] += offsets[k]
+        return Reference(vector)
+
     def on_sensors(self, t: float, measurements: list[Measurement]) -> Actuation:
         """Take this step's measurements at sensor time ``t`` [s]; return the actuation."""
         return self.fly(t, self.ingest(t, measurements))
@@ -197,8 +212,8 @@ class Autopilot:
             self.last_reference = self._hold
             res = self.controller.step_fixed(k * self.ts, state, self._hold, Law.GEOMETRIC)
         else:
-            self.last_reference = self.reference(k)
-            res = self.controller.step(k * self.ts, state, self.last_reference)
+            ref = self.last_reference = self.reference(k)
+            res = self.controller.step(k * self.ts, state, ref, self._measured(k, ref))
         return Actuation(True, res.rotor_thrusts_n, res)
 
 

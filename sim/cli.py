@@ -308,6 +308,15 @@ def serve(
         raise SystemExit(code)
 
 
+def _register_reproduce() -> None:
+    from sim.reproduce.cli import reproduce
+
+    cli.add_command(reproduce)
+
+
+_register_reproduce()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: usage errors give one line and exit code 2, never a traceback."""
     return run_cli(cli, "sim", argv)

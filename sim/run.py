@@ -211,6 +211,7 @@ def fly(
     filter_noise: SensorParams | None = None,
     wire_codec: bool = False,
     sensors_hook: Callable[[float, list[Reading]], list[Reading]] | None = None,
+    supervisor_offsets: np.ndarray | None = None,
 ) -> FlightResult:
     """Fly ``trajectory`` with the law ``variant`` under ``preset``.
 
@@ -221,6 +222,8 @@ def fly(
     (with the ``noise`` preset of the sensors; the filter assumes the same
     figures unless ``filter_noise`` says otherwise); ``sensors_hook(t, readings)``
     may alter the readings (tests inject outliers and dropouts with it).
+    ``supervisor_offsets`` (n, 3) [m] corrupt the reference the supervisor
+    measures, step by step (Table 9's noise, see ``sim.reproduce.noise``).
     With ``wire_codec`` every sensor sample and actuator reply goes through the
     SITL's MAVLink messages (packed and decoded in process, no sockets): the
     same float32/degE7/cm quantisation and code path as ``sim serve`` +
@@ -245,7 +248,10 @@ def fly(
         preset.estimator.align_s if sens_prm is not None else 0.0, wind,
     )  # fmt: skip
     assumed = filter_noise or sens_prm or NOISE_PRESETS[noise]
-    ap = Autopilot(preset, variant, traj, assumed, auto_arm=True, duration_s=n * ts)
+    ap = Autopilot(
+        preset, variant, traj, assumed, auto_arm=True, duration_s=n * ts,
+        supervisor_offsets=supervisor_offsets,
+    )  # fmt: skip
     est = ap.estimator if sens_prm is not None else None
     if est is None:
         ap.arm(0.0, require_aligned=False)

@@ -29,6 +29,9 @@ def run_cli(
     except usage_errors as exc:
         click.echo(f"{prog}: error: {exc}", err=True)
         return 2
+    except click.ClickException as exc:  # a runtime failure a command explained
+        click.echo(f"{prog}: error: {exc.format_message()}", err=True)
+        return exc.exit_code
     except (click.Abort, KeyboardInterrupt):
         click.echo(f"{prog}: aborted", err=True)
         return 130

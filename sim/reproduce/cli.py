@@ -1,0 +1,169 @@
+"""``sim reproduce``: the paper's tables and figures as Monte Carlo campaigns on Dask."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeVar
+
+import click
+
+from autopilot.params import PRESETS
+
+if TYPE_CHECKING:
+    from sim.reproduce.campaign import FlightSpec
+
+__all__ = ["reproduce"]
+
+T = TypeVar("T")
+TARGETS = ("table6", "table8", "table9", "figures", "report", "all")
+
+
+@click.command()
+@click.argument("target", type=click.Choice(TARGETS, case_sensitive=False))
+@click.option(
+    "--seeds",
+    type=click.IntRange(1, 10_000),
+    default=10,
+    show_default=True,
+    help="Monte Carlo seeds per configuration (0..N-1).",
+)
+@click.option(
+    "--preset",
+    "presets",
+    type=click.Choice(list(PRESETS)),
+    multiple=True,
+    help="Preset(s) to fly (repeatable). Default: both for table8, paper otherwise.",
+)
+@click.option(
+    "--estimator",
+    type=click.Choice(["ekf", "truth"]),
+    default="ekf",
+    show_default=True,
+    help="Fly on the EKF's estimate or on the true state.",
+)
+@click.option(
+    "--scheduler",
+    default=None,
+    metavar="ADDRESS",
+    help="Use an existing Dask cluster, e.g. tcp://host:8786 (default: a LocalCluster).",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(0, 256),
+    default=None,
+    help="LocalCluster worker processes (default: one per core; 0: no Dask, one process).",
+)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("docs/reproduction"),
+    show_default=True,
+    help="Directory for the CSVs, JSON summaries, traces and figures.",
+)
+@click.option(
+    "--report",
+    "report_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=Path("REPRODUCTION.md"),
+    show_default=True,
+    help="The report whose generated tables 'report' and 'all' refresh.",
+)
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def reproduce(
+    target: str,
+    seeds: int,
+    presets: tuple[str, ...],
+    estimator: str,
+    scheduler: str | None,
+    workers: int | None,
+    out: Path,
+    report_path: Path,
+    quiet: bool,
+) -> None:
+    """Run the paper's campaigns (Tables 6, 8, 9), draw its figures, refresh REPRODUCTION.md.
+
+    Each flight is an independent Dask task; the same seeds give the same
+    numbers (timing columns aside). Results: OUT/<table>.csv (one row per
+    flight), OUT/<table>_summary.json, OUT/figures/*.png.
+
+    \b
+    Examples:
+      sim reproduce table8 --seeds 10 --preset paper   # 6 paths x 3 laws x 10 seeds
+      sim reproduce all                                # every table, figure and the report
+      sim reproduce table9 --scheduler tcp://10.0.0.5:8786
+      sim reproduce figures --out docs/reproduction    # redraw from existing CSVs
+    """
+    from sim.reproduce.campaign import dask_client, git_commit
+    from sim.reproduce.tables import CAMPAIGNS
+
+    target = target.lower()
+    tables = list(CAMPAIGNS) if target == "all" else [target] if target in CAMPAIGNS else []
+    commit = git_commit()
+    if tables:
+        where = scheduler or ("one process" if workers == 0 else "a Dask LocalCluster")
+        click.echo(f"starting {where}", err=True)
+        with dask_client(scheduler, workers) as client:
+            for table in tables:
+                chosen = presets or (("paper", "tuned") if table == "table8" else ("paper",))
+                specs = [s for p in chosen for s in CAMPAIGNS[table](seeds, p, estimator)]
+                _run_table(table, specs, client, out, commit, quiet)
+    if target in ("figures", "all"):
+        from sim.reproduce.figures import draw_all
+
+        for path in _need_results(out, draw_all):
+            click.echo(f"figure {path}")
+    if target in ("report", "all"):
+        from sim.reproduce.report import refresh
+
+        if not report_path.is_file():
+            raise click.ClickException(f"{report_path}: no such report to refresh")
+
+        changed = _need_results(out, lambda o: refresh(report_path, o))
+        click.echo(f"report {report_path}: {changed} generated block(s) refreshed")
+
+
+def _run_table(
+    table: str, specs: list[FlightSpec], client: Any, out: Path, commit: str, quiet: bool
+) -> None:
+    import pandas as pd
+
+    from sim.reproduce.campaign import run_campaign
+    from sim.reproduce.store import save_table
+    from sim.reproduce.tables import summarise
+
+    t0 = time.perf_counter()
+    rows = run_campaign(specs, client, None if quiet else _progress(len(specs)))
+    wall = time.perf_counter() - t0
+    for row in rows:
+        row["git_commit"] = commit
+    frame = pd.DataFrame([{k: v for k, v in r.items() if k != "trace"} for r in rows])
+    save_table(out, table, rows, summarise(table, frame))
+    failed = int((frame["exit_status"] != "complete").sum())
+    click.echo(
+        f"{table}: {len(rows)} flights in {wall:.1f} s ({len(rows) / wall:.1f} flights/s), "
+        f"{failed} did not complete; written {out / (table + '.csv')}"
+    )
+
+
+def _need_results(out: Path, action: Callable[[Path], T]) -> T:
+    try:
+        return action(out)
+    except FileNotFoundError as exc:
+        raise click.ClickException(
+            f"{exc.filename or exc}: not found; run `sim reproduce all --out {out}` first"
+        ) from None
+
+
+def _progress(total: int) -> Callable[[int, int], None]:
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, unit="flight", leave=False, disable=None)
+
+    def on_done(done: int, _total: int) -> None:
+        bar.update(done - bar.n)
+        if done >= total:
+            bar.close()
+
+    return on_done

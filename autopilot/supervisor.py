@@ -47,6 +47,8 @@ from autopilot.control.types import Reference, State
 from autopilot.params import SupervisorParams
 
 __all__ = [
+    "PSI_WARNING",
+    "P_WARNING",
     "TABLES",
     "Condition",
     "Event",
@@ -60,6 +62,11 @@ __all__ = [
     "confirmation_index",
     "next_law",
 ]
+
+
+#: the reasons of the two pre-switch warnings (Event.reason)
+P_WARNING = "P above P_th"
+PSI_WARNING = "Psi medium"
 
 
 class Law(enum.Enum):
@@ -390,8 +397,8 @@ class Supervisor:
         self._t0 = t0
         self.law = INITIAL_LAW[self.variant]
         # per warning cause: present last step, and since when it has been absent
-        self._present = {"P above P_th": False, "Psi medium": False}
-        self._absent_since = {"P above P_th": -math.inf, "Psi medium": -math.inf}
+        self._present = {P_WARNING: False, PSI_WARNING: False}
+        self._absent_since = {P_WARNING: -math.inf, PSI_WARNING: -math.inf}
         self.events = []
 
     def indices(self, t: float, state: State, ref: Reference) -> tuple[float, float]:
@@ -404,7 +411,7 @@ class Supervisor:
         tier = tier_of(psi, self.prm)
         p_high = p > self.prm.p_th
         new: list[Event] = []
-        for reason, present in (("P above P_th", p_high), ("Psi medium", tier >= Tier.MEDIUM)):
+        for reason, present in ((P_WARNING, p_high), (PSI_WARNING, tier >= Tier.MEDIUM)):
             was = self._present[reason]
             self._present[reason] = present
             if present and not was:

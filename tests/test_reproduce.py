@@ -24,11 +24,12 @@ SIM = [sys.executable, "-m", "sim.cli"]
 
 
 def test_judge_scripted_trace() -> None:
-    """Known answer: one critical interval [4.7, 5.4]; a P warning at 4.2, a switch at
-    4.4 (ahead, justified), a switch-back at 5.9, a false switch at 6.6 in straight flight."""
+    """Known answer: one critical interval [4.7, 5.4]; a Psi warning at 4.0 (not a P
+    warning), a P warning at 4.2, a switch at 4.4 (ahead, justified), a switch-back
+    at 5.9, a false switch at 6.6 in straight flight."""
     events = [
+        (4.0, "warning", "Psi medium"),
         (4.2, "warning", "P above P_th"),
-        (4.3, "warning", "Psi medium"),
         (4.4, "switch", "P and Psi high"),
         (5.9, "switch_back", "both low"),
         (6.6, "switch", "P and Psi high"),
@@ -115,6 +116,7 @@ def test_campaign_rows_in_order_and_schema(campaign: tuple[Path, list[dict]]) ->
         assert column in frame.columns
     assert (frame["exit_status"] == "complete").all()
     assert (frame["energy_kj"] > frame["hover_floor_kj"]).all()  # nothing flies below hover
+    assert frame["ground_strike_s"].isna().all()  # T1F and T2 are flyable: nobody crashes
     t1f = frame[(frame["trajectory"] == "T1F") & (frame["law"] == "switched")]
     assert (t1f["switches"] >= 1).all()  # the feasible turn does need the switch
     assert (frame[frame["law"] == "euler"]["switches"] == 0).all()

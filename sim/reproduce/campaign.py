@@ -114,6 +114,7 @@ def run_flight(spec: FlightSpec) -> dict[str, Any]:
         "hover_floor_kj": res.hover_floor_kj,
         "max_thrust_n": res.max_thrust_n,
         "max_height_error_m": _max_height_error(res.log.x, res.log.x_ref),
+        "ground_strike_s": _ground_strike(res.log.t, res.log.x, res.log.x_ref),
         "switches": res.switches,
         "switches_up": verdict.switches,
         "false_switches": verdict.false_switches,
@@ -153,6 +154,13 @@ def _mean_ms(values_s: Sequence[float]) -> float:
 
 def _max_height_error(x: np.ndarray, x_ref: np.ndarray) -> float:
     return float(np.max(np.abs(x[:, 2] - x_ref[:, 2]))) if len(x) else math.nan
+
+
+def _ground_strike(t: np.ndarray, x: np.ndarray, x_ref: np.ndarray) -> float:
+    """First time [s] the vehicle is on the ground (altitude under 5 cm, NED z > -0.05 m)
+    while the reference is over 1 m up; NaN if it never is."""
+    down = (x[:, 2] > -0.05) & (x_ref[:, 2] < -1.0)
+    return float(t[np.argmax(down)]) if down.any() else math.nan
 
 
 def git_commit(root: Path | None = None) -> str:

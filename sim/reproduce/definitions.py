@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from autopilot.supervisor import P_WARNING
 from autopilot.trajectory import Trajectory
 
 __all__ = [
@@ -106,7 +107,7 @@ def judge(
 ) -> Judgement:
     """Judge ``events`` as (t [s], kind, reason) against critical ``intervals``."""
     ups = sorted(t for t, kind, _ in events if kind == "switch")
-    p_warnings = sorted(t for t, kind, why in events if kind == "warning" and why.startswith("P"))
+    p_warnings = sorted(t for t, kind, why in events if kind == "warning" and why == P_WARNING)
     justified = {t for t in ups if any(a - LEAD_TOLERANCE_S <= t <= b for a, b in intervals)}
     delays, to_switch, to_critical = [], [], []
     missed = 0

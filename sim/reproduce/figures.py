@@ -79,8 +79,8 @@ def fig5_indices(out: Path, dest: Path) -> Path:
             ax.plot(t, y, style, lw=1.1, label=name)
     axes[0].set_ylabel("kappa_bar [-]")
     axes[1].set_ylabel("j_bar [-]")
-    axes[1].set_yscale("symlog", linthresh=1.0)
-    axes[2].set_yscale("symlog", linthresh=1.0)
+    for ax in axes:  # T1's 5 m jump makes values of 1e10: linear below 1, log above
+        ax.set_yscale("symlog", linthresh=1.0)
     axes[2].axhline(prm.supervisor.p_th, color="k", ls="--", lw=1, label="P_th")
     axes[2].set_ylabel("P [-]")
     axes[2].set_xlabel("t [s]")

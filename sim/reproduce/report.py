@@ -90,6 +90,13 @@ def table8_block(out: Path, preset: str) -> str:
         floor = s.xs(traj, level="trajectory")["hover_floor_kj"].mean()
         done = int(s.xs(traj, level="trajectory")["completed"].sum())
         total = int(s.xs(traj, level="trajectory")["flights"].sum())
+        strikes = [
+            int(_cell(s, (traj, law), "ground_strikes")) if (traj, law) in s.index else 0
+            for law in laws
+        ]
+        lines.append(
+            f"| {traj} | flights that hit the ground | {' | '.join(map(str, strikes))} | - |"
+        )
         lines.append(f"| {traj} | hover floor [kJ]; completed | {floor:.2f} | | | {done}/{total} |")
     return "\n".join(lines) + "\n" + _made_by(rows, "table8")
 
@@ -105,6 +112,8 @@ def table6_block(out: Path) -> str:
     for _, r in s.sort_values(["p_th", "law"]).iterrows():
         theirs = paper.TABLE6.get(round(float(r["p_th"]), 2))
         ref = f"{theirs[0]:g}, {theirs[1]:g}, {theirs[2]:g}" if theirs else ""
+        if r["law"] != "switched":  # the paper's rows are its proposed (dual) method
+            ref = ""
         lines.append(
             f"| {r['p_th']:.2f} | {LAW_NAMES[r['law']]} | {_num(r['false_per_min'], 2)} | "
             f"{_num(r['delay_ms'], 0)} | {int(r['missed'])} | {_num(r['score'], 2)} | {ref} |"

@@ -76,6 +76,7 @@ def summarise(table: str, rows: pd.DataFrame) -> pd.DataFrame:
         parts = [_mean_std(g, c) for c in ("rmse_m", "energy_kj", "cpu_ms", "switches")]
         out = pd.concat([*parts, g["hover_floor_kj"].mean(), g.size().rename("flights")], axis=1)
         out["completed"] = g["exit_status"].apply(lambda s: int((s == "complete").sum()))
+        out["ground_strikes"] = g["ground_strike_s"].apply(lambda s: int(s.notna().sum()))
         return out.reset_index()
     if table == "table6":
         g = rows.groupby(["preset", "law", "p_th"], sort=False)

@@ -142,6 +142,21 @@ def test_campaign_is_deterministic_with_or_without_dask(campaign: tuple[Path, li
     assert first[0]["rmse_m"] != first[1]["rmse_m"]  # and the seeds do matter
 
 
+def test_campaign_on_an_existing_cluster_by_address(campaign: tuple[Path, list[dict]]) -> None:
+    from distributed import LocalCluster
+
+    _, rows = campaign
+    spec = expand("table8", ("T2",), ("euler",), 1, preset="paper")
+    with (
+        LocalCluster(
+            n_workers=1, threads_per_worker=1, host="127.0.0.1", dashboard_address=None
+        ) as cluster,
+        dask_client(scheduler=cluster.scheduler_address) as client,
+    ):
+        (row,) = run_campaign(spec, client)
+    assert row["rmse_m"] == next(r["rmse_m"] for r in rows if r["trajectory"] == "T2")
+
+
 def test_report_refreshes_only_its_blocks(
     campaign: tuple[Path, list[dict]], tmp_path: Path
 ) -> None:

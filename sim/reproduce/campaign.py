@@ -207,6 +207,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
         cluster = LocalCluster(
             n_workers=workers or os.cpu_count() or 1,
             threads_per_worker=1,
+            host="127.0.0.1",
             processes=True,
             dashboard_address=None,
             silence_logs=40,

@@ -140,6 +140,12 @@ class Autopilot:
             self.controller.supervisor.proactive.reset()  # a new reference, not a manoeuvre
         return reason
 
+    def change_speed(self, speed_m_s: float, t: float) -> str | None:
+        """DO_CHANGE_SPEED from a ground station; None if done, else why not."""
+        if self.manager is None:
+            return "flying a named reference (started with --fly)"
+        return self.manager.change_speed(speed_m_s, t)
+
     def _fly_modes(self, t: float, state: State) -> Actuation:
         assert self.manager is not None and self.t_arm is not None
         ref, self.report = self.manager.reference(t, state)

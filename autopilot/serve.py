@@ -157,6 +157,16 @@ def _arm_requests(ap: Autopilot, gcs: GcsLink, t: float) -> None:
             )
 
 
+def _speed_requests(ap: Autopilot, gcs: GcsLink, t: float) -> None:
+    """Carry out the DO_CHANGE_SPEED commands the GCS link accepted."""
+    requests, gcs.speed_requests = gcs.speed_requests, []
+    for speed in requests:
+        reason = ap.change_speed(speed, t)
+        text = f"speed {speed:g} m/s refused: {reason}" if reason else f"speed {speed:g} m/s"
+        gcs.say(text, mavlink.MAV_SEVERITY_WARNING if reason else mavlink.MAV_SEVERITY_INFO)
+        _say(f"t={t:.2f} s {text}")
+
+
 def _mode_requests(ap: Autopilot, gcs: GcsLink, t: float) -> None:
     """Carry out the mode changes the GCS link accepted (refusals as STATUSTEXT)."""
     requests, gcs.mode_requests = gcs.mode_requests, []
@@ -182,7 +192,8 @@ def mission_steps(items: list[Any], home: Home) -> list[MissionStep]:
             out.append(MissionStep("rtl", it.seq))
         else:
             ned = geodetic_to_ned(it.x * 1e-7, it.y * 1e-7, home.alt_m + it.z, home)
-            out.append(MissionStep(kind, it.seq, ned, float(it.params[0])))
+            accept = float(it.params[1]) if kind == "waypoint" else 0.0
+            out.append(MissionStep(kind, it.seq, ned, float(it.params[0]), accept))
     return out
 
 
@@ -251,6 +262,7 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
                 gcs.mission_complete = False
             _arm_requests(ap, gcs, last_us * 1e-6)
             _mode_requests(ap, gcs, last_us * 1e-6)
+            _speed_requests(ap, gcs, last_us * 1e-6)
             if not sensors_lost and now - last_sensor > loss_wall and last_us >= 0:
                 sensors_lost = True
                 _say(f"sensor loss: no HIL_SENSOR for {SENSOR_LOSS_S:g} s after "

@@ -148,7 +148,7 @@ def _watch(conn: Any, s: FlightSummary, timeout_s: float, say: Callable[[str], N
                 s.events.append(text)
                 s.switches += text.startswith("switch")
                 say(f"event: {text}")
-            elif text.startswith(("mode", "mission")) or "refused" in text:
+            elif text.startswith(("mode", "mission", "item", "speed")) or "refused" in text:
                 say(f"vehicle: {text}")
                 if "refused" in text:
                     raise LinkError(f"the vehicle refused: {text}")

@@ -73,6 +73,19 @@ def test_unknown_command_is_unsupported(link: tuple[Any, Sitl]) -> None:
     assert ack is not None and ack.result == M.MAV_RESULT_UNSUPPORTED
 
 
+def test_change_speed_command(link: tuple[Any, Sitl]) -> None:
+    gcs, _ = link
+    for bad in (float("nan"), 500.0, 0.0):
+        ack = _command(gcs, M.MAV_CMD_DO_CHANGE_SPEED, 1, bad, -1)
+        assert ack is not None and ack.result == M.MAV_RESULT_DENIED, bad
+    ack = _command(gcs, M.MAV_CMD_DO_CHANGE_SPEED, 1, -1, -1)  # -1: no change
+    assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
+    ack = _command(gcs, M.MAV_CMD_DO_CHANGE_SPEED, 1, 4.0, -1)
+    assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
+    said = _recv(gcs, "STATUSTEXT", cond=lambda m: m.text.startswith("speed 4 m/s"))
+    assert said is not None  # carried out, or refused with the reason
+
+
 def _param_list(gcs: Any) -> dict[int, Any]:
     gcs.mav.param_request_list_send(1, 1)
     got: dict[int, Any] = {}
@@ -93,8 +106,17 @@ def test_parameter_list_complete(link: tuple[Any, Sitl]) -> None:
     count = next(iter(got.values())).param_count
     assert sorted(got) == list(range(count))
     names = {m.param_id for m in got.values()}
-    assert {"SW_P_TH", "SW_HYST", "SW_PSI_MED", "SW_PSI_HIGH", "SW_LAMBDA", "SW_NW",
-            "MIS_TAKEOFF_ALT", "SYS_AUTOSTART", "SYS_PRESET"} <= names  # fmt: skip
+    assert {
+        "SW_P_TH",
+        "SW_HYST",
+        "SW_PSI_MED",
+        "SW_PSI_HIGH",
+        "SW_LAMBDA",
+        "SW_NW",
+        "MIS_TAKEOFF_ALT",
+        "SYS_AUTOSTART",
+        "SYS_PRESET",
+    } <= names
     assert all(len(n) <= 16 for n in names)
     p_th = next(m for m in got.values() if m.param_id == "SW_P_TH")
     assert p_th.param_type == M.MAV_PARAM_TYPE_REAL32 and p_th.param_value == pytest.approx(0.65)
@@ -162,3 +184,33 @@ def test_timesync_and_ping(link: tuple[Any, Sitl]) -> None:
     gcs.mav.timesync_send(0, 123456789)
     ts = _recv(gcs, "TIMESYNC", cond=lambda m: m.ts1 == 123456789)
     assert ts is not None and ts.tc1 > 0
+
+
+@pytest.mark.parametrize("length", [30, 120, 100])
+def test_long_statustext_goes_in_chunks(udp_port: int, length: int) -> None:
+    from autopilot.link.gcs import GcsLink
+    from autopilot.parameters import ParameterStore
+    from autopilot.params import Home, get_preset
+    from autopilot.supervisor import Variant
+
+    text = "".join(chr(ord("a") + i % 26) for i in range(length))
+    station = mavutil.mavlink_connection(f"udpin:127.0.0.1:{udp_port}")
+    link = GcsLink(
+        [f"udpout:127.0.0.1:{udp_port}"], ParameterStore(get_preset("paper"), Variant.DUAL), Home()
+    )
+    try:
+        link.say(text)
+        chunks = []
+        while True:
+            m = station.recv_match(type="STATUSTEXT", blocking=True, timeout=2.0)
+            assert m is not None, chunks
+            chunks.append(m)
+            if len(m.text) < 50:  # a chunk shorter than 50 ends the message
+                break
+    finally:
+        link.close()
+        station.close()
+    assert "".join(c.text for c in chunks) == text
+    assert [c.chunk_seq for c in chunks] == list(range(len(chunks)))
+    assert len({c.id for c in chunks}) == 1 and (chunks[0].id == 0) == (length <= 50)
+    assert len(chunks) == (1 if length <= 50 else length // 50 + 1)

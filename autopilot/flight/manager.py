@@ -8,6 +8,7 @@ happened (mode changes, mission items reached).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,11 +19,14 @@ from autopilot.flight.planner import Hold, MissionPlan, PointToPoint, plan_missi
 
 __all__ = ["FlightManager", "MissionStep", "StepReport"]
 
+MAX_SPEED_M_S = 20.0  # the fastest a DO_CHANGE_SPEED may ask
 LANDED_ALT_M = 0.15
 LANDED_SPEED_M_S = 0.25
 LANDED_FOR_S = 1.0
 DESCENT_M_S = 0.7
 CLIMB_M_S = 1.5
+#: acceptance radius of a waypoint whose item gives none (PX4's NAV_ACC_RAD default)
+DEFAULT_ACCEPT_M = 10.0
 
 
 @dataclass(frozen=True)
@@ -33,6 +37,17 @@ class MissionStep:
     seq: int
     point: np.ndarray | None = None
     value: float = 0.0  # speed [m/s] for 'speed', seconds for 'loiter'/'waypoint' hold
+    accept_m: float = 0.0  # waypoint acceptance radius [m] (0: DEFAULT_ACCEPT_M)
+
+
+@dataclass(frozen=True)
+class _Target:
+    """A mission item still to reach: when the plan gets there, where, how close."""
+
+    t: float  # plan time [s]
+    seq: int
+    point: np.ndarray
+    radius_m: float
 
 
 @dataclass
@@ -58,7 +73,7 @@ class FlightManager:
         self.mission: list[MissionStep] = []
         self._plan: Hold | PointToPoint | MissionPlan | None = None
         self._t0 = 0.0
-        self._targets: list[tuple[float, int]] = []  # (plan time, seq) still to reach
+        self._targets: list[_Target] = []  # items still to reach, in order
         self._after_mission: Request | None = None
         self._landed_since: float | None = None
         self.home = np.zeros(3)
@@ -95,19 +110,53 @@ class FlightManager:
         elif mode is Mode.STANDBY:
             self._plan = None
 
-    def _mission_plan(self, x: np.ndarray) -> MissionPlan:
+    def change_speed(self, speed_m_s: float, t: float) -> str | None:
+        """DO_CHANGE_SPEED as a command: the speed from now on; a mission in flight is
+        replanned from where its reference is, at its velocity and acceleration, so
+        the reference stays smooth. None if done, else why not."""
+        if not (math.isfinite(speed_m_s) and 0.1 <= speed_m_s <= MAX_SPEED_M_S):
+            return f"speed {speed_m_s:g} m/s out of range (0.1-{MAX_SPEED_M_S:g})"
+        self.speed = speed_m_s
+        plan = self._plan
+        if self.mode is Mode.MISSION and isinstance(plan, MissionPlan) and self._targets:
+            ref = plan.at(t - self._t0)
+            pending = self._targets[0].seq
+            self._t0 = t
+            self._plan = self._mission_plan(
+                np.array(ref.x),
+                from_seq=pending,
+                speed=speed_m_s,
+                start=(np.array(ref.x_dot), np.array(ref.x_ddot)),
+            )
+        return None
+
+    def _mission_plan(
+        self,
+        x: np.ndarray,
+        from_seq: int = -1,
+        speed: float | None = None,
+        start: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> MissionPlan:
+        """The plan from ``x`` through the mission items from ``from_seq`` on (a
+        replan starts at ``speed`` with the ``start`` velocity and acceleration)."""
         points = [x]
         speeds: list[float] = []
+        holds = [0.0]
         seqs = [-1]
-        speed = self.speed
-        on_ground = x[2] > -0.3
+        radii = [0.0]
+        speed = self.speed if speed is None else speed
+        on_ground = x[2] > -0.3 and start is None
         first = next((st for st in self.mission if st.point is not None), None)
         if on_ground and first is not None and first.kind != "takeoff":
             # climb straight up to the first item's altitude before heading there
             points.append(np.array([x[0], x[1], float(first.point[2])]))  # type: ignore[index]
             speeds.append(CLIMB_M_S)
+            holds.append(0.0)
             seqs.append(-1)
+            radii.append(0.0)
         for step in self.mission:
+            if step.seq < from_seq:
+                continue
             if step.kind == "speed":
                 speed = step.value
                 continue
@@ -119,18 +168,55 @@ class FlightManager:
             p = np.array(step.point, dtype=float)
             if step.kind == "takeoff":
                 p = np.array([x[0], x[1], p[2]]) if on_ground else p
+            elif step.kind == "land":  # fly over the landing point; LAND mode descends
+                p = np.array([p[0], p[1], points[-1][2]])
             points.append(p)
             speeds.append(CLIMB_M_S if step.kind == "takeoff" else speed)
+            holds.append(step.value if step.kind in ("waypoint", "loiter") else 0.0)
             seqs.append(step.seq)
+            radii.append(step.accept_m if step.accept_m > 0.0 else DEFAULT_ACCEPT_M)
             if step.kind == "land":
                 self._after_mission = Request.LAND
                 break
-        plan = plan_mission(points, speeds, self.max_accel)
-        self._targets = [(float(tm), s) for tm, s in zip(plan.times, seqs, strict=False) if s >= 0]
-        if plan.slowed_by > 1.01:
-            self._notes.append(f"mission slowed x{plan.slowed_by:.2f}: over "
-                               f"{self.max_accel:g} m/s^2 as asked")  # fmt: skip
+        v0, a0 = start if start is not None else (None, None)
+        plan = plan_mission(points, speeds, self.max_accel, holds, v0, a0)
+        self._targets = [
+            _Target(float(tm), sq, np.asarray(pt, float), r)
+            for tm, sq, pt, r in zip(plan.times, seqs, points, radii, strict=True)
+            if sq >= 0
+        ]
+        for run in plan.slowed():
+            # leg i ends at point i + 1: name the items by their seq
+            lo, hi = seqs[plan.kept[run.first + 1]], seqs[plan.kept[run.last + 1]]
+            items = f"item {hi}" if lo == hi else f"items {lo}-{hi}"
+            self._notes.append(  # within one 50-character STATUSTEXT
+                f"{items} slowed x{run.factor:.2f} "
+                f"({run.asked_m_s2:.0f}>{self.max_accel:.1f} m/s^2)"
+            )
         return plan
+
+    def _check_targets(self, tr: float, state: State, rep: StepReport) -> None:
+        """Items whose time has come are reached once the vehicle is within their
+        acceptance radius; one still outside it when the next item's time (or the
+        plan's end) comes is reported missed, with how close it came."""
+        x = np.asarray(state.x, dtype=float)
+        while self._targets and tr >= self._targets[0].t - 1e-9:
+            target = self._targets[0]
+            miss = float(np.linalg.norm(x - target.point))
+            if miss <= target.radius_m:
+                rep.reached.append(self._targets.pop(0).seq)
+                continue
+            due = self._targets[1].t if len(self._targets) > 1 else self._plan_end()
+            if tr < due:
+                break
+            self._targets.pop(0)
+            rep.notes.append(
+                f"item {target.seq} missed: {miss:.1f} m away, "
+                f"acceptance radius {target.radius_m:g} m"
+            )
+
+    def _plan_end(self) -> float:
+        return self._plan.duration_s if self._plan is not None else 0.0
 
     # -- each step -------------------------------------------------------------
     def reference(self, t: float, state: State) -> tuple[Reference, StepReport]:
@@ -140,8 +226,7 @@ class FlightManager:
         if plan is None:
             return Reference.of(np.array(state.x)), rep
         tr = t - self._t0
-        while self._targets and tr >= self._targets[0][0] - 1e-9:
-            rep.reached.append(self._targets.pop(0)[1])
+        self._check_targets(tr, state, rep)
         if self.mode is Mode.LAND:
             alt = -float(state.x[2])
             slow = abs(float(state.v[2])) < LANDED_SPEED_M_S

@@ -40,6 +40,7 @@ import numpy as np
 
 from autopilot import __version__
 from autopilot.control.rotation import quat_to_euler
+from autopilot.flight.manager import MAX_SPEED_M_S
 from autopilot.flight.mission import MissionServer
 from autopilot.flight.modes import PX4_MODES, REQUEST_OF_PX4, Mode, Request
 from autopilot.link.hil import ned_to_geodetic
@@ -133,6 +134,8 @@ class GcsLink:
         self._mission_ep: Endpoint | None = None  # where the upload in progress came from
         self.arm_request: bool | None = None  # set by ARM_DISARM, read by the autopilot
         self.mode_requests: list[tuple[Request, Endpoint]] = []  # read by the autopilot
+        self.speed_requests: list[float] = []  # DO_CHANGE_SPEED [m/s], read by the autopilot
+        self._statustext_id = 0  # of the last chunked STATUSTEXT
         self.mission_complete = False
         self.rejected = 0  # messages that could not be handled
         self.force_disarm = False
@@ -262,14 +265,26 @@ class GcsLink:
 
     def event(self, e: Event) -> None:
         """A STATUSTEXT (severity NOTICE) for a supervisor event."""
-        text = f"{e.kind} t={e.t:.2f}s P={e.p:.3g} Psi={e.psi:.2f} {e.law.value}"[:50]
+        text = f"{e.kind} t={e.t:.2f}s P={e.p:.3g} Psi={e.psi:.2f} {e.law.value}"
         sev = M.MAV_SEVERITY_WARNING if e.kind == "warning" else M.MAV_SEVERITY_NOTICE
-        for ep in self.endpoints:
-            ep.mav.statustext_send(sev, text.encode())
+        self.say(text, sev)
 
     def say(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
+        """A STATUSTEXT to every ground station. Over 50 characters it goes as MAVLink 2
+        chunks (same non-zero ``id``, ``chunk_seq`` 0, 1, ...; the last chunk shorter
+        than 50, empty if need be), which QGC and MAVProxy put back together."""
+        raw = text.encode("utf-8", "replace")
+        if len(raw) <= 50:
+            chunks, chunk_id = [raw], 0
+        else:
+            chunks = [raw[i : i + 50] for i in range(0, len(raw), 50)]
+            if len(chunks[-1]) == 50:
+                chunks.append(b"")
+            self._statustext_id = self._statustext_id % 65535 + 1
+            chunk_id = self._statustext_id
         for ep in self.endpoints:
-            ep.mav.statustext_send(severity, text[:50].encode())
+            for seq, chunk in enumerate(chunks):
+                ep.mav.statustext_send(severity, chunk, chunk_id, seq)
 
     # -- incoming ------------------------------------------------------------------
     def poll(self) -> None:
@@ -415,6 +430,8 @@ class GcsLink:
             else:
                 self.mode_requests.append((req, ep))
                 result = M.MAV_RESULT_ACCEPTED
+        elif cmd == M.MAV_CMD_DO_CHANGE_SPEED:
+            result = self._change_speed(p[1])
         elif cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
             self.arm_request = p[0] > 0.5
             self.force_disarm = p[1] == 21196.0  # NaN (MAVSDK's "unset") is not a force
@@ -422,6 +439,16 @@ class GcsLink:
         ep.mav.command_ack_send(cmd, result, 0, 0, m.get_srcSystem(), m.get_srcComponent())
         for msg in then:
             ep.send(msg)
+
+    def _change_speed(self, speed_m_s: float) -> int:
+        """DO_CHANGE_SPEED param2: a speed [m/s] (any speed type: we fly ground speed);
+        -1 means no change, as in the MAVLink definition."""
+        if speed_m_s == -1.0:
+            return M.MAV_RESULT_ACCEPTED
+        if not (math.isfinite(speed_m_s) and 0.1 <= speed_m_s <= MAX_SPEED_M_S):
+            return M.MAV_RESULT_DENIED
+        self.speed_requests.append(float(speed_m_s))
+        return M.MAV_RESULT_ACCEPTED
 
     def _request_message(self, ep: Endpoint, raw_id: float) -> tuple[int, list[Any]]:
         msg_id = _whole(raw_id)

@@ -31,6 +31,7 @@ import numpy as np
 from autopilot.core import Actuation, Autopilot, warm_up
 from autopilot.estimation.estimator import Measurement
 from autopilot.flight.manager import MissionStep
+from autopilot.flight.modes import Mode
 from autopilot.link.gcs import GcsLink, Snapshot
 from autopilot.link.hil import (
     ARMED_FLAG,
@@ -151,6 +152,9 @@ def _arm_requests(ap: Autopilot, gcs: GcsLink, t: float) -> None:
         if gcs.force_disarm:
             ap.disarm()
             gcs.say("disarmed (forced)", mavlink.MAV_SEVERITY_WARNING)
+        elif ap.mode is Mode.STANDBY:  # armed on the ground, motors idle
+            ap.disarm()
+            gcs.say("disarmed")
         else:
             gcs.say(
                 "disarm refused in flight (force: param2 = 21196)", mavlink.MAV_SEVERITY_WARNING

@@ -2,7 +2,8 @@
 
 ``gcs sitl`` starts the SITL, ``gcs mission ...`` makes, reads and transfers
 mission files, ``gcs trajectories`` lists the references missions are made
-from. (Flying a mission, tlogs and replay come next.)
+from, ``gcs fly`` flies one; ``gcs param``, ``arm``/``disarm``/``takeoff``/``land``/
+``rtl``/``mode``, ``watch`` and ``log record`` drive and follow any vehicle.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -18,9 +20,11 @@ from autopilot.link.process import SPEED, HomeType, run_cli
 from autopilot.params import NOISE_PRESETS, PRESETS
 from autopilot.supervisor import Variant
 from autopilot.trajectory import TRAJECTORIES, make_trajectory
-from gcs.link import LinkError, clear_mission, download_mission, upload_mission
+from gcs.commands import MODES as MODE_NAMES
+from gcs.link import LinkError, clear_mission, download_mission, target, upload_mission
 from gcs.link import connect as connect_vehicle
 from gcs.missionfile import FileItem, MissionFile, MissionFileError, make_mission, read, write
+from gcs.params import ParamFileError, UnknownParam
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -75,21 +79,30 @@ def trajectories() -> None:
     default=None,
     help="Sim seconds to run (default: run-in + reference + 2 s).",
 )
+@click.option("--tlog", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Where to record the autopilot's telemetry as a tlog "
+              "(default logs/<date>-sitl-<fly>.tlog).")  # fmt: skip
+@click.option("--no-tlog", is_flag=True, help="Record no tlog.")
 def sitl(
     fly: str, law: str, preset: str, scenario: str | None, seed: int, speed: float, noise: str,
     home: tuple[float, float, float] | None, sim_port: int, duration: float | None,
+    tlog: Path | None, no_tlog: bool,
 ) -> None:  # fmt: skip
     """Start the SITL: the vehicle and the autopilot, lockstep over UDP MAVLink.
 
     Streams both processes' status lines (switch events included) and stops
-    both on Ctrl-C or when either exits.
+    both on Ctrl-C or when either exits. Records what the autopilot sends to
+    ground stations as a tlog (a third GCS endpoint of its own), unless --no-tlog.
 
     \b
     Examples:
       gcs sitl                        # T2, real time: connect a ground station
       gcs sitl --fly T3 --speed max   # the gust scenario, as fast as it goes
     """
+    import datetime
+
     from gcs.sitl import Sitl, SitlConfig
+    from gcs.tlog import TlogRecorder
 
     cfg = SitlConfig(
         fly=fly if fly.lower() == "none" else fly.upper(), law=law, preset=preset,
@@ -97,11 +110,19 @@ def sitl(
         seed=seed, speed="max" if math.isinf(speed) else repr(speed), noise=noise,
         sim_port=sim_port, duration_s=duration, home=",".join(map(repr, home)) if home else None,
     )  # fmt: skip
+    recorder = None
+    if not no_tlog:
+        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+        recorder = TlogRecorder(tlog or Path("logs") / f"{stamp}-sitl-{cfg.fly}.tlog").start()
+        cfg.gcs = [*cfg.gcs, f"udpout:127.0.0.1:{recorder.port}"]
+        click.echo(f"gcs: recording the telemetry to {recorder.path}")
     sitl_run = Sitl(cfg)
     try:
         sitl_run.start()
     except (RuntimeError, TimeoutError) as exc:
         sitl_run.stop()
+        if recorder is not None:
+            recorder.stop()
         click.echo(f"gcs: error: {exc}", err=True)
         click.echo(sitl_run.text("sim"), err=True)
         raise SystemExit(1) from None
@@ -123,6 +144,9 @@ def sitl(
         click.echo("gcs: stopping the SITL")
     finally:
         sitl_run.stop()
+        if recorder is not None:
+            recorder.stop()
+            click.echo(f"gcs: tlog {recorder.path}: {recorder.hook.frames} messages")
     raise SystemExit(code)
 
 
@@ -322,9 +346,346 @@ def mission_clear(connect: str, timeout: float) -> None:
     click.echo("mission cleared")
 
 
+# -- parameters, commands, watch, log (the vehicle as a ground station drives it) ----------
+@cli.group()
+def param() -> None:
+    """The vehicle's parameters: list, get, set, save to and load from a file."""
+
+
+def _param_count(done: int, count: int) -> None:
+    if done == count or done % 50 == 0:
+        click.echo(f"received {done}/{count} parameters", err=True)
+
+
+@param.command("list")
+@CONNECT
+@TIMEOUT
+def param_list(connect: str, timeout: float) -> None:
+    """Print every parameter: NAME VALUE TYPE (the whole list, each index once).
+
+    \b
+    Example:
+      gcs param list | grep SW_
+    """
+    from gcs.params import TYPE_NAMES, fetch_all, format_value
+
+    conn = connect_vehicle(connect, timeout)
+    try:
+        params = fetch_all(conn, timeout, _param_count)
+    finally:
+        conn.close()
+    for p in params:
+        click.echo(f"{p.name:<16} {format_value(p.value, p.type):>14}  {TYPE_NAMES[p.type]}")
+
+
+@param.command("get")
+@click.argument("name")
+@CONNECT
+@TIMEOUT
+def param_get(name: str, connect: str, timeout: float) -> None:
+    """Print the value of parameter NAME.
+
+    \b
+    Example:
+      gcs param get SW_P_TH
+    """
+    from gcs.params import format_value, read_param
+
+    conn = connect_vehicle(connect, timeout)
+    try:
+        p = read_param(conn, name.upper(), timeout)
+    finally:
+        conn.close()
+    click.echo(f"{p.name} {format_value(p.value, p.type)}")
+
+
+@param.command("set")
+@click.argument("name")
+@click.argument("value")
+@CONNECT
+@TIMEOUT
+def param_set(name: str, value: str, connect: str, timeout: float) -> None:
+    """Set parameter NAME to VALUE; exit 1 if the vehicle refuses it (out of range).
+
+    \b
+    Example:
+      gcs param set SW_P_TH 0.6
+    """
+    from gcs.params import format_value, parse_value, read_param, set_param
+
+    conn = connect_vehicle(connect, timeout)
+    try:
+        current = read_param(conn, name.upper(), timeout)
+        try:
+            wanted = parse_value(value, current)
+        except ValueError as exc:
+            raise click.BadParameter(str(exc), param_hint="VALUE") from None
+        p = set_param(conn, current, wanted, timeout)
+    finally:
+        conn.close()
+    click.echo(f"{p.name} {format_value(current.value, current.type)} -> "
+               f"{format_value(p.value, p.type)}")  # fmt: skip
+
+
+@param.command("save")
+@click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
+@CONNECT
+@TIMEOUT
+def param_save(file: Path, connect: str, timeout: float) -> None:
+    """Save every parameter to FILE (QGroundControl .params format).
+
+    \b
+    Example:
+      gcs param save vehicle.params
+    """
+    from gcs.params import fetch_all, write_file
+
+    conn = connect_vehicle(connect, timeout)
+    try:
+        params = fetch_all(conn, timeout, _param_count)
+        system, component = target(conn)
+    finally:
+        conn.close()
+    write_file(file, params, system, component)
+    click.echo(f"saved {len(params)} parameters to {file}")
+
+
+@param.command("load")
+@click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
+@CONNECT
+@TIMEOUT
+def param_load(file: Path, connect: str, timeout: float) -> None:
+    """Set the parameters in FILE (QGC .params, or MAVProxy NAME VALUE lines).
+
+    The whole file is checked against the vehicle's list before anything is
+    sent; only values that differ are set. Exit 1 if the vehicle refuses any.
+
+    \b
+    Example:
+      gcs param load vehicle.params
+    """
+    from gcs.params import fetch_all, format_value, plan_load, read_file, set_param
+
+    entries = read_file(file)  # a bad file: exit 2 before connecting
+    conn = connect_vehicle(connect, timeout)
+    refused: list[str] = []
+    try:
+        changes = plan_load(file, entries, fetch_all(conn, timeout, _param_count))
+        for i, (p, value) in enumerate(changes, start=1):
+            try:
+                set_param(conn, p, value, timeout)
+                click.echo(f"[{i}/{len(changes)}] {p.name} {format_value(p.value, p.type)} -> "
+                           f"{format_value(value, p.type)}")  # fmt: skip
+            except LinkError as exc:
+                refused.append(p.name)
+                click.echo(f"[{i}/{len(changes)}] {exc}", err=True)
+    finally:
+        conn.close()
+    click.echo(f"loaded {file}: {len(changes) - len(refused)} set, "
+               f"{len(entries) - len(changes)} unchanged, {len(refused)} refused")  # fmt: skip
+    if refused:
+        raise LinkError(f"the vehicle refused {', '.join(refused)}")
+
+
+def _vehicle_command(connect: str, timeout: float, what: str, run: Any) -> None:
+    """Connect, run one command, print its ack and outcome; exit 1 unless it took."""
+    conn = connect_vehicle(connect, timeout)
+    try:
+        outcome = run(conn)
+    finally:
+        conn.close()
+    if not outcome.ok:
+        raise LinkError(f"{what}: {outcome.detail}")
+    click.echo(f"{what}: {outcome.ack}; {outcome.detail}")
+
+
+@cli.command()
+@CONNECT
+@TIMEOUT
+def arm(connect: str, timeout: float) -> None:
+    """Arm the vehicle (it refuses until its estimator is aligned).
+
+    \b
+    Example:
+      gcs arm && gcs takeoff 5
+    """
+    from gcs import commands
+
+    _vehicle_command(connect, timeout, "arm", lambda c: commands.arm(c, timeout))
+
+
+@cli.command()
+@click.option("--force", is_flag=True, help="Disarm even in flight (the vehicle falls).")
+@CONNECT
+@TIMEOUT
+def disarm(force: bool, connect: str, timeout: float) -> None:
+    """Disarm the vehicle (on the ground; --force anywhere).
+
+    \b
+    Example:
+      gcs disarm
+    """
+    from gcs import commands
+
+    _vehicle_command(connect, timeout, "disarm", lambda c: commands.disarm(c, force, timeout))
+
+
+@cli.command()
+@click.argument("alt", type=click.FloatRange(min=0.0, min_open=True), required=False)
+@CONNECT
+@TIMEOUT
+def takeoff(alt: float | None, connect: str, timeout: float) -> None:
+    """Take off to ALT metres above home (default: the vehicle's MIS_TAKEOFF_ALT).
+
+    With ALT, MIS_TAKEOFF_ALT is set first (as MAVSDK does for PX4), so a value
+    the vehicle refuses stops here, before the takeoff is sent.
+
+    \b
+    Example:
+      gcs takeoff 5
+    """
+    from gcs import commands
+    from gcs.params import read_param, set_param
+
+    def run(conn: Any) -> Any:
+        if alt is not None:
+            set_param(conn, read_param(conn, "MIS_TAKEOFF_ALT", timeout), alt, timeout)
+        return commands.takeoff(conn, timeout)
+
+    _vehicle_command(connect, timeout, "takeoff", run)
+
+
+@cli.command()
+@CONNECT
+@TIMEOUT
+def land(connect: str, timeout: float) -> None:
+    """Land where the vehicle is.
+
+    \b
+    Example:
+      gcs land
+    """
+    from gcs import commands
+
+    _vehicle_command(connect, timeout, "land", lambda c: commands.land(c, timeout))
+
+
+@cli.command()
+@CONNECT
+@TIMEOUT
+def rtl(connect: str, timeout: float) -> None:
+    """Return to launch (and land there).
+
+    \b
+    Example:
+      gcs rtl
+    """
+    from gcs import commands
+
+    _vehicle_command(connect, timeout, "rtl", lambda c: commands.rtl(c, timeout))
+
+
+@cli.command(help=f"""Switch to flight mode NAME, confirmed in the HEARTBEAT.
+
+    NAME (any case) is one of the vehicle's PX4 AUTO modes: {", ".join(MODE_NAMES)}.
+
+    \b
+    Example:
+      gcs mode hold
+    """)  # fmt: skip
+@click.argument("name", metavar="NAME", type=click.Choice(list(MODE_NAMES), case_sensitive=False))
+@CONNECT
+@TIMEOUT
+def mode(name: str, connect: str, timeout: float) -> None:
+    from gcs import commands
+
+    what = f"mode {name.upper()}"
+    _vehicle_command(connect, timeout, what, lambda c: commands.set_mode(c, name.upper(), timeout))
+
+
+@cli.command()
+@click.option("--duration", type=click.FloatRange(min=0.0), default=None,
+              help="Stop after this many seconds (default: until Ctrl-C).")  # fmt: skip
+@click.option("--plain", is_flag=True,
+              help="Plain lines, a status line a second (automatic off a terminal).")  # fmt: skip
+@CONNECT
+@TIMEOUT
+def watch(duration: float | None, plain: bool, connect: str, timeout: float) -> None:
+    """Live telemetry (mode, armed, position, altitude, law, P, Psi, tier) and every
+    STATUSTEXT (switch events included) of any vehicle, until Ctrl-C.
+
+    \b
+    Examples:
+      gcs watch
+      gcs watch --plain --duration 30 > flight.txt
+    """
+    from gcs.watch import watch as follow
+
+    plain = plain or not sys.stdout.isatty()
+    conn = connect_vehicle(connect, timeout)
+    try:
+        follow(conn, duration, timeout, plain, click.echo)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        conn.close()
+
+
+@cli.group()
+def log() -> None:
+    """tlogs: record what the link carries."""
+
+
+@log.command("record")
+@click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--duration", type=click.FloatRange(min=0.0), default=None,
+              help="Stop after this many seconds (default: until Ctrl-C).")  # fmt: skip
+@CONNECT
+@TIMEOUT
+def log_record(file: Path, duration: float | None, connect: str, timeout: float) -> None:
+    """Record a tlog FILE of every message the link carries (mavlogdump.py reads it).
+
+    \b
+    Example:
+      gcs log record flight.tlog --duration 60
+    """
+    import time
+
+    from gcs.tlog import record
+
+    conn = connect_vehicle(connect, timeout)
+    hook, stop = record(conn, file)
+    end = time.monotonic() + duration if duration is not None else math.inf
+    last_heard = next_report = time.monotonic()
+    click.echo(f"recording {file} (Ctrl-C to stop)")
+    try:
+        while time.monotonic() < end:
+            m = conn.recv_match(blocking=True, timeout=0.2)
+            now = time.monotonic()
+            if m is not None:
+                last_heard = now
+            elif now - last_heard > timeout:
+                raise LinkError(f"the vehicle went silent for {timeout:g} s ({file} kept)")
+            if now >= next_report:
+                next_report = now + 5.0
+                click.echo(f"  {hook.frames} messages, {hook.bytes / 1024:.0f} KiB", err=True)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        stop()
+        conn.close()
+    click.echo(f"recorded {hook.frames} messages ({hook.bytes} bytes) to {file}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: one line and exit code 2 for usage or a bad file, 1 for no vehicle."""
-    return run_cli(cli, "gcs", argv, usage_errors=(MissionFileError,), runtime_errors=(LinkError,))
+    return run_cli(
+        cli,
+        "gcs",
+        argv,
+        usage_errors=(MissionFileError, ParamFileError, UnknownParam),
+        runtime_errors=(LinkError,),
+    )
 
 
 if __name__ == "__main__":

@@ -4,14 +4,11 @@ The flight is driven as a ground station drives a PX4 vehicle: MISSION upload,
 ARM_DISARM, DO_SET_MODE AUTO.MISSION, then it watches MISSION_ITEM_REACHED,
 the switch events (STATUSTEXT) and the switch values (NAMED_VALUE_FLOAT P,
 Psi, law, tier), and waits for the landing and the disarm. Everything the
-link brings in is recorded as a tlog (pymavlink's format: 8-byte big-endian
-microsecond time stamp, then the raw frame), through a pymavlink message hook
-(its own ``setup_logfile`` records nothing on UDP links).
+link brings in is recorded as a tlog (:mod:`gcs.tlog`).
 """
 
 from __future__ import annotations
 
-import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -22,6 +19,7 @@ from pymavlink import mavutil
 
 from gcs.link import LinkError, connect, upload_mission
 from gcs.missionfile import MissionFile
+from gcs.tlog import record
 
 __all__ = ["FlightSummary", "fly_mission"]
 
@@ -70,18 +68,7 @@ def fly_mission(
     summary = FlightSummary(items=len(mission.items), last_nav=nav[-1] if nav else 0,
                             nav_items=len(nav),
                             tlog=str(tlog) if tlog else None)  # fmt: skip
-    log_file = None
-    if tlog is not None:
-        tlog.parent.mkdir(parents=True, exist_ok=True)
-        log_file = tlog.open("wb")
-
-        def record(_conn: Any, msg: Any) -> None:
-            # tlog record: big-endian microseconds (low 2 bits clear, as pymavlink) + frame
-            if msg.get_type() != "BAD_DATA":
-                usec = int(time.time() * 1e6) & ~3
-                log_file.write(struct.pack(">Q", usec) + msg.get_msgbuf())
-
-        conn.message_hooks.append(record)
+    stop_recording = record(conn, tlog)[1] if tlog is not None else None
     try:
         _wait_armable(conn, timeout_s)
         upload_mission(conn, mission.items, timeout_s)
@@ -93,8 +80,8 @@ def fly_mission(
         say("armed, AUTO.MISSION")
         _watch(conn, summary, timeout_s, say)
     finally:
-        if log_file is not None:
-            log_file.close()
+        if stop_recording is not None:
+            stop_recording()
         conn.close()
     return summary
 

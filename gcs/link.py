@@ -15,7 +15,7 @@ from pymavlink import mavutil
 
 from gcs.missionfile import FileItem
 
-__all__ = ["LinkError", "connect", "download_mission", "upload_mission"]
+__all__ = ["LinkError", "connect", "download_mission", "target", "upload_mission"]
 
 M = mavutil.mavlink
 ACK_NAMES = {value: entry.name for value, entry in M.enums["MAV_MISSION_RESULT"].items()}
@@ -36,6 +36,12 @@ def connect(url: str, timeout_s: float) -> Any:
         conn.close()
         raise LinkError(f"no vehicle heartbeat on {url} within {timeout_s:g} s")
     return conn
+
+
+def target(conn: Any) -> tuple[int, int]:
+    """(system, component) of the vehicle ``conn`` heard (component 1, the
+    autopilot, when pymavlink left it 0)."""
+    return conn.target_system, conn.target_component or 1
 
 
 def _to_msg(seq: int, it: FileItem) -> Any:

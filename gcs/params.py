@@ -150,15 +150,15 @@ def fetch_all(
 
 def read_param(conn: Any, name: str, timeout_s: float) -> Param:
     """One parameter by name; :class:`UnknownParam` if the vehicle has none of that name."""
-    tries = 3
-    for _ in range(tries):
-        conn.mav.param_request_read_send(*target(conn), name.encode(), -1)
-        p = _await_value(conn, name, min(1.0, timeout_s / tries))
-        if p is not None:
-            return p
+    conn.mav.param_request_read_send(*target(conn), name.encode(), -1)
+    p = _await_value(conn, name, min(1.0, timeout_s))
+    if p is not None:
+        return p
     # unanswered: a lost message, or no such parameter. The full list settles it.
-    names = [p.name for p in fetch_all(conn, timeout_s)]
-    close = difflib.get_close_matches(name, names, n=3)
+    params = {p.name: p for p in fetch_all(conn, timeout_s)}
+    if name in params:
+        return params[name]
+    close = difflib.get_close_matches(name, list(params), n=3)
     hint = f"; did you mean {', '.join(close)}?" if close else " (gcs param list shows them)"
     raise UnknownParam(f"the vehicle has no parameter {name!r}{hint}")
 

@@ -146,7 +146,7 @@ def sitl(
         sitl_run.stop()
         if recorder is not None:
             recorder.stop()
-            click.echo(f"gcs: tlog {recorder.path}: {recorder.hook.frames} messages")
+            click.echo(f"gcs: tlog {recorder.path}: {recorder.frames} messages")
     raise SystemExit(code)
 
 

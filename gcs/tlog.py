@@ -14,6 +14,7 @@ at it).
 
 from __future__ import annotations
 
+import socket
 import struct
 import threading
 import time
@@ -21,9 +22,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from pymavlink import mavutil
-
-__all__ = ["TlogRecorder", "record"]
+__all__ = ["TlogRecorder", "record", "split_frames"]
 
 
 class _Hook:
@@ -61,15 +60,41 @@ def record(conn: Any, path: Path) -> tuple[_Hook, Callable[[], None]]:
     return hook, stop
 
 
+def split_frames(data: bytes) -> list[bytes]:
+    """The MAVLink frames of one datagram (senders may put several back to back),
+    cut by their headers: v2 (0xFD) is 12 bytes + payload (+ 13 if signed), v1
+    (0xFE) 8 bytes + payload. Bytes that start no frame end the cut."""
+    frames = []
+    i = 0
+    while i + 2 <= len(data):
+        if data[i] == 0xFD and i + 3 <= len(data):
+            n = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
+        elif data[i] == 0xFE:
+            n = 8 + data[i + 1]
+        else:
+            break
+        frames.append(data[i : i + n])
+        i += n
+    return frames
+
+
 class TlogRecorder:
     """Listen on UDP ``127.0.0.1:port`` (0: any free port) and record every frame
-    that arrives into the tlog ``path``, in a background thread, until :meth:`stop`."""
+    that arrives into the tlog ``path``, in a background thread, until :meth:`stop`.
+
+    Frames are written as they came, without decoding them: a recorder beside a
+    SITL at full speed must not take the CPU the lockstep needs.
+    """
 
     def __init__(self, path: Path, port: int = 0) -> None:
         self.path = path
-        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")
-        self.port = int(self.conn.port.getsockname()[1])
-        self.hook, self._close = record(self.conn, path)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", port))
+        self.sock.settimeout(0.2)
+        self.port = int(self.sock.getsockname()[1])
+        self.frames = 0
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._out = path.open("wb")
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
 
@@ -79,11 +104,20 @@ class TlogRecorder:
 
     def _run(self) -> None:
         while not self._stop.is_set():
-            self.conn.recv_match(blocking=True, timeout=0.2)
+            try:
+                data = self.sock.recv(65535)
+            except TimeoutError:
+                continue
+            except OSError:  # e.g. ICMP port unreachable reported on a later call
+                continue
+            stamp = struct.pack(">Q", int(time.time() * 1e6) & ~3)
+            for frame in split_frames(data):
+                self._out.write(stamp + frame)
+                self.frames += 1
 
     def stop(self) -> None:
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
-        self._close()
-        self.conn.close()
+        self._out.close()
+        self.sock.close()

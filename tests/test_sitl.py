@@ -108,16 +108,25 @@ def test_killed_sim_autopilot_reports_sensor_loss(tmp_path: Path) -> None:
     assert seen, sitl.text("autopilot")
 
 
-def test_gcs_sitl_runs_and_streams_switch_events() -> None:
+def test_gcs_sitl_runs_and_streams_switch_events(tmp_path: Path) -> None:
     import subprocess
     import sys
 
+    from pymavlink import mavutil
+
+    tlog = tmp_path / "sitl.tlog"
     out = subprocess.run(
         [sys.executable, "-m", "gcs.cli", "sitl", "--fly", "T1F", "--speed", "max",
-         "--sim-port", "0", "--duration", "9"],
+         "--sim-port", "0", "--duration", "9", "--tlog", str(tlog)],
         capture_output=True, text=True, timeout=240,
     )  # fmt: skip
     assert out.returncode == 0, out.stdout + out.stderr
     assert "udpin://0.0.0.0:14540" in out.stdout and "14550" in out.stdout
     assert "switch P=" in out.stdout  # the T1F turn switches to the geometric law
     assert "sim: done" in out.stdout
+    # the tlog gcs sitl records by default holds the same switch event
+    log = mavutil.mavlogfile(str(tlog))
+    texts = []
+    while (m := log.recv_match(type="STATUSTEXT")) is not None:
+        texts.append(m.text)
+    assert any(t.startswith("switch ") for t in texts), texts

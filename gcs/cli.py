@@ -656,7 +656,8 @@ def log_record(file: Path, duration: float | None, connect: str, timeout: float)
     conn = connect_vehicle(connect, timeout)
     hook, stop = record(conn, file)
     end = time.monotonic() + duration if duration is not None else math.inf
-    last_heard = next_report = time.monotonic()
+    last_heard = time.monotonic()
+    next_report = last_heard + 5.0
     click.echo(f"recording {file} (Ctrl-C to stop)")
     try:
         while time.monotonic() < end:

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from autopilot.core import Actuation, Autopilot, warm_up
+from autopilot.energy import rotor_power_w
 from autopilot.estimation.estimator import Measurement
 from autopilot.flight.manager import MissionStep
 from autopilot.link.gcs import GcsLink, Snapshot
@@ -123,9 +124,16 @@ class HilAnswerer:
         return reply, act
 
 
-def _snapshot(ap: Autopilot, act: Actuation, t: float, answer: HilAnswerer) -> Snapshot:
+def _snapshot(
+    ap: Autopilot, act: Actuation, t: float, answer: HilAnswerer, energy_j: float
+) -> Snapshot:
     est = ap.estimator
     sup = act.step.supervision if act.step is not None else None
+    ref = ap.last_reference if sup else None
+    # the supervisor's clock (as Autopilot.fly passes it): since arming, on the step grid
+    t_flight = None
+    if sup and ap.t_arm is not None:
+        t_flight = t - ap.t_arm if ap.manager is not None else ap.flight_step(t) * ap.ts
     return Snapshot(
         t=t, armed=act.armed, flying=ap.armed, done=ap.flight_done,
         state=None if ap.estimate is None else ap.estimate.vector, aligned=est.aligned,
@@ -134,6 +142,7 @@ def _snapshot(ap: Autopilot, act: Actuation, t: float, answer: HilAnswerer) -> S
         law=sup.law if sup else ap.controller.supervisor.law,
         tier=int(sup.tier) if sup else 0, gps_fix=answer.last_fix, satellites=answer.satellites,
         innovation={k: v.test_ratio for k, v in est.ekf.stats.items()}, mode=ap.mode,
+        reference=None if ref is None else ref.vector, t_flight=t_flight, energy_j=energy_j,
     )  # fmt: skip
 
 
@@ -225,6 +234,7 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
     last_sensor = time.monotonic()
     sensors_lost = False
     next_heartbeat = 0.0
+    energy_j, energy_arm = 0.0, None  # rotor energy [J] since the arming at t_arm
     what = f"flying {traj.name}" if traj else "waiting for a ground station (missions, modes)"
     _say(f"{what} with law {opts.variant.value}, preset {preset.name}; "
          f"sim link {opts.sim}")  # fmt: skip
@@ -275,7 +285,13 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
                     t = m.time_usec * 1e-6
                     last_reply, act = answer.sensor(m)
                     sim.send(last_reply)
-                    gcs.telemetry(_snapshot(ap, act, t, answer))
+                    if ap.t_arm != energy_arm:
+                        energy_j, energy_arm = 0.0, ap.t_arm
+                    if act.armed:
+                        veh = ap.preset.vehicle
+                        energy_j += float(rotor_power_w(act.rotor_thrusts_n, veh.yaw_coeff_m,
+                                                        veh.k_f)) * ap.ts  # fmt: skip
+                    gcs.telemetry(_snapshot(ap, act, t, answer, energy_j))
                     if ap.report is not None:
                         for seq in ap.report.reached:
                             gcs.item_reached(seq)

@@ -401,6 +401,12 @@ class Supervisor:
     def step(self, t: float, state: State, ref: Reference) -> SupervisorOutput:
         """One step at time ``t`` [s] on the state (truth or estimate) and the reference."""
         p, psi = self.indices(t, state, ref)
+        return self.decide(t, p, psi)
+
+    def decide(self, t: float, p: float, psi: float) -> SupervisorOutput:
+        """The switching half of :meth:`step`: warnings and the law, from this step's
+        indices ``p`` and ``psi`` at time ``t`` [s]. The thresholds act only here, so
+        re-deciding logged indices with other thresholds replays a flight (what-if)."""
         tier = tier_of(psi, self.prm)
         p_high = p > self.prm.p_th
         new: list[Event] = []

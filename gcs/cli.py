@@ -2,7 +2,7 @@
 
 ``gcs sitl`` starts the SITL, ``gcs mission ...`` makes, reads and transfers
 mission files, ``gcs trajectories`` lists the references missions are made
-from. (Flying a mission, tlogs and replay come next.)
+from, ``gcs fly`` flies a mission, ``gcs replay`` reads its tlog back.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from autopilot.trajectory import TRAJECTORIES, make_trajectory
 from gcs.link import LinkError, clear_mission, download_mission, upload_mission
 from gcs.link import connect as connect_vehicle
 from gcs.missionfile import FileItem, MissionFile, MissionFileError, make_mission, read, write
+from gcs.replay import NotInLogError, ReplayError, WhatIfError
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -168,8 +169,10 @@ def fly(
 ) -> None:  # fmt: skip
     """Fly TARGET (T1-T4, BRAKE, T1F... or a mission file): upload, arm, fly, land, disarm.
 
-    Streams the mission progress and every switch event; records a tlog;
-    exits 0 only if the whole mission was flown.
+    Streams the mission progress and every switch event (on stderr with
+    --json); records a tlog; ends with a summary (duration, items, switches,
+    max altitude, RMSE against the reference, rotor energy); exits 0 only if
+    the whole mission was flown.
 
     \b
     Examples:
@@ -191,7 +194,8 @@ def fly(
         name = Path(target).stem
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     tlog = tlog or Path("logs") / f"{stamp}-{name}.tlog"
-    say = (lambda _text: None) if as_json else click.echo
+    # with --json the JSON is all of stdout; the live lines go to stderr
+    say = (lambda text: click.echo(text, err=True)) if as_json else click.echo
     sitl_run = None
     url = connect
     if url is None:
@@ -212,11 +216,49 @@ def fly(
     if as_json:
         click.echo(json.dumps(summary.as_dict()))
     else:
+        from gcs.flightlog import shown
+
+        d = summary.as_dict()
         click.echo(f"{'completed' if summary.completed else 'NOT completed'}: "
                    f"{len(summary.reached)} items reached, {summary.switches} switches, "
-                   f"{summary.duration_s:.1f} s, max altitude {summary.max_alt_m:.1f} m; "
+                   f"{summary.duration_s:.1f} s, max altitude {summary.max_alt_m:.1f} m, "
+                   f"RMSE {shown(d['rmse_m'], 'm')}, energy {shown(d['energy_kj'], 'kJ')}; "
                    f"tlog {summary.tlog}")  # fmt: skip
     raise SystemExit(0 if summary.completed else 1)
+
+
+@cli.command()
+@click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write the flight picture (as `sim run --plot`) to this PNG.")  # fmt: skip
+@click.option("--json", "as_json", is_flag=True, help="Print everything as one JSON object.")
+@click.option("--what-if", "what_if", default=None, metavar="NAME=VALUE,...",
+              help="Re-decide the logged supervisor indices with other thresholds (p_th, "
+              "hysteresis, psi_medium, psi_high, warning_rearm_s, or SW_* names).")  # fmt: skip
+def replay(file: Path, plot: Path | None, as_json: bool, what_if: str | None) -> None:
+    """Replay a tlog FILE: switch timeline, flight summary, plot, what-if.
+
+    Reads tlogs of ``gcs fly`` and of MAVProxy or QGroundControl (any vehicle:
+    what a log lacks is shown as "not in log").
+
+    \b
+    Examples:
+      gcs replay logs/20261213-080000-T3.tlog
+      gcs replay flight.tlog --plot flight.png --json
+      gcs replay flight.tlog --what-if P_th=0.5,psi_high=0.7
+    """
+    import json
+
+    from gcs.replay import parse_what_if, read_tlog, replay_report
+
+    changes = parse_what_if(what_if) if what_if else None  # WhatIfError -> exit 2 first
+    record = read_tlog(file)
+    out, lines = replay_report(record, file, plot, changes)
+    if as_json:
+        click.echo(json.dumps(out))
+    else:
+        for line in lines:
+            click.echo(line)
 
 
 def _free_udp_port() -> int:
@@ -324,7 +366,13 @@ def mission_clear(connect: str, timeout: float) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: one line and exit code 2 for usage or a bad file, 1 for no vehicle."""
-    return run_cli(cli, "gcs", argv, usage_errors=(MissionFileError,), runtime_errors=(LinkError,))
+    return run_cli(
+        cli,
+        "gcs",
+        argv,
+        usage_errors=(MissionFileError, ReplayError, WhatIfError),
+        runtime_errors=(LinkError, NotInLogError),
+    )
 
 
 if __name__ == "__main__":

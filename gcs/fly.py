@@ -6,7 +6,12 @@ the switch events (STATUSTEXT) and the switch values (NAMED_VALUE_FLOAT P,
 Psi, law, tier), and waits for the landing and the disarm. Everything the
 link brings in is recorded as a tlog (pymavlink's format: 8-byte big-endian
 microsecond time stamp, then the raw frame), through a pymavlink message hook
-(its own ``setup_logfile`` records nothing on UDP links).
+(its own ``setup_logfile`` records nothing on UDP links), and fed to a
+:class:`~gcs.flightlog.FlightRecord`, the same code ``gcs replay`` runs on
+the tlog: RMSE and energy come from there. Before arming it asks for what
+replay needs (SET_MESSAGE_INTERVAL: the supervisor indices every control step,
+position and reference at ``TRACK_HZ``) and reads the switching thresholds
+(PARAM_REQUEST_READ), so they are in the tlog.
 """
 
 from __future__ import annotations
@@ -20,6 +25,9 @@ from typing import Any
 
 from pymavlink import mavutil
 
+from autopilot.link.gcs import SUPERVISOR_VECT
+from autopilot.params import get_preset
+from gcs.flightlog import FlightRecord, event_line, is_switch_event
 from gcs.link import LinkError, connect, upload_mission
 from gcs.missionfile import MissionFile
 
@@ -28,12 +36,13 @@ __all__ = ["FlightSummary", "fly_mission"]
 M = mavutil.mavlink
 LAWS = {0.0: "euler", 1.0: "geometric"}
 TIERS = {0.0: "low", 1.0: "medium", 2.0: "high"}
+TRACK_HZ = 10.0  # LOCAL_POSITION_NED and POSITION_TARGET_LOCAL_NED rate asked for (RMSE)
 
 
 @dataclass
 class FlightSummary:
     completed: bool = False
-    duration_s: float = 0.0  # vehicle time from mission start to disarm
+    duration_s: float = 0.0  # vehicle seconds the reference was flown (else: to the disarm)
     items: int = 0
     last_nav: int = 0  # seq of the last navigation item: reaching it completes the mission
     nav_items: int = 0
@@ -42,12 +51,15 @@ class FlightSummary:
     events: list[str] = field(default_factory=list)
     max_alt_m: float = 0.0
     tlog: str | None = None
+    record: FlightRecord = field(default_factory=FlightRecord, repr=False)
 
     def as_dict(self) -> dict[str, object]:
+        rec = self.record.summary()
         return {
             "completed": self.completed, "duration_s": round(self.duration_s, 2),
             "items": self.items, "reached": len(self.reached), "switches": self.switches,
-            "events": self.events, "max_alt_m": round(self.max_alt_m, 2), "tlog": self.tlog,
+            "events": self.events, "max_alt_m": round(self.max_alt_m, 2),
+            "rmse_m": rec["rmse_m"], "energy_kj": rec["energy_kj"], "tlog": self.tlog,
         }  # fmt: skip
 
 
@@ -75,17 +87,21 @@ def fly_mission(
         tlog.parent.mkdir(parents=True, exist_ok=True)
         log_file = tlog.open("wb")
 
-        def record(_conn: Any, msg: Any) -> None:
+    def record(_conn: Any, msg: Any) -> None:
+        if msg.get_type() == "BAD_DATA":
+            return
+        summary.record.add(msg)
+        if log_file is not None:
             # tlog record: big-endian microseconds (low 2 bits clear, as pymavlink) + frame
-            if msg.get_type() != "BAD_DATA":
-                usec = int(time.time() * 1e6) & ~3
-                log_file.write(struct.pack(">Q", usec) + msg.get_msgbuf())
+            usec = int(time.time() * 1e6) & ~3
+            log_file.write(struct.pack(">Q", usec) + msg.get_msgbuf())
 
-        conn.message_hooks.append(record)
+    conn.message_hooks.append(record)
     try:
         _wait_armable(conn, timeout_s)
         upload_mission(conn, mission.items, timeout_s)
         say(f"mission of {len(mission.items)} items uploaded")
+        _ask_for_replay_data(conn, say)
         if _command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) != M.MAV_RESULT_ACCEPTED:
             raise LinkError("the vehicle refused to arm")
         if _command(conn, M.MAV_CMD_DO_SET_MODE, 1 | 128, 4, 4) != M.MAV_RESULT_ACCEPTED:
@@ -97,6 +113,25 @@ def fly_mission(
             log_file.close()
         conn.close()
     return summary
+
+
+def _ask_for_replay_data(conn: Any, say: Callable[[str], None]) -> None:
+    """Streams and parameters ``gcs replay`` needs, into the tlog (refusals are noted)."""
+    from gcs.replay import THRESHOLDS, supervisor_param_names
+
+    step_us = get_preset("paper").sim.ts_s * 1e6
+    rates = {M.MAVLINK_MSG_ID_DEBUG_VECT: step_us,
+             M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1e6 / TRACK_HZ,
+             M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 1e6 / TRACK_HZ}  # fmt: skip
+    for msg_id, interval_us in rates.items():
+        if (
+            _command(conn, M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
+            != M.MAV_RESULT_ACCEPTED
+        ):
+            say(f"note: the vehicle refused stream {msg_id} (replay: {SUPERVISOR_VECT}, track)")
+    for name, fname in supervisor_param_names().items():
+        if fname in THRESHOLDS:
+            conn.mav.param_request_read_send(conn.target_system, 1, name.encode(), -1)
 
 
 def _wait_armable(conn: Any, timeout_s: float) -> None:
@@ -144,10 +179,10 @@ def _watch(conn: Any, s: FlightSummary, timeout_s: float, say: Callable[[str], N
                 s.reached.append(m.seq)
         elif kind == "STATUSTEXT":
             text = m.text
-            if text.startswith(("warning", "switch", "switch_back")):
+            if is_switch_event(text):
                 s.events.append(text)
                 s.switches += text.startswith("switch")
-                say(f"event: {text}")
+                say(event_line(text))
             elif text.startswith(("mode", "mission")) or "refused" in text:
                 say(f"vehicle: {text}")
                 if "refused" in text:
@@ -159,6 +194,7 @@ def _watch(conn: Any, s: FlightSummary, timeout_s: float, say: Callable[[str], N
             and not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
         ):
             s.completed = s.last_nav in s.reached
-            s.duration_s = (last_ms - (start_ms or last_ms)) / 1000.0
+            flown = s.record.duration_s()  # the reference's span, as gcs replay gives it
+            s.duration_s = flown if flown is not None else (last_ms - (start_ms or last_ms)) / 1e3
             say("landed and disarmed")
             return

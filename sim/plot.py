@@ -6,6 +6,7 @@ matplotlib's Agg backend (no display needed).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -14,10 +15,25 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from autopilot.params import get_preset  # noqa: E402
+from autopilot.params import SupervisorParams, get_preset  # noqa: E402
 from sim.run import FlightResult  # noqa: E402
 
-__all__ = ["plot_flight"]
+__all__ = ["FlightTraces", "draw_flight", "plot_flight"]
+
+
+@dataclass
+class FlightTraces:
+    """What the flight picture shows, as plain arrays (world NED, seconds)."""
+
+    title: str
+    x: np.ndarray  # (N, 3) flown position
+    x_ref: np.ndarray  # (N, 3) reference
+    t: np.ndarray  # (M,) times of p, psi, law [s]
+    p: np.ndarray  # (M,) proactive index
+    psi: np.ndarray  # (M,) attitude risk
+    law: np.ndarray  # (M,) 0 euler, 1 geometric
+    warnings: list[float]  # warning event times [s]
+    prm: SupervisorParams  # the thresholds drawn
 
 
 def _enu(a: np.ndarray) -> np.ndarray:
@@ -28,7 +44,19 @@ def _enu(a: np.ndarray) -> np.ndarray:
 def plot_flight(result: FlightResult, path: Path | str) -> None:
     """Write the PNG for ``result`` to ``path``."""
     log = result.log
-    prm = get_preset(result.preset).supervisor
+    title = (
+        f"{result.trajectory}, law {result.law}, preset {result.preset}\n"
+        f"RMSE {result.rmse_m:.3f} m, energy {result.energy_kj:.2f} kJ "
+        f"(floor {result.hover_floor_kj:.2f}), {result.switches} switches"
+    )
+    warnings = [e.t for e in result.events if e.kind == "warning"]
+    draw_flight(FlightTraces(title, log.x, log.x_ref, log.t, log.p, log.psi, log.law, warnings,
+                             get_preset(result.preset).supervisor), path)  # fmt: skip
+
+
+def draw_flight(log: FlightTraces, path: Path | str) -> None:
+    """Write the flight picture of ``log`` to ``path`` (PNG)."""
+    prm = log.prm
     fig = plt.figure(figsize=(12, 7.5), constrained_layout=True)
     grid = fig.add_gridspec(3, 2, width_ratios=[1.1, 1.3], height_ratios=[1, 1, 0.35])
     ax3 = fig.add_subplot(grid[:, 0], projection="3d")
@@ -39,11 +67,7 @@ def plot_flight(result: FlightResult, path: Path | str) -> None:
     ax3.set_ylabel("north [m]")
     ax3.set_zlabel("up [m]")
     ax3.legend(loc="upper left")
-    ax3.set_title(
-        f"{result.trajectory}, law {result.law}, preset {result.preset}\n"
-        f"RMSE {result.rmse_m:.3f} m, energy {result.energy_kj:.2f} kJ "
-        f"(floor {result.hover_floor_kj:.2f}), {result.switches} switches"
-    )
+    ax3.set_title(log.title)
 
     ax_p = fig.add_subplot(grid[0, 1])
     ax_p.plot(log.t, log.p, color="tab:blue", lw=1.0, label="P")
@@ -72,10 +96,9 @@ def plot_flight(result: FlightResult, path: Path | str) -> None:
     ax_l.set_ylim(-0.1, 1.1)
     ax_l.set_xlabel("time [s]")
     ax_l.set_ylabel("law")
-    for e in result.events:
-        if e.kind == "warning":
-            for ax in (ax_p, ax_s):
-                ax.axvline(e.t, color="gray", lw=0.6, alpha=0.6)
+    for t in log.warnings:
+        for ax in (ax_p, ax_s):
+            ax.axvline(t, color="gray", lw=0.6, alpha=0.6)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

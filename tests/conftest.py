@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import json
 import os
 import socket
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")  # pymavlink speaks MAVLink 2 in every test
 os.environ.setdefault("MPLBACKEND", "Agg")
@@ -29,3 +34,27 @@ def udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.bind(("127.0.0.1", 0))
         return int(sock.getsockname()[1])
+
+
+@dataclass
+class Flight:
+    """One ``gcs fly --json`` run: its tlog, JSON summary and live (stderr) lines."""
+
+    tlog: Path
+    summary: dict[str, object]
+    live: list[str]
+    returncode: int
+    output: str
+
+
+@pytest.fixture(scope="session")
+def t3_flight(tmp_path_factory: pytest.TempPathFactory) -> Flight:
+    """T3 (gust: switch events) flown once by ``gcs fly`` on a SITL it starts and stops,
+    shared by the gcs fly and gcs replay tests."""
+    tlog = tmp_path_factory.mktemp("t3") / "t3.tlog"
+    out = subprocess.run([sys.executable, "-m", "gcs.cli", "fly", "T3", "--tlog", str(tlog),
+                          "--json"], capture_output=True, text=True, timeout=400)  # fmt: skip
+    lines = out.stdout.strip().splitlines()
+    summary = json.loads(lines[-1]) if out.returncode == 0 and lines else {}
+    return Flight(tlog, summary, out.stderr.splitlines(), out.returncode,
+                  out.stdout[-2000:] + out.stderr[-2000:])  # fmt: skip

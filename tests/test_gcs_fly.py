@@ -2,26 +2,25 @@
 
 from __future__ import annotations
 
-import json
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from conftest import Flight
 
 GCS = [sys.executable, "-m", "gcs.cli"]
 MAVLOGDUMP = shutil.which("mavlogdump.py") or str(Path(sys.executable).parent / "mavlogdump.py")
 
 
-def test_gcs_fly_t3_completes_with_switches_and_a_tlog(tmp_path: Path) -> None:
-    tlog = tmp_path / "t3.tlog"
-    out = subprocess.run([*GCS, "fly", "T3", "--tlog", str(tlog), "--json"],
-                         capture_output=True, text=True, timeout=400)  # fmt: skip
-    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
-    summary = json.loads(out.stdout.strip().splitlines()[-1])
+def test_gcs_fly_t3_completes_with_switches_and_a_tlog(t3_flight: Flight) -> None:
+    assert t3_flight.returncode == 0, t3_flight.output
+    summary, tlog = t3_flight.summary, t3_flight.tlog
     assert summary["completed"] and summary["switches"] >= 1
     assert any(e.startswith("switch ") for e in summary["events"])
+    assert isinstance(summary["rmse_m"], float) and 0.0 < summary["rmse_m"] < 2.0
+    assert isinstance(summary["energy_kj"], float) and summary["energy_kj"] > 0.0
     assert tlog.stat().st_size > 10_000
     if not Path(MAVLOGDUMP).exists():
         pytest.skip("mavlogdump.py not installed")

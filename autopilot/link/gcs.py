@@ -22,8 +22,15 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   re-requests and timeouts (``autopilot.flight.mission``), MISSION_CURRENT at
   1 Hz. (Flying an uploaded mission is the next step.)
 - Switch telemetry: NAMED_VALUE_FLOAT ``P``, ``Psi``, ``law`` (0 Euler,
-  1 geometric) and ``tier`` (0-2) at 10 Hz, and a STATUSTEXT for every
-  warning, switch and switch-back, with its time, P and Psi.
+  1 geometric), ``tier`` (0-2) and ``E_J`` (rotor energy since arming [J],
+  ``autopilot.energy``) at 10 Hz, and a STATUSTEXT for every warning, switch
+  and switch-back, with its time, P and Psi (:func:`event_text`).
+- Replay telemetry (``gcs replay``): POSITION_TARGET_LOCAL_NED, the
+  reference the controller flew this step (x, v, a NED; yaw, yaw rate; every
+  field valid), at LOCAL_POSITION_NED's rate so the two pair
+  up; DEBUG_VECT ``SUP`` = (P, Psi, flight time [s]) on every step the
+  supervisor ran, off by default (a ground station asks for it with
+  SET_MESSAGE_INTERVAL; ``gcs fly`` asks for every step).
 
 Several endpoints at once (by default UDP 14550 for ground stations and
 14540 for API clients, as PX4 SITL); each answers on the address that talked.
@@ -48,7 +55,7 @@ from autopilot.parameters import ParameterStore
 from autopilot.params import Home
 from autopilot.supervisor import Event, Law
 
-__all__ = ["GcsLink", "Snapshot"]
+__all__ = ["GcsLink", "Snapshot", "event_text"]
 
 M = mavlink
 CAPABILITIES = (
@@ -73,12 +80,19 @@ DEFAULT_INTERVALS = {
     M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
     M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
     M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1.0,
+    M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 1.0,
+    M.MAVLINK_MSG_ID_DEBUG_VECT: -1.0,  # off unless asked: per-step supervisor indices
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
     M.MAVLINK_MSG_ID_HOME_POSITION: 2.0,
     M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 2.0,
     M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 1 / 10,
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
 }
+#: POSITION_TARGET_LOCAL_NED type_mask: no "ignore" bit and FORCE_SET clear, i.e. position,
+#: velocity, acceleration (not force), yaw and yaw rate are all valid
+TARGET_TYPE_MASK = 0
+#: DEBUG_VECT name of the per-step supervisor indices (P, Psi, flight time)
+SUPERVISOR_VECT = "SUP"
 SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO
     | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -113,6 +127,14 @@ class Snapshot:
     satellites: int
     innovation: dict[str, float]
     mode: Mode = Mode.STANDBY
+    reference: np.ndarray | None = None  # Reference vector (14,) flown this step, NED
+    t_flight: float | None = None  # supervisor time [s] of this step (None: it did not run)
+    energy_j: float = 0.0  # rotor energy since arming [J]
+
+
+def event_text(e: Event) -> str:
+    """The STATUSTEXT of a supervisor event (50 characters at most)."""
+    return f"{e.kind} t={e.t:.2f}s P={e.p:.3g} Psi={e.psi:.2f} {e.law.value}"[:50]
 
 
 class GcsLink:
@@ -192,7 +214,7 @@ class GcsLink:
         ms = self._boot_ms(s.t)
         if msg_id == M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
             values = (("P", s.p), ("Psi", s.psi), ("law", float(s.law is Law.GEOMETRIC)),
-                      ("tier", float(s.tier)))  # fmt: skip
+                      ("tier", float(s.tier)), ("E_J", s.energy_j))  # fmt: skip
             return [mav.named_value_float_encode(ms, name.encode(), float(v)) for name, v in values]
         if msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
             health = SENSORS if s.healthy else SENSORS & ~M.MAV_SYS_STATUS_SENSOR_GPS
@@ -214,6 +236,18 @@ class GcsLink:
             return [mav.estimator_status_encode(
                 int(s.t * 1e6), flags if s.aligned else 0, r.get("gps", 0.0), r.get("gps", 0.0),
                 r.get("baro", 0.0), r.get("mag", 0.0), 0.0, 0.0, 0.0, 0.0)]  # fmt: skip
+        if msg_id == M.MAVLINK_MSG_ID_DEBUG_VECT:
+            if s.t_flight is None:
+                return []
+            return [mav.debug_vect_encode(SUPERVISOR_VECT.encode(), int(s.t * 1e6), s.p, s.psi,
+                                          s.t_flight)]  # fmt: skip
+        if msg_id == M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
+            if s.reference is None:
+                return []
+            ref = s.reference
+            return [mav.position_target_local_ned_encode(
+                ms, M.MAV_FRAME_LOCAL_NED, TARGET_TYPE_MASK, *map(float, ref[0:9]),
+                float(ref[12]), float(ref[13]))]  # fmt: skip
         if s.state is None:
             return []
         x, v, q, w = s.state[0:3], s.state[3:6], s.state[6:10], s.state[10:13]
@@ -262,7 +296,7 @@ class GcsLink:
 
     def event(self, e: Event) -> None:
         """A STATUSTEXT (severity NOTICE) for a supervisor event."""
-        text = f"{e.kind} t={e.t:.2f}s P={e.p:.3g} Psi={e.psi:.2f} {e.law.value}"[:50]
+        text = event_text(e)
         sev = M.MAV_SEVERITY_WARNING if e.kind == "warning" else M.MAV_SEVERITY_NOTICE
         for ep in self.endpoints:
             ep.mav.statustext_send(sev, text.encode())

@@ -252,6 +252,8 @@ def replay(file: Path, plot: Path | None, as_json: bool, what_if: str | None) ->
     from gcs.replay import parse_what_if, read_tlog, replay_report
 
     changes = parse_what_if(what_if) if what_if else None  # WhatIfError -> exit 2 first
+    if plot is not None and not plot.resolve().parent.is_dir():
+        raise ReplayError(f"cannot write --plot {plot}: no directory {plot.parent}")
     record = read_tlog(file)
     out, lines = replay_report(record, file, plot, changes)
     if as_json:

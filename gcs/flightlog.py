@@ -15,7 +15,8 @@ What it reads (see ``autopilot.link.gcs`` for what our vehicle streams):
 - NAMED_VALUE_FLOAT ``E_J``: rotor energy since arming [J] (the last value);
   ``P``, ``Psi``, ``law`` (10 Hz); DEBUG_VECT ``SUP``: P, Psi and the
   supervisor's flight time on every control step (``gcs replay --what-if``);
-- PARAM_VALUE of the supervisor parameters (``SW_*``), if the log holds them.
+- PARAM_VALUE of the supervisor parameters (``SW_*``), if the log holds them
+  (raw: integers travel bytewise, ``ParameterStore.decode`` reads them).
 
 Anything a log lacks (a MAVProxy or QGC log of another vehicle) is ``None``:
 printed as "not in log", ``null`` in JSON.
@@ -67,7 +68,7 @@ class FlightRecord:
     values: dict[str, list[tuple[float, float]]] = field(default_factory=dict)  # name: (t, v)
     indices: list[tuple[float, float, float, float]] = field(default_factory=list)
     """DEBUG_VECT SUP samples: (vehicle time [s], P, Psi, flight time [s])."""
-    params: dict[str, float] = field(default_factory=dict)
+    params: dict[str, tuple[float, int]] = field(default_factory=dict)  # (field, param_type)
     messages: int = 0
 
     def add(self, m: Any) -> str | None:
@@ -96,7 +97,7 @@ class FlightRecord:
         elif kind == "DEBUG_VECT" and _name(m.name) == SUPERVISOR_VECT:
             self.indices.append((m.time_usec * 1e-6, m.x, m.y, m.z))
         elif kind == "PARAM_VALUE":
-            self.params[_name(m.param_id)] = float(m.param_value)
+            self.params[_name(m.param_id)] = (float(m.param_value), int(m.param_type))
         return None
 
     @property

@@ -16,6 +16,8 @@ position and reference at ``TRACK_HZ``) and reads the switching thresholds
 
 from __future__ import annotations
 
+import contextlib
+import socket
 import struct
 import time
 from collections.abc import Callable
@@ -37,6 +39,7 @@ M = mavutil.mavlink
 LAWS = {0.0: "euler", 1.0: "geometric"}
 TIERS = {0.0: "low", 1.0: "medium", 2.0: "high"}
 TRACK_HZ = 10.0  # LOCAL_POSITION_NED and POSITION_TARGET_LOCAL_NED rate asked for (RMSE)
+RCVBUF_BYTES = 4 << 20  # UDP receive buffer: a lost SUP sample would spoil the what-if
 
 
 @dataclass
@@ -78,6 +81,8 @@ def fly_mission(
 ) -> FlightSummary:  # fmt: skip
     """Fly ``mission`` on the vehicle at ``url``; ``say`` gets every line to show."""
     conn = connect(url, timeout_s)
+    with contextlib.suppress(AttributeError, OSError):  # room for a burst at --speed max
+        conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
     nav = [i for i, it in enumerate(mission.items) if it.command != 178]
     summary = FlightSummary(items=len(mission.items), last_nav=nav[-1] if nav else 0,
                             nav_items=len(nav),
@@ -129,9 +134,9 @@ def _ask_for_replay_data(conn: Any, say: Callable[[str], None]) -> None:
             != M.MAV_RESULT_ACCEPTED
         ):
             say(f"note: the vehicle refused stream {msg_id} (replay: {SUPERVISOR_VECT}, track)")
-    for name, fname in supervisor_param_names().items():
-        if fname in THRESHOLDS:
-            conn.mav.param_request_read_send(conn.target_system, 1, name.encode(), -1)
+    names = [n for n, f in supervisor_param_names().items() if f in THRESHOLDS]
+    for name in [*names, "SW_VARIANT"]:
+        conn.mav.param_request_read_send(conn.target_system, 1, name.encode(), -1)
 
 
 def _wait_armable(conn: Any, timeout_s: float) -> None:

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from autopilot.link.gcs import event_text
-from autopilot.parameters import ParameterStore
+from autopilot.parameters import VARIANTS, ParameterStore
 from autopilot.params import SupervisorParams, get_preset, spec_of
 from autopilot.supervisor import Supervisor, Variant
 from gcs.flightlog import FlightRecord, event_line, shown
@@ -48,6 +48,8 @@ __all__ = [
 
 #: the supervisor fields a what-if may change: those that act in Supervisor.decide only
 THRESHOLDS = ("p_th", "hysteresis", "psi_medium", "psi_high", "warning_rearm_s")
+#: the least share of a file that good records must fill for it to be read as a tlog
+TLOG_COVERAGE = 0.5
 
 
 class ReplayError(RuntimeError):
@@ -81,6 +83,7 @@ def read_tlog(path: Path) -> FlightRecord:
     except OSError as exc:
         raise ReplayError(f"cannot read {path}: {exc.strerror or exc}") from None
     record = FlightRecord()
+    framed = 0  # bytes of time stamps and good frames: nearly all of a tlog
     try:
         while True:
             try:
@@ -89,27 +92,36 @@ def read_tlog(path: Path) -> FlightRecord:
                 continue
             if m is None:
                 break
-            record.add(m)
+            if m.get_type() != "BAD_DATA":
+                framed += 8 + len(m.get_msgbuf())
+                record.add(m)
     finally:
         log.close()
-    if record.messages == 0:
-        raise ReplayError(f"{path} is not a tlog: no MAVLink frame in it")
+    # random bytes can hold a frame that passes its 16-bit CRC by chance, not a tlog's worth
+    if record.messages == 0 or framed < TLOG_COVERAGE * path.stat().st_size:
+        raise ReplayError(f"{path} is not a tlog (8-byte time stamp + MAVLink frame records)")
     return record
 
 
-def logged_params(record: FlightRecord) -> SupervisorParams:
-    """The supervisor thresholds of the flight: the logged PARAM_VALUE SW_* where
-    present (``gcs fly`` reads them into its tlog), the paper preset otherwise."""
-    prm = get_preset("paper").supervisor
-    names = supervisor_param_names().items()
-    # thresholds only: they are floats (REAL32); integers travel bytewise and are not needed
-    # PARAM_VALUE is float32: 7 significant digits give back the value that was set
-    found: dict[str, Any] = {
-        f: float(f"{record.params[n]:.7g}")
-        for n, f in names
-        if f in THRESHOLDS and n in record.params
-    }
-    return dataclasses.replace(prm, **found) if found else prm
+def logged_params(record: FlightRecord) -> tuple[SupervisorParams, Variant, bool]:
+    """The switching rule and thresholds of the flight, and whether they came from the
+    log (PARAM_VALUE SW_*, which ``gcs fly`` reads into its tlog) rather than from the
+    defaults (paper preset, switched rule)."""
+    preset = get_preset("paper")
+    store = ParameterStore(preset, Variant.DUAL, None)
+    names = supervisor_param_names()
+    found: dict[str, Any] = {}
+    for name, (raw, param_type) in record.params.items():
+        if names.get(name) in THRESHOLDS:
+            # PARAM_VALUE is float32: 7 significant digits give back the value that was set
+            found[names[name]] = float(f"{store.decode(name, raw, param_type):.7g}")
+    variant = Variant.DUAL
+    if "SW_VARIANT" in record.params:
+        index = store.decode("SW_VARIANT", *record.params["SW_VARIANT"])
+        if index == int(index) and 0 <= index < len(VARIANTS):
+            variant = VARIANTS[int(index)]
+    prm = dataclasses.replace(preset.supervisor, **found) if found else preset.supervisor
+    return prm, variant, bool(found)
 
 
 def parse_what_if(text: str) -> dict[str, float]:
@@ -142,13 +154,11 @@ def parse_what_if(text: str) -> dict[str, float]:
     return out
 
 
-def decide_events(record: FlightRecord, prm: SupervisorParams) -> list[str]:
-    """The event texts a supervisor with ``prm`` decides on the logged indices.
-
-    A new flight (the flight time going back) resets it, as arming does on board.
-    """
+def decide_events(record: FlightRecord, prm: SupervisorParams, variant: Variant) -> list[str]:
+    """The event texts a supervisor with ``prm`` and ``variant`` decides on the logged
+    indices. A new flight (the flight time going back) resets it, as arming does."""
     preset = get_preset("paper")
-    sup = Supervisor(prm, Variant.DUAL, preset.sim.ts_s, preset.vehicle.gravity_m_s2)
+    sup = Supervisor(prm, variant, preset.sim.ts_s, preset.vehicle.gravity_m_s2)
     last = math.inf
     out: list[str] = []
     for _t_boot, p, psi, t_flight in record.indices:
@@ -165,7 +175,7 @@ def what_if(record: FlightRecord, changes: dict[str, float]) -> dict[str, Any]:
     if not record.indices:
         raise NotInLogError("--what-if needs the per-step supervisor indices (DEBUG_VECT SUP): "
                           "not in log")  # fmt: skip
-    base = logged_params(record)
+    base, variant, from_log = logged_params(record)
     new = dataclasses.replace(base, **changes)  # type: ignore[arg-type]  # float fields only
     ts = get_preset("paper").sim.ts_s
     t = np.array([s[3] for s in record.indices])
@@ -174,10 +184,12 @@ def what_if(record: FlightRecord, changes: dict[str, float]) -> dict[str, Any]:
     return {
         "missing_steps": missing,
         "logged": {k: getattr(base, k) for k in THRESHOLDS},
+        "logged_from": "log" if from_log else "defaults (no PARAM_VALUE SW_* in log)",
+        "variant": variant.value,
         "changed": changes,
         "then": list(record.events),
-        "same_thresholds": decide_events(record, base),
-        "now": decide_events(record, new),
+        "same_thresholds": decide_events(record, base, variant),
+        "now": decide_events(record, new, variant),
     }
 
 
@@ -224,7 +236,7 @@ def plot_replay(record: FlightRecord, title: str, path: Path) -> None:
         warnings = []  # their times are flight times; the axis is vehicle time
     draw_flight(FlightTraces(
         title=title, x=tr[1], x_ref=tr[2], t=t - offset, p=p, psi=psi, law=law,
-        warnings=warnings, prm=logged_params(record)), path)  # fmt: skip
+        warnings=warnings, prm=logged_params(record)[0]), path)  # fmt: skip
 
 
 def replay_report(
@@ -249,7 +261,9 @@ def replay_report(
         asked = ", ".join(f"{k}={v:g}" for k, v in changes.items())
         was = ", ".join(f"{k}={w['logged'][k]:g}" for k in changes)
         same = w["same_thresholds"] == w["then"]
-        lines.append(f"what-if {asked} (flown with {was}); open loop: the state as flown")
+        flown = "flown with" if w["logged_from"] == "log" else "default"
+        lines.append(f"what-if {asked} ({flown} {was}, rule {w['variant']}); "
+                     "open loop: the state as flown")  # fmt: skip
         lines.append("re-deciding with the flown thresholds reproduces the logged events: "
                      + ("yes" if same else "NO"))  # fmt: skip
         if w["missing_steps"]:

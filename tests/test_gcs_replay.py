@@ -4,6 +4,7 @@ MAVProxy-style MAVLink 1 tlog of another vehicle, and on bad input."""
 from __future__ import annotations
 
 import json
+import random
 import struct
 import subprocess
 import sys
@@ -108,6 +109,8 @@ def test_a_mavproxy_tlog_replays_with_not_in_log(tmp_path: Path, capsys) -> None
         (["missing.tlog"], "no such file"),
         (["notes.txt"], "not a tlog"),
         (["empty.tlog"], "not a tlog"),
+        (["random.tlog"], "not a tlog"),
+        (["x.tlog", "--plot", "nodir/x.png"], "cannot write --plot"),
         (["x.tlog", "--what-if", "P_th"], "is not NAME=VALUE"),
         (["x.tlog", "--what-if", "P_th=high"], "is not a number"),
         (["x.tlog", "--what-if", "bogus=1"], "unknown parameter"),
@@ -125,6 +128,7 @@ def test_bad_input_is_one_line_and_exit_2(
     monkeypatch.chdir(tmp_path)
     (tmp_path / "notes.txt").write_text("not a log\n" * 50)
     (tmp_path / "empty.tlog").write_bytes(b"")
+    (tmp_path / "random.tlog").write_bytes(random.Random(6).randbytes(20_000))
     _mavproxy_style_tlog(tmp_path / "x.tlog")
     assert main(["replay", *args]) == 2
     err = capsys.readouterr().err

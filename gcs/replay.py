@@ -24,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +49,7 @@ __all__ = [
 
 #: the supervisor fields a what-if may change: those that act in Supervisor.decide only
 THRESHOLDS = ("p_th", "hysteresis", "psi_medium", "psi_high", "warning_rearm_s")
+WARNING_T = re.compile(r"^warning t=([0-9.]+)s")
 #: the least share of a file that good records must fill for it to be read as a tlog
 TLOG_COVERAGE = 0.5
 
@@ -208,7 +210,8 @@ def side_by_side(then: list[str], now: list[str], width: int = 50) -> list[str]:
 
 
 def plot_replay(record: FlightRecord, title: str, path: Path) -> None:
-    """The ``sim run --plot`` picture of a logged flight (times since the first index)."""
+    """The ``sim run --plot`` picture of a logged flight: the track where position and
+    reference were streamed, the indices per step (SUP) or at 10 Hz (NAMED_VALUE_FLOAT)."""
     from sim.plot import FlightTraces, draw_flight
 
     tr = record.track()
@@ -228,12 +231,11 @@ def plot_replay(record: FlightRecord, title: str, path: Path) -> None:
         lv = np.array(record.values["law"])
         k = np.searchsorted(lv[:, 0], t, side="right") - 1
         law = np.where(k >= 0, lv[np.clip(k, 0, None), 1], 0.0)
-    t0 = float(t[0]) if t.size else 0.0
-    offset = record.indices[0][0] - record.indices[0][3] if record.indices else t0
-    warnings = [float(e.split("t=")[1].split("s")[0]) for e in record.events
-                if e.startswith("warning")]  # fmt: skip
-    if not record.indices:
-        warnings = []  # their times are flight times; the axis is vehicle time
+    if record.indices:  # the axis in flight time, as the events' t=
+        offset = record.indices[0][0] - record.indices[0][3]
+        warnings = [float(m.group(1)) for e in record.events if (m := WARNING_T.match(e))]
+    else:  # vehicle time from the first sample; the events' flight times do not map onto it
+        offset, warnings = float(t[0]) if t.size else 0.0, []
     draw_flight(FlightTraces(
         title=title, x=tr[1], x_ref=tr[2], t=t - offset, p=p, psi=psi, law=law,
         warnings=warnings, prm=logged_params(record)[0]), path)  # fmt: skip

@@ -4,6 +4,7 @@ MAVProxy-style MAVLink 1 tlog of another vehicle, and on bad input."""
 from __future__ import annotations
 
 import json
+import os
 import random
 import struct
 import subprocess
@@ -13,10 +14,12 @@ from pathlib import Path
 import pytest
 from conftest import Flight
 from pymavlink.dialects.v10 import common as mavlink1
+from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.energy import hover_power_w
 from autopilot.params import get_preset
 from gcs.cli import main
+from gcs.flightlog import FlightRecord
 
 GCS = [sys.executable, "-m", "gcs.cli"]
 
@@ -103,6 +106,24 @@ def test_a_mavproxy_tlog_replays_with_not_in_log(tmp_path: Path, capsys) -> None
     assert "not in log" in capsys.readouterr().err
 
 
+def test_rmse_pairs_position_and_reference_across_stream_phases() -> None:
+    """Position 0.5 m off a straight reference (3-4-0 triangle), the two streams 50 ms
+    apart: interpolating the reference to each position time gives exactly 0.5 m."""
+    mav = mavlink2.MAVLink(None)
+    record = FlightRecord()
+    for k in range(50):
+        t_ref, t_pos = 1000 + 100 * k, 1050 + 100 * k  # ms
+        along = 2.0 * t_ref / 1000.0  # 2 m/s north
+        record.add(mav.position_target_local_ned_encode(t_ref, 1, 0, along, 0.0, -5.0,
+                                                        2.0, 0, 0, 0, 0, 0, 0, 0))  # fmt: skip
+        on_ref = 2.0 * t_pos / 1000.0
+        record.add(mav.local_position_ned_encode(t_pos, on_ref + 0.3, 0.4, -5.0, 2.0, 0, 0))
+        record.add(mav.named_value_float_encode(t_ref, b"E_J", 100.0 * k))
+    assert record.rmse_m() == pytest.approx(0.5, abs=1e-5)  # float32 on the wire
+    assert record.energy_kj() == pytest.approx(4.9)
+    assert record.duration_s() == pytest.approx(4.9)
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
@@ -138,3 +159,12 @@ def test_bad_input_is_one_line_and_exit_2(
 def test_bad_input_in_a_process_exits_2_without_traceback(tmp_path: Path) -> None:
     out = _replay(str(tmp_path / "nope.tlog"))
     assert out.returncode == 2 and "no such file" in out.stderr and "Traceback" not in out.stderr
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root reads a file whatever its mode")
+def test_an_unreadable_tlog_is_a_usage_error(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    tlog = tmp_path / "locked.tlog"
+    _mavproxy_style_tlog(tlog)
+    tlog.chmod(0)
+    assert main(["replay", str(tlog)]) == 2
+    assert "cannot read" in capsys.readouterr().err

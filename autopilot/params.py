@@ -220,6 +220,9 @@ class EstimatorParams:
     converged_att_sigma_rad: float = _spec(
         0.035, "rad", 1e-4, 1.0, "ours: attitude sigma under which the filter is converged"
     )
+    gps_reset_s: float = _spec(
+        2.0, "s", 0.1, 60.0, "ours: GPS rejected this long -> position/velocity reset to it"
+    )
 
 
 @dataclass(frozen=True)

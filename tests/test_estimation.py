@@ -112,6 +112,26 @@ def test_gps_outlier_is_rejected() -> None:
     assert bad.exit_status is ExitStatus.COMPLETE
 
 
+def test_gps_rejected_for_long_resets_to_it() -> None:
+    # From t = 5 s every GPS fix is 20 m north of the truth: the gate rejects the
+    # first ones; after gps_reset_s of rejections the filter takes position and
+    # velocity from GPS (it cannot tell a lasting offset from its own drift, as
+    # after an unseen jolt) and fuses GPS again from there.
+    shift = np.array([20.0, 0, 0, 0, 0, 0])
+
+    def hook(t: float, readings: list[Reading]) -> list[Reading]:
+        return [r._replace(z=r.z + shift) if r.kind == "gps" and t >= 5.0 else r
+                for r in readings]  # fmt: skip
+
+    r = _hooked(hook, seconds=10.0)
+    reset_s = PAPER.estimator.gps_reset_s
+    k_after = int(round((5.0 + reset_s + 1.0) / PAPER.sim.ts_s))
+    north_err = r.log.estimate[:, 0] - r.log.state[:, 0]
+    assert np.abs(north_err[300:480]).max() < 1.0  # before the offset: on the truth
+    assert np.abs(north_err[k_after:] - 20.0).max() < 1.0  # after the reset: on GPS
+    assert r.rejected["gps"] > 0  # the gate did reject the first shifted fixes
+
+
 def test_gps_dropout_degrades_and_recovers() -> None:
     # No GPS for 5 s (t = 5-10 s): the position error grows but stays under 3 m;
     # 3 s after GPS returns it is back under 0.3 m; the flight completes.

@@ -182,6 +182,7 @@ class SensorStats:
     rejected: int = 0  # failed the innovation gate
     non_finite: int = 0  # NaN or inf in the measurement
     test_ratio: float = 0.0  # last d^2 / gate (> 1 means rejected)
+    resets: int = 0  # states reset to this sensor after a fusion timeout
 
 
 class ErrorStateEKF(ExtendedKalmanFilter):
@@ -352,6 +353,17 @@ class ErrorStateEKF(ExtendedKalmanFilter):
     def _inject(self) -> None:
         """Move the error estimate into the nominal state and zero it."""
         _inject(self.nominal, self.x)
+
+    def reset_to_gps(self, z: np.ndarray) -> None:
+        """Take position and velocity from a GPS sample (6,) with its own uncertainty,
+        dropping their correlations (attitude and biases are kept): the recovery
+        when GPS has been rejected for too long, as PX4's EKF2 resets on a fusion
+        timeout."""
+        self.nominal[0:6] = np.asarray(z, dtype=float)
+        self.P[0:6, :] = 0.0
+        self.P[:, 0:6] = 0.0
+        self.P[0:6, 0:6] = self._r_gps
+        self.stats["gps"].resets += 1
 
     # -- outputs ----------------------------------------------------------
     def sigma(self) -> np.ndarray:

@@ -120,6 +120,7 @@ class Estimator:
         self._t_imu: float | None = None
         self._rate = np.zeros(3)
         self.aligned = False
+        self._gps_rejected_since: float | None = None
         self.non_finite = 0  # readings dropped for NaN/inf (all kinds)
 
     def push(self, m: Measurement) -> None:
@@ -199,11 +200,23 @@ class Estimator:
             self._rate = m.z[3:6] - ekf.bg
         elif m.kind is Kind.GPS:
             if m.fix_type >= 3:
-                ekf.update_gps(m.z)
+                self._gps_timeout(m, ekf.update_gps(m.z))
         elif m.kind is Kind.BARO:
             ekf.update_baro(float(m.z[0]))
         elif m.kind is Kind.MAG:
             ekf.update_mag(m.z)
+
+    def _gps_timeout(self, m: Measurement, fused: bool) -> None:
+        """Reset position and velocity to GPS once it has been rejected for
+        ``gps_reset_s``: one unseen jolt (a hard landing the IMU clips) must not leave
+        the filter gating out every later fix while it drifts away."""
+        if fused:
+            self._gps_rejected_since = None
+        elif self._gps_rejected_since is None:
+            self._gps_rejected_since = m.t
+        elif m.t - self._gps_rejected_since >= self.ep.gps_reset_s:
+            self.ekf.reset_to_gps(m.z)
+            self._gps_rejected_since = None
 
     def state(self) -> State:
         """The current estimate as a :class:`State` (rate = gyro - estimated bias)."""

@@ -24,7 +24,7 @@ from autopilot.control.types import Reference, State
 from autopilot.controller import FlightController, StepResult
 from autopilot.estimation.estimator import Estimator, Measurement
 from autopilot.flight.manager import FlightManager, StepReport
-from autopilot.flight.modes import Mode, Request
+from autopilot.flight.modes import MODE_OF_REQUEST, Mode, Request
 from autopilot.parameters import MISSION_SPEED_M_S, TAKEOFF_ALT_M
 from autopilot.params import NOISE_PRESETS, Preset, SensorParams
 from autopilot.supervisor import Law, Variant
@@ -129,6 +129,8 @@ class Autopilot:
             return "flying a named reference (started with --fly)"
         if not self.armed:
             return "not armed"
+        if self.manager.mode is MODE_OF_REQUEST.get(req):
+            return None  # already flying it: a retried or duplicated command changes nothing
         reason = self.manager.request(req, t, self.estimate)
         if reason is None:
             self.controller.supervisor.proactive.reset()  # a new reference, not a manoeuvre

@@ -105,8 +105,12 @@ class HilAnswerer:
         self.pending: list[Measurement] = []
         self.last_fix = 0
         self.satellites = 0
+        self.last_gps_us = -1
 
     def gps(self, msg: Any) -> None:
+        if msg.time_usec <= self.last_gps_us:
+            return  # a step the vehicle sent again (or a duplicate): fused once already
+        self.last_gps_us = msg.time_usec
         self.pending.append(gps_measurement(msg, self.home))
         self.last_fix, self.satellites = int(msg.fix_type), int(msg.satellites_visible)
 

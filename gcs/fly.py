@@ -28,6 +28,7 @@ __all__ = ["FlightSummary", "fly_mission"]
 M = mavutil.mavlink
 LAWS = {0.0: "euler", 1.0: "geometric"}
 TIERS = {0.0: "low", 1.0: "medium", 2.0: "high"}
+COMMAND_TRIES = 5
 
 
 @dataclass
@@ -52,12 +53,15 @@ class FlightSummary:
 
 
 def _command(conn: Any, cmd: int, *p: float) -> int:
-    conn.mav.command_long_send(conn.target_system, 1, cmd, 0, *(list(p) + [0.0] * (7 - len(p))))
-    ack = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=5,
-                          condition=f"COMMAND_ACK.command=={cmd}")  # fmt: skip
-    if ack is None:
-        raise LinkError(f"no answer to command {cmd}")
-    return int(ack.result)
+    """Send a COMMAND_LONG until it is acknowledged (5 tries, 1 s each, as MAVSDK retries)."""
+    for attempt in range(COMMAND_TRIES):
+        conn.mav.command_long_send(conn.target_system, 1, cmd, attempt,
+                                   *(list(p) + [0.0] * (7 - len(p))))  # fmt: skip
+        ack = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.0,
+                              condition=f"COMMAND_ACK.command=={cmd}")  # fmt: skip
+        if ack is not None:
+            return int(ack.result)
+    raise LinkError(f"no answer to command {cmd}")
 
 
 def fly_mission(
@@ -116,7 +120,8 @@ def _watch(conn: Any, s: FlightSummary, timeout_s: float, say: Callable[[str], N
     end = time.monotonic() + 3600.0
     last_heard = time.monotonic()
     kinds = ["MISSION_ITEM_REACHED", "STATUSTEXT", "NAMED_VALUE_FLOAT", "HEARTBEAT",
-             "GLOBAL_POSITION_INT"]  # fmt: skip
+             "GLOBAL_POSITION_INT", "MISSION_CURRENT"]  # fmt: skip
+    mission_complete = False  # MISSION_CURRENT said COMPLETE (a lost ITEM_REACHED is no failure)
     while time.monotonic() < end:
         m = conn.recv_match(type=kinds, blocking=True, timeout=1)
         if m is None:
@@ -137,6 +142,8 @@ def _watch(conn: Any, s: FlightSummary, timeout_s: float, say: Callable[[str], N
                 say(f"  item {len(s.reached)}/{s.nav_items}  alt {alt:5.1f} m  law {law:<9} "
                     f"P {values.get('P', 0.0):6.3f}  Psi {values.get('Psi', 0.0):5.2f}  "
                     f"tier {tier}")  # fmt: skip
+        elif kind == "MISSION_CURRENT":
+            mission_complete |= m.mission_state == M.MISSION_STATE_COMPLETE
         elif kind == "NAMED_VALUE_FLOAT":
             values[m.name] = m.value
         elif kind == "MISSION_ITEM_REACHED":
@@ -155,10 +162,10 @@ def _watch(conn: Any, s: FlightSummary, timeout_s: float, say: Callable[[str], N
         elif (
             kind == "HEARTBEAT"
             and m.get_srcComponent() == 1
-            and s.reached
+            and (s.reached or mission_complete)
             and not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
         ):
-            s.completed = s.last_nav in s.reached
+            s.completed = s.last_nav in s.reached or mission_complete
             s.duration_s = (last_ms - (start_ms or last_ms)) / 1000.0
             say("landed and disarmed")
             return

@@ -1,8 +1,9 @@
 """The ground station's side of MAVLink: connect, and the mission protocol as a client.
 
 Connections are pymavlink's (``udpin:0.0.0.0:14550`` waits for the vehicle's
-heartbeats, as QGroundControl does). Every wait has a timeout; an upload
-re-sends the count, and answers every item request, until the vehicle acks.
+heartbeats, as QGroundControl does). Every wait has a timeout. An upload
+answers every item request until the vehicle acks, and starts again after
+``RESTART_S`` of silence (a lost count, request or ack); a download asks again.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from gcs.missionfile import FileItem
 __all__ = ["LinkError", "connect", "download_mission", "upload_mission"]
 
 M = mavutil.mavlink
+RESTART_S = 1.5  # silence after which a transfer step is sent again (QGC's ack timeout)
 ACK_NAMES = {value: entry.name for value, entry in M.enums["MAV_MISSION_RESULT"].items()}
 
 
@@ -53,13 +55,18 @@ def upload_mission(conn: Any, items: list[FileItem], timeout_s: float = 10.0) ->
     msgs = [_to_msg(i, it) for i, it in enumerate(items)]
     target = conn.target_system, conn.target_component or 1
     conn.mav.mission_count_send(*target, len(msgs), 0)
-    last = time.monotonic()
+    last = sent = time.monotonic()
     while time.monotonic() - last < timeout_s:
         m = conn.recv_match(type=["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"],
                             blocking=True, timeout=0.5)  # fmt: skip
         if m is None:
+            if time.monotonic() - sent > RESTART_S:
+                # the count, the vehicle's last request or its ACK was lost: start again
+                # (the vehicle keeps its old mission until an upload is complete)
+                conn.mav.mission_count_send(*target, len(msgs), 0)
+                sent = time.monotonic()
             continue
-        last = time.monotonic()
+        last = sent = time.monotonic()
         if m.get_type() == "MISSION_ACK":
             if m.type != M.MAV_MISSION_ACCEPTED:
                 raise LinkError(f"vehicle refused the mission: {ACK_NAMES.get(m.type, m.type)}")
@@ -72,8 +79,11 @@ def upload_mission(conn: Any, items: list[FileItem], timeout_s: float = 10.0) ->
 def download_mission(conn: Any, timeout_s: float = 10.0) -> list[Any]:
     """The vehicle's mission as MISSION_ITEM_INT messages."""
     target = conn.target_system, conn.target_component or 1
-    conn.mav.mission_request_list_send(*target, 0)
-    count = conn.recv_match(type="MISSION_COUNT", blocking=True, timeout=timeout_s)
+    count = None
+    end = time.monotonic() + timeout_s
+    while count is None and time.monotonic() < end:  # asked again if the request or count is lost
+        conn.mav.mission_request_list_send(*target, 0)
+        count = conn.recv_match(type="MISSION_COUNT", blocking=True, timeout=RESTART_S)
     if count is None:
         raise LinkError("mission download: no MISSION_COUNT")
     items = []

@@ -53,6 +53,8 @@ class SitlConfig:
     sim_log: Path | None = None
     autopilot_log: Path | None = None
     home: str | None = None
+    # the autopilot's --sim link; default straight to the vehicle (tests: via a fault proxy)
+    autopilot_sim: str | None = None
 
 
 def start_state(cfg: SitlConfig) -> tuple[np.ndarray, float]:
@@ -113,8 +115,9 @@ class Sitl:
                 raise TimeoutError("the vehicle process did not report its port")
         ap_cmd = [
             sys.executable, "-m", "autopilot.cli", "serve",
-            "--sim", f"udpout:127.0.0.1:{self.sim_port}", "--fly", cfg.fly, "--law", cfg.law,
-            "--preset", cfg.preset, "--noise", cfg.noise, "--speed", cfg.speed,
+            "--sim", cfg.autopilot_sim or f"udpout:127.0.0.1:{self.sim_port}",
+            "--fly", cfg.fly, "--law", cfg.law, "--preset", cfg.preset, "--noise", cfg.noise,
+            "--speed", cfg.speed,
         ]  # fmt: skip
         if cfg.gcs:
             for url in cfg.gcs:

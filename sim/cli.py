@@ -308,6 +308,122 @@ def serve(
         raise SystemExit(code)
 
 
+def _address(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, int]:
+    from sim.faultproxy import parse_address
+
+    try:
+        return parse_address(value)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc)) from None
+
+
+PROBABILITY = click.FloatRange(0.0, 1.0)
+
+
+@cli.command()
+@click.option(
+    "--listen",
+    required=True,
+    callback=_address,
+    metavar="HOST:PORT",
+    help="Where clients send (e.g. the autopilot's --sim or --gcs udpout port).",
+)
+@click.option(
+    "--forward",
+    required=True,
+    callback=_address,
+    metavar="HOST:PORT",
+    help="The server (e.g. the vehicle's or the ground station's udpin port).",
+)
+@click.option(
+    "--loss",
+    type=PROBABILITY,
+    default=0.0,
+    show_default=True,
+    help="Probability a datagram is dropped.",
+)
+@click.option(
+    "--duplicate",
+    type=PROBABILITY,
+    default=0.0,
+    show_default=True,
+    help="Probability a datagram is sent twice.",
+)
+@click.option(
+    "--reorder",
+    type=PROBABILITY,
+    default=0.0,
+    show_default=True,
+    help="Probability a datagram is held back --reorder-ms so later ones overtake it.",
+)
+@click.option(
+    "--reorder-ms",
+    type=click.FloatRange(0.0, 60000.0, max_open=True),
+    default=20.0,
+    show_default=True,
+)
+@click.option(
+    "--delay-ms",
+    type=click.FloatRange(0.0, 60000.0, max_open=True),
+    default=0.0,
+    show_default=True,
+    help="One-way delay of every datagram.",
+)
+@click.option(
+    "--corrupt",
+    type=PROBABILITY,
+    default=0.0,
+    show_default=True,
+    help="Probability one byte of a datagram is changed.",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the fault draws.")
+@click.option(
+    "--report-s",
+    type=click.FloatRange(0.1),
+    default=10.0,
+    show_default=True,
+    help="Print the counts this often [s].",
+)
+def proxy(
+    listen: tuple[str, int], forward: tuple[str, int], loss: float, duplicate: float,
+    reorder: float, reorder_ms: float, delay_ms: float, corrupt: float, seed: int,
+    report_s: float,
+) -> None:  # fmt: skip
+    """A seeded UDP fault proxy for any SITL link, both directions (Ctrl-C stops it).
+
+    \b
+    Example (the autopilot reaches the vehicle through it):
+      sim serve --connect udpin:127.0.0.1:4560
+      sim proxy --listen 127.0.0.1:4561 --forward 127.0.0.1:4560 \\
+                --loss 0.1 --reorder 0.1 --delay-ms 50 --seed 0
+      autopilot serve --sim udpout:127.0.0.1:4561
+    """
+    import time
+
+    from sim.faultproxy import FaultProxy, Faults
+
+    faults = Faults(loss=loss, duplicate=duplicate, reorder=reorder, delay_ms=delay_ms,
+                    reorder_ms=reorder_ms, corrupt=corrupt)  # fmt: skip
+    fp = FaultProxy(listen, forward, faults, seed=seed)
+    host, port = fp.listen_address
+    click.echo(f"proxy on {host}:{port} -> {forward[0]}:{forward[1]}: {faults}")
+    stop = install_signal_stop()
+    report_at = [time.monotonic() + report_s]
+
+    def pause() -> bool:  # back here to print the counts, or to stop
+        return stop() or time.monotonic() >= report_at[0]
+
+    try:
+        while not stop():
+            fp.run(pause)
+            if not stop():
+                click.echo(f"proxy: {fp.summary()}")
+                report_at[0] = time.monotonic() + report_s
+    finally:
+        click.echo(f"proxy stopped: {fp.summary()}")
+        fp.stop()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: usage errors give one line and exit code 2, never a traceback."""
     return run_cli(cli, "sim", argv)

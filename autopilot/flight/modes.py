@@ -11,7 +11,7 @@ from __future__ import annotations
 import enum
 from collections.abc import Mapping
 
-__all__ = ["PX4_MODES", "TRANSITIONS", "Mode", "Request", "next_mode"]
+__all__ = ["MODE_OF_REQUEST", "PX4_MODES", "TRANSITIONS", "Mode", "Request", "next_mode"]
 
 
 class Mode(enum.Enum):
@@ -63,6 +63,11 @@ PX4_MODES: Mapping[Mode, tuple[int, int]] = {
 }
 REQUEST_OF_PX4 = {(4, 2): Request.TAKEOFF, (4, 3): Request.HOLD, (4, 4): Request.MISSION,
                   (4, 5): Request.RTL, (4, 6): Request.LAND}  # fmt: skip
+
+#: the mode a ground-station request asks for (asking for the mode flown already changes nothing)
+MODE_OF_REQUEST: Mapping[Request, Mode] = {Request.TAKEOFF: Mode.TAKEOFF, Request.HOLD: Mode.HOLD,
+                                          Request.MISSION: Mode.MISSION, Request.RTL: Mode.RTL,
+                                          Request.LAND: Mode.LAND}  # fmt: skip
 
 
 def next_mode(current: Mode, request: Request) -> Mode | None:

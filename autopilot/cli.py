@@ -77,6 +77,12 @@ def presets(preset: str) -> None:
     help="Directory where set parameters persist (default: none, not kept).",
 )
 @click.option(
+    "--signing-key",
+    type=click.Path(dir_okay=False, exists=True, path_type=Path),
+    default=None,
+    help="Sign and check every ground-station link with this key (gcs signing keygen).",
+)
+@click.option(
     "--fly",
     "trajectory",
     default="T2",
@@ -113,7 +119,7 @@ def presets(preset: str) -> None:
 )
 def serve(
     sim_url: str, gcs_urls: tuple[str, ...], no_gcs: bool, state_dir: Path | None,
-    trajectory: str, law: str,
+    signing_key: Path | None, trajectory: str, law: str,
     preset: str, noise: str, speed: float, home: tuple[float, float, float] | None,
     log_path: Path | None,
 ) -> None:  # fmt: skip
@@ -130,12 +136,18 @@ def serve(
             parse_url(url)
         except ValueError as exc:
             raise click.BadParameter(str(exc), param_hint=hint) from None
+    from autopilot.link.vehicle_signing import SigningError, VehicleSigning
+
+    try:  # the key file, or one kept in the state directory: readable before anything starts
+        VehicleSigning(signing_key, state_dir)
+    except SigningError as exc:
+        raise click.BadParameter(str(exc), param_hint="--signing-key") from None
     opts = AutopilotOptions(
         preset=get_preset(preset), variant=Variant(law),
         trajectory=None if trajectory.lower() == "none" else trajectory.upper(),
         sim=sim_url, gcs=[] if no_gcs else list(gcs_urls),
         home=Home(*home) if home else Home(), noise=noise,
-        speed=speed, log_path=log_path, state_dir=state_dir,
+        speed=speed, log_path=log_path, state_dir=state_dir, signing_key=signing_key,
     )  # fmt: skip
     raise SystemExit(serve_autopilot(opts, install_signal_stop()))
 

@@ -41,6 +41,7 @@ from autopilot.link.hil import (
     sensor_measurements,
 )
 from autopilot.link.udp import Endpoint, mavlink
+from autopilot.link.vehicle_signing import VehicleSigning
 from autopilot.parameters import ParameterStore
 from autopilot.params import NOISE_PRESETS, Home, Preset
 from autopilot.supervisor import Law, Variant
@@ -69,6 +70,7 @@ class AutopilotOptions:
     speed: float = 1.0
     log_path: Path | None = None
     state_dir: Path | None = None
+    signing_key: Path | None = None  # MAVLink 2 signing on the GCS links (link/vehicle_signing)
 
 
 class FlightLog:
@@ -218,7 +220,9 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
         _say(warning)
     applied = -1  # apply the stored values (and MIS_TAKEOFF_ALT) on the first pass
     mission_version = -1
-    gcs = GcsLink(opts.gcs, store, opts.home, SYSTEM_ID, COMPONENT_ID)
+    signing = VehicleSigning(opts.signing_key, opts.state_dir, _say)
+    gcs = GcsLink(opts.gcs, store, opts.home, SYSTEM_ID, COMPONENT_ID, signing)
+    _say(signing.describe())
     log = FlightLog()
     speed = opts.speed if math.isfinite(opts.speed) else 20.0
     loss_wall = SENSOR_LOSS_S / speed

@@ -21,6 +21,7 @@ from autopilot.trajectory import TRAJECTORIES, make_trajectory
 from gcs.link import LinkError, clear_mission, download_mission, upload_mission
 from gcs.link import connect as connect_vehicle
 from gcs.missionfile import FileItem, MissionFile, MissionFileError, make_mission, read, write
+from gcs.signing import signing
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -320,6 +321,9 @@ def mission_clear(connect: str, timeout: float) -> None:
     finally:
         conn.close()
     click.echo("mission cleared")
+
+
+cli.add_command(signing)
 
 
 def main(argv: list[str] | None = None) -> int:

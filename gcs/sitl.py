@@ -55,6 +55,7 @@ class SitlConfig:
     home: str | None = None
     # the autopilot's --sim link; default straight to the vehicle (tests: via a fault proxy)
     autopilot_sim: str | None = None
+    autopilot_args: list[str] = field(default_factory=list)  # more options (--signing-key...)
 
 
 def start_state(cfg: SitlConfig) -> tuple[np.ndarray, float]:
@@ -128,7 +129,7 @@ class Sitl:
             ap_cmd += ["--log", str(cfg.autopilot_log)]
         if cfg.home:
             ap_cmd += ["--home", cfg.home]
-        self._spawn("autopilot", ap_cmd)
+        self._spawn("autopilot", ap_cmd + cfg.autopilot_args)
 
     def _spawn(self, name: str, cmd: list[str]) -> None:
         proc = subprocess.Popen(

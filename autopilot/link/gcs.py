@@ -44,6 +44,7 @@ from autopilot.flight.mission import MissionServer
 from autopilot.flight.modes import PX4_MODES, REQUEST_OF_PX4, Mode, Request
 from autopilot.link.hil import ned_to_geodetic
 from autopilot.link.udp import Endpoint, mavlink
+from autopilot.link.vehicle_signing import VehicleSigning
 from autopilot.parameters import ParameterStore
 from autopilot.params import Home
 from autopilot.supervisor import Event, Law
@@ -120,9 +121,13 @@ class GcsLink:
 
     def __init__(
         self, urls: list[str], params: ParameterStore, home: Home, system_id: int = 1,
-        component_id: int = 1,
+        component_id: int = 1, signing: VehicleSigning | None = None,
     ) -> None:  # fmt: skip
         self.endpoints = [Endpoint(u, system_id, component_id) for u in urls]
+        self.system_id = system_id
+        self.signing = signing  # MAVLink 2 signing (off unless a key is given or installed)
+        if signing is not None:
+            signing.apply(self.endpoints)
         self.params = params
         self.home = home
         self.intervals = dict(DEFAULT_INTERVALS)
@@ -135,10 +140,13 @@ class GcsLink:
         self.mode_requests: list[tuple[Request, Endpoint]] = []  # read by the autopilot
         self.mission_complete = False
         self.rejected = 0  # messages that could not be handled
+        self.errors: dict[str, int] = {}  # their exception types, counted
         self.force_disarm = False
         self._snapshot: Snapshot | None = None
 
     def close(self) -> None:
+        if self.signing is not None:
+            self.signing.save(force=True)
         for ep in self.endpoints:
             ep.close()
 
@@ -166,6 +174,8 @@ class GcsLink:
         if now < self._next_heartbeat:
             return
         self._next_heartbeat = now + 1.0
+        if self.signing is not None:
+            self.signing.save()  # the time stamp, every SAVE_S
         snap = self._snapshot
         armed = snap is not None and snap.armed
         base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (M.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
@@ -280,16 +290,20 @@ class GcsLink:
                 self._mission_done(self._mission_ep)
         for ep in self.endpoints:
             for _ in range(50):  # bounded per call: a flood cannot starve the control loop
+                before = ep.datagrams_in
                 msgs = ep.recv(0.0)
-                if not msgs:
-                    break
+                if ep.datagrams_in == before:
+                    break  # nothing waiting (a garbage datagram must not hide the good ones)
                 with ep.answering(ep.last_sender):
                     for m in msgs:
                         try:
                             self._handle(ep, m)
-                        except (ValueError, OverflowError, TypeError, KeyError) as exc:
-                            # a field out of range must not stop the link: count, say, go on
+                        except Exception as exc:  # noqa: BLE001
+                            # one bad message must never stop the autopilot: count, say, go on
+                            # (``errors`` by type: the fuzz tests fail on any unexpected one)
                             self.rejected += 1
+                            name = type(exc).__name__
+                            self.errors[name] = self.errors.get(name, 0) + 1
                             self.say(f"ignored {m.get_type()}: {exc}"[:50], M.MAV_SEVERITY_WARNING)
 
     def _handle(self, ep: Endpoint, m: Any) -> None:
@@ -312,6 +326,9 @@ class GcsLink:
                 self.mode_requests.append((req, ep))
         elif kind == "TIMESYNC" and m.tc1 == 0:
             ep.mav.timesync_send(time.monotonic_ns(), m.ts1)
+        elif kind == "SETUP_SIGNING" and self.signing is not None:
+            if m.target_system == self.system_id:
+                self.say(self.signing.on_setup_signing(m, self.endpoints))
         elif kind == "PING" and m.target_system == 0:
             ep.mav.ping_send(m.time_usec, m.seq, m.get_srcSystem(), m.get_srcComponent())
 
@@ -398,9 +415,10 @@ class GcsLink:
         elif cmd == M.MAV_CMD_GET_MESSAGE_INTERVAL:
             msg_id = _whole(p[0])
             interval = self.intervals.get(msg_id)
-            us = -1 if interval is None or interval <= 0 else int(interval * 1e6)
-            then = [ep.mav.message_interval_encode(msg_id, us)]
-            result = M.MAV_RESULT_ACCEPTED
+            us = -1 if interval is None or interval <= 0 else min(int(interval * 1e6), 2**31 - 1)
+            if 0 <= msg_id <= 0xFFFF:  # else no such message: UNSUPPORTED, nothing to pack
+                then = [ep.mav.message_interval_encode(msg_id, us)]
+                result = M.MAV_RESULT_ACCEPTED
         elif cmd == M.MAV_CMD_DO_SET_MISSION_CURRENT:
             ok = self.missions.set_current(_whole(p[0]))
             result = M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED

@@ -79,6 +79,8 @@ class Endpoint:
         self._rx.robust_parsing = True
         self.bad_frames = 0
         self.frames_in = 0
+        self.datagrams_in = 0  # good or not: "nothing came" is not "nothing good came"
+        self.signing: Any = None  # a LinkSigning: what comes in must be signed (link/signing.py)
         self.last_sender: tuple[str, int] | None = None
 
     @property
@@ -129,6 +131,7 @@ class Endpoint:
                 data, addr = self.sock.recvfrom(MAX_DATAGRAM)
             except (BlockingIOError, TimeoutError, ConnectionRefusedError):
                 return []
+        self.datagrams_in += 1
         if self.kind == "udpin":
             self.peer = addr
         self.last_sender = addr
@@ -164,6 +167,8 @@ class Endpoint:
                 self.bad_frames += 1
             else:
                 good.append(m)
+        if self.signing is not None:
+            good = [m for m in good if self.signing.accept(m)]
         self.frames_in += len(good)
         return good
 

@@ -1,0 +1,106 @@
+"""``gcs signing``: make a MAVLink 2 signing key and install it on a vehicle.
+
+``keygen FILE`` writes 32 random bytes as 64 hex digits, readable by the owner
+only. ``setup FILE`` sends SETUP_SIGNING with that key and the time stamp of
+now, then checks the vehicle answers a request signed with it. A vehicle that
+already signs accepts a new key only from a SETUP_SIGNING signed with its
+current key (``--current-key``). The key is never printed: only its
+fingerprint.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import click
+from pymavlink import mavutil
+
+from autopilot.link.signing import SigningError, fingerprint, now_timestamp, read_key, write_key
+from gcs.link import LinkError
+from gcs.link import connect as connect_vehicle
+
+__all__ = ["signing"]
+
+M = mavutil.mavlink
+TRIES = 3
+KEY_FILE = click.Path(dir_okay=False, path_type=Path)
+
+
+def _key(path: Path) -> bytes:
+    try:
+        return read_key(path)
+    except SigningError as exc:
+        raise click.UsageError(str(exc)) from None
+
+
+@click.group()
+def signing() -> None:
+    """MAVLink 2 signing keys: make one, install it on the vehicle."""
+
+
+@signing.command("keygen")
+@click.argument("file", type=KEY_FILE)
+@click.option("--force", is_flag=True, help="Replace FILE if it exists.")
+def keygen(file: Path, force: bool) -> None:
+    """Write a new random signing key to FILE (owner-only).
+
+    \b
+    Example:
+      gcs signing keygen ~/.config/dualswitch/vehicle.key
+    """
+    if file.exists() and not force:
+        raise click.UsageError(f"{file} exists (--force replaces it)")
+    key = write_key(file)
+    click.echo(f"wrote signing key {fingerprint(key)} to {file}")
+
+
+def _answers_signed(conn: Any, timeout_s: float) -> bool:
+    """A signed request gets a signed COMMAND_ACK (pymavlink checks its signature)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        version = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+        conn.mav.command_long_send(conn.target_system, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, version,
+                                   0, 0, 0, 0, 0, 0)  # fmt: skip
+        ack = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.0)
+        if ack is not None and ack.get_signed():
+            return True
+    return False
+
+
+@signing.command("setup")
+@click.argument("file", type=KEY_FILE)
+@click.option("--connect", default="udpin:0.0.0.0:14550", show_default=True,
+              help="pymavlink connection string of the vehicle link.")  # fmt: skip
+@click.option("--current-key", type=KEY_FILE, default=None,
+              help="The key the vehicle signs with now (to change it).")  # fmt: skip
+@click.option("--timeout", type=float, default=10.0, show_default=True,
+              help="Seconds to wait for the vehicle.")  # fmt: skip
+def setup(file: Path, connect: str, current_key: Path | None, timeout: float) -> None:
+    """Install the signing key in FILE on the vehicle (SETUP_SIGNING), then check it.
+
+    \b
+    Examples:
+      gcs signing setup vehicle.key --connect udpin:0.0.0.0:14550
+      gcs signing setup new.key --current-key vehicle.key
+    """
+    key = _key(file)
+    old = _key(current_key) if current_key is not None else None
+    conn = connect_vehicle(connect, timeout)
+    try:
+        for _ in range(TRIES):
+            if old is not None:
+                conn.setup_signing(old, sign_outgoing=True)
+            else:
+                conn.disable_signing()
+            conn.mav.setup_signing_send(conn.target_system, 1, list(key), now_timestamp())
+            conn.setup_signing(key, sign_outgoing=True)
+            if _answers_signed(conn, 2.0):
+                click.echo(f"signing on: the vehicle answers requests signed with key "
+                           f"{fingerprint(key)}")  # fmt: skip
+                return
+        raise LinkError("the vehicle does not answer signed requests: key not installed "
+                        "(does it sign already? give --current-key)")  # fmt: skip
+    finally:
+        conn.close()

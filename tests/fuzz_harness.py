@@ -1,0 +1,132 @@
+"""The autopilot's ground-station input, in process, for fuzzing (Hypothesis and atheris).
+
+A real :class:`GcsLink` bound to ``udpin:127.0.0.1:0``, fed datagrams over
+UDP from a client socket, polled once per batch; a probe (PARAM_REQUEST_READ
+of index 0) checks it still answers. The link is the one ``autopilot serve``
+runs; only the control loop around it is missing.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")
+
+import numpy as np  # noqa: E402
+
+from autopilot.flight.modes import Mode  # noqa: E402
+from autopilot.link.gcs import GcsLink, Snapshot  # noqa: E402
+from autopilot.link.udp import mavlink as M  # noqa: E402
+from autopilot.parameters import ParameterStore  # noqa: E402
+from autopilot.params import Home, get_preset  # noqa: E402
+from autopilot.supervisor import Law, Variant  # noqa: E402
+
+__all__ = ["INBOUND", "M", "Harness", "accepted_mission_is_valid"]
+
+#: the message types the link acts on (the fuzzers also send every other type)
+INBOUND = [
+    "COMMAND_LONG", "COMMAND_INT", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET",
+    "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST",
+    "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT",
+    "MISSION_ACK", "SET_MODE", "TIMESYNC", "PING", "HEARTBEAT",
+]  # fmt: skip
+SUPPORTED_COMMANDS = {16, 19, 20, 21, 22, 178}
+NAV_COMMANDS = {16, 19, 21, 22}
+
+
+def _snapshot() -> Snapshot:
+    state = np.zeros(13)
+    state[2], state[9] = -5.0, 1.0  # 5 m up, level (quaternion x, y, z, w)
+    return Snapshot(t=1.0, armed=False, flying=False, done=False, state=state, aligned=True,
+                    healthy=True, p=0.0, psi=0.0, law=Law.EULER, tier=0, gps_fix=3,
+                    satellites=10, innovation={"gps": 0.1}, mode=Mode.STANDBY)  # fmt: skip
+
+
+class Harness:
+    """One GcsLink and one client socket (system 255, component 190) talking to it."""
+
+    def __init__(self) -> None:
+        store = ParameterStore(get_preset("paper"), Variant.DUAL)
+        self.link = GcsLink(["udpin:127.0.0.1:0"], store, Home())
+        self.ep = self.link.endpoints[0]
+        self.address = self.ep.local_address
+        self.client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.client.bind(("127.0.0.1", 0))
+        self.client.settimeout(1.0)
+        self.mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
+        self.parser = M.MAVLink(None)
+        self.parser.robust_parsing = True
+        self.frames = 0  # datagrams sent to the link
+        self.link.telemetry(_snapshot())  # streams and REQUEST_MESSAGE answer from a state
+        self.drain()
+
+    def close(self) -> None:
+        self.link.close()
+        self.client.close()
+
+    def feed(self, datagrams: list[bytes]) -> None:
+        """Send each datagram to the link, then let it handle them (one poll per 50)."""
+        for i, data in enumerate(datagrams):
+            self.client.sendto(data, self.address)
+            self.frames += 1
+            if i % 50 == 49:
+                self.link.poll()
+        self.link.poll()
+        self.drain()
+
+    def drain(self) -> None:
+        """Throw away whatever the link answered (so the socket buffer never fills)."""
+        self.client.setblocking(False)
+        try:
+            while True:
+                self.client.recvfrom(65535)
+        except BlockingIOError:
+            pass
+        finally:
+            self.client.settimeout(1.0)
+
+    def pack(self, msg: Any) -> bytes:
+        return bytes(msg.pack(self.mav))
+
+    def still_answers(self) -> bool:
+        """A PARAM_REQUEST_READ of index 0 gets its PARAM_VALUE back."""
+        for _ in range(3):  # UDP on loopback does not lose, but be fair to a busy machine
+            self.client.sendto(self.pack(M.MAVLink_param_request_read_message(1, 1, b"", 0)),
+                               self.address)  # fmt: skip
+            self.link.poll()
+            try:
+                while True:
+                    data = self.client.recvfrom(65535)[0]
+                    for m in self.parser.parse_buffer(data) or []:
+                        if m.get_type() == "PARAM_VALUE" and m.param_index == 0:
+                            return True
+            except TimeoutError:
+                continue
+        return False
+
+
+def accepted_mission_is_valid(items: list[Any]) -> str | None:
+    """None if every item of a mission the link accepted can be flown, else what is wrong.
+
+    Written apart from ``autopilot.flight.mission.validate`` so the check does not
+    just repeat it: supported commands, relative frames for navigation, finite
+    coordinates on the globe, finite altitudes and hold times, speeds in (0, 30].
+    """
+    for it in items:
+        if it.command not in SUPPORTED_COMMANDS:
+            return f"item {it.seq}: command {it.command}"
+        if it.command in NAV_COMMANDS:
+            if it.frame not in (3, 6):
+                return f"item {it.seq}: frame {it.frame}"
+            if abs(it.x) > 90e7 or abs(it.y) > 180e7:
+                return f"item {it.seq}: position {it.x}, {it.y} off the globe"
+            if not math.isfinite(it.z):
+                return f"item {it.seq}: altitude {it.z}"
+        if it.command in (16, 19) and not math.isfinite(it.params[0]):
+            return f"item {it.seq}: hold time {it.params[0]}"
+        if it.command == 178 and not (math.isfinite(it.params[1]) and 0 < it.params[1] <= 30):
+            return f"item {it.seq}: speed {it.params[1]}"
+    return None

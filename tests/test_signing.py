@@ -134,3 +134,49 @@ def test_a_bad_key_file_is_a_usage_error(tmp_path: Path, capsys: pytest.CaptureF
     assert autopilot_main(["serve", "--signing-key", str(bad), "--no-gcs"]) == 2
     err = capsys.readouterr().err
     assert "not a signing key" in err and "Traceback" not in err
+
+
+def test_signing_key_file_then_turned_off_by_a_signed_zero_key(tmp_path: Path) -> None:
+    """In process (a real GcsLink on UDP): --signing-key's path, and SETUP_SIGNING off."""
+    from autopilot.link.gcs import GcsLink
+    from autopilot.link.signing import write_key
+    from autopilot.parameters import ParameterStore
+    from autopilot.params import Home, get_preset
+    from autopilot.supervisor import Variant
+
+    key = write_key(tmp_path / "k.key")
+    signing = VehicleSigning(tmp_path / "k.key", None)
+    link = GcsLink(["udpin:127.0.0.1:0"], ParameterStore(get_preset("paper"), Variant.DUAL),
+                   Home(), signing=signing)  # fmt: skip
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(0.05)
+    to = link.endpoints[0].local_address
+
+    def answered(frame: bytes, index: int) -> bool:
+        sock.sendto(frame, to)
+        for _ in range(10):
+            link.poll()
+            try:
+                data = sock.recvfrom(65535)[0]
+            except TimeoutError:
+                continue
+            if any(m.get_type() == "PARAM_VALUE" and m.param_index == index
+                   for m in M.MAVLink(None).parse_buffer(data) or []):  # fmt: skip
+                return True
+        return False
+
+    try:
+        signer = _signer(key, link_id=3)
+        plain = M.MAVLink(None, srcSystem=255, srcComponent=192)
+        assert answered(_param_request(signer, 1), 1)
+        assert not answered(_param_request(plain, 1), 1)
+        off = M.MAVLink_setup_signing_message(1, 1, [0] * 32, 0)
+        sock.sendto(bytes(off.pack(signer)), to)
+        link.poll()
+        assert signing.key is None and answered(_param_request(plain, 2), 2)
+    finally:
+        link.close()
+        sock.close()
+    stamp_file = tmp_path / "k.key.timestamp"  # no state dir: beside the key file
+    assert int(stamp_file.read_text()) > now_timestamp() - 60 * TICKS_PER_S

@@ -91,6 +91,7 @@ class VehicleSigning:
 
     def on_setup_signing(self, m: Any, endpoints: list[Endpoint]) -> str:
         """Install (or, all zero, remove) the key of a SETUP_SIGNING; what was done."""
+        self.save(force=True)  # the time stamp so far: it must not go back if signing returns
         key = bytes(m.secret_key)
         sender = f"{m.get_srcSystem()}/{m.get_srcComponent()}"
         if not any(key) and m.initial_timestamp == 0:

@@ -43,6 +43,7 @@ from autopilot.link.hil import (
     sensor_measurements,
 )
 from autopilot.link.udp import Endpoint, mavlink
+from autopilot.link.vehicle_signing import VehicleSigning
 from autopilot.parameters import ParameterStore
 from autopilot.params import NOISE_PRESETS, Home, Preset
 from autopilot.supervisor import Law, Variant
@@ -71,6 +72,7 @@ class AutopilotOptions:
     speed: float = 1.0
     log_path: Path | None = None
     state_dir: Path | None = None
+    signing_key: Path | None = None  # MAVLink 2 signing on the GCS links (link/vehicle_signing)
 
 
 class FlightLog:
@@ -107,8 +109,12 @@ class HilAnswerer:
         self.pending: list[Measurement] = []
         self.last_fix = 0
         self.satellites = 0
+        self.last_gps_us = -1
 
     def gps(self, msg: Any) -> None:
+        if msg.time_usec <= self.last_gps_us:
+            return  # a step the vehicle sent again (or a duplicate): fused once already
+        self.last_gps_us = msg.time_usec
         self.pending.append(gps_measurement(msg, self.home))
         self.last_fix, self.satellites = int(msg.fix_type), int(msg.satellites_visible)
 
@@ -238,7 +244,9 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
         _say(warning)
     applied = -1  # apply the stored values (and MIS_TAKEOFF_ALT) on the first pass
     mission_version = -1
-    gcs = GcsLink(opts.gcs, store, opts.home, SYSTEM_ID, COMPONENT_ID)
+    signing = VehicleSigning(opts.signing_key, opts.state_dir, _say)
+    gcs = GcsLink(opts.gcs, store, opts.home, SYSTEM_ID, COMPONENT_ID, signing)
+    _say(signing.describe())
     log = FlightLog()
     speed = opts.speed if math.isfinite(opts.speed) else 20.0
     loss_wall = SENSOR_LOSS_S / speed

@@ -27,6 +27,7 @@ from gcs.link import connect as connect_vehicle
 from gcs.missionfile import FileItem, MissionFile, MissionFileError, make_mission, read, write
 from gcs.params import ParamFileError, UnknownParam
 from gcs.replay import NotInLogError, ReplayError, WhatIfError
+from gcs.signing import signing
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -721,6 +722,9 @@ def log_record(file: Path, duration: float | None, connect: str, timeout: float)
         stop()
         conn.close()
     click.echo(f"recorded {hook.frames} messages ({hook.bytes} bytes) to {file}")
+
+
+cli.add_command(signing)
 
 
 def main(argv: list[str] | None = None) -> int:

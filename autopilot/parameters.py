@@ -77,6 +77,7 @@ def _defs() -> list[ParamDef]:
         ("GEO_KR", "geometric", "kr"),
         ("GEO_KW", "geometric", "kw"),
         ("GEO_PER_MASS", "geometric", "per_unit_mass"),
+        ("FS_EKF_RATIO", "estimator", "unhealthy_ratio"),
     ]
     out = [
         ParamDef("SYS_PRESET", None, "preset", True),
@@ -87,6 +88,7 @@ def _defs() -> list[ParamDef]:
         out.append(ParamDef(name, group, fname, kind in (int, bool)))
     out.append(ParamDef("MIS_TAKEOFF_ALT", None, "takeoff_alt_m", False))
     out.append(ParamDef("SYS_AUTOSTART", None, "autostart", True))
+    out += [ParamDef(name, None, name, isinstance(OWN[name][0], int)) for name in SAFETY]
     assert all(len(d.name) <= 16 for d in out)
     return out
 
@@ -102,6 +104,32 @@ OWN = {
     "takeoff_alt_m": (TAKEOFF_ALT_M, 0.5, 100.0, "m", "takeoff altitude above home"),
     "autostart": (0, 0, 0, "-", "PX4 airframe id QGC reads; fixed 0 (SITL quadrotor)"),
 }  # fmt: skip
+
+#: failsafe action codes (every *_ACT / GF_ACTION parameter): what the vehicle does
+ACTIONS = {0: "warn", 1: "hold", 2: "return", 3: "land"}
+_ACT = ", ".join(f"{k} {v}" for k, v in ACTIONS.items())
+
+#: the safety settings (pre-arm, failsafes, mission limits): PX4 names and defaults
+#: where PX4 has them; (default, min, max, unit, meaning). Timeouts are sim seconds.
+SAFETY = {
+    "COM_DISARM_PRFLT": (10.0, 0.0, 300.0, "s", "no takeoff this long after arming: disarm; 0 off"),
+    "COM_DL_LOSS_T": (10.0, 1.0, 300.0, "s", "GCS heartbeat silence that is a link loss"),
+    "NAV_DLL_ACT": (2, 0, 3, "-", f"GCS link loss action (PX4: 0 off): {_ACT}"),
+    "FS_SENS_LOSS_T": (1.0, 0.1, 60.0, "s", "no HIL_SENSOR this long: sensor link loss"),
+    "FS_SENS_ACT": (3, 0, 3, "-", f"sensor link loss action: {_ACT}"),
+    "FS_EKF_T": (1.0, 0.1, 60.0, "s", "innovation ratio over FS_EKF_RATIO this long: failure"),
+    "FS_EKF_ACT": (3, 0, 3, "-", f"estimator failure action: {_ACT}"),
+    "GF_MAX_HOR_DIST": (1000.0, 0.0, 1e5, "m", "geofence: horizontal distance from home; 0 off"),
+    "GF_MAX_VER_DIST": (120.0, 0.0, 1e4, "m", "geofence: altitude above home; 0 off"),
+    "GF_ACTION": (1, 0, 3, "-", f"geofence breach action: {_ACT}"),
+    "BAT_LOW_THR": (0.15, 0.0, 0.5, "-", "battery fraction: warning (and no arming)"),
+    "BAT_CRIT_THR": (0.07, 0.0, 0.5, "-", "battery fraction: COM_LOW_BAT_ACT"),
+    "BAT_EMERGEN_THR": (0.05, 0.0, 0.5, "-", "battery fraction: land now"),
+    "COM_LOW_BAT_ACT": (2, 0, 3, "-", f"action at BAT_CRIT_THR: {_ACT}"),
+    "MIS_DIST_1WP": (900.0, 0.0, 1e5, "m", "mission: max distance home to first item; 0 off"),
+    "MIS_DIST_WPS": (900.0, 0.0, 1e5, "m", "mission: max distance between items; 0 off"),
+}  # fmt: skip
+OWN.update(SAFETY)
 
 
 class ParameterStore:

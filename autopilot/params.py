@@ -27,6 +27,7 @@ from typing import Any
 __all__ = [
     "PRESETS",
     "NOISE_PRESETS",
+    "BatteryParams",
     "EstimatorParams",
     "EulerGains",
     "GeometricGains",
@@ -223,6 +224,27 @@ class EstimatorParams:
 
 
 @dataclass(frozen=True)
+class BatteryParams:
+    """The simulated flight battery and the rotor power that drains it (the vehicle sim's).
+
+    Rotor power is ideal induced power over a figure of merit (momentum theory,
+    hover-like inflow): P_i = f_i^1.5 / sqrt(2 rho A) / FM [W] per rotor, plus
+    a constant avionics load. With the Table 5 airframe that is ~0.37 kW in
+    hover, ~12 minutes on the default pack. Voltage is linear in the charge
+    between the empty and full cell voltages (no sag model).
+    """
+
+    capacity_wh: float = _spec(74.0, "Wh", 0.01, 2000.0, "ours: 4S 5000 mAh LiPo (14.8 V)")
+    cells: int = _spec(4, "-", 1, 14, "ours: 4S")
+    cell_full_v: float = _spec(4.2, "V", 3.0, 4.5, "ours: LiPo full")
+    cell_empty_v: float = _spec(3.5, "V", 2.5, 4.0, "ours: LiPo empty under load")
+    rotor_radius_m: float = _spec(0.19, "m", 0.01, 2.0, "ours: 15-inch propeller")
+    air_density_kg_m3: float = _spec(1.225, "kg/m^3", 0.5, 1.5, "ISA sea level")
+    figure_of_merit: float = _spec(0.6, "-", 0.2, 1.0, "ours: typical small rotor")
+    avionics_w: float = _spec(10.0, "W", 0.0, 500.0, "ours: flight controller, radios, GPS")
+
+
+@dataclass(frozen=True)
 class Home:
     """Geodetic origin of the local NED frame (the SITL's home)."""
 
@@ -244,6 +266,7 @@ class Preset:
     offsets: InitialOffsets
     sensors: SensorParams
     estimator: EstimatorParams
+    battery: BatteryParams = BatteryParams()
 
 
 _PAPER = Preset(

@@ -8,9 +8,16 @@ with a time already answered (the vehicle re-requesting a lost reply) gets the
 same answer again without another control step; an older one is ignored.
 HIL_STATE_QUATERNION (truth) goes only to the flight log.
 
-If no HIL_SENSOR arrives for ``SENSOR_LOSS_S`` (wall seconds, over the
-``--speed`` it was started with) it reports sensor loss once and keeps
-waiting (socket timeouts, no busy loop); sensors returning are reported too.
+If no HIL_SENSOR arrives for FS_SENS_LOSS_T (sim seconds: wall seconds
+times the ``--speed`` it was started with, at least ``MIN_LOSS_WALL_S`` of
+wall time) it reports sensor loss once, runs the failsafes (the sensor-link
+failsafe changes the mode the ground station sees) and keeps waiting (socket
+timeouts, no busy loop); sensors returning are reported too. BATTERY_STATUS
+from the vehicle feeds the low-battery failsafe and the GCS telemetry.
+
+Safety (``autopilot.safety``): ARM is refused while a pre-arm check fails;
+every step the failsafes run and the pre-flight auto-disarm counts; what
+they do is said as STATUSTEXT, printed and logged as an event.
 
 GCS links (``autopilot.link.gcs``): heartbeat, commands, parameters,
 telemetry and switch events for every ground station.
@@ -18,6 +25,7 @@ telemetry and switch events for every ground station.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -36,6 +44,8 @@ from autopilot.link.hil import (
     ARMED_FLAG,
     CUSTOM_MODE_FLAG,
     LOCKSTEP_FLAG,
+    BatteryReading,
+    battery_reading,
     geodetic_to_ned,
     gps_measurement,
     sensor_measurements,
@@ -43,6 +53,7 @@ from autopilot.link.hil import (
 from autopilot.link.udp import Endpoint, mavlink
 from autopilot.parameters import ParameterStore
 from autopilot.params import NOISE_PRESETS, Home, Preset
+from autopilot.safety.guard import Notice, SafetyGuard, gcs_silence
 from autopilot.supervisor import Law, Variant
 from autopilot.trajectory import make_trajectory
 
@@ -50,7 +61,7 @@ __all__ = ["AutopilotOptions", "HilAnswerer", "serve_autopilot"]
 
 SYSTEM_ID = 1
 COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1
-SENSOR_LOSS_S = 1.0
+MIN_LOSS_WALL_S = 0.5  # a busy machine may pause the vehicle process this long
 HEARTBEAT_S = 1.0
 SPIN_S = 0.002  # at --speed max, poll this long for the next step before sleeping
 
@@ -105,6 +116,12 @@ class HilAnswerer:
         self.pending: list[Measurement] = []
         self.last_fix = 0
         self.satellites = 0
+        self.battery: BatteryReading | None = None
+
+    @property
+    def charge(self) -> float | None:
+        """The battery's charge fraction, None before the first BATTERY_STATUS."""
+        return None if self.battery is None else self.battery.remaining
 
     def gps(self, msg: Any) -> None:
         self.pending.append(gps_measurement(msg, self.home))
@@ -157,11 +174,11 @@ def _arm_requests(ap: Autopilot, gcs: GcsLink, t: float) -> None:
             )
 
 
-def _mode_requests(ap: Autopilot, gcs: GcsLink, t: float) -> None:
+def _mode_requests(ap: Autopilot, gcs: GcsLink, t: float, guard: SafetyGuard) -> None:
     """Carry out the mode changes the GCS link accepted (refusals as STATUSTEXT)."""
     requests, gcs.mode_requests = gcs.mode_requests, []
     for req, _ep in requests:
-        reason = ap.request(req, t)
+        reason = (guard.blocks(req) if ap.armed else None) or ap.request(req, t)
         if reason:
             gcs.say(f"{req.value} refused: {reason}", mavlink.MAV_SEVERITY_WARNING)
             _say(f"{req.value} refused: {reason}")
@@ -200,6 +217,18 @@ def _say(text: str) -> None:
     print(f"autopilot: {text}", flush=True)
 
 
+def _announce(notices: list[Notice], ap: Autopilot, mode_before: Any, gcs: GcsLink,
+              log: FlightLog) -> None:  # fmt: skip
+    """Say, print and log what the safety layer did (and the mode it chose)."""
+    for n in notices:
+        gcs.say(n.text, n.severity)
+        _say(f"t={n.t:.2f} s {n.text}")
+        log.events.append({"t": n.t, "kind": n.kind, "text": n.text, "mode": ap.mode.value})
+    if notices and ap.mode is not mode_before:
+        gcs.say(f"mode {ap.mode.value}")
+        _say(f"t={notices[0].t:.2f} s mode {ap.mode.value}")
+
+
 def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: False) -> int:
     """Run until stopped (signal or ``stop()``); returns the exit code."""
     preset = opts.preset
@@ -214,16 +243,30 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
         _say(warning)
     applied = -1  # apply the stored values (and MIS_TAKEOFF_ALT) on the first pass
     mission_version = -1
-    gcs = GcsLink(opts.gcs, store, opts.home, SYSTEM_ID, COMPONENT_ID)
+    mission_path = opts.state_dir / "mission.json" if opts.state_dir else None
+    gcs = GcsLink(opts.gcs, store, opts.home, SYSTEM_ID, COMPONENT_ID, mission_path)
     log = FlightLog()
+    guard = SafetyGuard(store)
+    for note in store.warnings + gcs.missions.notes:
+        _say(note)
+        gcs.say(
+            note, mavlink.MAV_SEVERITY_WARNING if "ignored" in note else mavlink.MAV_SEVERITY_INFO
+        )
+        log.events.append({"t": 0.0, "kind": "state", "text": note})
     speed = opts.speed if math.isfinite(opts.speed) else 20.0
-    loss_wall = SENSOR_LOSS_S / speed
     spin = SPIN_S if not math.isfinite(opts.speed) else 0.0
     last_us = -1
     last_reply: Any = None
     truth = np.full(13, np.nan)
     last_sensor = time.monotonic()
     sensors_lost = False
+    snap: Snapshot | None = None
+
+    def sensors_up() -> bool:
+        return last_us >= 0 and not sensors_lost
+
+    gcs.arm_check = lambda: guard.prearm(ap, sensors_up(), answer.last_fix, gcs.missions,
+                                         answer.charge)  # fmt: skip
     next_heartbeat = 0.0
     what = f"flying {traj.name}" if traj else "waiting for a ground station (missions, modes)"
     _say(f"{what} with law {opts.variant.value}, preset {preset.name}; "
@@ -250,17 +293,28 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
                 ap.manager.mission = mission_steps(gcs.missions.items, opts.home)
                 gcs.mission_complete = False
             _arm_requests(ap, gcs, last_us * 1e-6)
-            _mode_requests(ap, gcs, last_us * 1e-6)
-            if not sensors_lost and now - last_sensor > loss_wall and last_us >= 0:
+            _mode_requests(ap, gcs, last_us * 1e-6, guard)
+            loss_s = store.get("FS_SENS_LOSS_T")
+            if not sensors_lost and now - last_sensor > max(loss_s / speed, MIN_LOSS_WALL_S) \
+                    and last_us >= 0:  # fmt: skip
                 sensors_lost = True
-                _say(f"sensor loss: no HIL_SENSOR for {SENSOR_LOSS_S:g} s after "
-                     f"t={last_us * 1e-6:.2f} s")  # fmt: skip
+                t_last = last_us * 1e-6
+                _say(f"sensor loss: no HIL_SENSOR for {loss_s:g} s after t={t_last:.2f} s")
+                mode_before = ap.mode
+                silent = (now - last_sensor) * speed
+                hb = gcs_silence(t_last, gcs.gcs_heartbeat_t, now - gcs.gcs_heartbeat_wall)
+                notices = guard.step(ap, guard.inputs(ap, t_last, hb, silent, answer.charge))
+                _announce(notices, ap, mode_before, gcs, log)
+                if snap is not None:  # the heartbeat shows the new mode at once
+                    gcs.telemetry(dataclasses.replace(snap, mode=ap.mode, armed=ap.armed))
             for m in sim.recv(min(0.1, max(0.0, next_heartbeat - now)), spin):
                 kind = m.get_type()
                 if kind == "HIL_GPS":
                     answer.gps(m)
                 elif kind == "HIL_STATE_QUATERNION":
                     truth = _truth_from(m, opts.home)
+                elif kind == "BATTERY_STATUS":
+                    answer.battery = battery_reading(m)
                 elif kind == "HIL_SENSOR":
                     last_sensor = time.monotonic()
                     if sensors_lost:
@@ -275,7 +329,18 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
                     t = m.time_usec * 1e-6
                     last_reply, act = answer.sensor(m)
                     sim.send(last_reply)
-                    gcs.telemetry(_snapshot(ap, act, t, answer))
+                    mode_before = ap.mode
+                    hb = gcs_silence(
+                        t, gcs.gcs_heartbeat_t, time.monotonic() - gcs.gcs_heartbeat_wall
+                    )
+                    notices = guard.step(ap, guard.inputs(ap, t, hb, 0.0, answer.charge))
+                    _announce(notices, ap, mode_before, gcs, log)
+                    snap = _snapshot(ap, act, t, answer)
+                    snap.prearm_ok = guard.prearm_ok(
+                        t, ap, sensors_up(), answer.last_fix, gcs.missions, answer.charge
+                    )
+                    snap.battery = answer.battery
+                    gcs.telemetry(snap)
                     if ap.report is not None:
                         for seq in ap.report.reached:
                             gcs.item_reached(seq)

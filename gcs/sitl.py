@@ -53,6 +53,8 @@ class SitlConfig:
     sim_log: Path | None = None
     autopilot_log: Path | None = None
     home: str | None = None
+    battery_wh: float | None = None  # vehicle battery capacity (None: the preset's)
+    state_dir: Path | None = None  # where the autopilot persists parameters and the mission
 
 
 def start_state(cfg: SitlConfig) -> tuple[np.ndarray, float]:
@@ -101,6 +103,8 @@ class Sitl:
             sim_cmd += ["--log", str(cfg.sim_log)]
         if cfg.home:
             sim_cmd += ["--home", cfg.home]
+        if cfg.battery_wh is not None:
+            sim_cmd += ["--battery-wh", repr(cfg.battery_wh)]
         self._spawn("sim", sim_cmd)
         deadline = time.monotonic() + timeout_s
         while self.sim_port is None:
@@ -125,6 +129,8 @@ class Sitl:
             ap_cmd += ["--log", str(cfg.autopilot_log)]
         if cfg.home:
             ap_cmd += ["--home", cfg.home]
+        if cfg.state_dir is not None:
+            ap_cmd += ["--state-dir", str(cfg.state_dir)]
         self._spawn("autopilot", ap_cmd)
 
     def _spawn(self, name: str, cmd: list[str]) -> None:

@@ -278,10 +278,16 @@ def _start_vector(text: str | None) -> np.ndarray | None:
     help="Write the truth log (.npz) at exit.",
 )
 @click.option("--no-lockstep", is_flag=True, help="Step on the clock, not on actuator replies.")
+@click.option(
+    "--battery-wh",
+    type=click.FloatRange(min=0.01, max=2000.0),
+    default=None,
+    help="Battery capacity [Wh] (default the preset's 74 Wh; small packs test the failsafe).",
+)
 def serve(
     connect: str, speed: float, seed: int, scenario: str, home: tuple[float, float, float] | None,
     start_text: str | None, run_in: float, noise: str, duration: float, give_up: float,
-    log_path: Path | None, no_lockstep: bool,
+    log_path: Path | None, no_lockstep: bool, battery_wh: float | None,
 ) -> None:  # fmt: skip
     """The simulated vehicle process (PX4 HIL messages over UDP, lockstep).
 
@@ -289,6 +295,7 @@ def serve(
     Examples:
       sim serve                                   # wait for an autopilot on 127.0.0.1:4560
       sim serve --scenario T3 --speed max --duration 30
+      sim serve --battery-wh 1.5                  # a pack that empties in ~15 s of hover
     """
     from sim.hil import ServeOptions
     from sim.hil import serve as serve_vehicle
@@ -301,7 +308,7 @@ def serve(
         connect=connect, speed=speed, seed=seed, scenario=scenario.upper(),
         home=Home(*home) if home else Home(), start=_start_vector(start_text), run_in_s=run_in,
         noise=noise, duration_s=duration, give_up_s=give_up, log_path=log_path,
-        lockstep=not no_lockstep,
+        lockstep=not no_lockstep, battery_wh=battery_wh,
     )  # fmt: skip
     code = serve_vehicle(opts, install_signal_stop())
     if code:

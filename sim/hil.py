@@ -16,6 +16,10 @@ seconds, turned into wall time by the speed (``max`` counts as 20x for them):
   so; a reply resumes lockstep;
 - no reply for ``--give-up`` s -> the process exits with code 3.
 
+The battery (``sim.battery``) drains by the rotor power of every step and is
+sent as BATTERY_STATUS every ``BATTERY_PERIOD_US``; each whole percent under
+``BATTERY_SAY_BELOW`` is printed with its time (reaction-time figures).
+
 It imports from the autopilot only the MAVLink transport and contract
 (``autopilot.link``) and parameter presets (data): never control,
 estimation or flight logic.
@@ -35,8 +39,10 @@ import numpy as np
 
 from autopilot.link.hil import (
     BARO_BITS,
+    BATTERY_PERIOD_US,
     IMU_BITS,
     MAG_BITS,
+    battery_message,
     ned_to_geodetic,
     pressure_hpa,
     rotor_thrusts_from_controls,
@@ -44,6 +50,7 @@ from autopilot.link.hil import (
 from autopilot.link.process import install_signal_stop
 from autopilot.link.udp import Endpoint
 from autopilot.params import NOISE_PRESETS, Home, get_preset
+from sim.battery import Battery
 from sim.sensors import Reading
 from sim.vehicle import Vehicle, hover_state
 from sim.wind import wind_for
@@ -60,6 +67,7 @@ MIN_RESEND_WALL_S = 0.025
 MIN_HOLD_WALL_S = 0.25
 SPIN_S = 0.002  # at --speed max, poll this long for the reply before sleeping
 TRUTH_PERIOD_US = 100_000  # HIL_STATE_QUATERNION at 10 Hz: logs only, and geodesy costs ~0.2 ms
+BATTERY_SAY_BELOW = 20  # percent
 SYSTEM_ID = 1
 COMPONENT_ID = 51  # MAV_COMP_ID_SIM? no such id: a free one, not the autopilot's 1
 
@@ -80,6 +88,7 @@ class ServeOptions:
     give_up_s: float = 10.0
     log_path: Path | None = None
     lockstep: bool = True
+    battery_wh: float | None = None  # None: the preset's capacity
 
 
 class _Log:
@@ -190,6 +199,8 @@ def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
         np.random.default_rng([opts.seed, 1]), opts.run_in_s, wind_for(opts.scenario),
     )  # fmt: skip
     f_max = preset.vehicle.rotor_max_thrust_n
+    battery = Battery(preset.battery, opts.battery_wh)
+    said_pct = BATTERY_SAY_BELOW
     _warm_up(preset.vehicle)
     link = Endpoint(opts.connect, SYSTEM_ID, COMPONENT_ID)
     log = _Log()
@@ -225,6 +236,10 @@ def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
             t_us = step * int(round(ts * 1e6))
             truth = world.truth(t).copy()
             msgs = sensor_messages(link.mav, world.sense(t), truth, t_us, opts.home)
+            if t_us % BATTERY_PERIOD_US == 0:
+                msgs.append(battery_message(link.mav, battery.remaining, battery.voltage_v,
+                                            battery.current_a, preset.battery.cells,
+                                            battery.used_j))  # fmt: skip
             link.send_many(msgs)
             got = False
             if not holding:
@@ -268,6 +283,11 @@ def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
                 return 3
             log.add(t, truth, world.vehicle.rotor_thrusts.copy(), armed)
             world.actuate(t, armed, rotors, ts, preset.sim.substeps)
+            battery.drain(world.vehicle.rotor_thrusts, ts, armed)
+            pct = int(math.floor(battery.remaining * 100.0))
+            if pct < said_pct:
+                said_pct = pct
+                _say(f"battery {pct} % at t={t + ts:.2f} s")
             step += 1
             pace = hold_pace if holding else opts.speed
             if pace != paced_at:  # the pace changed: measure it from here

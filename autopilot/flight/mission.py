@@ -19,14 +19,41 @@ then answers MISSION_ACK. The new list replaces the old one only when it is
 complete and valid: a failed, cancelled or timed-out upload leaves the old
 mission exactly as it was. A second uploader during an upload gets DENIED.
 Download: MISSION_REQUEST_LIST -> MISSION_COUNT -> MISSION_ITEM_INT per request.
-No I/O here: :class:`MissionServer` returns the messages to send.
+:class:`MissionServer` returns the messages to send; its only I/O is the
+optional mission file (JSON in the state directory, written to a temporary
+file and renamed, so a crash never leaves half a mission; a corrupt or
+invalid file is reported in ``warnings`` and ignored).
+
+Checks before a mission is accepted (:func:`validate`, first failure wins):
+
+=======================================================  ==================
+check                                                    MISSION_ACK
+=======================================================  ==================
+at most ``MAX_ITEMS`` items                              NO_SPACE
+supported command                                        UNSUPPORTED
+position items in a relative-altitude global frame       UNSUPPORTED_FRAME
+latitude / longitude in range                            INVALID_PARAM5_X/6_Y
+altitude finite, in range, not below home (not LAND)     INVALID_PARAM7
+hold / loiter time finite, 0..3600 s                     INVALID_PARAM1
+acceptance radius finite, 0..1000 m                      INVALID_PARAM2
+speed finite, (0, 30] m/s                                INVALID
+takeoff only as the first position item                  INVALID
+home to first item <= MIS_DIST_1WP, legs <= MIS_DIST_WPS INVALID_PARAM5_X
+=======================================================  ==================
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
+import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
+
+import pymap3d
 
 __all__ = ["MissionItem", "MissionServer", "validate"]
 
@@ -41,7 +68,13 @@ MAX_RETRIES = 5
 
 # MAV_MISSION_RESULT
 ACCEPTED, ERROR, UNSUPPORTED_FRAME, UNSUPPORTED, NO_SPACE, INVALID = 0, 1, 2, 3, 4, 5
-INVALID_PARAM1, INVALID_PARAM5_X, INVALID_PARAM6_Y, INVALID_PARAM7 = 6, 10, 11, 12
+INVALID_PARAM1, INVALID_PARAM2, INVALID_PARAM5_X, INVALID_PARAM6_Y, INVALID_PARAM7 = (
+    6,
+    7,
+    10,
+    11,
+    12,
+)
 INVALID_SEQUENCE, DENIED, OPERATION_CANCELLED = 13, 14, 15
 
 
@@ -78,10 +111,46 @@ def _degE7(value: float) -> int:
     return int(round(value * 1e7))
 
 
-def validate(items: list[MissionItem]) -> tuple[int, str]:
-    """(MAV_MISSION_RESULT, reason) for a complete list; ACCEPTED if it can be flown."""
+@dataclass(frozen=True)
+class Limits:
+    """Distance limits [m] (0: no limit): home to the first position item, between items."""
+
+    first_m: float = 0.0
+    leg_m: float = 0.0
+
+
+def _horizontal_m(a: tuple[int, int], b: tuple[int, int]) -> float:
+    """Horizontal distance [m] between two (lat, lon) degE7 points."""
+    n, e, _ = pymap3d.geodetic2ned(b[0] * 1e-7, b[1] * 1e-7, 0.0, a[0] * 1e-7, a[1] * 1e-7, 0.0)
+    return math.hypot(n, e)
+
+
+def _distances(items: list[MissionItem], home: tuple[int, int], lim: Limits) -> tuple[int, str]:
+    last: tuple[int, int] | None = None
+    for it in items:
+        if it.command not in NAV_COMMANDS:
+            continue
+        here = (it.x, it.y)
+        limit, start, what = (lim.first_m, home, "home") if last is None else (
+            lim.leg_m, last, "previous item")  # fmt: skip
+        d = _horizontal_m(start, here)
+        if limit > 0 and d > limit:
+            name = "MIS_DIST_1WP" if last is None else "MIS_DIST_WPS"
+            return INVALID_PARAM5_X, f"item {it.seq}: {d:.0f} m from {what} > {name} {limit:g}"
+        last = here
+    return ACCEPTED, "ok"
+
+
+def validate(
+    items: list[MissionItem], home: tuple[int, int] | None = None, limits: Limits = Limits()
+) -> tuple[int, str]:
+    """(MAV_MISSION_RESULT, reason) for a complete list; ACCEPTED if it can be flown.
+
+    ``home`` (lat, lon degE7) and ``limits`` add the distance checks.
+    """
     if len(items) > MAX_ITEMS:
         return NO_SPACE, f"{len(items)} items, at most {MAX_ITEMS}"
+    seen_position = False
     for it in items:
         where = f"item {it.seq}"
         if it.command not in SUPPORTED:
@@ -95,15 +164,24 @@ def validate(items: list[MissionItem]) -> tuple[int, str]:
                 return INVALID_PARAM6_Y, f"{where}: longitude out of range"
             if not math.isfinite(it.z) or not -1000.0 <= it.z <= 10000.0:
                 return INVALID_PARAM7, f"{where}: altitude {it.z} out of range"
-        p1 = it.params[0]
+            if it.z < 0.0 and it.command != NAV_LAND:
+                return INVALID_PARAM7, f"{where}: altitude {it.z:g} m is below home"
+            if it.command == NAV_TAKEOFF and seen_position:
+                return INVALID, f"{where}: takeoff must be the first position item"
+            seen_position = True
+        p1, p2 = it.params[0], it.params[1]
         if it.command in (NAV_WAYPOINT, NAV_LOITER_TIME) and not (
             math.isfinite(p1) and 0.0 <= p1 <= 3600.0
         ):
             return INVALID_PARAM1, f"{where}: hold/loiter time {p1} out of range"
+        if it.command == NAV_WAYPOINT and not (math.isfinite(p2) and 0.0 <= p2 <= 1000.0):
+            return INVALID_PARAM2, f"{where}: acceptance radius {p2} out of range"
         if it.command == DO_CHANGE_SPEED and not (
             math.isfinite(it.params[1]) and 0.0 < it.params[1] <= 30.0
         ):
             return INVALID, f"{where}: speed {it.params[1]} m/s out of range (0, 30]"
+    if home is not None:
+        return _distances(items, home, limits)
     return ACCEPTED, "ok"
 
 
@@ -117,14 +195,75 @@ class _Upload:
 
 
 class MissionServer:
-    """The vehicle side of the mission protocol (mission_type 0 only)."""
+    """The vehicle side of the mission protocol (mission_type 0 only).
 
-    def __init__(self) -> None:
+    Parameters
+    ----------
+    home : (int, int), optional
+        Home (lat, lon) [degE7] for the distance checks.
+    limits : callable, optional
+        The current :class:`Limits` (read at each validation: parameters change).
+    path : Path, optional
+        Mission file: loaded at start, rewritten on every accepted change.
+    """
+
+    def __init__(
+        self, home: tuple[int, int] | None = None, limits: Callable[[], Limits] = Limits,
+        path: Path | None = None,
+    ) -> None:  # fmt: skip
         self.items: list[MissionItem] = []
         self.current = 0
         self.upload: _Upload | None = None
         self.version = 0  # bumps when a new mission replaces the old one
         self.last_result = ""
+        self.home, self.limits, self.path = home, limits, path
+        self.notes: list[str] = []  # what loading the file found (for STATUSTEXT and the log)
+        if path is not None and path.exists():
+            self._load(path)
+
+    def check(self, items: list[MissionItem] | None = None) -> tuple[int, str]:
+        """:func:`validate` with this server's home and current limits (default: the mission)."""
+        return validate(self.items if items is None else items, self.home, self.limits())
+
+    def _replace(self, items: list[MissionItem], current: int) -> None:
+        self.items, self.current = items, current
+        self.version += 1
+        self.save()
+
+    # -- persistence -------------------------------------------------------------
+    def save(self) -> None:
+        if self.path is None:
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        rows = [dataclasses.asdict(it) for it in self.items]
+        tmp.write_text(json.dumps({"current": self.current, "items": rows}, indent=1))
+        os.replace(tmp, self.path)
+
+    def _load(self, path: Path) -> None:
+        try:
+            data = json.loads(path.read_text())
+            rows = data["items"]
+            items = [MissionItem(int(r["seq"]), int(r["frame"]), int(r["command"]),
+                                 int(r["current"]), int(r["autocontinue"]),
+                                 tuple(float(p) for p in r["params"]),  # type: ignore[arg-type]
+                                 int(r["x"]), int(r["y"]), float(r["z"]))
+                     for r in rows]  # fmt: skip
+            if [it.seq for it in items] != list(range(len(items))):
+                raise ValueError("items out of sequence")
+            if any(len(it.params) != 4 for it in items):
+                raise ValueError("an item without 4 parameters")
+            current = int(data.get("current", 0))
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            self.notes.append(f"mission file {path.name} ignored: {exc}")
+            return
+        code, reason = self.check(items)
+        if code != ACCEPTED:
+            self.notes.append(f"mission file {path.name} ignored: {reason}")
+            return
+        self.items, self.current = items, current if 0 <= current < len(items) else 0
+        self.version += 1
+        self.notes.append(f"mission of {len(items)} items restored")
 
     # each handler returns a list of (message name, kwargs) to send to the peer
     def on_count(self, m: Any, peer: tuple[int, int], now: float) -> list[tuple[str, dict]]:
@@ -133,8 +272,8 @@ class MissionServer:
         if self.upload is not None and self.upload.peer != peer:
             return [_ack(peer, DENIED)]
         if m.count == 0:
-            self.items, self.current, self.upload = [], 0, None
-            self.version += 1
+            self.upload = None
+            self._replace([], 0)
             self.last_result = "mission cleared"
             return [_ack(peer, ACCEPTED)]
         if m.count > MAX_ITEMS:
@@ -153,11 +292,11 @@ class MissionServer:
         if len(up.items) < up.count:
             return [_request(peer, len(up.items))]
         self.upload = None
-        code, reason = validate(up.items)
+        code, reason = self.check(up.items)
         if code == ACCEPTED:
-            self.items = [it for it in up.items]
-            self.current = next((i for i, it in enumerate(self.items) if it.current), 0)
-            self.version += 1
+            self._replace(
+                list(up.items), next((i for i, it in enumerate(up.items) if it.current), 0)
+            )
         self.last_result = reason if code else f"mission of {len(up.items)} items accepted"
         return [_ack(peer, code)]
 
@@ -195,8 +334,7 @@ class MissionServer:
         return [("mission_item", dict(common, x=it.x * 1e-7, y=it.y * 1e-7))]
 
     def on_clear(self, m: Any, peer: tuple[int, int]) -> list[tuple[str, dict]]:
-        self.items, self.current = [], 0
-        self.version += 1
+        self._replace([], 0)
         return [_ack(peer, ACCEPTED)]
 
     def set_current(self, seq: int) -> bool:

@@ -20,7 +20,13 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   ESTIMATOR_STATUS; each rate settable with SET_MESSAGE_INTERVAL.
 - Missions: the full upload/download/clear/set-current protocol with
   re-requests and timeouts (``autopilot.flight.mission``), MISSION_CURRENT at
-  1 Hz. (Flying an uploaded mission is the next step.)
+  1 Hz; the mission persists in the state directory if one is given.
+- Safety: ARM is refused (COMMAND_ACK DENIED, STATUSTEXT "Preflight Fail:
+  why") while ``arm_check`` names a failing pre-arm check (force arm, param2
+  21196, skips them); the SYS_STATUS pre-arm bit is the same check. The sim
+  time of the last HEARTBEAT from a MAV_TYPE_GCS sender is kept for the
+  link-loss failsafe. BATTERY_STATUS (0.5 Hz) and the SYS_STATUS battery
+  fields forward what the vehicle's battery reports.
 - Switch telemetry: NAMED_VALUE_FLOAT ``P``, ``Psi``, ``law`` (0 Euler,
   1 geometric) and ``tier`` (0-2) at 10 Hz, and a STATUSTEXT for every
   warning, switch and switch-back, with its time, P and Psi.
@@ -33,16 +39,18 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from autopilot import __version__
 from autopilot.control.rotation import quat_to_euler
-from autopilot.flight.mission import MissionServer
+from autopilot.flight.mission import Limits, MissionServer
 from autopilot.flight.modes import PX4_MODES, REQUEST_OF_PX4, Mode, Request
-from autopilot.link.hil import ned_to_geodetic
+from autopilot.link.hil import BatteryReading, ned_to_geodetic
 from autopilot.link.udp import Endpoint, mavlink
 from autopilot.parameters import ParameterStore
 from autopilot.params import Home
@@ -78,6 +86,7 @@ DEFAULT_INTERVALS = {
     M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 2.0,
     M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 1 / 10,
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: 2.0,
 }
 SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO
@@ -113,6 +122,8 @@ class Snapshot:
     satellites: int
     innovation: dict[str, float]
     mode: Mode = Mode.STANDBY
+    prearm_ok: bool = False
+    battery: BatteryReading | None = None
 
 
 class GcsLink:
@@ -120,7 +131,7 @@ class GcsLink:
 
     def __init__(
         self, urls: list[str], params: ParameterStore, home: Home, system_id: int = 1,
-        component_id: int = 1,
+        component_id: int = 1, mission_path: Path | None = None,
     ) -> None:  # fmt: skip
         self.endpoints = [Endpoint(u, system_id, component_id) for u in urls]
         self.params = params
@@ -129,7 +140,14 @@ class GcsLink:
         self._next_send: dict[int, float] = {}
         self._next_heartbeat = 0.0
         self._t0_wall = time.monotonic()
-        self.missions = MissionServer()
+        home_e7 = (int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)))
+        self.missions = MissionServer(home_e7, lambda: Limits(params.get("MIS_DIST_1WP"),
+                                                              params.get("MIS_DIST_WPS")),
+                                      mission_path)  # fmt: skip
+        #: why arming is refused now (None: it is not); set by the autopilot
+        self.arm_check: Callable[[], str | None] = lambda: None
+        self.gcs_heartbeat_t: float | None = None  # sim time of the last GCS HEARTBEAT
+        self.gcs_heartbeat_wall = 0.0  # and its wall time (time.monotonic)
         self._mission_ep: Endpoint | None = None  # where the upload in progress came from
         self.arm_request: bool | None = None  # set by ARM_DISARM, read by the autopilot
         self.mode_requests: list[tuple[Request, Endpoint]] = []  # read by the autopilot
@@ -195,11 +213,9 @@ class GcsLink:
                       ("tier", float(s.tier)))  # fmt: skip
             return [mav.named_value_float_encode(ms, name.encode(), float(v)) for name, v in values]
         if msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
-            health = SENSORS if s.healthy else SENSORS & ~M.MAV_SYS_STATUS_SENSOR_GPS
-            if s.aligned and s.healthy:
-                health |= M.MAV_SYS_STATUS_PREARM_CHECK
-            return [mav.sys_status_encode(SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK, SENSORS,
-                                          health, 0, 16000, -1, -1, 0, 0, 0, 0, 0, 0)]  # fmt: skip
+            return [self._sys_status(mav, s)]
+        if msg_id == M.MAVLINK_MSG_ID_BATTERY_STATUS:
+            return [] if s.battery is None else [_battery_status(mav, s.battery)]
         if msg_id == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             flying = s.flying and s.mode is not Mode.STANDBY
             landed = M.MAV_LANDED_STATE_IN_AIR if flying else M.MAV_LANDED_STATE_ON_GROUND
@@ -241,6 +257,21 @@ class GcsLink:
                                        int(math.degrees(yaw) % 360), 0, float(-x[2]),
                                        float(-v[2]))]  # fmt: skip
         return []
+
+    def _sys_status(self, mav: Any, s: Snapshot) -> Any:
+        present = SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK | M.MAV_SYS_STATUS_SENSOR_BATTERY
+        health = SENSORS if s.healthy else SENSORS & ~M.MAV_SYS_STATUS_SENSOR_GPS
+        health |= M.MAV_SYS_STATUS_PREARM_CHECK if s.prearm_ok else 0
+        b = s.battery
+        if b is None or not math.isfinite(b.remaining):
+            volts_mv, centi_a, pct = 65535, -1, -1
+        else:
+            volts_mv, centi_a = int(round(b.voltage_v * 1000)), int(round(b.current_a * 100))
+            pct = int(math.floor(b.remaining * 100))
+            low = self.params.get("BAT_LOW_THR")
+            health |= M.MAV_SYS_STATUS_SENSOR_BATTERY if b.remaining >= low else 0
+        return mav.sys_status_encode(present, SENSORS | M.MAV_SYS_STATUS_SENSOR_BATTERY, health,
+                                     0, volts_mv, centi_a, pct, 0, 0, 0, 0, 0, 0)  # fmt: skip
 
     def _mission_current(self, mav: Any, s: Snapshot | None) -> Any:
         ms = self.missions
@@ -310,6 +341,9 @@ class GcsLink:
             req = REQUEST_OF_PX4.get(((mode >> 16) & 0xFF, (mode >> 24) & 0xFF))
             if req is not None:
                 self.mode_requests.append((req, ep))
+        elif kind == "HEARTBEAT" and m.type == M.MAV_TYPE_GCS:
+            self.gcs_heartbeat_t = self._snapshot.t if self._snapshot is not None else 0.0
+            self.gcs_heartbeat_wall = time.monotonic()
         elif kind == "TIMESYNC" and m.tc1 == 0:
             ep.mav.timesync_send(time.monotonic_ns(), m.ts1)
         elif kind == "PING" and m.target_system == 0:
@@ -416,9 +450,15 @@ class GcsLink:
                 self.mode_requests.append((req, ep))
                 result = M.MAV_RESULT_ACCEPTED
         elif cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
-            self.arm_request = p[0] > 0.5
-            self.force_disarm = p[1] == 21196.0  # NaN (MAVSDK's "unset") is not a force
-            result = M.MAV_RESULT_ACCEPTED  # the autopilot may still refuse: see its STATUSTEXT
+            force = p[1] == 21196.0  # NaN (MAVSDK's "unset") is not a force
+            armed = self._snapshot is not None and self._snapshot.armed
+            why = self.arm_check() if p[0] > 0.5 and not armed and not force else None
+            if why:
+                result = M.MAV_RESULT_DENIED
+                self.say(f"Preflight Fail: {why}", M.MAV_SEVERITY_CRITICAL)
+            else:
+                self.arm_request, self.force_disarm = p[0] > 0.5, force
+                result = M.MAV_RESULT_ACCEPTED  # the autopilot may still refuse: STATUSTEXT
         ep.mav.command_ack_send(cmd, result, 0, 0, m.get_srcSystem(), m.get_srcComponent())
         for msg in then:
             ep.send(msg)
@@ -449,6 +489,16 @@ class GcsLink:
             self.intervals[msg_id] = interval_us * 1e-6
         self._next_send.pop(msg_id, None)
         return M.MAV_RESULT_ACCEPTED
+
+
+def _battery_status(mav: Any, b: BatteryReading) -> Any:
+    """BATTERY_STATUS for ground stations: the pack total in voltages[0], rest unused."""
+    pct = int(math.floor(b.remaining * 100)) if math.isfinite(b.remaining) else -1
+    volts = [min(int(round(b.voltage_v * 1000)), 65534)] + [65535] * 9
+    return mav.battery_status_encode(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO,
+                                     32767, volts, int(round(b.current_a * 100)),
+                                     int(round(b.consumed_mah)), int(round(b.energy_j / 100)),
+                                     pct)  # fmt: skip
 
 
 def _whole(value: float) -> int:

@@ -12,6 +12,12 @@ Vehicle -> autopilot, every step (lockstep: the autopilot's clock is HIL_SENSOR
   baro 0x1A00), id 0.
 - HIL_STATE_QUATERNION (115), at 10 Hz: ground truth for logs, never for
   control (the vehicle's own log has the truth of every step).
+- BATTERY_STATUS (147), at 2 Hz (``BATTERY_PERIOD_US``): the simulated pack
+  (the battery lives in the vehicle: its charge follows the rotor power).
+  voltages[] per cell [mV] (unused: UINT16_MAX), current_battery [cA],
+  current_consumed [mAh], energy_consumed [hJ], battery_remaining [%,
+  rounded down, so "under 7 %" reads as <= 6]. The autopilot forwards it to
+  ground stations and runs its low-battery failsafe on it.
 
 Autopilot -> vehicle, one per HIL_SENSOR: HIL_ACTUATOR_CONTROLS (93) with the
 same ``time_usec``, controls[0..3] = rotor thrust / max rotor thrust in
@@ -24,7 +30,7 @@ Geodesy (NED <-> geodetic about the home point) is pymap3d's.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pymap3d
@@ -34,6 +40,8 @@ from autopilot.params import Home
 
 __all__ = [
     "BARO_BITS",
+    "BATTERY_PERIOD_US",
+    "BatteryReading",
     "IMU_BITS",
     "LOCKSTEP_FLAG",
     "MAG_BITS",
@@ -42,6 +50,8 @@ __all__ = [
     "ned_to_geodetic",
     "pressure_hpa",
     "rotor_thrusts_from_controls",
+    "battery_message",
+    "battery_reading",
     "sensor_measurements",
 ]
 
@@ -51,6 +61,40 @@ BARO_BITS = 0x200 | 0x800 | 0x1000  # abs_pressure, pressure_alt, temperature
 LOCKSTEP_FLAG = 1
 ARMED_FLAG = 128
 CUSTOM_MODE_FLAG = 1
+BATTERY_PERIOD_US = 500_000
+_NO_CELL = 65535
+
+
+class BatteryReading(NamedTuple):
+    """What a BATTERY_STATUS says: charge fraction [0, 1], pack voltage [V],
+    current [A], charge used [mAh], energy used [J]."""
+
+    remaining: float
+    voltage_v: float
+    current_a: float
+    consumed_mah: float
+    energy_j: float
+
+
+def battery_message(mav: Any, remaining: float, voltage_v: float, current_a: float,
+                    cells: int, energy_j: float) -> Any:  # fmt: skip
+    """BATTERY_STATUS (id 0, LiPo) for a pack of ``cells`` cells."""
+    cell_mv = int(round(1000.0 * voltage_v / cells))
+    voltages = [min(cell_mv, _NO_CELL - 1)] * min(cells, 10) + [_NO_CELL] * max(0, 10 - cells)
+    consumed_mah = energy_j / max(voltage_v, 1e-3) / 3.6
+    return mav.battery_status_encode(
+        0, 1, 1, 32767, voltages, int(round(current_a * 100.0)), int(round(consumed_mah)),
+        int(round(energy_j / 100.0)), int(math.floor(remaining * 100.0)),
+    )  # fmt: skip
+
+
+def battery_reading(msg: Any) -> BatteryReading:
+    """The autopilot's view of a BATTERY_STATUS (remaining NaN if the sender does not know)."""
+    cells = [v for v in msg.voltages if v != _NO_CELL]
+    pct = float(msg.battery_remaining)
+    return BatteryReading(pct / 100.0 if pct >= 0 else math.nan, sum(cells) / 1000.0,
+                          msg.current_battery / 100.0, float(msg.current_consumed),
+                          msg.energy_consumed * 100.0)  # fmt: skip
 
 
 def ned_to_geodetic(ned: np.ndarray, home: Home) -> tuple[float, float, float]:

@@ -1,0 +1,1 @@
+"""Pre-arm checks and failsafes: plain tables and classes, no I/O."""

@@ -1,0 +1,164 @@
+"""Failsafes as a table: a condition, how long it must hold, and the action it takes.
+
+:class:`FailsafeMachine` is fed an :class:`Inputs` every control step (sim
+time, so every timeout scales with the lockstep speed-up) while the vehicle
+is armed in flight, and answers with the failsafes that triggered or cleared
+on that step. It does no I/O and changes no mode itself: the caller turns an
+action into a mode request, announces it and logs it.
+
+Rules latch while their condition holds; a rule with a ``recovered`` text
+reports its recovery (a GCS link regained), the battery rules stay latched
+until disarm. Actions are ranked WARN < HOLD < RTL < LAND; a failsafe never
+takes the vehicle to a less severe mode than the one it is in.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+__all__ = ["RULES", "Action", "Change", "FailsafeMachine", "Inputs", "Rule", "Settings"]
+
+
+class Action(enum.IntEnum):
+    """What a failsafe does (the values of every *_ACT parameter)."""
+
+    WARN = 0
+    HOLD = 1
+    RTL = 2
+    LAND = 3
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """What the failsafes read at one step (times in sim seconds)."""
+
+    t: float
+    gcs_silent_s: float | None  # since the last GCS HEARTBEAT; None: no GCS seen yet
+    sensors_silent_s: float  # since the last HIL_SENSOR
+    worst_ratio: float  # largest innovation test ratio of the aiding sensors
+    distance_m: float  # horizontal, from home
+    altitude_m: float  # above home
+    battery: float | None  # charge fraction; None if unknown
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The failsafe parameters (names as in ``autopilot.parameters.SAFETY``)."""
+
+    dl_loss_t: float = 10.0
+    dl_act: Action = Action.RTL
+    sens_loss_t: float = 1.0
+    sens_act: Action = Action.LAND
+    ekf_ratio: float = 1.0
+    ekf_t: float = 1.0
+    ekf_act: Action = Action.LAND
+    gf_max_hor: float = 1000.0
+    gf_max_ver: float = 120.0
+    gf_act: Action = Action.HOLD
+    bat_low: float = 0.15
+    bat_crit: float = 0.07
+    bat_emergency: float = 0.05
+    bat_crit_act: Action = Action.RTL
+
+
+@dataclass(frozen=True)
+class Rule:
+    """One failsafe: ``when`` holds for ``delay`` s -> ``action``; ``text`` says why."""
+
+    name: str
+    when: Callable[[Inputs, Settings], bool]
+    delay: Callable[[Settings], float]
+    action: Callable[[Settings], Action]
+    text: Callable[[Inputs, Settings], str]
+    recovered: str  # said when the condition goes away; "" = latched until disarm
+
+
+def _battery_below(level: Callable[[Settings], float]) -> Callable[[Inputs, Settings], bool]:
+    return lambda i, s: i.battery is not None and math.isfinite(i.battery) and i.battery < level(s)
+
+
+def _fence(i: Inputs, s: Settings) -> bool:
+    return (s.gf_max_hor > 0 and i.distance_m > s.gf_max_hor) or (
+        s.gf_max_ver > 0 and i.altitude_m > s.gf_max_ver
+    )
+
+
+def _pct(i: Inputs) -> str:
+    return f"{100 * (i.battery or 0.0):.0f} %"
+
+
+def _none(_s: Settings) -> float:
+    return 0.0
+
+
+RULES: tuple[Rule, ...] = (
+    Rule("gcs_link",
+         lambda i, s: i.gcs_silent_s is not None and i.gcs_silent_s > s.dl_loss_t,
+         _none, lambda s: s.dl_act,
+         lambda i, s: f"GCS link lost ({s.dl_loss_t:g} s)", "GCS link regained"),
+    Rule("sensors",
+         lambda i, s: i.sensors_silent_s > s.sens_loss_t,
+         _none, lambda s: s.sens_act,
+         lambda i, s: f"sensor link lost ({s.sens_loss_t:g} s)", "sensor link regained"),
+    Rule("estimator",
+         lambda i, s: not math.isfinite(i.worst_ratio) or i.worst_ratio > s.ekf_ratio,
+         lambda s: s.ekf_t, lambda s: s.ekf_act,
+         lambda i, s: f"estimator failure (ratio {i.worst_ratio:.1f})", "estimator recovered"),
+    Rule("geofence", _fence, _none, lambda s: s.gf_act,
+         lambda i, s: f"geofence ({i.distance_m:.0f} m, up {i.altitude_m:.0f} m)", "in geofence"),
+    Rule("battery_low", _battery_below(lambda s: s.bat_low), _none, lambda s: Action.WARN,
+         lambda i, s: f"battery low {_pct(i)}", ""),
+    Rule("battery_critical", _battery_below(lambda s: s.bat_crit), _none,
+         lambda s: s.bat_crit_act, lambda i, s: f"battery critical {_pct(i)}", ""),
+    Rule("battery_emergency", _battery_below(lambda s: s.bat_emergency), _none,
+         lambda s: Action.LAND, lambda i, s: f"battery emergency {_pct(i)}", ""),
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Change:
+    """A failsafe that triggered (``triggered``) or cleared on this step."""
+
+    rule: str
+    triggered: bool
+    action: Action
+    text: str
+
+
+class FailsafeMachine:
+    """The state of every rule of :data:`RULES`: since when its condition holds, active or not."""
+
+    def __init__(self, rules: tuple[Rule, ...] = RULES) -> None:
+        self.rules = rules
+        self._since: dict[str, float] = {}
+        self.active: dict[str, Action] = {}
+
+    def reset(self) -> None:
+        """Forget everything (on disarm)."""
+        self._since.clear()
+        self.active.clear()
+
+    @property
+    def strongest(self) -> Action | None:
+        """The most severe action of the active failsafes, or None."""
+        return max(self.active.values(), default=None)
+
+    def update(self, inp: Inputs, s: Settings) -> list[Change]:
+        """Evaluate every rule at ``inp.t``; the failsafes that triggered or cleared."""
+        out = []
+        for r in self.rules:
+            holds = r.when(inp, s)
+            if not holds:
+                self._since.pop(r.name, None)
+                if r.name in self.active and r.recovered:
+                    out.append(Change(r.name, False, self.active.pop(r.name), r.recovered))
+                continue
+            since = self._since.setdefault(r.name, inp.t)
+            if r.name not in self.active and inp.t - since >= r.delay(s) - 1e-9:
+                act = r.action(s)
+                self.active[r.name] = act
+                out.append(Change(r.name, True, act, r.text(inp, s)))
+        return out

@@ -1,0 +1,165 @@
+"""The safety layer of one autopilot: pre-arm checks, failsafes, pre-flight auto-disarm.
+
+Glue between the plain tables (:mod:`autopilot.safety.prearm`,
+:mod:`autopilot.safety.failsafe`), the autopilot core and the parameters; no
+I/O. ``autopilot serve`` calls :meth:`SafetyGuard.step` every control step
+(and once when the sensors go silent) and sends what it returns as
+STATUSTEXT, prints it and logs it as an event.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from autopilot.core import Autopilot
+from autopilot.flight.modes import Mode, Request
+from autopilot.parameters import ParameterStore
+from autopilot.safety.failsafe import Action, FailsafeMachine, Inputs, Settings
+from autopilot.safety.prearm import ArmState, first_failure
+
+__all__ = ["GCS_WALL_FLOOR_S", "Notice", "SafetyGuard", "gcs_silence"]
+
+#: a GCS link is lost only after this much wall time too: a 1 Hz ground station
+#: at a high lockstep speed-up sends a heartbeat every speed-up seconds of sim time
+GCS_WALL_FLOOR_S = 3.0
+PREARM_PERIOD_S = 0.5  # sim seconds between pre-arm evaluations for SYS_STATUS
+# MAV_SEVERITY values (numbers of the MAVLink enum; this module imports no transport)
+CRITICAL, WARNING, NOTICE = 2, 4, 5
+_RANK = {Mode.HOLD: Action.HOLD, Mode.RTL: Action.RTL, Mode.LAND: Action.LAND}
+_REQUEST = {Action.HOLD: Request.HOLD, Action.RTL: Request.RTL, Action.LAND: Request.LAND}
+_NAMES = {Action.WARN: "warn", Action.HOLD: "hold", Action.RTL: "return", Action.LAND: "land"}
+
+
+@dataclass(frozen=True)
+class Notice:
+    """Something to tell the ground station and the log (sim time ``t`` [s])."""
+
+    t: float
+    severity: int  # MAV_SEVERITY
+    text: str  # at most 50 characters (one STATUSTEXT)
+    kind: str  # failsafe | cleared | disarm
+
+
+def gcs_silence(t: float, heartbeat_t: float | None, wall_silent_s: float) -> float | None:
+    """Sim seconds since the last GCS heartbeat (None: none yet; 0 under the wall floor)."""
+    if heartbeat_t is None:
+        return None
+    return max(0.0, t - heartbeat_t) if wall_silent_s >= GCS_WALL_FLOOR_S else 0.0
+
+
+def settings_of(store: ParameterStore) -> Settings:
+    """The failsafe :class:`Settings` from the current parameter values."""
+    g = store.get
+    return Settings(
+        dl_loss_t=g("COM_DL_LOSS_T"), dl_act=Action(int(g("NAV_DLL_ACT"))),
+        sens_loss_t=g("FS_SENS_LOSS_T"), sens_act=Action(int(g("FS_SENS_ACT"))),
+        ekf_ratio=g("FS_EKF_RATIO"), ekf_t=g("FS_EKF_T"), ekf_act=Action(int(g("FS_EKF_ACT"))),
+        gf_max_hor=g("GF_MAX_HOR_DIST"), gf_max_ver=g("GF_MAX_VER_DIST"),
+        gf_act=Action(int(g("GF_ACTION"))), bat_low=g("BAT_LOW_THR"),
+        bat_crit=g("BAT_CRIT_THR"), bat_emergency=g("BAT_EMERGEN_THR"),
+        bat_crit_act=Action(int(g("COM_LOW_BAT_ACT"))),
+    )  # fmt: skip
+
+
+def worst_ratio(ap: Autopilot) -> float:
+    """The largest innovation test ratio of the EKF's aiding sensors (0 before alignment)."""
+    if not ap.estimator.aligned:
+        return 0.0
+    return max((s.test_ratio for s in ap.estimator.ekf.stats.values()), default=0.0)
+
+
+class SafetyGuard:
+    """Pre-arm checks and failsafes for one :class:`Autopilot`, set by one parameter store."""
+
+    def __init__(self, store: ParameterStore) -> None:
+        self.store = store
+        self.machine = FailsafeMachine()
+        self._version = -1
+        self._settings = Settings()
+        self._prearm_t = -math.inf
+        self._prearm: str | None = "not checked yet"
+        self._mission_key: tuple[int, int] = (-1, -1)
+        self._mission_problem: str | None = None
+
+    @property
+    def settings(self) -> Settings:
+        if self.store.version != self._version:
+            self._settings, self._version = settings_of(self.store), self.store.version
+        return self._settings
+
+    # -- pre-arm ---------------------------------------------------------------
+    def mission_problem(self, missions: Any) -> str | None:
+        """Why the stored mission cannot be flown under the current limits (cached)."""
+        key = (missions.version, self.store.version)
+        if key != self._mission_key:
+            code, reason = missions.check()
+            self._mission_problem, self._mission_key = (reason if code else None), key
+        return self._mission_problem
+
+    def prearm(self, ap: Autopilot, sensors_up: bool, gps_fix: int, missions: Any,
+               battery: float | None) -> str | None:  # fmt: skip
+        """Why arming is refused now, or None."""
+        est = ap.estimator
+        state = ArmState(
+            sensors_up=sensors_up, aligned=est.aligned, converged=est.converged,
+            worst_ratio=worst_ratio(ap), ratio_limit=self.settings.ekf_ratio, gps_fix=gps_fix,
+            mission_problem=self.mission_problem(missions), battery=battery,
+            battery_low=self.settings.bat_low,
+        )  # fmt: skip
+        return first_failure(state)
+
+    def prearm_ok(self, t: float, *args: Any) -> bool:
+        """:meth:`prearm` passes (re-evaluated every ``PREARM_PERIOD_S`` of sim time)."""
+        if t - self._prearm_t >= PREARM_PERIOD_S or t < self._prearm_t:
+            self._prearm, self._prearm_t = self.prearm(*args), t
+        return self._prearm is None
+
+    # -- in flight ---------------------------------------------------------------
+    def blocks(self, req: Request) -> str | None:
+        """Why a ground-station mode request is refused while a failsafe is active."""
+        strongest = self.machine.strongest
+        if strongest is None or strongest < Action.HOLD:
+            return None
+        wanted = {Request.HOLD: Action.HOLD, Request.RTL: Action.RTL, Request.LAND: Action.LAND}
+        if wanted.get(req, Action.WARN) >= strongest:
+            return None
+        names = ", ".join(n for n, a in self.machine.active.items() if a >= Action.HOLD)
+        return f"failsafe active ({names})"
+
+    def step(self, ap: Autopilot, inp: Inputs) -> list[Notice]:
+        """Auto-disarm on the ground, failsafes in flight; what to announce."""
+        t = inp.t
+        if not ap.armed:
+            self.machine.reset()
+            return []
+        if ap.mode is Mode.STANDBY:  # armed on the ground
+            self.machine.reset()
+            limit = self.store.get("COM_DISARM_PRFLT")
+            if limit > 0 and ap.t_arm is not None and t - ap.t_arm >= limit:
+                ap.disarm()
+                return [Notice(t, WARNING, f"auto-disarmed: no takeoff in {limit:g} s", "disarm")]
+            return []
+        if ap.manager is None:  # a named reference: no modes to switch to
+            return []
+        out = []
+        for ch in self.machine.update(inp, self.settings):
+            if not ch.triggered:
+                out.append(Notice(t, NOTICE, ch.text, "cleared"))
+                continue
+            req = _REQUEST.get(ch.action)
+            text = f"Failsafe: {ch.text}: {_NAMES[ch.action]}"
+            if req is not None and ch.action > _RANK.get(ap.mode, Action.WARN):
+                why = ap.request(req, t)
+                text += f" (refused: {why})" if why else ""
+            out.append(Notice(t, CRITICAL if req else WARNING, text[:50], "failsafe"))
+        return out
+
+    def inputs(self, ap: Autopilot, t: float, gcs_silent_s: float | None,
+               sensors_silent_s: float, battery: float | None) -> Inputs:  # fmt: skip
+        """The failsafe inputs at sim time ``t`` from the autopilot's estimate."""
+        x = ap.estimate.x if ap.estimate is not None else (0.0, 0.0, 0.0)
+        return Inputs(t=t, gcs_silent_s=gcs_silent_s, sensors_silent_s=sensors_silent_s,
+                      worst_ratio=worst_ratio(ap), distance_m=math.hypot(x[0], x[1]),
+                      altitude_m=-float(x[2]), battery=battery)  # fmt: skip

@@ -136,3 +136,38 @@ def test_second_uploader_denied_and_stalled_upload_cancelled(gcs: tuple[Any, Sit
         ack = conn.recv_match(type="MISSION_ACK", blocking=True, timeout=0.5)
     assert ack is not None and ack.type == M.MAV_MISSION_OPERATION_CANCELLED
     assert _same(_download(conn), good)
+
+
+def _upload_stalling_at(conn: Any, items: list[Any], k: int) -> int:
+    """Upload, but never answer the request for item ``k``: the vehicle must give up."""
+    conn.mav.mission_count_send(1, 1, len(items), 0)
+    end = time.monotonic() + 20
+    while time.monotonic() < end:
+        m = _wait(conn, ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"])
+        if m is None:
+            continue
+        if m.get_type() == "MISSION_ACK":
+            return int(m.type)
+        if m.seq != k:
+            conn.mav.send(items[m.seq])
+    raise TimeoutError("no MISSION_ACK")
+
+
+@pytest.mark.parametrize("k", [0, 3, 6])
+def test_failed_upload_at_item_k_leaves_the_old_mission(gcs: tuple[Any, Sitl], k: int) -> None:
+    conn, _ = gcs
+    good = _items(5)
+    assert _upload(conn, good) == M.MAV_MISSION_ACCEPTED
+    before = _download(conn)
+    assert _same(before, good)
+    bad = _items(7, command_at={k: M.MAV_CMD_DO_SET_SERVO})  # rejected at item k
+    assert _upload(conn, bad) == M.MAV_MISSION_UNSUPPORTED
+    assert _same(_download(conn), before)
+    assert _upload_stalling_at(conn, _items(7), k) == M.MAV_MISSION_OPERATION_CANCELLED
+    assert _same(_download(conn), before)
+    below = _items(7)
+    below[k] = M.MAVLink_mission_item_int_message(
+        1, 1, k, 6, below[k].command, 0, 1, 0.0, 0.5, 0.0, 0.0, below[k].x, below[k].y, -3.0, 0
+    )
+    assert _upload(conn, below) == M.MAV_MISSION_INVALID_PARAM7  # below home
+    assert _same(_download(conn), before)

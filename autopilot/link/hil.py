@@ -12,7 +12,7 @@ Vehicle -> autopilot, every step (lockstep: the autopilot's clock is HIL_SENSOR
   baro 0x1A00), id 0.
 - HIL_STATE_QUATERNION (115), at 10 Hz: ground truth for logs, never for
   control (the vehicle's own log has the truth of every step).
-- BATTERY_STATUS (147), at 2 Hz (``BATTERY_PERIOD_US``): the simulated pack
+- BATTERY_STATUS (147), at 10 Hz (``BATTERY_PERIOD_US``): the simulated pack
   (the battery lives in the vehicle: its charge follows the rotor power).
   voltages[] per cell [mV] (unused: UINT16_MAX), current_battery [cA],
   current_consumed [mAh], energy_consumed [hJ], battery_remaining [%,
@@ -61,7 +61,7 @@ BARO_BITS = 0x200 | 0x800 | 0x1000  # abs_pressure, pressure_alt, temperature
 LOCKSTEP_FLAG = 1
 ARMED_FLAG = 128
 CUSTOM_MODE_FLAG = 1
-BATTERY_PERIOD_US = 500_000
+BATTERY_PERIOD_US = 100_000
 _NO_CELL = 65535
 
 

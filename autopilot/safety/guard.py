@@ -23,7 +23,7 @@ __all__ = ["GCS_WALL_FLOOR_S", "Notice", "SafetyGuard", "gcs_silence"]
 
 #: a GCS link is lost only after this much wall time too: a 1 Hz ground station
 #: at a high lockstep speed-up sends a heartbeat every speed-up seconds of sim time
-GCS_WALL_FLOOR_S = 3.0
+GCS_WALL_FLOOR_S = 2.0
 PREARM_PERIOD_S = 0.5  # sim seconds between pre-arm evaluations for SYS_STATUS
 # MAV_SEVERITY values (numbers of the MAVLink enum; this module imports no transport)
 CRITICAL, WARNING, NOTICE = 2, 4, 5

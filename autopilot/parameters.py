@@ -244,7 +244,7 @@ class ParameterStore:
             if not isinstance(data, dict):
                 raise ValueError("not a JSON object")
         except (OSError, ValueError) as exc:
-            self.warnings.append(f"parameter file {path} ignored: {exc}")
+            self.warnings.append(f"parameter file {path.name} ignored: {exc}")
             return
         # the preset first: it resets every gain the file may then override
         order = sorted(data, key=lambda n: n != "SYS_PRESET")
@@ -252,9 +252,9 @@ class ParameterStore:
         for name in order:
             value = data[name]
             if not isinstance(value, (int, float)):
-                self.warnings.append(f"parameter {name} in {path} ignored: not a number")
+                self.warnings.append(f"parameter {name} in {path.name} ignored: not a number")
                 continue
             reason = self.set(name, float(value))
             if reason:
-                self.warnings.append(f"parameter in {path} ignored: {reason}")
+                self.warnings.append(f"parameter in {path.name} ignored: {reason}")
         self.path = saved_path

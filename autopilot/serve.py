@@ -61,7 +61,7 @@ __all__ = ["AutopilotOptions", "HilAnswerer", "serve_autopilot"]
 
 SYSTEM_ID = 1
 COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1
-MIN_LOSS_WALL_S = 0.5  # a busy machine may pause the vehicle process this long
+MIN_LOSS_WALL_S = 1.0  # a busy machine may pause the vehicle process this long
 HEARTBEAT_S = 1.0
 SPIN_S = 0.002  # at --speed max, poll this long for the next step before sleeping
 

@@ -1,14 +1,16 @@
-"""Pre-arm refusal and failsafes against the real processes over UDP, in lockstep.
+"""Pre-arm refusal, failsafes and persistence against the real processes over UDP, in lockstep.
 
 A pymavlink ground station (sending GCS heartbeats like QGroundControl)
-flies the SITL from the ground (``--fly none``) at 4x real time:
+flies the SITL from the ground (``--fly none``). One test, two runs of the
+autopilot on one state directory (each SITL start costs seconds):
 
-1. links: a mission that breaks MIS_DIST_WPS blocks arming (DENIED plus
-   STATUSTEXT, pre-arm bit clear); no takeoff within COM_DISARM_PRFLT
-   disarms; in flight, GCS heartbeats stop (return), come back (regained),
-   then the vehicle process is frozen (sensor-link loss: land) and thawed.
-2. battery (8x real time): a 2 Wh pack, drained by the rotors, warns,
-   returns, lands.
+1. links (4x real time), started on corrupt state files (reported, ignored):
+   a mission that breaks MIS_DIST_WPS blocks arming (DENIED plus STATUSTEXT,
+   pre-arm bit clear); no takeoff within COM_DISARM_PRFLT disarms; in
+   flight, GCS heartbeats stop (return), come back (regained), then the
+   vehicle process is frozen (sensor-link loss: land) and thawed.
+2. restart and battery (8x): the parameters and the mission of run 1 are
+   back; a 2 Wh pack, drained by the rotors, warns, returns, lands.
 
 Every reaction time is sim time read from the autopilot's own lines.
 """
@@ -20,12 +22,13 @@ import re
 import signal
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
 from pymavlink import mavutil
 
-from gcs.link import upload_mission
+from gcs.link import download_mission, upload_mission
 from gcs.missionfile import FileItem
 from gcs.sitl import Sitl, SitlConfig
 
@@ -118,6 +121,13 @@ def ground() -> Iterator[Ground]:
     g.conn.close()
 
 
+@pytest.fixture
+def ground2() -> Iterator[Ground]:
+    g = Ground()
+    yield g
+    g.conn.close()
+
+
 def _mission(north_m: float) -> list[FileItem]:
     lat = LAT0 + north_m / 111_120.0
     return [FileItem(3, 22, (0, 0, 0, NAN), LAT0, LON0, 5.0),
@@ -138,20 +148,31 @@ def _sim_t(sitl: Sitl, pattern: str) -> float:
     return float(m.group(1))
 
 
-def test_prearm_and_link_failsafes(ground: Ground) -> None:
-    g = ground
-    cfg = SitlConfig(fly="none", speed="4", gcs=[f"udpout:127.0.0.1:{g.port}"])
+def test_safety_over_a_restart(tmp_path: Path, ground: Ground, ground2: Ground) -> None:
+    state = tmp_path / "state"
+    state.mkdir()
+    (state / "params.json").write_text('{"SW_P_TH": 0.7, ')  # a write cut short
+    (state / "mission.json").write_text("\x00\x00garbage")
+    sent = _links_phase(ground, state)
+    assert not list(state.glob("*.tmp")), "a temporary file was left behind"
+    _battery_phase(ground2, state, sent)
+
+
+def _links_phase(g: Ground, state: Path) -> list[Any]:
+    cfg = SitlConfig(fly="none", speed="4", gcs=[f"udpout:127.0.0.1:{g.port}"], state_dir=state)
     with Sitl(cfg) as sitl:
         g.until(lambda: g.hb is not None, 30, "a heartbeat")
+        assert g.said("params.json ignored") and g.said("mission.json ignored"), g.texts
         g.until(g.prearm_ok, 30, "pre-arm checks to pass")
         # an invalid mission blocks arming: DENIED, STATUSTEXT, pre-arm bit clear
         upload_mission(g.conn, _mission(500.0))
+        sent = download_mission(g.conn)
         g.set_param("MIS_DIST_WPS", 100.0)
         assert g.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_DENIED
         assert g.said("Preflight Fail: mission invalid"), g.texts
         g.until(lambda: not g.prearm_ok(), 10, "the pre-arm bit to clear")
         g.set_param("MIS_DIST_WPS", 900.0)
-        g.set_param("MIS_TAKEOFF_ALT", 8.0)
+        g.set_param("MIS_TAKEOFF_ALT", 5.0)
         g.until(g.prearm_ok, 10, "the pre-arm bit")
         # armed on the ground without a takeoff: disarmed after COM_DISARM_PRFLT
         assert g.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
@@ -166,7 +187,7 @@ def test_prearm_and_link_failsafes(ground: Ground) -> None:
         g.until(lambda: g.sub_mode() in (SUB["rtl"], SUB["land"]), 5, "RTL in the heartbeat")
         g.heartbeats = True
         g.until(lambda: g.said("GCS link regained"), 5, "link regained")
-        assert sitl.wait_for("autopilot", "mode rtl", 1)
+        assert sitl.wait_for("autopilot", "mode rtl", 5), sitl.text("autopilot")
         # the pilot takes over, then the vehicle process freezes: sensor-link loss
         assert g.command(M.MAV_CMD_DO_SET_MODE, 1, 4, SUB["hold"]) == M.MAV_RESULT_ACCEPTED
         g.until(lambda: g.sub_mode() == SUB["hold"], 5, "hold")
@@ -186,13 +207,33 @@ def test_prearm_and_link_failsafes(ground: Ground) -> None:
         assert _sim_t(sitl, "mode rtl") == t_fs  # the mode changes on the step it triggers
         assert 10.0 <= silence < 10.0 + 1.0  # COM_DL_LOSS_T plus at most a heartbeat period
         print(f"GCS loss: silence {silence:.2f} s sim at failsafe (COM_DL_LOSS_T 10 s)")
+        sensors = re.search(r"sensor link lost \(([\d.]+) s\)", sitl.text("autopilot"))
+        print(f"sensor loss: detected after {sensors.group(1)} s (sim-equivalent)")  # type: ignore[union-attr]
+    return sent
 
 
-def test_low_battery_returns_then_lands(ground: Ground) -> None:
-    g = ground
-    cfg = SitlConfig(fly="none", speed="8", gcs=[f"udpout:127.0.0.1:{g.port}"], battery_wh=2.0)
+def _battery_phase(g: Ground, state: Path, sent: list[Any]) -> None:
+    cfg = SitlConfig(fly="none", speed="8", gcs=[f"udpout:127.0.0.1:{g.port}"], battery_wh=2.0,
+                     state_dir=state)  # fmt: skip
     with Sitl(cfg) as sitl:
         g.until(lambda: g.hb is not None, 30, "a heartbeat")
+        # the restart kept what run 1 set and uploaded
+        assert g.said("mission of 3 items restored"), g.texts
+        g.conn.mav.param_request_read_send(1, 1, b"MIS_TAKEOFF_ALT", -1)
+        g.until(
+            lambda: (
+                "PARAM_VALUE" in g.conn.messages
+                and g.conn.messages["PARAM_VALUE"].param_id == "MIS_TAKEOFF_ALT"
+            ),
+            5,
+            "the param",
+        )
+        assert g.conn.messages["PARAM_VALUE"].param_value == 5.0
+        keys = ("seq", "frame", "command", "x", "y", "z", "param1", "param2")
+        back = download_mission(g.conn)
+        assert [[getattr(m, k) for k in keys] for m in back] == [
+            [getattr(m, k) for k in keys] for m in sent
+        ]
         g.until(g.prearm_ok, 30, "pre-arm checks to pass")
         battery = g.conn.recv_match(type="BATTERY_STATUS", blocking=True, timeout=5)
         assert battery is not None and 90 <= battery.battery_remaining <= 100

@@ -9,8 +9,10 @@ autopilot on one state directory (each SITL start costs seconds):
    pre-arm bit clear); no takeoff within COM_DISARM_PRFLT disarms; in
    flight, GCS heartbeats stop (return), come back (regained), then the
    vehicle process is frozen (sensor-link loss: land) and thawed.
-2. restart and battery (8x): the parameters and the mission of run 1 are
-   back; a 2 Wh pack, drained by the rotors, warns, returns, lands.
+2. restart, fence and battery (8x): the parameters and the mission of run 1
+   are back; a 3 m altitude fence stops the 5 m takeoff (hold; a switch to
+   MISSION is refused while it lasts); a 2 Wh pack, drained by the rotors,
+   warns, returns (overriding the fence's hold), lands.
 
 Every reaction time is sim time read from the autopilot's own lines.
 """
@@ -235,10 +237,16 @@ def _battery_phase(g: Ground, state: Path, sent: list[Any]) -> None:
             [getattr(m, k) for k in keys] for m in sent
         ]
         g.until(g.prearm_ok, 30, "pre-arm checks to pass")
+        g.set_param("GF_MAX_VER_DIST", 3.0)  # under the 5 m takeoff: the fence stops the climb
         battery = g.conn.recv_match(type="BATTERY_STATUS", blocking=True, timeout=5)
         assert battery is not None and 90 <= battery.battery_remaining <= 100
         assert g.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
         assert g.command(M.MAV_CMD_NAV_TAKEOFF) == M.MAV_RESULT_ACCEPTED
+        g.until(lambda: g.said("Failsafe: geofence"), 10, "the geofence failsafe")
+        g.until(lambda: g.sub_mode() == SUB["hold"], 5, "HOLD at the fence")
+        refused = g.command(M.MAV_CMD_DO_SET_MODE, 1, 4, 4)  # MISSION is less safe than HOLD
+        assert refused == M.MAV_RESULT_ACCEPTED  # carried out next step, refused there:
+        g.until(lambda: g.said("mission refused: failsafe active (geofence)"), 5, "the refusal")
         g.until(lambda: g.said("Failsafe: battery low"), 20, "the low-battery warning")
         g.until(lambda: g.said("Failsafe: battery critical"), 10, "battery critical")
         g.until(lambda: g.said("Failsafe: battery emergency"), 10, "battery emergency")

@@ -74,7 +74,7 @@ def presets(preset: str) -> None:
     "--state-dir",
     type=click.Path(file_okay=False, path_type=Path),
     default=None,
-    help="Directory where set parameters persist (default: none, not kept).",
+    help="Directory where set parameters and the mission persist (default: none, not kept).",
 )
 @click.option(
     "--fly",

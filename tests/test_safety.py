@@ -256,3 +256,41 @@ def test_battery_drains_by_rotor_power() -> None:
     empty = Battery(prm, capacity_wh=0.01)
     empty.drain(hover, 100.0, armed=True)
     assert empty.remaining == 0.0 and empty.voltage_v == pytest.approx(prm.cells * prm.cell_empty_v)
+
+
+def test_estimator_failsafe_on_the_real_ekf_after_a_gps_jump() -> None:
+    # Given a vehicle at rest and the real EKF aligned on it, when every GPS fix
+    # jumps 30 m north at t = 5 s, the gate rejects them: the estimator failsafe
+    # triggers FS_EKF_T after the jump (plus at most one GPS period), and clears
+    # once the fixes are right again.
+    from types import SimpleNamespace
+
+    from autopilot.estimation.estimator import Estimator
+    from autopilot.params import NOISE_PRESETS
+    from autopilot.safety.guard import worst_ratio
+    from sim.run import to_measurement
+    from sim.sensors import SensorSuite
+    from sim.vehicle import Vehicle, hover_state
+
+    paper, mems = get_preset("paper"), NOISE_PRESETS["mems"]
+    veh = Vehicle(paper.vehicle, hover_state())
+    sensors = SensorSuite(mems, np.random.default_rng(3))
+    est = Estimator(mems, paper.estimator, paper.vehicle.gravity_m_s2)
+    ap = SimpleNamespace(estimator=est)
+    fs, ts, t_jump, t_back = FailsafeMachine(), paper.sim.ts_s, 5.0, 8.0
+    events: list[tuple[float, bool]] = []
+    for k in range(int(10.0 / ts)):
+        t = k * ts
+        for r in sensors.sample(t, veh.state, veh.specific_force()):
+            if r.kind == "gps" and t_jump <= t < t_back:
+                r = r._replace(z=r.z + np.array([30.0, 0, 0, 0, 0, 0]))
+            est.push(to_measurement(r))
+        est.step(t)
+        inp = dataclasses.replace(NOMINAL, t=t, worst_ratio=worst_ratio(ap))  # type: ignore[arg-type]
+        events += [(t, c.triggered) for c in fs.update(inp, S) if c.rule == "estimator"]
+    assert [e[1] for e in events] == [True, False], events
+    reaction = events[0][0] - t_jump
+    gps_period = 1.0 / mems.gps_rate_hz
+    assert S.ekf_t <= reaction <= S.ekf_t + gps_period + ts, reaction
+    assert events[1][0] >= t_back  # the first right fix passes the gate again
+    print(f"estimator failsafe {reaction:.2f} s after the GPS jump (FS_EKF_T {S.ekf_t:g} s)")

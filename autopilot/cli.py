@@ -43,7 +43,7 @@ def presets(preset: str) -> None:
     """
     p = get_preset(preset.lower())
     click.echo(f"preset {p.name}")
-    for group in (p.vehicle, p.euler, p.geometric, p.supervisor, p.sim, p.offsets):
+    for group in (p.vehicle, p.euler, p.geometric, p.supervisor, p.sim, p.offsets, p.battery):
         click.echo(f"[{type(group).__name__}]")
         for f in dataclasses.fields(group):
             meta = spec_of(group, f.name)

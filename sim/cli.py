@@ -17,7 +17,7 @@ import numpy as np
 
 from autopilot.link.process import SPEED, HomeType, install_signal_stop, run_cli
 from autopilot.link.udp import parse_url
-from autopilot.params import NOISE_PRESETS, PRESETS, Home, get_preset
+from autopilot.params import NOISE_PRESETS, PRESETS, BatteryParams, Home, get_preset
 from autopilot.supervisor import Variant
 from autopilot.trajectory import TRAJECTORIES
 from sim.run import FlightResult, fly
@@ -282,7 +282,8 @@ def _start_vector(text: str | None) -> np.ndarray | None:
     "--battery-wh",
     type=click.FloatRange(min=0.01, max=2000.0),
     default=None,
-    help="Battery capacity [Wh] (default the preset's 74 Wh; small packs test the failsafe).",
+    help=f"Battery capacity [Wh] (default the preset's {BatteryParams().capacity_wh:g} Wh; "
+    "small packs test the failsafe).",
 )
 def serve(
     connect: str, speed: float, seed: int, scenario: str, home: tuple[float, float, float] | None,

@@ -16,8 +16,8 @@ import pytest
 from autopilot.flight.modes import Mode, Request, next_mode
 from autopilot.parameters import SAFETY, ParameterStore
 from autopilot.params import BatteryParams, get_preset
-from autopilot.safety.failsafe import RULES, Action, FailsafeMachine, Inputs, Settings
-from autopilot.safety.guard import GCS_WALL_FLOOR_S, SafetyGuard, gcs_silence
+from autopilot.safety.failsafe import RULES, Action, FailsafeMachine, Inputs
+from autopilot.safety.guard import GCS_WALL_FLOOR_S, SafetyGuard, gcs_silence, settings_of
 from autopilot.safety.prearm import CHECKS, ArmState, failures, first_failure
 from autopilot.supervisor import Variant
 from sim.battery import Battery
@@ -66,7 +66,7 @@ def test_first_failure_follows_table_order() -> None:
 # -- failsafes -------------------------------------------------------------------
 NOMINAL = Inputs(t=0.0, gcs_silent_s=0.5, sensors_silent_s=0.0, worst_ratio=0.2,
                  distance_m=10.0, altitude_m=5.0, battery=0.8)  # fmt: skip
-S = Settings()
+S = settings_of(ParameterStore(get_preset("paper"), Variant.DUAL))  # the defaults
 
 # (message, rule, trigger inputs, delay [s], action, words, recovers)
 FAILSAFES = [

@@ -17,7 +17,7 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
 - Telemetry at PX4's default rates, on the simulation clock: ATTITUDE,
   ATTITUDE_QUATERNION, GLOBAL_POSITION_INT, LOCAL_POSITION_NED, VFR_HUD,
   SYS_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION,
-  ESTIMATOR_STATUS; each rate settable with SET_MESSAGE_INTERVAL.
+  ESTIMATOR_STATUS, BATTERY_STATUS; each rate settable with SET_MESSAGE_INTERVAL.
 - Missions: the full upload/download/clear/set-current protocol with
   re-requests and timeouts (``autopilot.flight.mission``), MISSION_CURRENT at
   1 Hz; the mission persists in the state directory if one is given.

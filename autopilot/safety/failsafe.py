@@ -46,22 +46,23 @@ class Inputs:
 
 @dataclass(frozen=True)
 class Settings:
-    """The failsafe parameters (names as in ``autopilot.parameters.SAFETY``)."""
+    """The failsafe parameters (values and defaults: ``autopilot.parameters.SAFETY``;
+    built by :func:`autopilot.safety.guard.settings_of`)."""
 
-    dl_loss_t: float = 10.0
-    dl_act: Action = Action.RTL
-    sens_loss_t: float = 1.0
-    sens_act: Action = Action.LAND
-    ekf_ratio: float = 1.0
-    ekf_t: float = 1.0
-    ekf_act: Action = Action.LAND
-    gf_max_hor: float = 1000.0
-    gf_max_ver: float = 120.0
-    gf_act: Action = Action.HOLD
-    bat_low: float = 0.15
-    bat_crit: float = 0.07
-    bat_emergency: float = 0.05
-    bat_crit_act: Action = Action.RTL
+    dl_loss_t: float
+    dl_act: Action
+    sens_loss_t: float
+    sens_act: Action
+    ekf_ratio: float
+    ekf_t: float
+    ekf_act: Action
+    gf_max_hor: float
+    gf_max_ver: float
+    gf_act: Action
+    bat_low: float
+    bat_crit: float
+    bat_emergency: float
+    bat_crit_act: Action
 
 
 @dataclass(frozen=True)

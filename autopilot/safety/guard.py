@@ -15,7 +15,7 @@ from typing import Any
 
 from autopilot.core import Autopilot
 from autopilot.flight.modes import Mode, Request
-from autopilot.parameters import ParameterStore
+from autopilot.parameters import ACTIONS, ParameterStore
 from autopilot.safety.failsafe import Action, FailsafeMachine, Inputs, Settings
 from autopilot.safety.prearm import ArmState, first_failure
 
@@ -29,7 +29,7 @@ PREARM_PERIOD_S = 0.5  # sim seconds between pre-arm evaluations for SYS_STATUS
 CRITICAL, WARNING, NOTICE = 2, 4, 5
 _RANK = {Mode.HOLD: Action.HOLD, Mode.RTL: Action.RTL, Mode.LAND: Action.LAND}
 _REQUEST = {Action.HOLD: Request.HOLD, Action.RTL: Request.RTL, Action.LAND: Request.LAND}
-_NAMES = {Action.WARN: "warn", Action.HOLD: "hold", Action.RTL: "return", Action.LAND: "land"}
+_NAMES = {Action(code): name for code, name in ACTIONS.items()}
 
 
 @dataclass(frozen=True)
@@ -76,8 +76,8 @@ class SafetyGuard:
     def __init__(self, store: ParameterStore) -> None:
         self.store = store
         self.machine = FailsafeMachine()
-        self._version = -1
-        self._settings = Settings()
+        self._version = store.version
+        self._settings = settings_of(store)
         self._prearm_t = -math.inf
         self._prearm: str | None = "not checked yet"
         self._mission_key: tuple[int, int] = (-1, -1)

@@ -117,6 +117,7 @@ class HilAnswerer:
         self.last_fix = 0
         self.satellites = 0
         self.battery: BatteryReading | None = None
+        self.last_gps_us = -1
 
     @property
     def charge(self) -> float | None:
@@ -124,6 +125,10 @@ class HilAnswerer:
         return None if self.battery is None else self.battery.remaining
 
     def gps(self, msg: Any) -> None:
+        """Queue a fix for the next step; one the vehicle re-sent (a resent step) is dropped."""
+        if msg.time_usec <= self.last_gps_us:
+            return
+        self.last_gps_us = int(msg.time_usec)
         self.pending.append(gps_measurement(msg, self.home))
         self.last_fix, self.satellites = int(msg.fix_type), int(msg.satellites_visible)
 

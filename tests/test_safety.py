@@ -294,3 +294,25 @@ def test_estimator_failsafe_on_the_real_ekf_after_a_gps_jump() -> None:
     assert S.ekf_t <= reaction <= S.ekf_t + gps_period + ts, reaction
     assert events[1][0] >= t_back  # the first right fix passes the gate again
     print(f"estimator failsafe {reaction:.2f} s after the GPS jump (FS_EKF_T {S.ekf_t:g} s)")
+
+
+def test_a_resent_step_does_not_fuse_its_gps_fix_twice() -> None:
+    # The vehicle re-sends a step whose reply was late (HIL_GPS included): the
+    # repeated fix must not reach the estimator a second time.
+    from types import SimpleNamespace
+
+    from autopilot.core import Autopilot
+    from autopilot.link.udp import mavlink
+    from autopilot.params import NOISE_PRESETS, Home
+    from autopilot.serve import HilAnswerer
+
+    paper = get_preset("paper")
+    ap = Autopilot(paper, Variant.DUAL, None, NOISE_PRESETS["mems"], auto_arm=False)
+    answer = HilAnswerer(ap, Home(), mavlink.MAVLink(None))
+    fix = SimpleNamespace(time_usec=100_000, lat=473977420, lon=85455940, alt=488_000, vn=0,
+                          ve=0, vd=0, fix_type=3, satellites_visible=12)  # fmt: skip
+    answer.gps(fix)
+    answer.gps(fix)  # the same step again
+    assert len(answer.pending) == 1
+    answer.gps(SimpleNamespace(**{**vars(fix), "time_usec": 200_000}))
+    assert len(answer.pending) == 2

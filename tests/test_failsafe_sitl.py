@@ -172,6 +172,7 @@ def _links_phase(g: Ground, state: Path) -> list[Any]:
         g.set_param("MIS_DIST_WPS", 100.0)
         assert g.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_DENIED
         assert g.said("Preflight Fail: mission invalid"), g.texts
+        assert g.said("MIS_DIST_WPS 100"), g.texts  # the rest of the reason: a second chunk
         g.until(lambda: not g.prearm_ok(), 10, "the pre-arm bit to clear")
         g.set_param("MIS_DIST_WPS", 900.0)
         g.set_param("MIS_TAKEOFF_ALT", 5.0)

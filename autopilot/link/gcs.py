@@ -148,6 +148,7 @@ class GcsLink:
         self.arm_check: Callable[[], str | None] = lambda: None
         self.gcs_heartbeat_t: float | None = None  # sim time of the last GCS HEARTBEAT
         self.gcs_heartbeat_wall = 0.0  # and its wall time (time.monotonic)
+        self._text_id = 0  # STATUSTEXT id of the last chunked text
         self._mission_ep: Endpoint | None = None  # where the upload in progress came from
         self.arm_request: bool | None = None  # set by ARM_DISARM, read by the autopilot
         self.mode_requests: list[tuple[Request, Endpoint]] = []  # read by the autopilot
@@ -299,8 +300,19 @@ class GcsLink:
             ep.mav.statustext_send(sev, text.encode())
 
     def say(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
+        """STATUSTEXT; over 50 characters as MAVLink 2 chunks (same ``id``, ``chunk_seq``)."""
+        raw = text.encode("ascii", errors="replace")
+        if len(raw) <= 50:
+            chunks, text_id = [raw], 0
+        else:
+            chunks = [raw[i : i + 50] for i in range(0, len(raw), 50)][:8]
+            if len(chunks[-1]) == 50 and len(raw) < 8 * 50:
+                chunks.append(b"")  # a full last chunk: an empty one ends the text
+            self._text_id = self._text_id % 65535 + 1
+            text_id = self._text_id
         for ep in self.endpoints:
-            ep.mav.statustext_send(severity, text[:50].encode())
+            for seq, chunk in enumerate(chunks):
+                ep.mav.statustext_send(severity, chunk, text_id, seq)
 
     # -- incoming ------------------------------------------------------------------
     def poll(self) -> None:

@@ -43,7 +43,7 @@ def presets(preset: str) -> None:
     """
     p = get_preset(preset.lower())
     click.echo(f"preset {p.name}")
-    for group in (p.vehicle, p.euler, p.geometric, p.supervisor, p.sim, p.offsets):
+    for group in (p.vehicle, p.euler, p.geometric, p.supervisor, p.sim, p.offsets, p.battery):
         click.echo(f"[{type(group).__name__}]")
         for f in dataclasses.fields(group):
             meta = spec_of(group, f.name)
@@ -74,7 +74,7 @@ def presets(preset: str) -> None:
     "--state-dir",
     type=click.Path(file_okay=False, path_type=Path),
     default=None,
-    help="Directory where set parameters persist (default: none, not kept).",
+    help="Directory where set parameters and the mission persist (default: none, not kept).",
 )
 @click.option(
     "--signing-key",

@@ -222,7 +222,7 @@ class EstimatorParams:
         0.035, "rad", 1e-4, 1.0, "ours: attitude sigma under which the filter is converged"
     )
     gps_reset_s: float = _spec(
-        2.0, "s", 0.1, 60.0, "ours: GPS rejected this long -> position/velocity reset to it"
+        5.0, "s", 0.1, 60.0, "ours, as PX4 EKF2_NOAID_TOUT: GPS rejected this long -> reset to it"
     )
 
 

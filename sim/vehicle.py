@@ -204,6 +204,8 @@ class Vehicle:
             raise ValueError(f"state must have {STATE_SIZE} elements, got {self.state.shape}")
         self.rotor_thrusts = np.zeros(4)
         self._zero_force = np.zeros(3)
+        #: the touchdown deceleration [m/s^2, NED] of the last step (None: no touchdown)
+        self.impact_m_s2: np.ndarray | None = None
 
     def step(
         self,
@@ -216,11 +218,16 @@ class Vehicle:
         world-frame force [N]; returns the new state (also in :attr:`state`)."""
         force = self._zero_force if f_ext_n is None else f_ext_n
         new = np.empty(STATE_SIZE)
+        was_on_ground = self.on_ground
+        falling = self.state[3:6].copy()
         _step(
             self.state, self.rotor_thrusts, np.asarray(rotor_cmd_n, dtype=float), force,
             self._p, dt, substeps, self._f_max, self._tau, new,
         )  # fmt: skip
         self.state = new
+        # a touchdown stops the vehicle within this step: the ground's impulse is an
+        # acceleration (world NED) an accelerometer feels once, as a real one does
+        self.impact_m_s2 = -falling / dt if self.on_ground and not was_on_ground else None
         return new
 
     @property
@@ -233,13 +240,16 @@ class Vehicle:
         """What an ideal accelerometer reads now: R^T (a - g e3), body FRD [m/s^2].
 
         In flight that is (-F e3 + R^T f_ext) / m with the rotor thrusts being
-        applied; resting on the ground the normal force makes it R^T (-g e3).
+        applied; resting on the ground the normal force makes it R^T (-g e3);
+        on the step that touched down, plus the impact's deceleration.
         """
         out = np.empty(3)
         force = self._zero_force if f_ext_n is None else f_ext_n
         _specific_force(
             self.state, float(self.rotor_thrusts.sum()), force, self._p[0], self._p[6], out
         )
+        if self.impact_m_s2 is not None:  # the step that touched down
+            out += world_to_body(self.state[6:10]) @ self.impact_m_s2
         return out
 
     def wrench(self, rotor_thrusts_n: np.ndarray) -> tuple[float, np.ndarray]:

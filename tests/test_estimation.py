@@ -123,7 +123,7 @@ def test_gps_rejected_for_long_resets_to_it() -> None:
         return [r._replace(z=r.z + shift) if r.kind == "gps" and t >= 5.0 else r
                 for r in readings]  # fmt: skip
 
-    r = _hooked(hook, seconds=10.0)
+    r = _hooked(hook, seconds=12.0)
     reset_s = PAPER.estimator.gps_reset_s
     k_after = int(round((5.0 + reset_s + 1.0) / PAPER.sim.ts_s))
     north_err = r.log.estimate[:, 0] - r.log.state[:, 0]

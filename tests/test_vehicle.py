@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from autopilot.control.rotation import euler_to_quat, quat_to_rot
 from autopilot.params import Preset
@@ -110,3 +111,23 @@ def test_deterministic(paper: Preset) -> None:
             v.step(c, TS)
         runs.append(v.state.copy())
     assert np.array_equal(runs[0], runs[1])
+
+
+def test_touchdown_is_felt_by_the_accelerometer_once() -> None:
+    # Dropped from 10 cm with the rotors off, the vehicle touches down at about
+    # sqrt(2 g h) = 1.4 m/s and the ground stops it within a step: the specific
+    # force of that step holds the deceleration (upward: negative body z), the
+    # next steps read the normal force again (-g), as a resting IMU does.
+    from autopilot.params import VehicleParams
+
+    prm = VehicleParams()
+    veh = Vehicle(prm, hover_state(np.array([0.0, 0.0, -0.1])))
+    dt, readings = 0.01, []
+    for _ in range(40):
+        veh.step(np.zeros(4), dt)
+        readings.append(veh.specific_force()[2])
+    touch = next(i for i, f in enumerate(readings) if f < -2 * prm.gravity_m_s2)
+    v_impact = np.sqrt(2 * prm.gravity_m_s2 * 0.1)
+    assert readings[touch] == pytest.approx(-prm.gravity_m_s2 - v_impact / dt, rel=0.15)
+    assert np.allclose(readings[touch + 1 :], -prm.gravity_m_s2)
+    assert all(abs(f) < 1e-9 for f in readings[: touch - 1])  # free fall before: weightless

@@ -235,7 +235,8 @@ def fly(
         url = f"udpin:127.0.0.1:{port}"
         say(f"SITL up (scenario {scen}, seed {seed}); flying {name}")
     try:
-        summary = fly_mission(url, plan, tlog, timeout, say)
+        summary = fly_mission(url, plan, tlog, timeout, say,
+                              STARTUP_S if sitl_run is not None else 0.0)  # fmt: skip
     finally:
         if sitl_run is not None:
             sitl_run.stop()
@@ -287,6 +288,11 @@ def replay(file: Path, plot: Path | None, as_json: bool, what_if: str | None) ->
     else:
         for line in lines:
             click.echo(line)
+
+
+#: how long a SITL that `gcs fly` started may take to send its first heartbeat: its
+#: first start compiles the numba kernels (about 35 s per process here, both at once)
+STARTUP_S = 300.0
 
 
 def _free_udp_port() -> int:

@@ -79,10 +79,14 @@ def _command(conn: Any, cmd: int, *p: float) -> int:
 
 def fly_mission(
     url: str, mission: MissionFile, tlog: Path | None, timeout_s: float,
-    say: Callable[[str], None],
+    say: Callable[[str], None], startup_s: float = 0.0,
 ) -> FlightSummary:  # fmt: skip
-    """Fly ``mission`` on the vehicle at ``url``; ``say`` gets every line to show."""
-    conn = connect(url, timeout_s)
+    """Fly ``mission`` on the vehicle at ``url``; ``say`` gets every line to show.
+    ``startup_s``: how long a vehicle just started may take to send its first
+    heartbeat (a first run compiles its kernels), if longer than ``timeout_s``."""
+    conn = connect(url, max(timeout_s, startup_s),
+                   lambda: say("waiting for the vehicle's heartbeat (a first start "
+                               "compiles its kernels: about a minute)"))  # fmt: skip
     with contextlib.suppress(AttributeError, OSError):  # room for a burst at --speed max
         conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
     nav = [i for i, it in enumerate(mission.items) if it.command != 178]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 from pymavlink import mavutil
@@ -27,13 +28,18 @@ class LinkError(RuntimeError):
     """The vehicle did not answer, or refused."""
 
 
-def connect(url: str, timeout_s: float) -> Any:
-    """A pymavlink connection that has heard the autopilot's heartbeat."""
+def connect(url: str, timeout_s: float, on_wait: Callable[[], None] | None = None) -> Any:
+    """A pymavlink connection that has heard the autopilot's heartbeat within
+    ``timeout_s``; ``on_wait()`` is called once if none came in the first 5 s."""
     try:
         conn = mavutil.mavlink_connection(url, source_system=255, source_component=190)
     except (OSError, ValueError) as exc:
         raise LinkError(f"cannot open {url}: {exc}") from None
-    hb = conn.wait_heartbeat(timeout=timeout_s)
+    hb = conn.wait_heartbeat(timeout=min(timeout_s, 5.0))
+    if hb is None and timeout_s > 5.0:
+        if on_wait is not None:
+            on_wait()
+        hb = conn.wait_heartbeat(timeout=timeout_s - 5.0)
     if hb is None:
         conn.close()
         raise LinkError(f"no vehicle heartbeat on {url} within {timeout_s:g} s")

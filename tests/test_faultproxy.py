@@ -95,7 +95,8 @@ def test_reordering_and_delay() -> None:
 
 # -- the SITL through two proxies ------------------------------------------------------------
 # The GCS link gets the 10 % loss, reordering and 50 ms delay. The sim link gets
-# the loss, reordering, duplicates and corruption but no delay: in lockstep every step is a
+# the loss, reordering, duplicates and corruption, and the 50 ms delay for 5 s of wall time
+# only (about 0.5 s of flight): in lockstep every step is a
 # round trip, so 50 ms each way would make the 25 s flight take over 4 minutes (the
 # benchmark ``benchmarks/fault_flight.py`` flies it with the delay on both links).
 SIM_LINK = Faults(loss=0.1, reorder=0.1, duplicate=0.05, corrupt=0.02)
@@ -133,6 +134,15 @@ def test_t2_mission_upload_and_a_reply_blackout_through_lossy_links(
             assert sitl.wait_for("sim", "holding the last command", timeout_s=30.0)
             time.sleep(0.3)
             sim_proxy.faults[0].loss = SIM_LINK.loss
+            # and a stretch with the 50 ms each way on the sim link too (lockstep
+            # then steps at ~1/10 of real time, so only ~0.5 s of flight is flown so)
+            for f in sim_proxy.faults:
+                f.delay_ms = 50.0
+            steps_before = sum(st.delivered for st in sim_proxy.stats)
+            time.sleep(5.0)
+            assert sum(st.delivered for st in sim_proxy.stats) > steps_before + 40
+            for f in sim_proxy.faults:
+                f.delay_ms = SIM_LINK.delay_ms
             assert sitl.wait("sim", timeout_s=240) == 0, sitl.text("sim")
             assert sitl.procs["autopilot"].poll() is None  # alive, not crashed or hung
             sitl.stop("autopilot")

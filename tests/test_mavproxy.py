@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import queue
 import shutil
 import subprocess
@@ -26,9 +27,13 @@ class _Console:
     def __init__(self, port: int, cwd: Path) -> None:
         self.proc = subprocess.Popen(
             [sys.executable, MAVPROXY, f"--master=udpin:127.0.0.1:{port}", "--nowait"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-            text=True, cwd=cwd, bufsize=1,
-        )  # fmt: skip
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            cwd=cwd,
+            bufsize=1,
+        )
         self.lines: queue.Queue[str] = queue.Queue()
         self.seen: list[str] = []
         threading.Thread(target=self._pump, daemon=True).start()
@@ -100,5 +105,20 @@ def test_mavproxy_session(tmp_path: Path, udp_port: int) -> None:
             mp.expect("Available modes")
             mp.send("arm throttle")
             mp.expect("COMPONENT_ARM_DISARM: ACCEPTED")
+            time.sleep(1.5)  # MAVProxy's log writer flushes about once a second
         finally:
             mp.close()
+    # the tlog MAVProxy wrote of this session reads back in `gcs replay`
+    tlog = tmp_path / "mav.tlog"
+    assert tlog.stat().st_size > 10_000
+    replay = subprocess.run(
+        [sys.executable, "-m", "gcs.cli", "replay", str(tlog), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert replay.returncode == 0, replay.stderr
+    summary = json.loads(replay.stdout.strip().splitlines()[-1])
+    # the vehicle streams position and reference at 1 Hz by default: MAVProxy logged them
+    assert summary["duration_s"] > 5.0 and summary["rmse_m"] is not None, summary
+    assert "Traceback" not in replay.stderr

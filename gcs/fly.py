@@ -168,7 +168,8 @@ def _watch(conn: Any, s: FlightSummary, timeout_s: float, say: Callable[[str], N
                 next_status = time.monotonic() + 1.0
                 law = LAWS.get(values.get("law", 0.0), "?")
                 tier = TIERS.get(values.get("tier", 0.0), "?")
-                say(f"  item {len(s.reached)}/{s.nav_items}  alt {alt:5.1f} m  law {law:<9} "
+                say(f"  item {len(s.reached)}/{s.nav_items}  at {m.lat * 1e-7:.6f},"
+                    f"{m.lon * 1e-7:.6f}  alt {alt:5.1f} m  law {law:<9} "
                     f"P {values.get('P', 0.0):6.3f}  Psi {values.get('Psi', 0.0):5.2f}  "
                     f"tier {tier}")  # fmt: skip
         elif kind == "MISSION_CURRENT":

@@ -181,8 +181,12 @@ def test_switch_events_arrive_as_statustext_and_named_values(link: tuple[Any, Si
 
 def test_timesync_and_ping(link: tuple[Any, Sitl]) -> None:
     gcs, _ = link
-    gcs.mav.timesync_send(0, 123456789)
-    ts = _recv(gcs, "TIMESYNC", cond=lambda m: m.ts1 == 123456789)
+    ts = None
+    for _ in range(5):  # as clients do, ask again if a request or its answer is lost
+        gcs.mav.timesync_send(0, 123456789)
+        ts = _recv(gcs, "TIMESYNC", timeout=2.0, cond=lambda m: m.ts1 == 123456789)
+        if ts is not None:
+            break
     assert ts is not None and ts.tc1 > 0
 
 

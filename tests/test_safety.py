@@ -316,3 +316,21 @@ def test_a_resent_step_does_not_fuse_its_gps_fix_twice() -> None:
     assert len(answer.pending) == 1
     answer.gps(SimpleNamespace(**{**vars(fix), "time_usec": 200_000}))
     assert len(answer.pending) == 2
+
+
+def test_geofence_clears_only_a_margin_back_inside() -> None:
+    # A vehicle that holds where it crossed the fence must not flap between breach
+    # and clear: the failsafe clears once it is FENCE_MARGIN_M back inside.
+    from autopilot.safety.failsafe import FENCE_MARGIN_M
+
+    fs = FailsafeMachine()
+    top = S.gf_max_ver
+
+    def at(t: float, alt: float) -> list[tuple[str, bool]]:
+        inp = dataclasses.replace(NOMINAL, t=t, altitude_m=alt)  # type: ignore[arg-type]
+        return [(c.rule, c.triggered) for c in fs.update(inp, S)]
+
+    assert at(0.0, top + 0.2) == [("geofence", True)]
+    assert at(0.1, top - 0.5 * FENCE_MARGIN_M) == []  # inside, but not by the margin: held
+    assert "geofence" in fs.active
+    assert at(0.2, top - 1.5 * FENCE_MARGIN_M) == [("geofence", False)]

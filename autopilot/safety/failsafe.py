@@ -75,6 +75,8 @@ class Rule:
     action: Callable[[Settings], Action]
     text: Callable[[Inputs, Settings], str]
     recovered: str  # said when the condition goes away; "" = latched until disarm
+    #: when an active failsafe counts as gone (default: ``when`` no longer holds)
+    clear: Callable[[Inputs, Settings], bool] | None = None
 
 
 def _battery_below(level: Callable[[Settings], float]) -> Callable[[Inputs, Settings], bool]:
@@ -84,6 +86,19 @@ def _battery_below(level: Callable[[Settings], float]) -> Callable[[Inputs, Sett
 def _fence(i: Inputs, s: Settings) -> bool:
     return (s.gf_max_hor > 0 and i.distance_m > s.gf_max_hor) or (
         s.gf_max_ver > 0 and i.altitude_m > s.gf_max_ver
+    )
+
+
+#: how far back inside the fence [m] a breach must be before it clears (ours): a
+#: vehicle holding where it crossed would otherwise flap between breach and clear
+FENCE_MARGIN_M = 1.0
+
+
+def _fence_cleared(i: Inputs, s: Settings) -> bool:
+    m = FENCE_MARGIN_M
+    return not (
+        (s.gf_max_hor > 0 and i.distance_m > s.gf_max_hor - m)
+        or (s.gf_max_ver > 0 and i.altitude_m > s.gf_max_ver - m)
     )
 
 
@@ -109,7 +124,8 @@ RULES: tuple[Rule, ...] = (
          lambda s: s.ekf_t, lambda s: s.ekf_act,
          lambda i, s: f"estimator failure (ratio {i.worst_ratio:.1f})", "estimator recovered"),
     Rule("geofence", _fence, _none, lambda s: s.gf_act,
-         lambda i, s: f"geofence ({i.distance_m:.0f} m, up {i.altitude_m:.0f} m)", "in geofence"),
+         lambda i, s: f"geofence ({i.distance_m:.0f} m, up {i.altitude_m:.0f} m)", "in geofence",
+         _fence_cleared),
     Rule("battery_low", _battery_below(lambda s: s.bat_low), _none, lambda s: Action.WARN,
          lambda i, s: f"battery low {_pct(i)}", ""),
     Rule("battery_critical", _battery_below(lambda s: s.bat_crit), _none,
@@ -152,10 +168,14 @@ class FailsafeMachine:
         out = []
         for r in self.rules:
             holds = r.when(inp, s)
+            if r.name in self.active:
+                gone = r.clear(inp, s) if r.clear is not None else not holds
+                if gone and r.recovered:
+                    self._since.pop(r.name, None)
+                    out.append(Change(r.name, False, self.active.pop(r.name), r.recovered))
+                continue
             if not holds:
                 self._since.pop(r.name, None)
-                if r.name in self.active and r.recovered:
-                    out.append(Change(r.name, False, self.active.pop(r.name), r.recovered))
                 continue
             since = self._since.setdefault(r.name, inp.t)
             if r.name not in self.active and inp.t - since >= r.delay(s) - 1e-9:

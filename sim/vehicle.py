@@ -218,16 +218,18 @@ class Vehicle:
         world-frame force [N]; returns the new state (also in :attr:`state`)."""
         force = self._zero_force if f_ext_n is None else f_ext_n
         new = np.empty(STATE_SIZE)
-        was_on_ground = self.on_ground
-        falling = self.state[3:6].copy()
+        old = self.state  # the kernel writes into ``new``: ``old`` stays as it was
         _step(
-            self.state, self.rotor_thrusts, np.asarray(rotor_cmd_n, dtype=float), force,
+            old, self.rotor_thrusts, np.asarray(rotor_cmd_n, dtype=float), force,
             self._p, dt, substeps, self._f_max, self._tau, new,
         )  # fmt: skip
         self.state = new
         # a touchdown stops the vehicle within this step: the ground's impulse is an
-        # acceleration (world NED) an accelerometer feels once, as a real one does
-        self.impact_m_s2 = -falling / dt if self.on_ground and not was_on_ground else None
+        # acceleration (world NED) an accelerometer feels once, as a real one does.
+        # In flight (z < 0) one comparison decides it: this is the hot path.
+        self.impact_m_s2 = None
+        if new[2] >= 0.0 and self.on_ground and not (old[2] >= 0.0 and not old[3:6].any()):
+            self.impact_m_s2 = -old[3:6] / dt
         return new
 
     @property

@@ -204,14 +204,20 @@ def _refusal_text(conn: Any, wait_s: float) -> str:
     return ""
 
 
-def parse_value(text: str, p: Param) -> float:
-    """``text`` as a value for ``p``; ValueError (a usage error) if it cannot be one."""
+def _finite(text: str) -> float:
+    """``text`` as a finite number; ValueError saying why it is not one."""
     try:
         value = float(text)
     except ValueError:
         raise ValueError(f"{text!r} is not a number") from None
     if not np.isfinite(value):
         raise ValueError(f"{text!r} is not a finite number")
+    return value
+
+
+def parse_value(text: str, p: Param) -> float:
+    """``text`` as a value for ``p``; ValueError (a usage error) if it cannot be one."""
+    value = _finite(text)
     if p.integer and value != int(value):
         raise ValueError(f"{p.name} is a whole number ({TYPE_NAMES[p.type]}); {text!r} is not")
     return value
@@ -263,11 +269,9 @@ def read_file(path: Path) -> list[tuple[str, float, int | None, int]]:
         if not 0 < len(name) <= 16:
             raise ParamFileError(f"{where}: {name!r} is not a parameter name (1-16 characters)")
         try:
-            value = float(value_text)
-        except ValueError:
-            raise ParamFileError(f"{where}: {value_text!r} is not a number") from None
-        if not np.isfinite(value):
-            raise ParamFileError(f"{where}: {value_text!r} is not a finite number")
+            value = _finite(value_text)
+        except ValueError as exc:
+            raise ParamFileError(f"{where}: {exc}") from None
         out.append((name, value, ptype, number))
     if not out:
         raise ParamFileError(f"{path}: no parameters in it")

@@ -43,7 +43,14 @@ def _wait(conn: Any, kind: str | list[str], timeout: float = 5.0) -> Any:
     return conn.recv_match(type=kind, blocking=True, timeout=timeout)
 
 
-def _upload(conn: Any, items: list[Any], skip_first_request_of: int | None = None) -> int:
+def _upload(
+    conn: Any,
+    items: list[Any],
+    skip_first_request_of: int | None = None,
+    never_answer: int | None = None,
+) -> int:
+    """Upload as a GCS does; ``skip_first_request_of``: one request for that item
+    is lost; ``never_answer``: that item is never sent (the vehicle must give up)."""
     conn.mav.mission_count_send(1, 1, len(items), 0)
     skipped = False
     end = time.monotonic() + 20
@@ -56,7 +63,8 @@ def _upload(conn: Any, items: list[Any], skip_first_request_of: int | None = Non
         if m.seq == skip_first_request_of and not skipped:
             skipped = True  # as if this request were lost
             continue
-        conn.mav.send(items[m.seq])
+        if m.seq != never_answer:
+            conn.mav.send(items[m.seq])
     raise TimeoutError("no MISSION_ACK")
 
 
@@ -138,21 +146,6 @@ def test_second_uploader_denied_and_stalled_upload_cancelled(gcs: tuple[Any, Sit
     assert _same(_download(conn), good)
 
 
-def _upload_stalling_at(conn: Any, items: list[Any], k: int) -> int:
-    """Upload, but never answer the request for item ``k``: the vehicle must give up."""
-    conn.mav.mission_count_send(1, 1, len(items), 0)
-    end = time.monotonic() + 20
-    while time.monotonic() < end:
-        m = _wait(conn, ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"])
-        if m is None:
-            continue
-        if m.get_type() == "MISSION_ACK":
-            return int(m.type)
-        if m.seq != k:
-            conn.mav.send(items[m.seq])
-    raise TimeoutError("no MISSION_ACK")
-
-
 @pytest.mark.parametrize("k", [0, 3, 6])
 def test_failed_upload_at_item_k_leaves_the_old_mission(gcs: tuple[Any, Sitl], k: int) -> None:
     conn, _ = gcs
@@ -163,7 +156,7 @@ def test_failed_upload_at_item_k_leaves_the_old_mission(gcs: tuple[Any, Sitl], k
     bad = _items(7, command_at={k: M.MAV_CMD_DO_SET_SERVO})  # rejected at item k
     assert _upload(conn, bad) == M.MAV_MISSION_UNSUPPORTED
     assert _same(_download(conn), before)
-    assert _upload_stalling_at(conn, _items(7), k) == M.MAV_MISSION_OPERATION_CANCELLED
+    assert _upload(conn, _items(7), never_answer=k) == M.MAV_MISSION_OPERATION_CANCELLED
     assert _same(_download(conn), before)
     below = _items(7)
     below[k] = M.MAVLink_mission_item_int_message(

@@ -1,3 +1,5 @@
-"""The flight controller: presets, control laws, supervisor, trajectories (no I/O here)."""
+"""The flight controller: control laws, supervisor, estimator, flight modes (no I/O here)."""
 
-__version__ = "0.1.0"
+from mavcontract import __version__
+
+__all__ = ["__version__"]

@@ -13,12 +13,12 @@ from pathlib import Path
 
 import click
 
-from autopilot import __version__
-from autopilot.link.process import SPEED, HomeType, install_signal_stop, run_cli
-from autopilot.link.udp import parse_url
-from autopilot.params import NOISE_PRESETS, PRESETS, Home, get_preset, spec_of
-from autopilot.supervisor import Variant
-from autopilot.trajectory import TRAJECTORIES
+from mavcontract import __version__
+from mavcontract.presets import NOISE_PRESETS, PRESETS, Home, get_preset, spec_of
+from mavcontract.process import SPEED, HomeType, install_signal_stop, run_cli
+from mavcontract.streams import Variant
+from mavcontract.trajectory import TRAJECTORIES
+from mavcontract.udp import parse_url
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})

@@ -17,8 +17,8 @@ from autopilot.control.euler import EulerPD
 from autopilot.control.geometric import GeometricSE3
 from autopilot.control.mixer import Mixer
 from autopilot.control.types import Command, Reference, State
-from autopilot.params import Preset
 from autopilot.supervisor import Law, Supervisor, SupervisorOutput, Tier, Variant
+from mavcontract.presets import Preset
 
 __all__ = ["LAWS", "ControlLaw", "FlightController", "StepResult"]
 

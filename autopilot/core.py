@@ -26,9 +26,9 @@ from autopilot.estimation.estimator import Estimator, Measurement
 from autopilot.flight.manager import FlightManager, StepReport
 from autopilot.flight.modes import MODE_OF_REQUEST, Mode, Request
 from autopilot.parameters import MISSION_SPEED_M_S, TAKEOFF_ALT_M
-from autopilot.params import NOISE_PRESETS, Preset, SensorParams
 from autopilot.supervisor import Law, Variant
-from autopilot.trajectory import Trajectory
+from mavcontract.presets import NOISE_PRESETS, Preset, SensorParams
+from mavcontract.trajectory import Trajectory
 
 __all__ = ["Actuation", "Autopilot", "warm_up"]
 

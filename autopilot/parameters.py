@@ -22,8 +22,8 @@ import struct
 from dataclasses import dataclass
 from pathlib import Path
 
-from autopilot.params import PRESETS, Preset, spec_of
 from autopilot.supervisor import Variant
+from mavcontract.presets import PRESETS, Preset, spec_of
 
 __all__ = [
     "MISSION_SPEED_M_S",

@@ -37,28 +37,28 @@ from typing import Any
 import numpy as np
 
 from autopilot.core import Actuation, Autopilot, warm_up
-from autopilot.energy import rotor_power_w
 from autopilot.estimation.estimator import Measurement
 from autopilot.flight.manager import MissionStep
 from autopilot.flight.modes import Mode
 from autopilot.link.gcs import GcsLink, Snapshot
-from autopilot.link.hil import (
+from autopilot.link.hil import gps_measurement, sensor_measurements
+from autopilot.link.vehicle_signing import VehicleSigning
+from autopilot.parameters import ParameterStore
+from autopilot.safety.guard import Notice, SafetyGuard, gcs_silence
+from autopilot.supervisor import Law, Variant
+from mavcontract.energy import rotor_power_w
+from mavcontract.geodesy import geodetic_to_ned
+from mavcontract.hil import (
     ARMED_FLAG,
     CUSTOM_MODE_FLAG,
     LOCKSTEP_FLAG,
     BatteryReading,
     battery_reading,
-    geodetic_to_ned,
-    gps_measurement,
-    sensor_measurements,
+    decode_truth,
 )
-from autopilot.link.udp import Endpoint, mavlink
-from autopilot.link.vehicle_signing import VehicleSigning
-from autopilot.parameters import ParameterStore
-from autopilot.params import NOISE_PRESETS, Home, Preset
-from autopilot.safety.guard import Notice, SafetyGuard, gcs_silence
-from autopilot.supervisor import Law, Variant
-from autopilot.trajectory import make_trajectory
+from mavcontract.presets import NOISE_PRESETS, Home, Preset
+from mavcontract.trajectory import make_trajectory
+from mavcontract.udp import Endpoint, mavlink
 
 __all__ = ["AutopilotOptions", "HilAnswerer", "serve_autopilot"]
 
@@ -234,16 +234,6 @@ def mission_steps(items: list[Any], home: Home) -> list[MissionStep]:
     return out
 
 
-def _truth_from(msg: Any, home: Home) -> np.ndarray:
-    s = np.zeros(13)
-    s[0:3] = geodetic_to_ned(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3, home)
-    s[3:6] = np.array([msg.vx, msg.vy, msg.vz], dtype=float) * 0.01
-    w, x, y, z = msg.attitude_quaternion
-    s[6:10] = [x, y, z, w]
-    s[10:13] = [msg.rollspeed, msg.pitchspeed, msg.yawspeed]
-    return s
-
-
 def _say(text: str) -> None:
     print(f"autopilot: {text}", flush=True)
 
@@ -347,7 +337,7 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
                 if kind == "HIL_GPS":
                     answer.gps(m)
                 elif kind == "HIL_STATE_QUATERNION":
-                    truth = _truth_from(m, opts.home)
+                    truth = decode_truth(m, opts.home)
                 elif kind == "BATTERY_STATUS":
                     answer.battery = battery_reading(m)
                 elif kind == "HIL_SENSOR":

@@ -44,7 +44,8 @@ from numba import njit
 
 from autopilot.control.rotation import quat_to_euler
 from autopilot.control.types import Reference, State
-from autopilot.params import SupervisorParams
+from mavcontract.presets import SupervisorParams
+from mavcontract.streams import Law, Tier, Variant
 
 __all__ = [
     "PSI_WARNING",
@@ -67,31 +68,6 @@ __all__ = [
 #: the reasons of the two pre-switch warnings (Event.reason)
 P_WARNING = "P above P_th"
 PSI_WARNING = "Psi medium"
-
-
-class Law(enum.Enum):
-    """The control law in charge."""
-
-    EULER = "euler"
-    GEOMETRIC = "geometric"
-
-
-class Variant(enum.Enum):
-    """Switching rule; the fixed laws are variants with no transitions."""
-
-    DUAL = "switched"
-    PROACTIVE = "proactive"
-    ATTITUDE = "attitude"
-    EULER = "euler"
-    GEOMETRIC = "geometric"
-
-
-class Tier(enum.IntEnum):
-    """Attitude risk tiers of Table 4."""
-
-    LOW = 0
-    MEDIUM = 1
-    HIGH = 2
 
 
 class Condition(enum.Flag):

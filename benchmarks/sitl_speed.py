@@ -16,9 +16,9 @@ import argparse
 import re
 import statistics
 
-from autopilot.params import get_preset
 from autopilot.supervisor import Variant
 from gcs.sitl import Sitl, SitlConfig
+from mavcontract.presets import get_preset
 from sim.run import fly
 
 DONE = re.compile(r"\(([\d.]+)x real time")

@@ -25,9 +25,9 @@ import numpy as np
 from autopilot.control.types import State
 from autopilot.controller import FlightController
 from autopilot.estimation.estimator import Estimator
-from autopilot.params import NOISE_PRESETS, get_preset
 from autopilot.supervisor import Law, Variant
-from autopilot.trajectory import make_trajectory
+from mavcontract.presets import NOISE_PRESETS, get_preset
+from mavcontract.trajectory import make_trajectory
 from sim.run import fly, initial_state, warm_up
 from sim.vehicle import Vehicle, world_to_body
 

@@ -33,8 +33,8 @@ import autopilot.core  # noqa: E402, F401
 with atheris.instrument_imports(include=["autopilot", "fuzz_harness", "pymavlink"]):
     from fuzz_harness import INBOUND, Harness, M, accepted_mission_is_valid
 
-    from autopilot.params import Home
     from autopilot.serve import mission_steps
+    from mavcontract.presets import Home
 
 TYPES = sorted(M.mavlink_map.values(), key=lambda c: c.id)
 OURS = [getattr(M, f"MAVLink_{n.lower()}_message") for n in INBOUND]

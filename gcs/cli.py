@@ -16,11 +16,6 @@ from typing import Any
 
 import click
 
-from autopilot import __version__
-from autopilot.link.process import SPEED, HomeType, run_cli
-from autopilot.params import NOISE_PRESETS, PRESETS
-from autopilot.supervisor import Variant
-from autopilot.trajectory import TRAJECTORIES, make_trajectory
 from gcs.commands import MODES as MODE_NAMES
 from gcs.link import LinkError, clear_mission, download_mission, target, upload_mission
 from gcs.link import connect as connect_vehicle
@@ -28,6 +23,11 @@ from gcs.missionfile import FileItem, MissionFile, MissionFileError, make_missio
 from gcs.params import ParamFileError, UnknownParam
 from gcs.replay import NotInLogError, ReplayError, WhatIfError
 from gcs.signing import signing
+from mavcontract import __version__
+from mavcontract.presets import NOISE_PRESETS, PRESETS
+from mavcontract.process import SPEED, HomeType, run_cli
+from mavcontract.streams import Variant
+from mavcontract.trajectory import TRAJECTORIES, make_trajectory
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})

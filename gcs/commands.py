@@ -7,8 +7,8 @@ mode changes at its next control step and reports a refusal by STATUSTEXT),
 so each command also waits for its effect in the HEARTBEAT (armed flag, PX4
 custom mode) or a STATUSTEXT saying it was refused.
 
-Mode names are the vehicle's PX4 modes (``autopilot.flight.modes``): the
-AUTO sub-modes a ground station may ask for, plus LOITER, PX4's name for HOLD.
+Mode names are PX4's (``mavcontract.modes``): the AUTO sub-modes a ground
+station may ask for, and HOLD, QGC's name for LOITER.
 """
 
 from __future__ import annotations
@@ -21,15 +21,17 @@ from typing import Any
 
 from pymavlink import mavutil
 
-from autopilot.flight.modes import REQUEST_OF_PX4
 from gcs.link import LinkError, target
+from mavcontract.modes import MODES as PX4_MODES
+from mavcontract.modes import decode_custom_mode
+from mavcontract.modes import mode_name as px4_name
 
 __all__ = ["MODES", "Outcome", "mode_name", "run_command"]
 
 M = mavutil.mavlink
-#: mode name -> (PX4 main mode, sub mode), from the vehicle's table
-MODES: dict[str, tuple[int, int]] = {req.value.upper(): px4 for px4, req in REQUEST_OF_PX4.items()}
-MODES["LOITER"] = MODES["HOLD"]  # PX4's AUTO.LOITER is QGC's "Hold"
+#: mode name a user may ask for -> (PX4 main mode, sub mode)
+MODES: dict[str, tuple[int, int]] = {n: m for n, m in PX4_MODES.items() if n != "READY"}
+MODES["HOLD"] = MODES["LOITER"]  # PX4's AUTO.LOITER is QGC's "Hold"
 FORCE_DISARM = 21196.0  # COMPONENT_ARM_DISARM param2 magic: disarm even in flight
 RESULT_WORDS = {v: e.name.removeprefix("MAV_RESULT_").lower().replace("_", " ")
                 for v, e in M.enums["MAV_RESULT"].items()}  # fmt: skip
@@ -38,12 +40,9 @@ RESULT_WORDS = {v: e.name.removeprefix("MAV_RESULT_").lower().replace("_", " ")
 def mode_name(hb: Any) -> str:
     """The flight mode a HEARTBEAT shows, as its PX4 name (or pymavlink's for others)."""
     if hb.autopilot == M.MAV_AUTOPILOT_PX4:
-        main, sub = (hb.custom_mode >> 16) & 0xFF, (hb.custom_mode >> 24) & 0xFF
-        names = {px4: name for name, px4 in MODES.items() if name != "LOITER"}
-        if (main, sub) in names:
-            return names[(main, sub)]
-        if (main, sub) == (4, 1):  # AUTO.READY: on the ground, waiting
-            return "READY"
+        name = px4_name(decode_custom_mode(hb.custom_mode))
+        if name is not None:
+            return "HOLD" if name == "LOITER" else name
     return str(mavutil.mode_string_v10(hb))
 
 
@@ -158,4 +157,4 @@ def _mode_command(
 
 
 def _px4_mode(hb: Any) -> tuple[int, int]:
-    return (hb.custom_mode >> 16) & 0xFF, (hb.custom_mode >> 24) & 0xFF
+    return decode_custom_mode(hb.custom_mode)

@@ -25,24 +25,22 @@ printed as "not in log", ``null`` in JSON.
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from autopilot.link.gcs import SUPERVISOR_VECT
+from mavcontract.streams import SUPERVISOR_VECT, parse_event
 from sim.metrics import rmse
 
 __all__ = ["FlightRecord", "event_line", "is_switch_event"]
 
-EVENT_RE = re.compile(r"^(warning|switch|switch_back) t=")
 NOT_IN_LOG = "not in log"
 
 
 def is_switch_event(text: str) -> bool:
     """Whether a STATUSTEXT is one of our supervisor's events."""
-    return EVENT_RE.match(text) is not None
+    return parse_event(text) is not None
 
 
 def event_line(text: str) -> str:

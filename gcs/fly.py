@@ -24,18 +24,16 @@ from typing import Any
 
 from pymavlink import mavutil
 
-from autopilot.link.gcs import SUPERVISOR_VECT
-from autopilot.params import get_preset
 from gcs.flightlog import FlightRecord, event_line, is_switch_event
 from gcs.link import LinkError, connect, upload_mission
 from gcs.missionfile import MissionFile
 from gcs.tlog import record
+from mavcontract.presets import get_preset
+from mavcontract.streams import SUPERVISOR_VECT, law_name, tier_name
 
 __all__ = ["FlightSummary", "fly_mission"]
 
 M = mavutil.mavlink
-LAWS = {0.0: "euler", 1.0: "geometric"}
-TIERS = {0.0: "low", 1.0: "medium", 2.0: "high"}
 TRACK_HZ = 10.0  # LOCAL_POSITION_NED and POSITION_TARGET_LOCAL_NED rate asked for (RMSE)
 RCVBUF_BYTES = 4 << 20  # UDP receive buffer: a lost SUP sample would spoil the what-if
 COMMAND_TRIES = 5
@@ -166,8 +164,8 @@ def _watch(conn: Any, s: FlightSummary, timeout_s: float, say: Callable[[str], N
             s.max_alt_m = max(s.max_alt_m, alt)
             if time.monotonic() >= next_status:
                 next_status = time.monotonic() + 1.0
-                law = LAWS.get(values.get("law", 0.0), "?")
-                tier = TIERS.get(values.get("tier", 0.0), "?")
+                law = law_name(values.get("law", 0.0))
+                tier = tier_name(values.get("tier", 0.0))
                 say(f"  item {len(s.reached)}/{s.nav_items}  at {m.lat * 1e-7:.6f},"
                     f"{m.lon * 1e-7:.6f}  alt {alt:5.1f} m  law {law:<9} "
                     f"P {values.get('P', 0.0):6.3f}  Psi {values.get('Psi', 0.0):5.2f}  "

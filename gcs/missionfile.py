@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 import pymap3d
 
-from autopilot.params import Home
-from autopilot.trajectory import make_trajectory
+from mavcontract.presets import Home
+from mavcontract.trajectory import make_trajectory
 
 __all__ = ["FileItem", "MissionFile", "MissionFileError", "make_mission", "read", "write"]
 

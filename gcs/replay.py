@@ -26,15 +26,16 @@ import difflib
 import math
 import re
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from autopilot.link.gcs import event_text
-from autopilot.parameters import VARIANTS, ParameterStore
-from autopilot.params import SupervisorParams, get_preset, spec_of
-from autopilot.supervisor import Supervisor, Variant
 from gcs.flightlog import FlightRecord, event_line, shown
+from mavcontract.presets import SupervisorParams, get_preset, spec_of
+from mavcontract.streams import VARIANTS, Variant, event_text
+
+if TYPE_CHECKING:
+    from autopilot.parameters import ParameterStore
 
 __all__ = [
     "NotInLogError",
@@ -68,8 +69,15 @@ class NotInLogError(RuntimeError):
 
 def supervisor_param_names() -> dict[str, str]:
     """GCS parameter name (SW_P_TH...) -> SupervisorParams field, for our supervisor."""
-    store = ParameterStore(get_preset("paper"), Variant.DUAL, None)
+    store = _store()
     return {d.name: d.field for d in store.defs if d.group == "supervisor"}
+
+
+def _store() -> ParameterStore:
+    """The autopilot's parameter table (what-if only: it re-runs autopilot code here)."""
+    from autopilot.parameters import ParameterStore
+
+    return ParameterStore(get_preset("paper"), Variant.DUAL, None)
 
 
 def read_tlog(path: Path) -> FlightRecord:
@@ -110,7 +118,7 @@ def logged_params(record: FlightRecord) -> tuple[SupervisorParams, Variant, bool
     log (PARAM_VALUE SW_*, which ``gcs fly`` reads into its tlog) rather than from the
     defaults (paper preset, switched rule)."""
     preset = get_preset("paper")
-    store = ParameterStore(preset, Variant.DUAL, None)
+    store = _store()
     names = supervisor_param_names()
     found: dict[str, Any] = {}
     for name, (raw, param_type) in record.params.items():
@@ -159,6 +167,8 @@ def parse_what_if(text: str) -> dict[str, float]:
 def decide_events(record: FlightRecord, prm: SupervisorParams, variant: Variant) -> list[str]:
     """The event texts a supervisor with ``prm`` and ``variant`` decides on the logged
     indices. A new flight (the flight time going back) resets it, as arming does."""
+    from autopilot.supervisor import Supervisor  # the what-if re-runs the autopilot's decision
+
     preset = get_preset("paper")
     sup = Supervisor(prm, variant, preset.sim.ts_s, preset.vehicle.gravity_m_s2)
     last = math.inf
@@ -168,7 +178,7 @@ def decide_events(record: FlightRecord, prm: SupervisorParams, variant: Variant)
         if t < last:
             sup.reset(0.0)
         last = t
-        out.extend(event_text(e) for e in sup.decide(t, p, psi).events)
+        out.extend(event_text(e.kind, e.t, e.p, e.psi, e.law) for e in sup.decide(t, p, psi).events)
     return out
 
 

@@ -17,9 +17,9 @@ from typing import Any
 import click
 from pymavlink import mavutil
 
-from autopilot.link.signing import SigningError, fingerprint, now_timestamp, read_key, write_key
 from gcs.link import LinkError
 from gcs.link import connect as connect_vehicle
+from mavcontract.signing import SigningError, fingerprint, now_timestamp, read_key, write_key
 
 __all__ = ["signing"]
 

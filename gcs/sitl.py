@@ -24,12 +24,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 
-import numpy as np
+from mavcontract.presets import get_preset
+from mavcontract.trajectory import make_trajectory
 
-from autopilot.params import get_preset
-from autopilot.trajectory import make_trajectory
-
-__all__ = ["Sitl", "SitlConfig", "start_state"]
+__all__ = ["Sitl", "SitlConfig"]
 
 PORT_LINE = re.compile(r"vehicle on udpin:([\d.]+):(\d+)")
 
@@ -60,16 +58,6 @@ class SitlConfig:
     state_dir: Path | None = None  # where the autopilot persists parameters and the mission
 
 
-def start_state(cfg: SitlConfig) -> tuple[np.ndarray, float]:
-    """The vehicle's release state (on the reference, with the seeded offsets
-    ``sim run`` uses) and the run-in the estimator aligns on."""
-    from sim.run import initial_state
-
-    preset = get_preset(cfg.preset)
-    traj = make_trajectory(cfg.fly)
-    return initial_state(traj, preset, np.random.default_rng(cfg.seed)), preset.estimator.align_s
-
-
 class Sitl:
     """The two SITL processes. Use as a context manager; iterate :meth:`lines`."""
 
@@ -92,14 +80,12 @@ class Sitl:
             duration = cfg.duration_s if cfg.duration_s is not None else math.inf
             sim_cmd += ["--scenario", (cfg.scenario or "calm")]
         else:
-            start, run_in = start_state(cfg)
+            run_in = get_preset(cfg.preset).estimator.align_s
             traj = make_trajectory(cfg.fly)
             duration = cfg.duration_s if cfg.duration_s is not None else (
                 run_in + traj.duration_s + 2.0)  # fmt: skip
-            sim_cmd += [
-                "--scenario", cfg.scenario or traj.name,
-                "--start", ",".join(repr(float(x)) for x in start[0:10]), "--run-in", repr(run_in),
-            ]  # fmt: skip
+            sim_cmd += ["--scenario", cfg.scenario or traj.name, "--start-on", traj.name,
+                        "--run-in", repr(run_in)]  # fmt: skip
         if math.isfinite(duration):
             sim_cmd += ["--duration", repr(duration)]
         if cfg.sim_log:

@@ -18,11 +18,10 @@ from typing import Any
 
 from gcs.commands import armed, mode_name
 from gcs.link import LinkError, target
+from mavcontract.streams import law_name, tier_name
 
 __all__ = ["Telemetry", "watch"]
 
-LAWS = {0.0: "euler", 1.0: "geometric"}
-TIERS = {0.0: "low", 1.0: "medium", 2.0: "high"}
 KINDS = ["HEARTBEAT", "GLOBAL_POSITION_INT", "NAMED_VALUE_FLOAT", "STATUSTEXT"]
 
 
@@ -51,10 +50,10 @@ class Telemetry:
             ("position", "-" if self.lat_deg is None
              else f"{self.lat_deg:.7f} {self.lon_deg:.7f}"),
             ("altitude", num(self.alt_m, ".2f") + (" m" if self.alt_m is not None else "")),
-            ("law", "-" if law is None else LAWS.get(law, f"{law:g}")),
+            ("law", "-" if law is None else law_name(law)),
             ("P", num(self.values.get("P"), ".3f")),
             ("Psi", num(self.values.get("Psi"), ".3f")),
-            ("tier", "-" if tier is None else TIERS.get(tier, f"{tier:g}")),
+            ("tier", "-" if tier is None else tier_name(tier)),
         ]  # fmt: skip
 
     def line(self) -> str:

@@ -4,7 +4,7 @@ Per rotor, ideal induced power from momentum theory over a figure of merit,
 ``P_i = f_i^1.5 / sqrt(2 rho A) / FM`` [W] (``f_i`` thrust [N], ``A`` rotor
 disc area [m^2]), plus a constant avionics load. The charge is the energy
 left over the capacity; the pack voltage is linear in the charge between the
-empty and full cell voltages. Parameters: :class:`autopilot.params.BatteryParams`
+empty and full cell voltages. Parameters: :class:`mavcontract.presets.BatteryParams`
 (data only; this module knows only physics).
 """
 
@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from autopilot.params import BatteryParams
+    from mavcontract.presets import BatteryParams
 
 __all__ = ["Battery"]
 

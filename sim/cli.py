@@ -11,16 +11,19 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 import numpy as np
 
-from autopilot.link.process import SPEED, HomeType, install_signal_stop, run_cli
-from autopilot.link.udp import parse_url
-from autopilot.params import NOISE_PRESETS, PRESETS, BatteryParams, Home, get_preset
-from autopilot.supervisor import Variant
-from autopilot.trajectory import TRAJECTORIES
-from sim.run import FlightResult, fly
+from mavcontract.presets import NOISE_PRESETS, PRESETS, BatteryParams, Home, get_preset
+from mavcontract.process import SPEED, HomeType, install_signal_stop, run_cli
+from mavcontract.streams import Variant
+from mavcontract.trajectory import TRAJECTORIES
+from mavcontract.udp import parse_url
+
+if TYPE_CHECKING:
+    from sim.run import FlightResult
 
 LAW_CHOICES = [v.value for v in Variant]
 SCENARIOS = ["calm", *TRAJECTORIES]
@@ -63,6 +66,8 @@ def _format_summary(r: FlightResult) -> str:
 
 
 def _table8(preset_name: str, seed: int, estimator: str, noise: str) -> str:
+    from sim.run import fly
+
     preset = get_preset(preset_name)
     rows = {
         tr: {v: fly(tr, v, preset, seed, estimator=estimator, noise=noise) for v in TABLE8_LAWS}
@@ -180,6 +185,8 @@ def run(
         raise click.UsageError(
             "give a TRAJECTORY (one of " + ", ".join(TRAJECTORIES) + ") or --all"
         )
+    from sim.run import fly
+
     result = fly(
         trajectory.upper(), Variant(law.lower()), get_preset(preset.lower()), seed,
         estimator=estimator.lower(), noise=noise.lower(), wire_codec=wire,
@@ -224,6 +231,16 @@ def _start_vector(text: str | None) -> np.ndarray | None:
     return s
 
 
+def _start_on(name: str, seed: int) -> tuple[np.ndarray, float]:
+    """The release state on reference ``name`` (seeded offsets) and the alignment run-in [s]."""
+    from mavcontract.trajectory import make_trajectory
+    from sim.start import release_state
+
+    preset = get_preset("paper")  # offsets and alignment are the same in every preset
+    rng = np.random.default_rng(seed)
+    return release_state(make_trajectory(name), preset.offsets, rng), preset.estimator.align_s
+
+
 @cli.command()
 @click.option(
     "--connect",
@@ -255,11 +272,19 @@ def _start_vector(text: str | None) -> np.ndarray | None:
     help="State at release (metres from home, m/s, quaternion); default: on the ground.",
 )
 @click.option(
+    "--start-on",
+    "start_on",
+    default=None,
+    type=click.Choice(list(TRAJECTORIES), case_sensitive=False),
+    help="Release on this reference at its t = 0 (seeded offsets, as 'sim run'), after "
+    "the estimator's alignment run-in; the scenario defaults to the reference's.",
+)
+@click.option(
     "--run-in",
     type=float,
-    default=0.0,
-    show_default=True,
-    help="Seconds of straight level run-in before the start state (launch).",
+    default=None,
+    help="Seconds of straight level run-in before the start state (launch); default 0, "
+    "or the estimator's alignment time with --start-on.",
 )
 @click.option("--noise", type=click.Choice(list(NOISE_PRESETS)), default="mems", show_default=True)
 @click.option("--duration", type=float, default=math.inf, help="Stop after this much sim time [s].")
@@ -285,10 +310,12 @@ def _start_vector(text: str | None) -> np.ndarray | None:
     help=f"Battery capacity [Wh] (default the preset's {BatteryParams().capacity_wh:g} Wh; "
     "small packs test the failsafe).",
 )
+@click.pass_context
 def serve(
-    connect: str, speed: float, seed: int, scenario: str, home: tuple[float, float, float] | None,
-    start_text: str | None, run_in: float, noise: str, duration: float, give_up: float,
-    log_path: Path | None, no_lockstep: bool, battery_wh: float | None,
+    ctx: click.Context, connect: str, speed: float, seed: int, scenario: str,
+    home: tuple[float, float, float] | None, start_text: str | None, start_on: str | None,
+    run_in: float | None, noise: str, duration: float, give_up: float, log_path: Path | None,
+    no_lockstep: bool, battery_wh: float | None,
 ) -> None:  # fmt: skip
     """The simulated vehicle process (PX4 HIL messages over UDP, lockstep).
 
@@ -305,9 +332,17 @@ def serve(
         parse_url(connect)
     except ValueError as exc:
         raise click.BadParameter(str(exc), param_hint="--connect") from None
+    start = _start_vector(start_text)
+    if start_on is not None:
+        if start is not None:
+            raise click.UsageError("give --start or --start-on, not both")
+        start, align_s = _start_on(start_on.upper(), seed)
+        run_in = align_s if run_in is None else run_in
+        if ctx.get_parameter_source("scenario") is click.core.ParameterSource.DEFAULT:
+            scenario = start_on
     opts = ServeOptions(
         connect=connect, speed=speed, seed=seed, scenario=scenario.upper(),
-        home=Home(*home) if home else Home(), start=_start_vector(start_text), run_in_s=run_in,
+        home=Home(*home) if home else Home(), start=start, run_in_s=run_in or 0.0,
         noise=noise, duration_s=duration, give_up_s=give_up, log_path=log_path,
         lockstep=not no_lockstep, battery_wh=battery_wh,
     )  # fmt: skip

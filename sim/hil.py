@@ -20,9 +20,9 @@ The battery (``sim.battery``) drains by the rotor power of every step and is
 sent as BATTERY_STATUS every ``BATTERY_PERIOD_US``; each whole percent under
 ``BATTERY_SAY_BELOW`` is printed with its time (reaction-time figures).
 
-It imports from the autopilot only the MAVLink transport and contract
-(``autopilot.link``) and parameter presets (data): never control,
-estimation or flight logic.
+It imports nothing from the autopilot: only the MAVLink contract
+(:mod:`mavcontract`: transport, HIL messages, presets), as a vehicle knows
+its autopilot only through MAVLink.
 """
 
 from __future__ import annotations
@@ -37,19 +37,21 @@ from typing import Any
 
 import numpy as np
 
-from autopilot.link.hil import (
+from mavcontract.hil import (
     BARO_BITS,
     BATTERY_PERIOD_US,
     IMU_BITS,
     MAG_BITS,
+    TRUTH_PERIOD_US,
     battery_message,
-    ned_to_geodetic,
-    pressure_hpa,
+    encode_gps,
+    encode_sensor,
+    encode_truth,
     rotor_thrusts_from_controls,
 )
-from autopilot.link.process import install_signal_stop
-from autopilot.link.udp import Endpoint
-from autopilot.params import NOISE_PRESETS, Home, get_preset
+from mavcontract.presets import NOISE_PRESETS, Home, get_preset
+from mavcontract.process import install_signal_stop
+from mavcontract.udp import Endpoint
 from sim.battery import Battery
 from sim.sensors import Reading
 from sim.vehicle import Vehicle, hover_state
@@ -66,7 +68,6 @@ MAX_SPEED_FOR_TIMEOUTS = 20.0
 MIN_RESEND_WALL_S = 0.025
 MIN_HOLD_WALL_S = 0.25
 SPIN_S = 0.002  # at --speed max, poll this long for the reply before sleeping
-TRUTH_PERIOD_US = 100_000  # HIL_STATE_QUATERNION at 10 Hz: logs only, and geodesy costs ~0.2 ms
 BATTERY_SAY_BELOW = 20  # percent
 SYSTEM_ID = 1
 COMPONENT_ID = 51  # MAV_COMP_ID_SIM? no such id: a free one, not the autopilot's 1
@@ -114,7 +115,8 @@ def _say(text: str) -> None:
 def sensor_messages(
     mav: Any, readings: list[Reading], truth: np.ndarray, t_us: int, home: Home
 ) -> list[Any]:
-    """HIL_GPS (if any), HIL_SENSOR, and every ``TRUTH_PERIOD_US`` HIL_STATE_QUATERNION."""
+    """HIL_GPS (if any), HIL_SENSOR, and every ``TRUTH_PERIOD_US`` HIL_STATE_QUATERNION
+    (truth for logs only: its geodesy costs ~0.2 ms)."""
     out = []
     acc = gyro = mag = np.zeros(3)
     alt_agl = 0.0
@@ -130,52 +132,11 @@ def sensor_messages(
             alt_agl = float(r.z[0])
             bits |= BARO_BITS
         elif r.kind == "gps":
-            lat, lon, alt = ned_to_geodetic(r.z[0:3], home)
-            vn, ve, vd = (int(round(v * 100.0)) for v in r.z[3:6])
-            speed = int(round(math.hypot(r.z[3], r.z[4]) * 100.0))
-            out.append(
-                mav.hil_gps_encode(
-                    int(round(r.t * 1e6)),
-                    r.fix_type,
-                    int(round(lat * 1e7)),
-                    int(round(lon * 1e7)),
-                    int(round(alt * 1000.0)),
-                    30,
-                    50,
-                    min(speed, 65534),
-                    vn,
-                    ve,
-                    vd,
-                    65535,
-                    r.satellites,
-                )  # fmt: skip
-            )
-    alt_amsl = home.alt_m + alt_agl
-    out.append(
-        mav.hil_sensor_encode(
-            t_us, *acc, *gyro, *mag, pressure_hpa(alt_amsl), 0.0, alt_amsl, 20.0, bits, 0
-        )
-    )
-    if t_us % TRUTH_PERIOD_US:
-        return out
-    lat, lon, alt = ned_to_geodetic(truth[0:3], home)
-    q = truth[6:10]
-    out.append(
-        mav.hil_state_quaternion_encode(
-            t_us,
-            [q[3], q[0], q[1], q[2]],
-            *truth[10:13],
-            int(round(lat * 1e7)),
-            int(round(lon * 1e7)),
-            int(round(alt * 1000.0)),
-            *(int(round(v * 100.0)) for v in truth[3:6]),
-            0,
-            0,
-            0,
-            0,
-            0,
-        )  # fmt: skip
-    )
+            out.append(encode_gps(mav, int(round(r.t * 1e6)), r.fix_type, r.z[0:3], r.z[3:6],
+                                  r.satellites, home))  # fmt: skip
+    out.append(encode_sensor(mav, t_us, acc, gyro, mag, home.alt_m + alt_agl, bits))
+    if t_us % TRUTH_PERIOD_US == 0:
+        out.append(encode_truth(mav, t_us, truth, home))
     return out
 
 

@@ -1,6 +1,6 @@
 """Flight metrics of the paper (Sec. 3.2): tracking RMSE and rotor energy.
 
-The energy formula (Eq. 43) lives in :mod:`autopilot.energy` (the autopilot
+The energy formula (Eq. 43) lives in :mod:`mavcontract.energy` (the autopilot
 streams it too); it is re-exported here.
 """
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from autopilot.energy import hover_power_w, rotor_power_w
+from mavcontract.energy import hover_power_w, rotor_power_w
 
 __all__ = ["hover_power_w", "rmse", "rotor_power_w"]
 

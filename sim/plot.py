@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -15,8 +16,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from autopilot.params import SupervisorParams, get_preset  # noqa: E402
-from sim.run import FlightResult  # noqa: E402
+from mavcontract.presets import SupervisorParams, get_preset  # noqa: E402
+
+if TYPE_CHECKING:
+    from sim.run import FlightResult
 
 __all__ = ["FlightTraces", "draw_flight", "plot_flight"]
 

@@ -23,16 +23,16 @@ from typing import Any
 
 import numpy as np
 
-from autopilot.control.rotation import euler_to_quat
 from autopilot.control.types import State
 from autopilot.core import Actuation, Autopilot, warm_up
 from autopilot.estimation.estimator import Estimator, Kind, Measurement
-from autopilot.link.hil import rotor_thrusts_from_controls
-from autopilot.params import NOISE_PRESETS, Home, Preset, SensorParams
 from autopilot.supervisor import Event, Law, Variant
-from autopilot.trajectory import Trajectory, make_trajectory
+from mavcontract.hil import rotor_thrusts_from_controls
+from mavcontract.presets import NOISE_PRESETS, Home, Preset, SensorParams
+from mavcontract.trajectory import Trajectory, make_trajectory
 from sim.metrics import hover_power_w, rmse, rotor_power_w
 from sim.sensors import Reading
+from sim.start import release_state
 from sim.wind import Gust, wind_for
 from sim.world import SimulatedVehicle
 
@@ -139,24 +139,17 @@ class FlightResult:
 
 
 def initial_state(traj: Trajectory, preset: Preset, rng: np.random.Generator) -> np.ndarray:
-    """On the reference at t = 0 with its velocity, level, plus seeded offsets."""
-    ref = traj.sample(0.0)
-    off = preset.offsets
-    s = np.zeros(13)
-    s[0:3] = ref.x + rng.normal(0.0, off.position_m, 3)
-    s[3:6] = ref.x_dot
-    roll, pitch, yaw = rng.normal(0.0, off.attitude_rad, 3)
-    s[6:10] = euler_to_quat(roll, pitch, ref.yaw + yaw)
-    return s
+    """On the reference at t = 0 with its velocity, level, plus the preset's seeded offsets."""
+    return release_state(traj, preset.offsets, rng)
 
 
 class _Wire:
     """Both ends of the HIL link in one process: messages packed and decoded, no sockets."""
 
     def __init__(self, ap: Autopilot, world: SimulatedVehicle, preset: Preset) -> None:
-        from autopilot.link.udp import mavlink
         from autopilot.serve import COMPONENT_ID as AP_COMPONENT
         from autopilot.serve import HilAnswerer
+        from mavcontract.udp import mavlink
         from sim.hil import COMPONENT_ID as SIM_COMPONENT
 
         self.world, self.home = world, Home()

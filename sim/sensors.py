@@ -27,7 +27,7 @@ from numba import njit
 from sim.vehicle import world_to_body
 
 if TYPE_CHECKING:
-    from autopilot.params import SensorParams
+    from mavcontract.presets import SensorParams
 
 __all__ = ["Reading", "SensorSuite"]
 

@@ -22,7 +22,7 @@ from sim.vehicle import Airframe, Vehicle, world_to_body
 from sim.wind import Gust
 
 if TYPE_CHECKING:
-    from autopilot.params import SensorParams
+    from mavcontract.presets import SensorParams
 
 __all__ = ["SimulatedVehicle"]
 

@@ -16,7 +16,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 import pytest  # noqa: E402
 
-from autopilot.params import Preset, get_preset  # noqa: E402
+from mavcontract.presets import Preset, get_preset  # noqa: E402
 
 
 @pytest.fixture(params=["paper", "tuned"])

@@ -19,10 +19,10 @@ import numpy as np  # noqa: E402
 
 from autopilot.flight.modes import Mode  # noqa: E402
 from autopilot.link.gcs import GcsLink, Snapshot  # noqa: E402
-from autopilot.link.udp import mavlink as M  # noqa: E402
 from autopilot.parameters import ParameterStore  # noqa: E402
-from autopilot.params import Home, get_preset  # noqa: E402
 from autopilot.supervisor import Law, Variant  # noqa: E402
+from mavcontract.presets import Home, get_preset  # noqa: E402
+from mavcontract.udp import mavlink as M  # noqa: E402
 
 __all__ = ["INBOUND", "M", "Harness", "accepted_mission_is_valid"]
 

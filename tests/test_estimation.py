@@ -11,8 +11,8 @@ from scipy.stats import chi2
 
 from autopilot.control.rotation import euler_to_quat
 from autopilot.estimation.estimator import Estimator
-from autopilot.params import NOISE_PRESETS, Preset, get_preset
 from autopilot.supervisor import Variant
+from mavcontract.presets import NOISE_PRESETS, Preset, get_preset
 from sim.run import ExitStatus, attitude_error_rad, fly, to_measurement
 from sim.sensors import Reading, SensorSuite
 from sim.vehicle import Vehicle, hover_state

@@ -10,10 +10,10 @@ from typing import Any
 import numpy as np
 from pymavlink import mavutil
 
-from autopilot.trajectory import make_trajectory
 from gcs.link import download_mission, upload_mission
 from gcs.missionfile import make_mission
 from gcs.sitl import Sitl, SitlConfig
+from mavcontract.trajectory import make_trajectory
 from sim.faultproxy import FaultProxy, Faults
 
 LOCAL = ("127.0.0.1", 0)

@@ -21,9 +21,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from autopilot.parameters import ParameterStore
-from autopilot.params import Home, get_preset
 from autopilot.serve import mission_steps
 from autopilot.supervisor import Variant
+from mavcontract.presets import Home, get_preset
 
 EXAMPLES = int(os.environ.get("FUZZ_EXAMPLES", "100"))
 FUZZ = settings(max_examples=EXAMPLES, deadline=None, derandomize=True, database=None,

@@ -20,10 +20,10 @@ import pytest
 from pymavlink import mavutil
 
 from autopilot.parameters import ParameterStore
-from autopilot.params import get_preset
 from autopilot.supervisor import Variant
 from gcs.params import REAL32, Param, ParamFileError, format_value, plan_load, read_file
 from gcs.sitl import Sitl, SitlConfig
+from mavcontract.presets import get_preset
 
 GCS = [sys.executable, "-m", "gcs.cli"]
 #: what the SITL's autopilot starts with (SitlConfig's preset; the store's default rule)

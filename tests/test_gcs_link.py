@@ -194,8 +194,8 @@ def test_timesync_and_ping(link: tuple[Any, Sitl]) -> None:
 def test_long_statustext_goes_in_chunks(udp_port: int, length: int) -> None:
     from autopilot.link.gcs import GcsLink
     from autopilot.parameters import ParameterStore
-    from autopilot.params import Home, get_preset
     from autopilot.supervisor import Variant
+    from mavcontract.presets import Home, get_preset
 
     text = "".join(chr(ord("a") + i % 26) for i in range(length))
     station = mavutil.mavlink_connection(f"udpin:127.0.0.1:{udp_port}")

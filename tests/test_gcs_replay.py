@@ -16,10 +16,10 @@ from conftest import Flight
 from pymavlink.dialects.v10 import common as mavlink1
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.energy import hover_power_w
-from autopilot.params import get_preset
 from gcs.cli import main
 from gcs.flightlog import FlightRecord
+from mavcontract.energy import hover_power_w
+from mavcontract.presets import get_preset
 
 GCS = [sys.executable, "-m", "gcs.cli"]
 

@@ -11,9 +11,9 @@ import pytest
 from autopilot.control.rotation import euler_to_quat, quat_to_rot
 from autopilot.control.types import Command, Reference, State
 from autopilot.controller import LAWS, FlightController
-from autopilot.params import Preset
 from autopilot.supervisor import Law, Variant
-from autopilot.trajectory.paths import Piecewise, SinusoidAxis, SinusoidPath
+from mavcontract.presets import Preset
+from mavcontract.trajectory.paths import Piecewise, SinusoidAxis, SinusoidPath
 from sim.run import fly
 from sim.vehicle import Vehicle
 

@@ -18,11 +18,11 @@ import pytest
 
 from autopilot.flight.manager import FlightManager, MissionStep
 from autopilot.flight.planner import MissionPlan, plan_mission
-from autopilot.link.hil import geodetic_to_ned
-from autopilot.params import Home, SupervisorParams
 from autopilot.supervisor import ProactiveIndex
-from autopilot.trajectory import make_trajectory
 from gcs.missionfile import read
+from mavcontract.geodesy import geodetic_to_ned
+from mavcontract.presets import Home, SupervisorParams
+from mavcontract.trajectory import make_trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
 STEP = 0.5

@@ -9,7 +9,7 @@ import pytest
 
 from autopilot.control.mixer import Mixer, allocation_matrix
 from autopilot.control.types import Command
-from autopilot.params import Preset
+from mavcontract.presets import Preset
 from sim.vehicle import Vehicle, hover_state
 
 TS = 0.01

@@ -11,8 +11,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from autopilot.params import get_preset
-from autopilot.trajectory import make_trajectory
+from mavcontract.presets import get_preset
+from mavcontract.trajectory import make_trajectory
 from sim.reproduce.campaign import TIMING_COLUMNS, dask_client, expand, run_campaign
 from sim.reproduce.definitions import LEAD_TOLERANCE_S, critical_intervals, judge
 from sim.reproduce.noise import MeasurementNoise

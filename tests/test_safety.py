@@ -15,11 +15,11 @@ import pytest
 
 from autopilot.flight.modes import Mode, Request, next_mode
 from autopilot.parameters import SAFETY, ParameterStore
-from autopilot.params import BatteryParams, get_preset
 from autopilot.safety.failsafe import RULES, Action, FailsafeMachine, Inputs
 from autopilot.safety.guard import GCS_WALL_FLOOR_S, SafetyGuard, gcs_silence, settings_of
 from autopilot.safety.prearm import CHECKS, ArmState, failures, first_failure
 from autopilot.supervisor import Variant
+from mavcontract.presets import BatteryParams, get_preset
 from sim.battery import Battery
 
 GOOD = ArmState(sensors_up=True, aligned=True, converged=True, worst_ratio=0.3, ratio_limit=1.0,
@@ -266,8 +266,8 @@ def test_estimator_failsafe_on_the_real_ekf_after_a_gps_jump() -> None:
     from types import SimpleNamespace
 
     from autopilot.estimation.estimator import Estimator
-    from autopilot.params import NOISE_PRESETS
     from autopilot.safety.guard import worst_ratio
+    from mavcontract.presets import NOISE_PRESETS
     from sim.run import to_measurement
     from sim.sensors import SensorSuite
     from sim.vehicle import Vehicle, hover_state
@@ -302,9 +302,9 @@ def test_a_resent_step_does_not_fuse_its_gps_fix_twice() -> None:
     from types import SimpleNamespace
 
     from autopilot.core import Autopilot
-    from autopilot.link.udp import mavlink
-    from autopilot.params import NOISE_PRESETS, Home
     from autopilot.serve import HilAnswerer
+    from mavcontract.presets import NOISE_PRESETS, Home
+    from mavcontract.udp import mavlink
 
     paper = get_preset("paper")
     ap = Autopilot(paper, Variant.DUAL, None, NOISE_PRESETS["mems"], auto_arm=False)

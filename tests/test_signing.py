@@ -16,10 +16,10 @@ from click.testing import CliRunner  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 from autopilot.cli import main as autopilot_main  # noqa: E402
-from autopilot.link.signing import TICKS_PER_S, SigningError, now_timestamp, read_key  # noqa: E402
 from autopilot.link.vehicle_signing import VehicleSigning  # noqa: E402
 from gcs.cli import cli as gcs_cli  # noqa: E402
 from gcs.sitl import Sitl, SitlConfig  # noqa: E402
+from mavcontract.signing import TICKS_PER_S, SigningError, now_timestamp, read_key  # noqa: E402
 
 M = mavutil.mavlink
 
@@ -139,10 +139,10 @@ def test_a_bad_key_file_is_a_usage_error(tmp_path: Path, capsys: pytest.CaptureF
 def test_signing_key_file_then_turned_off_by_a_signed_zero_key(tmp_path: Path) -> None:
     """In process (a real GcsLink on UDP): --signing-key's path, and SETUP_SIGNING off."""
     from autopilot.link.gcs import GcsLink
-    from autopilot.link.signing import write_key
     from autopilot.parameters import ParameterStore
-    from autopilot.params import Home, get_preset
     from autopilot.supervisor import Variant
+    from mavcontract.presets import Home, get_preset
+    from mavcontract.signing import write_key
 
     key = write_key(tmp_path / "k.key")
     signing = VehicleSigning(tmp_path / "k.key", None)

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autopilot.params import Preset, get_preset
 from autopilot.supervisor import Variant
+from mavcontract.presets import Preset, get_preset
 from sim.metrics import hover_power_w
 from sim.run import ExitStatus, fly
 

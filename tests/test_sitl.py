@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autopilot.params import get_preset
 from autopilot.supervisor import Variant
 from gcs.sitl import Sitl, SitlConfig
+from mavcontract.presets import get_preset
 from sim.run import fly
 
 TS = 0.01

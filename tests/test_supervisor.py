@@ -11,7 +11,6 @@ import pytest
 
 from autopilot.control.rotation import euler_to_quat
 from autopilot.control.types import Reference, State
-from autopilot.params import Preset, SupervisorParams
 from autopilot.supervisor import (
     INITIAL_LAW,
     TABLES,
@@ -26,6 +25,7 @@ from autopilot.supervisor import (
     next_law,
     tier_of,
 )
+from mavcontract.presets import Preset, SupervisorParams
 
 PRM = SupervisorParams()
 E, G = Law.EULER, Law.GEOMETRIC

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from autopilot.params import get_preset
-from autopilot.trajectory import TRAJECTORIES, make_trajectory
+from mavcontract.presets import get_preset
+from mavcontract.trajectory import TRAJECTORIES, make_trajectory
 
 VEH = get_preset("paper").vehicle
 

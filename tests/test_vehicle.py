@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from autopilot.control.rotation import euler_to_quat, quat_to_rot
-from autopilot.params import Preset
+from mavcontract.presets import Preset
 from sim.vehicle import Vehicle, hover_state
 
 TS = 0.01
@@ -118,7 +118,7 @@ def test_touchdown_is_felt_by_the_accelerometer_once() -> None:
     # sqrt(2 g h) = 1.4 m/s and the ground stops it within a step: the specific
     # force of that step holds the deceleration (upward: negative body z), the
     # next steps read the normal force again (-g), as a resting IMU does.
-    from autopilot.params import VehicleParams
+    from mavcontract.presets import VehicleParams
 
     prm = VehicleParams()
     veh = Vehicle(prm, hover_state(np.array([0.0, 0.0, -0.1])))

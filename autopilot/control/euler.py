@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from autopilot.control.types import Command, Reference, State
-from autopilot.params import EulerGains, VehicleParams
+from mavcontract.presets import EulerGains, VehicleParams
 
 __all__ = ["EulerPD"]
 

@@ -23,7 +23,7 @@ from numba import njit
 
 from autopilot.control.rotation import hat, quat_to_rot, vee
 from autopilot.control.types import Command, Reference, State
-from autopilot.params import GeometricGains, VehicleParams
+from mavcontract.presets import GeometricGains, VehicleParams
 
 __all__ = ["GeometricSE3"]
 

@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from autopilot.control.types import Command
-from autopilot.params import VehicleParams
+from mavcontract.presets import VehicleParams
 
 __all__ = ["Mixer", "allocation_matrix"]
 

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from autopilot.control.rotation import quat_to_euler
+from mavcontract.trajectory.reference import Reference
 
 __all__ = ["Command", "Reference", "State"]
 
@@ -59,61 +60,6 @@ class State:
     def of(x: ArrayLike, v: ArrayLike, q: ArrayLike, w: ArrayLike) -> State:
         """From its parts (copied into one vector)."""
         return State(np.concatenate([x, v, q, w]).astype(float))
-
-
-@dataclass(frozen=True, slots=True)
-class Reference:
-    """Desired flat outputs at one instant, world NED.
-
-    Held as one 14-vector ``[x(3), x_dot(3), x_ddot(3), x_dddot(3), yaw, yaw_dot]``.
-
-    Attributes
-    ----------
-    x : ndarray (3,)       position [m]
-    x_dot : ndarray (3,)   velocity [m/s]
-    x_ddot : ndarray (3,)  acceleration [m/s^2]
-    x_dddot : ndarray (3,) jerk [m/s^3]
-    yaw : float            heading [rad], 0 = north
-    yaw_dot : float        heading rate [rad/s]
-    """
-
-    vector: np.ndarray
-
-    @property
-    def x(self) -> np.ndarray:
-        return self.vector[0:3]
-
-    @property
-    def x_dot(self) -> np.ndarray:
-        return self.vector[3:6]
-
-    @property
-    def x_ddot(self) -> np.ndarray:
-        return self.vector[6:9]
-
-    @property
-    def x_dddot(self) -> np.ndarray:
-        return self.vector[9:12]
-
-    @property
-    def yaw(self) -> float:
-        return float(self.vector[12])
-
-    @property
-    def yaw_dot(self) -> float:
-        return float(self.vector[13])
-
-    @staticmethod
-    def of(
-        x: ArrayLike,
-        x_dot: ArrayLike = (0.0, 0.0, 0.0),
-        x_ddot: ArrayLike = (0.0, 0.0, 0.0),
-        x_dddot: ArrayLike = (0.0, 0.0, 0.0),
-        yaw: float = 0.0,
-        yaw_dot: float = 0.0,
-    ) -> Reference:
-        """From its parts (copied into one vector)."""
-        return Reference(np.concatenate([x, x_dot, x_ddot, x_dddot, [yaw, yaw_dot]]).astype(float))
 
 
 class Command(NamedTuple):

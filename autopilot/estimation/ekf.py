@@ -35,7 +35,7 @@ from numba import njit
 from scipy.stats import chi2
 
 from autopilot.control.rotation import hat, quat_from_rotvec, quat_multiply, quat_to_rot
-from autopilot.params import EstimatorParams, SensorParams
+from mavcontract.presets import EstimatorParams, SensorParams
 
 __all__ = ["ErrorStateEKF", "SensorStats"]
 

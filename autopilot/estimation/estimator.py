@@ -21,7 +21,7 @@ from scipy.spatial.transform import Rotation
 from autopilot.control.rotation import euler_to_quat
 from autopilot.control.types import State
 from autopilot.estimation.ekf import ErrorStateEKF
-from autopilot.params import EstimatorParams, SensorParams
+from mavcontract.presets import EstimatorParams, SensorParams
 
 __all__ = ["Estimator", "Kind", "Measurement", "align"]
 

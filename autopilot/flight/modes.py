@@ -11,6 +11,9 @@ from __future__ import annotations
 import enum
 from collections.abc import Mapping
 
+from mavcontract.modes import MODES as PX4_NAMES
+from mavcontract.modes import PX4Mode
+
 __all__ = ["MODE_OF_REQUEST", "PX4_MODES", "TRANSITIONS", "Mode", "Request", "next_mode"]
 
 
@@ -50,19 +53,22 @@ TRANSITIONS: Mapping[tuple[Mode, Request], Mode] = {
     (Mode.LAND, Request.LANDED): Mode.STANDBY,
 }
 
-#: mode -> (PX4 main mode, sub mode): AUTO (4) with READY 1, TAKEOFF 2, LOITER 3,
-#: MISSION 4, RTL 5, LAND 6
-PX4_MODES: Mapping[Mode, tuple[int, int]] = {
-    Mode.STANDBY: (4, 1),
-    Mode.TAKEOFF: (4, 2),
-    Mode.HOLD: (4, 3),
-    Mode.MISSION: (4, 4),
-    Mode.RTL: (4, 5),
-    Mode.LAND: (4, 6),
-    Mode.REFERENCE: (4, 4),
+#: mode -> its PX4 mode (``mavcontract.modes``); a named reference flies as MISSION
+PX4_MODES: Mapping[Mode, PX4Mode] = {
+    Mode.STANDBY: PX4_NAMES["READY"],
+    Mode.TAKEOFF: PX4_NAMES["TAKEOFF"],
+    Mode.HOLD: PX4_NAMES["LOITER"],
+    Mode.MISSION: PX4_NAMES["MISSION"],
+    Mode.RTL: PX4_NAMES["RTL"],
+    Mode.LAND: PX4_NAMES["LAND"],
+    Mode.REFERENCE: PX4_NAMES["MISSION"],
 }
-REQUEST_OF_PX4 = {(4, 2): Request.TAKEOFF, (4, 3): Request.HOLD, (4, 4): Request.MISSION,
-                  (4, 5): Request.RTL, (4, 6): Request.LAND}  # fmt: skip
+#: the request a ground station makes by asking for a PX4 mode
+REQUEST_OF_PX4: Mapping[PX4Mode, Request] = {
+    PX4_NAMES["TAKEOFF"]: Request.TAKEOFF, PX4_NAMES["LOITER"]: Request.HOLD,
+    PX4_NAMES["MISSION"]: Request.MISSION, PX4_NAMES["RTL"]: Request.RTL,
+    PX4_NAMES["LAND"]: Request.LAND,
+}  # fmt: skip
 
 #: the mode a ground-station request asks for (asking for the mode flown already changes nothing)
 MODE_OF_REQUEST: Mapping[Request, Mode] = {Request.TAKEOFF: Mode.TAKEOFF, Request.HOLD: Mode.HOLD,

@@ -21,7 +21,7 @@ import numpy as np
 from scipy.interpolate import make_interp_spline
 
 from autopilot.control.types import Reference
-from autopilot.trajectory.profiles import Blend, Step
+from mavcontract.trajectory.profiles import Blend, Step
 
 __all__ = ["Hold", "MissionPlan", "PointToPoint", "Slowed", "plan_mission"]
 

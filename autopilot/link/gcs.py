@@ -29,7 +29,7 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   fields forward what the vehicle's battery reports.
 - Switch telemetry: NAMED_VALUE_FLOAT ``P``, ``Psi``, ``law`` (0 Euler,
   1 geometric), ``tier`` (0-2) and ``E_J`` (rotor energy since arming [J],
-  ``autopilot.energy``) at 10 Hz, and a STATUSTEXT for every warning, switch
+  ``mavcontract.energy``) at 10 Hz, and a STATUSTEXT for every warning, switch
   and switch-back, with its time, P and Psi (:func:`event_text`).
 - Replay telemetry (``gcs replay``): POSITION_TARGET_LOCAL_NED, the
   reference the controller flew this step (x, v, a NED; yaw, yaw rate; every
@@ -53,19 +53,22 @@ from typing import Any
 
 import numpy as np
 
-from autopilot import __version__
 from autopilot.control.rotation import quat_to_euler
 from autopilot.flight.manager import MAX_SPEED_M_S
 from autopilot.flight.mission import Limits, MissionServer
 from autopilot.flight.modes import PX4_MODES, REQUEST_OF_PX4, Mode, Request
-from autopilot.link.hil import BatteryReading, ned_to_geodetic
-from autopilot.link.udp import Endpoint, mavlink
 from autopilot.link.vehicle_signing import VehicleSigning
 from autopilot.parameters import ParameterStore
-from autopilot.params import Home
 from autopilot.supervisor import Event, Law
+from mavcontract import __version__
+from mavcontract.geodesy import ned_to_geodetic
+from mavcontract.hil import BatteryReading
+from mavcontract.modes import decode_custom_mode, encode_custom_mode
+from mavcontract.presets import Home
+from mavcontract.streams import LAW_CODES, SUPERVISOR_VECT, event_text
+from mavcontract.udp import Endpoint, mavlink
 
-__all__ = ["GcsLink", "Snapshot", "event_text"]
+__all__ = ["GcsLink", "Snapshot"]
 
 M = mavlink
 CAPABILITIES = (
@@ -102,8 +105,6 @@ DEFAULT_INTERVALS = {
 #: POSITION_TARGET_LOCAL_NED type_mask: no "ignore" bit and FORCE_SET clear, i.e. position,
 #: velocity, acceleration (not force), yaw and yaw rate are all valid
 TARGET_TYPE_MASK = 0
-#: DEBUG_VECT name of the per-step supervisor indices (P, Psi, flight time)
-SUPERVISOR_VECT = "SUP"
 SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO
     | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -143,11 +144,6 @@ class Snapshot:
     energy_j: float = 0.0  # rotor energy since arming [J]
     prearm_ok: bool = False
     battery: BatteryReading | None = None
-
-
-def event_text(e: Event) -> str:
-    """The STATUSTEXT of a supervisor event (50 characters at most)."""
-    return f"{e.kind} t={e.t:.2f}s P={e.p:.3g} Psi={e.psi:.2f} {e.law.value}"[:50]
 
 
 class GcsLink:
@@ -204,12 +200,12 @@ class GcsLink:
 
     def custom_mode(self, snap: Snapshot | None) -> int:
         if snap is None:
-            main, sub = PX4_MODES[Mode.STANDBY]
+            mode = PX4_MODES[Mode.STANDBY]
         elif snap.mode is Mode.REFERENCE and snap.done:
-            main, sub = PX4_MODES[Mode.HOLD]
+            mode = PX4_MODES[Mode.HOLD]
         else:
-            main, sub = PX4_MODES[snap.mode]
-        return main << 16 | sub << 24
+            mode = PX4_MODES[snap.mode]
+        return encode_custom_mode(mode)
 
     # -- periodic ---------------------------------------------------------------
     def heartbeat(self) -> None:
@@ -245,7 +241,7 @@ class GcsLink:
         mav = self.endpoints[0].mav if self.endpoints else M.MAVLink(None)
         ms = self._boot_ms(s.t)
         if msg_id == M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
-            values = (("P", s.p), ("Psi", s.psi), ("law", float(s.law is Law.GEOMETRIC)),
+            values = (("P", s.p), ("Psi", s.psi), ("law", LAW_CODES[s.law]),
                       ("tier", float(s.tier)), ("E_J", s.energy_j))  # fmt: skip
             return [mav.named_value_float_encode(ms, name.encode(), float(v)) for name, v in values]
         if msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
@@ -341,7 +337,7 @@ class GcsLink:
 
     def event(self, e: Event) -> None:
         """A STATUSTEXT (severity NOTICE) for a supervisor event."""
-        text = event_text(e)
+        text = event_text(e.kind, e.t, e.p, e.psi, e.law)
         sev = M.MAV_SEVERITY_WARNING if e.kind == "warning" else M.MAV_SEVERITY_NOTICE
         self.say(text, sev)
 
@@ -401,8 +397,7 @@ class GcsLink:
         elif kind.startswith("MISSION_"):
             self._mission(ep, m, kind)
         elif kind == "SET_MODE":
-            mode = int(m.custom_mode)
-            req = REQUEST_OF_PX4.get(((mode >> 16) & 0xFF, (mode >> 24) & 0xFF))
+            req = REQUEST_OF_PX4.get(decode_custom_mode(int(m.custom_mode)))
             if req is not None:
                 self.mode_requests.append((req, ep))
         elif kind == "HEARTBEAT" and m.type == M.MAV_TYPE_GCS:

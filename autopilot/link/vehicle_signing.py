@@ -5,7 +5,7 @@ or installed by a ground station (SETUP_SIGNING, as ``gcs signing setup``
 sends it), or one was installed before and kept in the state directory
 (``STATE/signing_key``, owner-only). When on, it applies to every
 ground-station link, each with its own link id, streams and counts
-(:class:`autopilot.link.signing.LinkSigning`); the sim link is never signed.
+(:class:`mavcontract.signing.LinkSigning`); the sim link is never signed.
 
 While signing is off, anyone on a ground-station link can install a key
 (trust on first use, as over a cable); once it is on, only a SETUP_SIGNING
@@ -25,8 +25,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from autopilot.link.signing import LinkSigning, SigningError, fingerprint, read_key, write_key
-from autopilot.link.udp import Endpoint
+from mavcontract.signing import LinkSigning, SigningError, fingerprint, read_key, write_key
+from mavcontract.udp import Endpoint
 
 __all__ = ["SAVE_S", "SigningError", "VehicleSigning"]
 

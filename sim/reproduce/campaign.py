@@ -29,9 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from autopilot.params import get_preset
 from autopilot.supervisor import Variant
-from autopilot.trajectory import make_trajectory
+from mavcontract.presets import get_preset
+from mavcontract.trajectory import make_trajectory
 from sim.reproduce.definitions import critical_intervals, judge
 from sim.reproduce.noise import TABLE9_NOISE
 

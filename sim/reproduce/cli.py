@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
-from autopilot.params import PRESETS
+from mavcontract.presets import PRESETS
 
 if TYPE_CHECKING:
     from sim.reproduce.campaign import FlightSpec

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from autopilot.supervisor import P_WARNING
-from autopilot.trajectory import Trajectory
+from mavcontract.trajectory import Trajectory
 
 __all__ = [
     "CRITICAL_RATE_RAD_S",

@@ -19,9 +19,9 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from autopilot.control.rotation import quat_to_euler  # noqa: E402
-from autopilot.params import get_preset  # noqa: E402
 from autopilot.supervisor import ProactiveIndex  # noqa: E402
-from autopilot.trajectory import make_trajectory  # noqa: E402
+from mavcontract.presets import get_preset  # noqa: E402
+from mavcontract.trajectory import make_trajectory  # noqa: E402
 from sim.reproduce import paper  # noqa: E402
 from sim.reproduce.definitions import critical_intervals  # noqa: E402
 from sim.reproduce.store import Trace, load_rows, load_traces  # noqa: E402

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autopilot.control.types import Reference
+from mavcontract.trajectory.reference import Reference
 
 __all__ = ["ReferenceGrid", "Trajectory", "enu_to_ned"]
 

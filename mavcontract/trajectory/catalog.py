@@ -27,9 +27,9 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from autopilot.trajectory.base import Trajectory
-from autopilot.trajectory.paths import Piecewise, ProfilePath, SinusoidAxis, SinusoidPath
-from autopilot.trajectory.profiles import Blend, Integral, Step
+from mavcontract.trajectory.base import Trajectory
+from mavcontract.trajectory.paths import Piecewise, ProfilePath, SinusoidAxis, SinusoidPath
+from mavcontract.trajectory.profiles import Blend, Integral, Step
 
 __all__ = ["TRAJECTORIES", "make_trajectory"]
 

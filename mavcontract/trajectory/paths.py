@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autopilot.trajectory.base import Kinematics, Trajectory
-from autopilot.trajectory.profiles import Blend, Integral
+from mavcontract.trajectory.base import Kinematics, Trajectory
+from mavcontract.trajectory.profiles import Blend, Integral
 
 __all__ = ["Piecewise", "ProfilePath", "SinusoidAxis", "SinusoidPath"]
 

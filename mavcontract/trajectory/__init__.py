@@ -1,6 +1,6 @@
 """References for the laws: the paper's T1-T4, Table 9, feasible variants."""
 
-from autopilot.trajectory.base import ReferenceGrid, Trajectory
-from autopilot.trajectory.catalog import TRAJECTORIES, make_trajectory
+from mavcontract.trajectory.base import ReferenceGrid, Trajectory
+from mavcontract.trajectory.catalog import TRAJECTORIES, make_trajectory
 
 __all__ = ["TRAJECTORIES", "ReferenceGrid", "Trajectory", "make_trajectory"]

@@ -1,8 +1,9 @@
 """``autopilot``: the flight controller's command line.
 
-``autopilot presets`` prints every parameter of a preset with unit, range and
-source; ``autopilot serve`` is the flight-controller process (HIL lockstep
-with the vehicle, MAVLink to ground stations).
+``autopilot presets`` prints every value of a preset with unit, range,
+MAVLink name (the ground-station parameters) and source; ``autopilot serve``
+is the flight-controller process (HIL lockstep with the vehicle, MAVLink to
+ground stations).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from pathlib import Path
 import click
 
 from mavcontract import __version__
-from mavcontract.presets import NOISE_PRESETS, PRESETS, Home, get_preset, spec_of
+from mavcontract.presets import NOISE_PRESETS, PARAMETERS, PRESETS, Home, get_preset, spec_of
 from mavcontract.process import SPEED, HomeType, install_signal_stop, run_cli
 from mavcontract.streams import Variant
 from mavcontract.trajectory import TRAJECTORIES
@@ -34,23 +35,46 @@ def cli() -> None:
     default="paper",
     show_default=True,
 )
-def presets(preset: str) -> None:
-    """Print every parameter of PRESET: value, unit, range, source.
+@click.option(
+    "--params",
+    "gcs_only",
+    is_flag=True,
+    help="Only the ground-station parameters, in PARAM_VALUE index order, with their "
+    "MAVLink type and description.",
+)
+def presets(preset: str, gcs_only: bool) -> None:
+    """Print every value of PRESET: unit, range, MAVLink name (ground-station parameters), source.
 
     \b
     Example:
       autopilot presets --preset tuned
+      autopilot presets --params
     """
     p = get_preset(preset.lower())
-    click.echo(f"preset {p.name}")
-    for group in (p.vehicle, p.euler, p.geometric, p.supervisor, p.sim, p.offsets, p.battery):
-        click.echo(f"[{type(group).__name__}]")
+    if gcs_only:
+        click.echo(f"preset {p.name}: {len(PARAMETERS)} ground-station parameters")
+        for i, d in enumerate(PARAMETERS):
+            value = getattr(getattr(p, d.group), d.field)
+            kind = "INT32" if d.integer else "REAL32"
+            rng = f"[{d.lo:g}, {d.hi:g}]"
+            click.echo(f"{i:>3} {d.name:<16} {kind:<6} {float(value):>10g} {d.unit:<14} "
+                       f"{rng:<14} {d.description}")  # fmt: skip
+        return
+    click.echo(f"preset {p.name} ({len(PARAMETERS)} of its values are ground-station "
+               f"parameters: MAVLink name in the fifth column)")  # fmt: skip
+    for g in dataclasses.fields(p):
+        group = getattr(p, g.name)
+        if not dataclasses.is_dataclass(group):
+            continue
+        click.echo(f"[{type(group).__name__}] {g.name}")
         for f in dataclasses.fields(group):
             meta = spec_of(group, f.name)
-            click.echo(
-                f"  {f.name:<20} {getattr(group, f.name)!s:>10} {meta['unit']:<14} "
-                f"[{meta['min']}, {meta['max']}]  {meta['source']}"
-            )
+            value = getattr(group, f.name)
+            shown = str(int(value)) if isinstance(value, int) and not isinstance(value, bool) \
+                else str(value)  # fmt: skip
+            rng = f"[{meta['min']}, {meta['max']}]"
+            click.echo(f"  {f.name:<20} {shown:>10} {meta['unit']:<14} {rng:<16} "
+                       f"{meta['param'] or '-':<16} {meta['source']}")  # fmt: skip
 
 
 @cli.command()

@@ -25,7 +25,6 @@ from autopilot.controller import FlightController, StepResult
 from autopilot.estimation.estimator import Estimator, Measurement
 from autopilot.flight.manager import FlightManager, StepReport
 from autopilot.flight.modes import MODE_OF_REQUEST, Mode, Request
-from autopilot.parameters import MISSION_SPEED_M_S, TAKEOFF_ALT_M
 from autopilot.supervisor import Law, Variant
 from mavcontract.presets import NOISE_PRESETS, Preset, SensorParams
 from mavcontract.trajectory import Trajectory
@@ -86,7 +85,8 @@ class Autopilot:
             lateral = math.sqrt(
                 max(veh.max_total_thrust_n**2 / veh.mass_kg**2 - veh.gravity_m_s2**2, 1.0)
             )
-            self.manager = FlightManager(TAKEOFF_ALT_M, MISSION_SPEED_M_S, 0.5 * lateral)
+            mis = preset.mission
+            self.manager = FlightManager(mis.takeoff_alt_m, mis.speed_m_s, 0.5 * lateral)
         else:
             self._ref_duration = trajectory.duration_s
             seconds = trajectory.duration_s if duration_s is None else duration_s
@@ -167,6 +167,8 @@ class Autopilot:
         """New gains, thresholds or rule (from the parameter protocol), next step on."""
         self.preset = preset
         self.controller.retune(preset, variant)
+        if self.manager is not None:
+            self.manager.takeoff_alt_m = preset.mission.takeoff_alt_m
 
     # -- the step ------------------------------------------------------------
     def flight_step(self, t: float) -> int:

@@ -16,7 +16,7 @@ What it reads (see ``autopilot.link.gcs`` for what our vehicle streams):
   ``P``, ``Psi``, ``law`` (10 Hz); DEBUG_VECT ``SUP``: P, Psi and the
   supervisor's flight time on every control step (``gcs replay --what-if``);
 - PARAM_VALUE of the supervisor parameters (``SW_*``), if the log holds them
-  (raw: integers travel bytewise, ``ParameterStore.decode`` reads them).
+  (raw: integers travel bytewise, ``mavcontract.presets.ParamSpec.decode`` reads them).
 
 Anything a log lacks (a MAVProxy or QGC log of another vehicle) is ``None``:
 printed as "not in log", ``null`` in JSON.

@@ -26,16 +26,19 @@ import difflib
 import math
 import re
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from gcs.flightlog import FlightRecord, event_line, shown
-from mavcontract.presets import SupervisorParams, get_preset, spec_of
+from mavcontract.presets import (
+    PARAMETERS,
+    PARAMETERS_BY_NAME,
+    SupervisorParams,
+    get_preset,
+    spec_of,
+)
 from mavcontract.streams import VARIANTS, Variant, event_text
-
-if TYPE_CHECKING:
-    from autopilot.parameters import ParameterStore
 
 __all__ = [
     "NotInLogError",
@@ -69,15 +72,17 @@ class NotInLogError(RuntimeError):
 
 def supervisor_param_names() -> dict[str, str]:
     """GCS parameter name (SW_P_TH...) -> SupervisorParams field, for our supervisor."""
-    store = _store()
-    return {d.name: d.field for d in store.defs if d.group == "supervisor"}
+    return {d.name: d.field for d in PARAMETERS if d.group == "supervisor"}
 
 
-def _store() -> ParameterStore:
-    """The autopilot's parameter table (what-if only: it re-runs autopilot code here)."""
-    from autopilot.parameters import ParameterStore
-
-    return ParameterStore(get_preset("paper"), Variant.DUAL, None)
+def _logged(record: FlightRecord, name: str) -> float | None:
+    """The value of parameter ``name`` in the log's PARAM_VALUE, if there and of its type."""
+    if name not in record.params:
+        return None
+    try:
+        return PARAMETERS_BY_NAME[name].decode(*record.params[name])
+    except ValueError:  # another vehicle's parameter of that name, of another type
+        return None
 
 
 def read_tlog(path: Path) -> FlightRecord:
@@ -118,18 +123,17 @@ def logged_params(record: FlightRecord) -> tuple[SupervisorParams, Variant, bool
     log (PARAM_VALUE SW_*, which ``gcs fly`` reads into its tlog) rather than from the
     defaults (paper preset, switched rule)."""
     preset = get_preset("paper")
-    store = _store()
     names = supervisor_param_names()
     found: dict[str, Any] = {}
-    for name, (raw, param_type) in record.params.items():
-        if names.get(name) in THRESHOLDS:
+    for name in record.params:
+        value = _logged(record, name) if names.get(name) in THRESHOLDS else None
+        if value is not None:
             # PARAM_VALUE is float32: 7 significant digits give back the value that was set
-            found[names[name]] = float(f"{store.decode(name, raw, param_type):.7g}")
+            found[names[name]] = float(f"{value:.7g}")
     variant = Variant.DUAL
-    if "SW_VARIANT" in record.params:
-        index = store.decode("SW_VARIANT", *record.params["SW_VARIANT"])
-        if index == int(index) and 0 <= index < len(VARIANTS):
-            variant = VARIANTS[int(index)]
+    index = _logged(record, "SW_VARIANT")
+    if index is not None and index == int(index) and 0 <= index < len(VARIANTS):
+        variant = VARIANTS[int(index)]
     prm = dataclasses.replace(preset.supervisor, **found) if found else preset.supervisor
     return prm, variant, bool(found)
 

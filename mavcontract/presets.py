@@ -3,7 +3,12 @@
 Each value is a dataclass field with metadata: unit, allowed range and source
 (a table or section of Peng et al. 2025, "Appl. Sci. 15, 11217", or "ours"
 with the reason). Code reads values from a :class:`Preset`; nothing else in the
-project repeats a constant. Two presets exist:
+project repeats a constant. A field a ground station may read and set also
+carries its MAVLink parameter name (PX4-like, at most 16 characters) and a
+one-line description: :data:`PARAMETERS` is generated from them, and is the
+parameter list the autopilot serves (PARAM_VALUE index order, wire type),
+``autopilot presets`` prints and the ground tools read the names from. Two
+presets exist:
 
 - ``paper``: the paper's values read literally. Where the paper's equations
   fix a unit we follow them: its Euler position loop (Sec. 2.2, phi_des =
@@ -21,35 +26,61 @@ The frames are NED (world) and FRD (body), SI units throughout.
 from __future__ import annotations
 
 import dataclasses
+import enum
+import struct
 from dataclasses import dataclass, field
 from typing import Any
 
+from mavcontract.streams import VARIANTS, Variant
+
 __all__ = [
-    "PRESETS",
+    "MAV_PARAM_TYPE_INT32",
+    "MAV_PARAM_TYPE_REAL32",
     "NOISE_PRESETS",
+    "PARAMETERS",
+    "PARAMETERS_BY_NAME",
+    "PRESETS",
+    "PRESET_NAMES",
     "BatteryParams",
     "EstimatorParams",
     "EulerGains",
+    "FailsafeAction",
     "GeometricGains",
     "Home",
     "InitialOffsets",
+    "MissionParams",
+    "ParamSpec",
     "Preset",
+    "SafetyParams",
     "SensorParams",
     "SimParams",
     "SupervisorParams",
+    "SystemParams",
     "VehicleParams",
     "get_preset",
     "spec_of",
 ]
 
+#: the presets, in the order of their SYS_PRESET value
+PRESET_NAMES = ("paper", "tuned")
 
-def _spec(default: Any, unit: str, lo: float, hi: float, source: str) -> Any:
-    """A dataclass field carrying its unit, range and source as metadata."""
-    return field(default=default, metadata={"unit": unit, "min": lo, "max": hi, "source": source})
+
+def _spec(
+    default: Any, unit: str, lo: float, hi: float, source: str,
+    param: str | None = None, text: str = "",
+) -> Any:  # fmt: skip
+    """A dataclass field carrying its unit, range and source as metadata; ``param`` is
+    its MAVLink parameter name (at most 16 characters) if a ground station may read and
+    set it, and ``text`` then says what it does (what QGC shows beside the value)."""
+    assert param is None or (len(param) <= 16 and text), param
+    meta = {"unit": unit, "min": lo, "max": hi, "source": source, "param": param,
+            "description": text}  # fmt: skip
+    return field(default=default, metadata=meta)
 
 
 def spec_of(obj: Any, name: str) -> dict[str, Any]:
-    """Metadata (unit, min, max, source) of field ``name`` of a params dataclass."""
+    """Metadata (unit, min, max, source, param, description) of field ``name`` of a
+    params dataclass (``param`` None: not a ground-station parameter)."""
     for f in dataclasses.fields(obj):
         if f.name == name:
             return dict(f.metadata)
@@ -91,20 +122,30 @@ class EulerGains:
     with F ~ m g), attitude gains per unit inertia (M = J (kp e + kd de)).
     """
 
-    kp_xy: float = _spec(2.5, "1/s^2", 0.0, 100.0, "Sec. 3.2")
-    kp_z: float = _spec(3.0, "1/s^2", 0.0, 100.0, "Sec. 3.2")
-    kd_xy: float = _spec(0.8, "1/s", 0.0, 100.0, "Sec. 3.2")
-    kd_z: float = _spec(1.0, "1/s", 0.0, 100.0, "Sec. 3.2")
-    kp_att: float = _spec(
-        100.0, "1/s^2", 0.0, 2000.0, "ours: not given; omega_n 10 rad/s, like k_R / J_x"
-    )
-    kd_att: float = _spec(20.0, "1/s", 0.0, 200.0, "ours: damping 1.0")
-    kp_yaw: float = _spec(25.0, "1/s^2", 0.0, 2000.0, "ours: omega_n 5 rad/s")
-    kd_yaw: float = _spec(10.0, "1/s", 0.0, 200.0, "ours: damping 1.0")
-    max_tilt_rad: float = _spec(0.785, "rad", 0.05, 1.5, "ours: 45 deg set-point limit")
-    tilt_compensation: bool = _spec(
-        False, "bool", 0, 1, "Sec. 2.2 uses F = m g + ... (no 1/cos tilt term)"
-    )
+    # fmt: off
+    kp_xy: float = _spec(2.5, "1/s^2", 0.0, 100.0, "Sec. 3.2",
+                         "EUL_KP_XY", "Euler law: horizontal position gain")
+    kp_z: float = _spec(3.0, "1/s^2", 0.0, 100.0, "Sec. 3.2",
+                        "EUL_KP_Z", "Euler law: vertical position gain")
+    kd_xy: float = _spec(0.8, "1/s", 0.0, 100.0, "Sec. 3.2",
+                         "EUL_KD_XY", "Euler law: horizontal velocity gain")
+    kd_z: float = _spec(1.0, "1/s", 0.0, 100.0, "Sec. 3.2",
+                        "EUL_KD_Z", "Euler law: vertical velocity gain")
+    kp_att: float = _spec(100.0, "1/s^2", 0.0, 2000.0,
+                          "ours: not given; omega_n 10 rad/s, like k_R / J_x",
+                          "EUL_KP_ATT", "Euler law: roll/pitch angle gain (per inertia)")
+    kd_att: float = _spec(20.0, "1/s", 0.0, 200.0, "ours: damping 1.0",
+                          "EUL_KD_ATT", "Euler law: roll/pitch rate gain (per inertia)")
+    kp_yaw: float = _spec(25.0, "1/s^2", 0.0, 2000.0, "ours: omega_n 5 rad/s",
+                          "EUL_KP_YAW", "Euler law: yaw angle gain (per inertia)")
+    kd_yaw: float = _spec(10.0, "1/s", 0.0, 200.0, "ours: damping 1.0",
+                          "EUL_KD_YAW", "Euler law: yaw rate gain (per inertia)")
+    max_tilt_rad: float = _spec(0.785, "rad", 0.05, 1.5, "ours: 45 deg set-point limit",
+                                "EUL_TILT_MAX", "Euler law: largest roll/pitch set-point")
+    tilt_compensation: bool = _spec(False, "bool", 0, 1,
+                                    "Sec. 2.2 uses F = m g + ... (no 1/cos tilt term)",
+                                    "EUL_TILT_CMP", "Euler law: 1 divides thrust by cos(tilt)")
+    # fmt: on
 
 
 @dataclass(frozen=True)
@@ -116,29 +157,48 @@ class GeometricGains:
     k_R [N m/rad] and k_omega [N m s/rad] are torque gains in both cases.
     """
 
-    kx: float = _spec(5.0, "N/m or 1/s^2", 0.0, 1000.0, "Sec. 3.2")
-    kv: float = _spec(3.0, "N s/m or 1/s", 0.0, 1000.0, "Sec. 3.2")
-    kr: float = _spec(10.0, "N m/rad", 0.0, 1000.0, "Sec. 3.2")
-    kw: float = _spec(2.0, "N m s/rad", 0.0, 1000.0, "Sec. 3.2")
-    per_unit_mass: bool = _spec(False, "bool", 0, 1, "Eq. 21 reads k_x e_x as a force")
+    # fmt: off
+    kx: float = _spec(5.0, "N/m or 1/s^2", 0.0, 1000.0, "Sec. 3.2",
+                      "GEO_KX", "SE(3) law: position gain k_x")
+    kv: float = _spec(3.0, "N s/m or 1/s", 0.0, 1000.0, "Sec. 3.2",
+                      "GEO_KV", "SE(3) law: velocity gain k_v")
+    kr: float = _spec(10.0, "N m/rad", 0.0, 1000.0, "Sec. 3.2",
+                      "GEO_KR", "SE(3) law: attitude gain k_R")
+    kw: float = _spec(2.0, "N m s/rad", 0.0, 1000.0, "Sec. 3.2",
+                      "GEO_KW", "SE(3) law: angular rate gain k_omega")
+    per_unit_mass: bool = _spec(False, "bool", 0, 1, "Eq. 21 reads k_x e_x as a force",
+                                "GEO_PER_MASS", "SE(3) law: 1 multiplies k_x, k_v by the mass")
+    # fmt: on
 
 
 @dataclass(frozen=True)
 class SupervisorParams:
     """Dual-threshold supervisor (Sec. 2.4, 3.1; Eq. 27-41)."""
 
-    p_th: float = _spec(0.65, "-", 0.0, 5.0, "Sec. 3.1, Table 6")
-    hysteresis: float = _spec(0.8, "-", 0.0, 1.0, "Eq. 41: back when P < 0.8 P_th")
-    psi_medium: float = _spec(0.4, "-", 0.0, 5.0, "Table 4")
-    psi_high: float = _spec(0.6, "-", 0.0, 5.0, "Table 4")
-    decay_lambda: float = _spec(0.1, "1/s", 0.0, 10.0, "Eq. 39")
-    window_n: int = _spec(20, "samples", 1, 1000, "Eq. 37: N_w = 20 (T_w = 0.2 s)")
-    jerk_limit_m_s3: float = _spec(15.0, "m/s^3", 0.1, 1000.0, "Eq. 37: j_lim = 15")
-    weight_curvature: float = _spec(0.7, "-", 0.0, 1.0, "Eq. 38")
-    weight_jerk: float = _spec(0.3, "-", 0.0, 1.0, "Eq. 38")
+    # fmt: off
+    p_th: float = _spec(0.65, "-", 0.0, 5.0, "Sec. 3.1, Table 6",
+                        "SW_P_TH", "switch: proactive index threshold P_th")
+    hysteresis: float = _spec(0.8, "-", 0.0, 1.0, "Eq. 41: back when P < 0.8 P_th",
+                              "SW_HYST", "switch back when P < SW_HYST * P_th")
+    psi_medium: float = _spec(0.4, "-", 0.0, 5.0, "Table 4",
+                              "SW_PSI_MED", "attitude index: medium tier from here")
+    psi_high: float = _spec(0.6, "-", 0.0, 5.0, "Table 4",
+                            "SW_PSI_HIGH", "attitude index: high tier from here")
+    decay_lambda: float = _spec(0.1, "1/s", 0.0, 10.0, "Eq. 39",
+                                "SW_LAMBDA", "attitude index: decay rate of beta(t)")
+    window_n: int = _spec(20, "samples", 1, 1000, "Eq. 37: N_w = 20 (T_w = 0.2 s)",
+                          "SW_NW", "jerk index: window length N_w")
+    jerk_limit_m_s3: float = _spec(15.0, "m/s^3", 0.1, 1000.0, "Eq. 37: j_lim = 15",
+                                   "SW_JLIM", "jerk index: jerk limit j_lim")
+    weight_curvature: float = _spec(0.7, "-", 0.0, 1.0, "Eq. 38",
+                                    "SW_W_KAPPA", "proactive index: curvature weight")
+    weight_jerk: float = _spec(0.3, "-", 0.0, 1.0, "Eq. 38",
+                               "SW_W_JERK", "proactive index: jerk weight")
     warning_rearm_s: float = _spec(
-        1.0, "s", 0.0, 60.0, "ours: a warning repeats only after its cause was absent this long"
+        1.0, "s", 0.0, 60.0, "ours: a warning repeats only after its cause was absent this long",
+        "SW_REARM", "a warning repeats after its cause was gone this long",
     )
+    # fmt: on
     min_speed_m_s: float = _spec(
         1e-3, "m/s", 1e-9, 1.0, "ours: |v_d| floor in kappa_bar = |v x a| / (|v| g)"
     )
@@ -215,9 +275,12 @@ class EstimatorParams:
     init_yaw_sigma_rad: float = _spec(
         0.002, "rad", 1e-5, 3.2, "ours: floor of the yaw sigma the alignment computes"
     )
+    # fmt: off
     unhealthy_ratio: float = _spec(
-        1.0, "-", 0.1, 100.0, "ours: innovation test ratio (d^2 / gate) deemed a failure"
+        1.0, "-", 0.1, 100.0, "ours: innovation test ratio (d^2 / gate) deemed a failure",
+        "FS_EKF_RATIO", "innovation test ratio over which the estimator is unhealthy",
     )
+    # fmt: on
     converged_att_sigma_rad: float = _spec(
         0.035, "rad", 1e-4, 1.0, "ours: attitude sigma under which the filter is converged"
     )
@@ -247,6 +310,110 @@ class BatteryParams:
     avionics_w: float = _spec(10.0, "W", 0.0, 500.0, "ours: flight controller, radios, GPS")
 
 
+class FailsafeAction(enum.IntEnum):
+    """What a failsafe does: the value of every ``*_ACT`` and ``GF_ACTION`` parameter.
+
+    Ranked by severity; the codes 1-3 are PX4's NAV_DLL_ACT codes (hold, return,
+    land), 0 only warns (PX4: disabled).
+    """
+
+    WARN = 0
+    HOLD = 1
+    RTL = 2
+    LAND = 3
+
+    @property
+    def label(self) -> str:
+        """The word a failsafe STATUSTEXT uses for it."""
+        return ("warn", "hold", "return", "land")[self.value]
+
+
+_ACT = ", ".join(f"{a.value} {a.label}" for a in FailsafeAction)
+
+
+@dataclass(frozen=True)
+class SystemParams:
+    """Which preset's gains and which switching rule fly, and what QGC reads of the airframe."""
+
+    # fmt: off
+    preset: int = _spec(0, "-", 0, len(PRESET_NAMES) - 1, "ours", "SYS_PRESET",
+                        ", ".join(f"{i} {n}" for i, n in enumerate(PRESET_NAMES))
+                        + ": reloads every gain")
+    variant: int = _spec(VARIANTS.index(Variant.DUAL), "-", 0, len(VARIANTS) - 1,
+                         "ours: the paper's dual-threshold rule by default", "SW_VARIANT",
+                         "rule: " + ", ".join(f"{i} {v.value}" for i, v in enumerate(VARIANTS)))
+    autostart: int = _spec(0, "-", 0, 0, "PX4 name: the airframe id ground stations read",
+                           "SYS_AUTOSTART", "PX4 airframe id QGC reads; fixed 0 (SITL quadrotor)")
+    # fmt: on
+
+    @property
+    def rule(self) -> Variant:
+        """The switching rule ``variant`` names."""
+        return VARIANTS[self.variant]
+
+
+@dataclass(frozen=True)
+class MissionParams:
+    """Takeoff and missions: the takeoff altitude, the speed of a mission, and the distance
+    limits every upload (and the pre-arm check) holds a mission to; 0 turns a limit off."""
+
+    # fmt: off
+    takeoff_alt_m: float = _spec(2.5, "m", 0.5, 100.0, "PX4 name and default",
+                                 "MIS_TAKEOFF_ALT", "takeoff altitude above home")
+    speed_m_s: float = _spec(5.0, "m/s", 0.1, 20.0,
+                             "ours: a mission's speed until its first DO_CHANGE_SPEED")
+    dist_first_m: float = _spec(900.0, "m", 0.0, 1e5, "PX4 name; ours: 900 m",
+                                "MIS_DIST_1WP", "mission: max distance home to first item; 0 off")
+    dist_between_m: float = _spec(900.0, "m", 0.0, 1e5, "PX4 name; ours: 900 m",
+                                  "MIS_DIST_WPS", "mission: max distance between items; 0 off")
+    # fmt: on
+
+
+@dataclass(frozen=True)
+class SafetyParams:
+    """Pre-flight auto-disarm and the failsafes (GCS link, sensor link, estimator,
+    geofence, battery). Times are sim seconds, so they scale with the lockstep
+    speed-up; actions are :class:`FailsafeAction` codes; battery levels are charge
+    fractions. The estimator's own limit is ``EstimatorParams.unhealthy_ratio``."""
+
+    # fmt: off
+    disarm_preflight_s: float = _spec(
+        10.0, "s", 0.0, 300.0, "PX4 name and default",
+        "COM_DISARM_PRFLT", "no takeoff this long after arming: disarm; 0 off")
+    dl_loss_s: float = _spec(10.0, "s", 1.0, 300.0, "PX4 name and default",
+                             "COM_DL_LOSS_T", "GCS heartbeat silence that is a link loss")
+    dl_action: FailsafeAction = _spec(
+        FailsafeAction.RTL, "-", 0, 3, "PX4 name; ours: return (PX4: off)",
+        "NAV_DLL_ACT", f"GCS link loss action (PX4: 0 off): {_ACT}")
+    sensor_loss_s: float = _spec(1.0, "s", 0.1, 60.0, "ours", "FS_SENS_LOSS_T",
+                                 "no HIL_SENSOR this long: sensor link loss")
+    sensor_action: FailsafeAction = _spec(FailsafeAction.LAND, "-", 0, 3, "ours",
+                                          "FS_SENS_ACT", f"sensor link loss action: {_ACT}")
+    ekf_fail_s: float = _spec(1.0, "s", 0.1, 60.0, "ours", "FS_EKF_T",
+                              "innovation ratio over FS_EKF_RATIO this long: failure")
+    ekf_action: FailsafeAction = _spec(FailsafeAction.LAND, "-", 0, 3, "ours",
+                                       "FS_EKF_ACT", f"estimator failure action: {_ACT}")
+    fence_hor_m: float = _spec(
+        1000.0, "m", 0.0, 1e5, "PX4 name; ours: 1 km (PX4: off)",
+        "GF_MAX_HOR_DIST", "geofence: horizontal distance from home; 0 off")
+    fence_ver_m: float = _spec(
+        120.0, "m", 0.0, 1e4, "PX4 name; ours: 120 m (PX4: off)",
+        "GF_MAX_VER_DIST", "geofence: altitude above home; 0 off")
+    fence_action: FailsafeAction = _spec(
+        FailsafeAction.HOLD, "-", 0, 3, "PX4 name; codes ours (as NAV_DLL_ACT)",
+        "GF_ACTION", f"geofence breach action: {_ACT}")
+    bat_low: float = _spec(0.15, "-", 0.0, 0.5, "PX4 name and default",
+                           "BAT_LOW_THR", "battery fraction: warning (and no arming)")
+    bat_crit: float = _spec(0.07, "-", 0.0, 0.5, "PX4 name and default",
+                            "BAT_CRIT_THR", "battery fraction: COM_LOW_BAT_ACT")
+    bat_emergency: float = _spec(0.05, "-", 0.0, 0.5, "PX4 name and default",
+                                 "BAT_EMERGEN_THR", "battery fraction: land now")
+    bat_crit_action: FailsafeAction = _spec(
+        FailsafeAction.RTL, "-", 0, 3, "PX4 name; ours: return",
+        "COM_LOW_BAT_ACT", f"action at BAT_CRIT_THR: {_ACT}")
+    # fmt: on
+
+
 @dataclass(frozen=True)
 class Home:
     """Geodetic origin of the local NED frame (the SITL's home)."""
@@ -258,9 +425,15 @@ class Home:
 
 @dataclass(frozen=True)
 class Preset:
-    """Everything a flight needs, under one name."""
+    """Everything a flight needs, under one name.
+
+    ``system``, ``mission`` and ``safety`` are the vehicle's settings rather than
+    the preset's: setting SYS_PRESET (:meth:`switched_to`) reloads every other
+    group and keeps them.
+    """
 
     name: str
+    system: SystemParams
     vehicle: VehicleParams
     euler: EulerGains
     geometric: GeometricGains
@@ -269,11 +442,23 @@ class Preset:
     offsets: InitialOffsets
     sensors: SensorParams
     estimator: EstimatorParams
+    mission: MissionParams
+    safety: SafetyParams
     battery: BatteryParams = BatteryParams()
+
+    def switched_to(self, other: Preset) -> Preset:
+        """``other``'s gains, thresholds and models with this preset's rule, mission and
+        safety settings: what setting SYS_PRESET to ``other`` does."""
+        system = dataclasses.replace(self.system, preset=other.system.preset)
+        return dataclasses.replace(other, system=system, mission=self.mission,
+                                   safety=self.safety)  # fmt: skip
 
 
 _PAPER = Preset(
     name="paper",
+    system=SystemParams(),
+    mission=MissionParams(),
+    safety=SafetyParams(),
     vehicle=VehicleParams(),
     euler=EulerGains(),
     geometric=GeometricGains(),
@@ -292,6 +477,7 @@ _TUNED_KD = 4.0
 _TUNED = dataclasses.replace(
     _PAPER,
     name="tuned",
+    system=SystemParams(preset=PRESET_NAMES.index("tuned")),
     euler=dataclasses.replace(
         _PAPER.euler,
         kp_xy=_TUNED_KP,
@@ -304,6 +490,9 @@ _TUNED = dataclasses.replace(
 )
 
 PRESETS: dict[str, Preset] = {p.name: p for p in (_PAPER, _TUNED)}
+assert tuple(PRESETS) == PRESET_NAMES and all(
+    PRESET_NAMES[p.system.preset] == p.name for p in PRESETS.values()
+)
 
 #: sensor noise presets: realistic MEMS (default) and the paper's Sec. 3.1 figures
 NOISE_PRESETS: dict[str, SensorParams] = {
@@ -318,3 +507,79 @@ def get_preset(name: str) -> Preset:
         return PRESETS[name]
     except KeyError:
         raise KeyError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}") from None
+
+
+# -- the ground-station parameters ---------------------------------------------------
+#: MAV_PARAM_TYPE numbers (the MAVLink enum; this module imports no transport)
+MAV_PARAM_TYPE_INT32 = 6
+MAV_PARAM_TYPE_REAL32 = 9
+_TYPE_NAMES = {1: "UINT8", 2: "INT8", 3: "UINT16", 4: "INT16", 5: "UINT32", 6: "INT32",
+               7: "UINT64", 8: "INT64", 9: "REAL32", 10: "REAL64"}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter a ground station reads and sets, as its preset field declares it.
+
+    On the wire (MAVLink parameter protocol, PARAM_ENCODE_BYTEWISE) an ``integer``
+    one (int, bool or :class:`FailsafeAction` field) is MAV_PARAM_TYPE_INT32 with
+    its bytes in the float field, as PX4 sends it; the rest are REAL32.
+    """
+
+    name: str  # MAVLink param_id, at most 16 characters
+    group: str  # the Preset attribute holding it (``supervisor``...)
+    field: str  # the field of that group
+    integer: bool
+    default: float  # the field's declared default (the paper preset's value)
+    lo: float
+    hi: float
+    unit: str
+    source: str
+    description: str
+
+    @property
+    def wire_type(self) -> int:
+        """The MAV_PARAM_TYPE it travels as."""
+        return MAV_PARAM_TYPE_INT32 if self.integer else MAV_PARAM_TYPE_REAL32
+
+    def encode(self, value: float) -> float:
+        """The float field of a PARAM_VALUE carrying ``value`` (integers bytewise)."""
+        if self.integer:
+            return float(struct.unpack("<f", struct.pack("<i", int(value)))[0])
+        return float(value)
+
+    def decode(self, raw: float, param_type: int) -> float:
+        """The value a PARAM_SET or PARAM_VALUE of type ``param_type`` carries.
+
+        Raises ValueError if that is not this parameter's type (PX4 refuses such a set).
+        """
+        if param_type != self.wire_type:
+            sent = _TYPE_NAMES.get(param_type, f"type {param_type}")
+            raise ValueError(f"{self.name} is {_TYPE_NAMES[self.wire_type]}, sent as {sent}")
+        if self.integer:
+            return float(struct.unpack("<i", struct.pack("<f", raw))[0])
+        return float(raw)
+
+
+def _declared() -> tuple[ParamSpec, ...]:
+    """Every field with a MAVLink name, in Preset group order, then field order."""
+    out = []
+    for g in dataclasses.fields(Preset):
+        group = getattr(_PAPER, g.name)
+        if not dataclasses.is_dataclass(group):
+            continue
+        for f in dataclasses.fields(group):
+            m, default = f.metadata, f.default
+            if m["param"] is not None:
+                assert isinstance(default, (int, float)), f.name
+                out.append(ParamSpec(
+                    m["param"], g.name, f.name, isinstance(default, int), float(default),
+                    float(m["min"]), float(m["max"]), m["unit"], m["source"], m["description"],
+                ))  # fmt: skip
+    return tuple(out)
+
+
+#: every ground-station parameter, in PARAM_VALUE index order
+PARAMETERS: tuple[ParamSpec, ...] = _declared()
+PARAMETERS_BY_NAME: dict[str, ParamSpec] = {p.name: p for p in PARAMETERS}
+assert len(PARAMETERS_BY_NAME) == len(PARAMETERS), "a MAVLink name declared twice"

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 from autopilot.flight.modes import Mode, Request, next_mode
-from autopilot.parameters import SAFETY, ParameterStore
+from autopilot.parameters import ParameterStore
 from autopilot.safety.failsafe import RULES, Action, FailsafeMachine, Inputs
-from autopilot.safety.guard import GCS_WALL_FLOOR_S, SafetyGuard, gcs_silence, settings_of
+from autopilot.safety.guard import GCS_WALL_FLOOR_S, SafetyGuard, gcs_silence
 from autopilot.safety.prearm import CHECKS, ArmState, failures, first_failure
 from autopilot.supervisor import Variant
-from mavcontract.presets import BatteryParams, get_preset
+from mavcontract.presets import PARAMETERS, BatteryParams, SafetyParams, get_preset
 from sim.battery import Battery
 
 GOOD = ArmState(sensors_up=True, aligned=True, converged=True, worst_ratio=0.3, ratio_limit=1.0,
@@ -66,7 +66,7 @@ def test_first_failure_follows_table_order() -> None:
 # -- failsafes -------------------------------------------------------------------
 NOMINAL = Inputs(t=0.0, gcs_silent_s=0.5, sensors_silent_s=0.0, worst_ratio=0.2,
                  distance_m=10.0, altitude_m=5.0, battery=0.8)  # fmt: skip
-S = settings_of(ParameterStore(get_preset("paper"), Variant.DUAL))  # the defaults
+S = ParameterStore(get_preset("paper"), Variant.DUAL).preset  # the defaults
 
 # (message, rule, trigger inputs, delay [s], action, words, recovers)
 FAILSAFES = [
@@ -131,7 +131,8 @@ def test_estimator_blip_shorter_than_the_delay_does_not_trigger() -> None:
 
 def test_battery_levels_escalate_and_disabled_fence_never_triggers() -> None:
     fs = FailsafeMachine()
-    off = dataclasses.replace(S, gf_max_hor=0.0, gf_max_ver=0.0)
+    off = dataclasses.replace(S, safety=dataclasses.replace(S.safety, fence_hor_m=0.0,
+                                                            fence_ver_m=0.0))  # fmt: skip
     seen = []
     for k, level in enumerate([0.2, 0.14, 0.1, 0.069, 0.049, 0.0]):
         inp = dataclasses.replace(NOMINAL, t=float(k), battery=level, distance_m=1e5,
@@ -215,7 +216,7 @@ def test_guard_blocks_less_safe_requests_until_the_link_returns(guard: SafetyGua
 
 def test_guard_disarms_without_takeoff(guard: SafetyGuard) -> None:
     ap = _FakeAutopilot(Mode.STANDBY)
-    limit = SAFETY["COM_DISARM_PRFLT"][0]
+    limit = SafetyParams().disarm_preflight_s
     assert guard.step(ap, dataclasses.replace(NOMINAL, t=limit - 0.01)) == []
     assert ap.armed
     notices = guard.step(ap, dataclasses.replace(NOMINAL, t=limit))
@@ -224,9 +225,9 @@ def test_guard_disarms_without_takeoff(guard: SafetyGuard) -> None:
 
 def test_failsafe_parameters_are_px4_named_and_in_range() -> None:
     store = ParameterStore(get_preset("paper"), Variant.DUAL)
-    for name, (default, lo, hi, _unit, _text) in SAFETY.items():
-        assert len(name) <= 16
-        assert store.get(name) == default and lo <= default <= hi
+    for d in (d for d in PARAMETERS if d.group == "safety"):
+        assert len(d.name) <= 16
+        assert store.get(d.name) == d.default and d.lo <= d.default <= d.hi
     assert store.get("COM_DL_LOSS_T") == 10.0 and store.get("COM_DISARM_PRFLT") == 10.0
     assert (store.get("BAT_LOW_THR"), store.get("BAT_CRIT_THR"),
             store.get("BAT_EMERGEN_THR")) == (0.15, 0.07, 0.05)  # fmt: skip
@@ -291,9 +292,10 @@ def test_estimator_failsafe_on_the_real_ekf_after_a_gps_jump() -> None:
     assert [e[1] for e in events] == [True, False], events
     reaction = events[0][0] - t_jump
     gps_period = 1.0 / mems.gps_rate_hz
-    assert S.ekf_t <= reaction <= S.ekf_t + gps_period + ts, reaction
+    assert S.safety.ekf_fail_s <= reaction <= S.safety.ekf_fail_s + gps_period + ts, reaction
     assert events[1][0] >= t_back  # the first right fix passes the gate again
-    print(f"estimator failsafe {reaction:.2f} s after the GPS jump (FS_EKF_T {S.ekf_t:g} s)")
+    limit = S.safety.ekf_fail_s
+    print(f"estimator failsafe {reaction:.2f} s after the GPS jump (FS_EKF_T {limit:g} s)")
 
 
 def test_a_resent_step_does_not_fuse_its_gps_fix_twice() -> None:
@@ -324,7 +326,7 @@ def test_geofence_clears_only_a_margin_back_inside() -> None:
     from autopilot.safety.failsafe import FENCE_MARGIN_M
 
     fs = FailsafeMachine()
-    top = S.gf_max_ver
+    top = S.safety.fence_ver_m
 
     def at(t: float, alt: float) -> list[tuple[str, bool]]:
         inp = dataclasses.replace(NOMINAL, t=t, altitude_m=alt)  # type: ignore[arg-type]

@@ -466,15 +466,14 @@ class GcsLink:
                 self._param_value(ep, self.params.defs[m.param_index].name)
             return
         name = _param_name(m.param_id)
-        if name in self.params._by_name:
+        if name in self.params:
             self._param_value(ep, name)
 
     def _param_set(self, ep: Endpoint, m: Any) -> None:
         name = _param_name(m.param_id)
-        if name not in self.params._by_name:
+        if name not in self.params:
             return  # PX4 stays silent on unknown names; the client times out
-        value = self.params.decode(name, m.param_value, m.param_type)
-        reason = self.params.set(name, value)
+        reason = self.params.set_wire(name, m.param_value, m.param_type)
         self._param_value(ep, name)  # the new value, or the old one if refused
         if reason:
             self.say(f"param refused: {reason}", M.MAV_SEVERITY_WARNING)

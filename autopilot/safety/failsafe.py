@@ -2,9 +2,11 @@
 
 :class:`FailsafeMachine` is fed an :class:`Inputs` every control step (sim
 time, so every timeout scales with the lockstep speed-up) while the vehicle
-is armed in flight, and answers with the failsafes that triggered or cleared
-on that step. It does no I/O and changes no mode itself: the caller turns an
-action into a mode request, announces it and logs it.
+is armed in flight, with the current :class:`~mavcontract.presets.Preset`
+(its ``safety`` group and the estimator's ratio limit), and answers with the
+failsafes that triggered or cleared on that step. It does no I/O and changes
+no mode itself: the caller turns an action into a mode request, announces it
+and logs it.
 
 Rules latch while their condition holds; a rule with a ``recovered`` text
 reports its recovery (a GCS link regained), the battery rules stay latched
@@ -14,21 +16,14 @@ takes the vehicle to a less severe mode than the one it is in.
 
 from __future__ import annotations
 
-import enum
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-__all__ = ["RULES", "Action", "Change", "FailsafeMachine", "Inputs", "Rule", "Settings"]
+from mavcontract.presets import FailsafeAction as Action
+from mavcontract.presets import Preset
 
-
-class Action(enum.IntEnum):
-    """What a failsafe does (the values of every *_ACT parameter)."""
-
-    WARN = 0
-    HOLD = 1
-    RTL = 2
-    LAND = 3
+__all__ = ["RULES", "Action", "Change", "FailsafeMachine", "Inputs", "Rule"]
 
 
 @dataclass(frozen=True)
@@ -45,47 +40,27 @@ class Inputs:
 
 
 @dataclass(frozen=True)
-class Settings:
-    """The failsafe parameters (values and defaults: ``autopilot.parameters.SAFETY``;
-    built by :func:`autopilot.safety.guard.settings_of`)."""
-
-    dl_loss_t: float
-    dl_act: Action
-    sens_loss_t: float
-    sens_act: Action
-    ekf_ratio: float
-    ekf_t: float
-    ekf_act: Action
-    gf_max_hor: float
-    gf_max_ver: float
-    gf_act: Action
-    bat_low: float
-    bat_crit: float
-    bat_emergency: float
-    bat_crit_act: Action
-
-
-@dataclass(frozen=True)
 class Rule:
     """One failsafe: ``when`` holds for ``delay`` s -> ``action``; ``text`` says why."""
 
     name: str
-    when: Callable[[Inputs, Settings], bool]
-    delay: Callable[[Settings], float]
-    action: Callable[[Settings], Action]
-    text: Callable[[Inputs, Settings], str]
+    when: Callable[[Inputs, Preset], bool]
+    delay: Callable[[Preset], float]
+    action: Callable[[Preset], Action]
+    text: Callable[[Inputs, Preset], str]
     recovered: str  # said when the condition goes away; "" = latched until disarm
     #: when an active failsafe counts as gone (default: ``when`` no longer holds)
-    clear: Callable[[Inputs, Settings], bool] | None = None
+    clear: Callable[[Inputs, Preset], bool] | None = None
 
 
-def _battery_below(level: Callable[[Settings], float]) -> Callable[[Inputs, Settings], bool]:
-    return lambda i, s: i.battery is not None and math.isfinite(i.battery) and i.battery < level(s)
+def _battery_below(level: Callable[[Preset], float]) -> Callable[[Inputs, Preset], bool]:
+    return lambda i, p: i.battery is not None and math.isfinite(i.battery) and i.battery < level(p)
 
 
-def _fence(i: Inputs, s: Settings) -> bool:
-    return (s.gf_max_hor > 0 and i.distance_m > s.gf_max_hor) or (
-        s.gf_max_ver > 0 and i.altitude_m > s.gf_max_ver
+def _fence(i: Inputs, p: Preset) -> bool:
+    s = p.safety
+    return (s.fence_hor_m > 0 and i.distance_m > s.fence_hor_m) or (
+        s.fence_ver_m > 0 and i.altitude_m > s.fence_ver_m
     )
 
 
@@ -94,11 +69,11 @@ def _fence(i: Inputs, s: Settings) -> bool:
 FENCE_MARGIN_M = 1.0
 
 
-def _fence_cleared(i: Inputs, s: Settings) -> bool:
-    m = FENCE_MARGIN_M
+def _fence_cleared(i: Inputs, p: Preset) -> bool:
+    s, m = p.safety, FENCE_MARGIN_M
     return not (
-        (s.gf_max_hor > 0 and i.distance_m > s.gf_max_hor - m)
-        or (s.gf_max_ver > 0 and i.altitude_m > s.gf_max_ver - m)
+        (s.fence_hor_m > 0 and i.distance_m > s.fence_hor_m - m)
+        or (s.fence_ver_m > 0 and i.altitude_m > s.fence_ver_m - m)
     )
 
 
@@ -106,32 +81,33 @@ def _pct(i: Inputs) -> str:
     return f"{100 * (i.battery or 0.0):.0f} %"
 
 
-def _none(_s: Settings) -> float:
+def _none(_p: Preset) -> float:
     return 0.0
 
 
 RULES: tuple[Rule, ...] = (
     Rule("gcs_link",
-         lambda i, s: i.gcs_silent_s is not None and i.gcs_silent_s > s.dl_loss_t,
-         _none, lambda s: s.dl_act,
-         lambda i, s: f"GCS link lost ({i.gcs_silent_s or 0.0:.2f} s)", "GCS link regained"),
+         lambda i, p: i.gcs_silent_s is not None and i.gcs_silent_s > p.safety.dl_loss_s,
+         _none, lambda p: p.safety.dl_action,
+         lambda i, p: f"GCS link lost ({i.gcs_silent_s or 0.0:.2f} s)", "GCS link regained"),
     Rule("sensors",
-         lambda i, s: i.sensors_silent_s > s.sens_loss_t,
-         _none, lambda s: s.sens_act,
-         lambda i, s: f"sensor link lost ({i.sensors_silent_s:.2f} s)", "sensor link regained"),
+         lambda i, p: i.sensors_silent_s > p.safety.sensor_loss_s,
+         _none, lambda p: p.safety.sensor_action,
+         lambda i, p: f"sensor link lost ({i.sensors_silent_s:.2f} s)", "sensor link regained"),
     Rule("estimator",
-         lambda i, s: not math.isfinite(i.worst_ratio) or i.worst_ratio > s.ekf_ratio,
-         lambda s: s.ekf_t, lambda s: s.ekf_act,
-         lambda i, s: f"estimator failure (ratio {i.worst_ratio:.1f})", "estimator recovered"),
-    Rule("geofence", _fence, _none, lambda s: s.gf_act,
-         lambda i, s: f"geofence ({i.distance_m:.0f} m, up {i.altitude_m:.0f} m)", "in geofence",
+         lambda i, p: not math.isfinite(i.worst_ratio)
+         or i.worst_ratio > p.estimator.unhealthy_ratio,
+         lambda p: p.safety.ekf_fail_s, lambda p: p.safety.ekf_action,
+         lambda i, p: f"estimator failure (ratio {i.worst_ratio:.1f})", "estimator recovered"),
+    Rule("geofence", _fence, _none, lambda p: p.safety.fence_action,
+         lambda i, p: f"geofence ({i.distance_m:.0f} m, up {i.altitude_m:.0f} m)", "in geofence",
          _fence_cleared),
-    Rule("battery_low", _battery_below(lambda s: s.bat_low), _none, lambda s: Action.WARN,
-         lambda i, s: f"battery low {_pct(i)}", ""),
-    Rule("battery_critical", _battery_below(lambda s: s.bat_crit), _none,
-         lambda s: s.bat_crit_act, lambda i, s: f"battery critical {_pct(i)}", ""),
-    Rule("battery_emergency", _battery_below(lambda s: s.bat_emergency), _none,
-         lambda s: Action.LAND, lambda i, s: f"battery emergency {_pct(i)}", ""),
+    Rule("battery_low", _battery_below(lambda p: p.safety.bat_low), _none,
+         lambda p: Action.WARN, lambda i, p: f"battery low {_pct(i)}", ""),
+    Rule("battery_critical", _battery_below(lambda p: p.safety.bat_crit), _none,
+         lambda p: p.safety.bat_crit_action, lambda i, p: f"battery critical {_pct(i)}", ""),
+    Rule("battery_emergency", _battery_below(lambda p: p.safety.bat_emergency), _none,
+         lambda p: Action.LAND, lambda i, p: f"battery emergency {_pct(i)}", ""),
 )  # fmt: skip
 
 
@@ -163,13 +139,14 @@ class FailsafeMachine:
         """The most severe action of the active failsafes, or None."""
         return max(self.active.values(), default=None)
 
-    def update(self, inp: Inputs, s: Settings) -> list[Change]:
-        """Evaluate every rule at ``inp.t``; the failsafes that triggered or cleared."""
+    def update(self, inp: Inputs, p: Preset) -> list[Change]:
+        """Evaluate every rule at ``inp.t`` under the settings of ``p``; the failsafes
+        that triggered or cleared."""
         out = []
         for r in self.rules:
-            holds = r.when(inp, s)
+            holds = r.when(inp, p)
             if r.name in self.active:
-                gone = r.clear(inp, s) if r.clear is not None else not holds
+                gone = r.clear(inp, p) if r.clear is not None else not holds
                 if gone and r.recovered:
                     self._since.pop(r.name, None)
                     out.append(Change(r.name, False, self.active.pop(r.name), r.recovered))
@@ -178,8 +155,8 @@ class FailsafeMachine:
                 self._since.pop(r.name, None)
                 continue
             since = self._since.setdefault(r.name, inp.t)
-            if r.name not in self.active and inp.t - since >= r.delay(s) - 1e-9:
-                act = r.action(s)
+            if r.name not in self.active and inp.t - since >= r.delay(p) - 1e-9:
+                act = Action(r.action(p))
                 self.active[r.name] = act
-                out.append(Change(r.name, True, act, r.text(inp, s)))
+                out.append(Change(r.name, True, act, r.text(inp, p)))
         return out

@@ -1,10 +1,11 @@
 """The safety layer of one autopilot: pre-arm checks, failsafes, pre-flight auto-disarm.
 
 Glue between the plain tables (:mod:`autopilot.safety.prearm`,
-:mod:`autopilot.safety.failsafe`), the autopilot core and the parameters; no
-I/O. ``autopilot serve`` calls :meth:`SafetyGuard.step` every control step
-(and once when the sensors go silent) and sends what it returns as
-STATUSTEXT, prints it and logs it as an event.
+:mod:`autopilot.safety.failsafe`), the autopilot core and the parameters (read
+typed, from the store's current preset: ``preset.safety``); no I/O.
+``autopilot serve`` calls :meth:`SafetyGuard.step` every control step (and
+once when the sensors go silent) and sends what it returns as STATUSTEXT,
+prints it and logs it as an event.
 """
 
 from __future__ import annotations
@@ -15,8 +16,8 @@ from typing import Any
 
 from autopilot.core import Autopilot
 from autopilot.flight.modes import Mode, Request
-from autopilot.parameters import ACTIONS, ParameterStore
-from autopilot.safety.failsafe import Action, FailsafeMachine, Inputs, Settings
+from autopilot.parameters import ParameterStore
+from autopilot.safety.failsafe import Action, FailsafeMachine, Inputs
 from autopilot.safety.prearm import ArmState, first_failure
 
 __all__ = ["GCS_WALL_FLOOR_S", "Notice", "SafetyGuard", "gcs_silence"]
@@ -29,7 +30,6 @@ PREARM_PERIOD_S = 0.5  # sim seconds between pre-arm evaluations for SYS_STATUS
 CRITICAL, WARNING, NOTICE = 2, 4, 5
 _RANK = {Mode.HOLD: Action.HOLD, Mode.RTL: Action.RTL, Mode.LAND: Action.LAND}
 _REQUEST = {Action.HOLD: Request.HOLD, Action.RTL: Request.RTL, Action.LAND: Request.LAND}
-_NAMES = {Action(code): name for code, name in ACTIONS.items()}
 
 
 @dataclass(frozen=True)
@@ -49,20 +49,6 @@ def gcs_silence(t: float, heartbeat_t: float | None, wall_silent_s: float) -> fl
     return max(0.0, t - heartbeat_t) if wall_silent_s >= GCS_WALL_FLOOR_S else 0.0
 
 
-def settings_of(store: ParameterStore) -> Settings:
-    """The failsafe :class:`Settings` from the current parameter values."""
-    g = store.get
-    return Settings(
-        dl_loss_t=g("COM_DL_LOSS_T"), dl_act=Action(int(g("NAV_DLL_ACT"))),
-        sens_loss_t=g("FS_SENS_LOSS_T"), sens_act=Action(int(g("FS_SENS_ACT"))),
-        ekf_ratio=g("FS_EKF_RATIO"), ekf_t=g("FS_EKF_T"), ekf_act=Action(int(g("FS_EKF_ACT"))),
-        gf_max_hor=g("GF_MAX_HOR_DIST"), gf_max_ver=g("GF_MAX_VER_DIST"),
-        gf_act=Action(int(g("GF_ACTION"))), bat_low=g("BAT_LOW_THR"),
-        bat_crit=g("BAT_CRIT_THR"), bat_emergency=g("BAT_EMERGEN_THR"),
-        bat_crit_act=Action(int(g("COM_LOW_BAT_ACT"))),
-    )  # fmt: skip
-
-
 def worst_ratio(ap: Autopilot) -> float:
     """The largest innovation test ratio of the EKF's aiding sensors (0 before alignment)."""
     if not ap.estimator.aligned:
@@ -76,18 +62,10 @@ class SafetyGuard:
     def __init__(self, store: ParameterStore) -> None:
         self.store = store
         self.machine = FailsafeMachine()
-        self._version = store.version
-        self._settings = settings_of(store)
         self._prearm_t = -math.inf
         self._prearm: str | None = "not checked yet"
         self._mission_key: tuple[int, int] = (-1, -1)
         self._mission_problem: str | None = None
-
-    @property
-    def settings(self) -> Settings:
-        if self.store.version != self._version:
-            self._settings, self._version = settings_of(self.store), self.store.version
-        return self._settings
 
     # -- pre-arm ---------------------------------------------------------------
     def mission_problem(self, missions: Any) -> str | None:
@@ -101,12 +79,12 @@ class SafetyGuard:
     def prearm(self, ap: Autopilot, sensors_up: bool, gps_fix: int, missions: Any,
                battery: float | None) -> str | None:  # fmt: skip
         """Why arming is refused now, or None."""
-        est = ap.estimator
+        est, p = ap.estimator, self.store.preset
         state = ArmState(
             sensors_up=sensors_up, aligned=est.aligned, converged=est.converged,
-            worst_ratio=worst_ratio(ap), ratio_limit=self.settings.ekf_ratio, gps_fix=gps_fix,
-            mission_problem=self.mission_problem(missions), battery=battery,
-            battery_low=self.settings.bat_low,
+            worst_ratio=worst_ratio(ap), ratio_limit=p.estimator.unhealthy_ratio,
+            gps_fix=gps_fix, mission_problem=self.mission_problem(missions), battery=battery,
+            battery_low=p.safety.bat_low,
         )  # fmt: skip
         return first_failure(state)
 
@@ -136,7 +114,7 @@ class SafetyGuard:
             return []
         if ap.mode is Mode.STANDBY:  # armed on the ground
             self.machine.reset()
-            limit = self.store.get("COM_DISARM_PRFLT")
+            limit = self.store.preset.safety.disarm_preflight_s
             if limit > 0 and ap.t_arm is not None and t - ap.t_arm >= limit:
                 ap.disarm()
                 return [Notice(t, WARNING, f"auto-disarmed: no takeoff in {limit:g} s", "disarm")]
@@ -144,12 +122,12 @@ class SafetyGuard:
         if ap.manager is None:  # a named reference: no modes to switch to
             return []
         out = []
-        for ch in self.machine.update(inp, self.settings):
+        for ch in self.machine.update(inp, self.store.preset):
             if not ch.triggered:
                 out.append(Notice(t, NOTICE, ch.text, "cleared"))
                 continue
             req = _REQUEST.get(ch.action)
-            text = f"Failsafe: {ch.text}: {_NAMES[ch.action]}"
+            text = f"Failsafe: {ch.text}: {ch.action.label}"
             if req is not None and ch.action > _RANK.get(ap.mode, Action.WARN):
                 why = ap.request(req, t)
                 text += f" (refused: {why})" if why else ""

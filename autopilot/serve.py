@@ -260,8 +260,6 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
     answer = HilAnswerer(ap, opts.home, sim.mav)
     params_path = opts.state_dir / "params.json" if opts.state_dir else None
     store = ParameterStore(preset, opts.variant, params_path)
-    for warning in store.warnings:
-        _say(warning)
     applied = -1  # apply the stored values (and MIS_TAKEOFF_ALT) on the first pass
     mission_version = -1
     signing = VehicleSigning(opts.signing_key, opts.state_dir, _say)

@@ -17,7 +17,9 @@ module a topic, as PX4's ``msg/*.msg`` files write its uORB topics:
                               DEBUG_VECT ``SUP``), law codes, event texts
 :mod:`mavcontract.instances`  ports and system ids of SITL instance N
 :mod:`mavcontract.presets`    the one home of every number (airframe, gains,
-                              thresholds, sensor noise, battery, home)
+                              thresholds, sensor noise, battery, home) and
+                              the ground-station parameters declared on it
+                              (MAVLink name, type, range, description)
 :mod:`mavcontract.energy`     the paper's rotor energy (Eq. 43)
 :mod:`mavcontract.trajectory` the paper's named references (T1-T4, BRAKE...)
 :mod:`mavcontract.process`    what every process's command line shares

@@ -426,3 +426,21 @@ def test_serve_said_it_once(deep_state: tuple[Served, Path]) -> None:
     assert "Traceback" not in out
     said = [line for line in out.splitlines() if "params.json" in line]
     assert len(said) == 1 and "nested deeper" in said[0], out
+
+
+def test_replay_reads_the_logged_thresholds_by_their_declared_names_and_types() -> None:
+    from gcs.flightlog import FlightRecord
+    from gcs.replay import logged_params, supervisor_param_names
+
+    assert supervisor_param_names()["SW_P_TH"] == "p_th"
+    assert set(supervisor_param_names().values()) <= {
+        f.name for f in dataclasses.fields(get_preset("paper").supervisor)
+    }
+    record = FlightRecord()
+    record.params = {"SW_P_TH": (0.5, REAL32), "SW_PSI_HIGH": (_raw(1), INT32),
+                     "SW_VARIANT": (_raw(3), INT32)}  # fmt: skip
+    prm, variant, from_log = logged_params(record)
+    assert from_log and prm.p_th == 0.5 and variant is Variant.EULER
+    assert prm.psi_high == get_preset("paper").supervisor.psi_high  # of the wrong type: ignored
+    record.params = {"SW_VARIANT": (3.0, REAL32)}
+    assert logged_params(record)[1:] == (Variant.DUAL, False)

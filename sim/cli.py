@@ -94,7 +94,7 @@ def _table8(preset_name: str, seed: int, estimator: str, noise: str) -> str:
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 def cli() -> None:
-    """The simulated vehicle: in-process flights (run); later the SITL vehicle (serve)."""
+    """The simulated vehicle: in-process flights (run), the SITL vehicle (serve), campaigns."""
 
 
 @cli.command()

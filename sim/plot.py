@@ -69,6 +69,7 @@ def draw_flight(log: FlightTraces, path: Path | str) -> None:
     ax3.set_xlabel("east [m]")
     ax3.set_ylabel("north [m]")
     ax3.set_zlabel("up [m]")
+    ax3.set_aspect("equal")  # one metre is one metre on every axis: a wobble looks its size
     ax3.legend(loc="upper left")
     ax3.set_title(log.title)
 

@@ -28,6 +28,7 @@ from gcs.missionfile import FileItem, MissionFile, MissionFileError, make_missio
 from gcs.params import ParamFileError, UnknownParam
 from gcs.replay import NotInLogError, ReplayError, WhatIfError
 from gcs.signing import signing
+from gcs.web import WebError, web_options
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -189,9 +190,10 @@ def sitl(
     show_default=True,
     help="Seconds the vehicle may stay silent.",
 )
+@web_options
 def fly(
     target: str, connect: str | None, speed: float, seed: int, scenario: str | None, law: str,
-    tlog: Path | None, as_json: bool, timeout: float,
+    tlog: Path | None, as_json: bool, timeout: float, web: bool, web_port: int,
 ) -> None:  # fmt: skip
     """Fly TARGET (T1-T4, BRAKE, T1F... or a mission file): upload, arm, fly, land, disarm.
 
@@ -205,6 +207,7 @@ def fly(
       gcs fly T3                       # SITL at max speed, T3's gust on
       gcs fly mission_files/T4.waypoints --speed 1
       gcs fly T2 --connect udpin:0.0.0.0:14550
+      gcs fly T3 --web                 # and watch it in the browser
     """
     import datetime
     import json
@@ -222,6 +225,9 @@ def fly(
     tlog = tlog or Path("logs") / f"{stamp}-{name}.tlog"
     # with --json the JSON is all of stdout; the live lines go to stderr
     say = (lambda text: click.echo(text, err=True)) if as_json else click.echo
+    from gcs.web import hold, open_view
+
+    view = open_view(f"gcs fly {name}", web_port, say) if web else None
     sitl_run = None
     url = connect
     if url is None:
@@ -236,7 +242,12 @@ def fly(
         say(f"SITL up (scenario {scen}, seed {seed}); flying {name}")
     try:
         summary = fly_mission(url, plan, tlog, timeout, say,
-                              STARTUP_S if sitl_run is not None else 0.0)  # fmt: skip
+                              STARTUP_S if sitl_run is not None else 0.0,
+                              [view.feed] if view is not None else [])  # fmt: skip
+    except BaseException:
+        if view is not None:
+            view.stop()
+        raise
     finally:
         if sitl_run is not None:
             sitl_run.stop()
@@ -251,6 +262,8 @@ def fly(
                    f"{summary.duration_s:.1f} s, max altitude {summary.max_alt_m:.1f} m, "
                    f"RMSE {shown(d['rmse_m'], 'm')}, energy {shown(d['energy_kj'], 'kJ')}; "
                    f"tlog {summary.tlog}")  # fmt: skip
+    if view is not None:
+        hold(view, say)
     raise SystemExit(0 if summary.completed else 1)
 
 
@@ -262,7 +275,10 @@ def fly(
 @click.option("--what-if", "what_if", default=None, metavar="NAME=VALUE,...",
               help="Re-decide the logged supervisor indices with other thresholds (p_th, "
               "hysteresis, psi_medium, psi_high, warning_rearm_s, or SW_* names).")  # fmt: skip
-def replay(file: Path, plot: Path | None, as_json: bool, what_if: str | None) -> None:
+@web_options
+def replay(
+    file: Path, plot: Path | None, as_json: bool, what_if: str | None, web: bool, web_port: int
+) -> None:
     """Replay a tlog FILE: switch timeline, flight summary, plot, what-if.
 
     Reads tlogs of ``gcs fly`` and of MAVProxy or QGroundControl (any vehicle:
@@ -273,6 +289,7 @@ def replay(file: Path, plot: Path | None, as_json: bool, what_if: str | None) ->
       gcs replay logs/20261213-080000-T3.tlog
       gcs replay flight.tlog --plot flight.png --json
       gcs replay flight.tlog --what-if P_th=0.5,psi_high=0.7
+      gcs replay flight.tlog --web --what-if P_th=0.5   # in the browser, a time slider
     """
     import json
 
@@ -281,13 +298,26 @@ def replay(file: Path, plot: Path | None, as_json: bool, what_if: str | None) ->
     changes = parse_what_if(what_if) if what_if else None  # WhatIfError -> exit 2 first
     if plot is not None and not plot.resolve().parent.is_dir():
         raise ReplayError(f"cannot write --plot {plot}: no directory {plot.parent}")
-    record = read_tlog(file)
-    out, lines = replay_report(record, file, plot, changes)
+    from gcs.web import hold, open_view
+
+    view = open_view(f"gcs replay {file.name}", web_port, click.echo, True) if web else None
+    try:
+        record = read_tlog(file, view.feed.add if view is not None else None)
+        out, lines = replay_report(record, file, plot, changes)
+    except BaseException:
+        if view is not None:
+            view.stop()
+        raise
     if as_json:
         click.echo(json.dumps(out))
     else:
         for line in lines:
             click.echo(line)
+    if view is not None:
+        view.feed.finish()
+        if changes is not None:
+            view.feed.set_what_if(out["what_if"]["now"], what_if or "")
+        hold(view, click.echo)
 
 
 #: how long a SITL that `gcs fly` started may take to send its first heartbeat: its
@@ -662,7 +692,10 @@ def mode(name: str, connect: str, timeout: float) -> None:
               help="Plain lines, a status line a second (automatic off a terminal).")  # fmt: skip
 @CONNECT
 @TIMEOUT
-def watch(duration: float | None, plain: bool, connect: str, timeout: float) -> None:
+@web_options
+def watch(
+    duration: float | None, plain: bool, connect: str, timeout: float, web: bool, web_port: int
+) -> None:
     """Live telemetry (mode, armed, position, altitude, law, P, Psi, tier) and every
     STATUSTEXT (switch events included) of any vehicle, until Ctrl-C.
 
@@ -670,17 +703,25 @@ def watch(duration: float | None, plain: bool, connect: str, timeout: float) -> 
     Examples:
       gcs watch
       gcs watch --plain --duration 30 > flight.txt
+      gcs watch --web                  # and in the browser
     """
     from gcs.watch import watch as follow
+    from gcs.web import ask_for_track, open_view
 
     plain = plain or not sys.stdout.isatty()
     conn = connect_vehicle(connect, timeout)
+    view = open_view(f"gcs watch {connect}", web_port, click.echo) if web else None
+    if view is not None:
+        conn.message_hooks.append(view.feed)
+        ask_for_track(conn)
     try:
         follow(conn, duration, timeout, plain, click.echo)
     except KeyboardInterrupt:
         pass
     finally:
         conn.close()
+        if view is not None:
+            view.stop()
 
 
 @cli.group()
@@ -739,7 +780,8 @@ def main(argv: list[str] | None = None) -> int:
         cli,
         "gcs",
         argv,
-        usage_errors=(MissionFileError, ParamFileError, UnknownParam, ReplayError, WhatIfError),
+        usage_errors=(MissionFileError, ParamFileError, UnknownParam, ReplayError, WhatIfError,
+                      WebError),
         runtime_errors=(LinkError, NotInLogError),
     )
 

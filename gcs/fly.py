@@ -17,7 +17,7 @@ from __future__ import annotations
 import contextlib
 import socket
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -80,10 +80,12 @@ def _command(conn: Any, cmd: int, *p: float) -> int:
 def fly_mission(
     url: str, mission: MissionFile, tlog: Path | None, timeout_s: float,
     say: Callable[[str], None], startup_s: float = 0.0,
+    hooks: Sequence[Callable[[Any, Any], None]] = (),
 ) -> FlightSummary:  # fmt: skip
     """Fly ``mission`` on the vehicle at ``url``; ``say`` gets every line to show.
     ``startup_s``: how long a vehicle just started may take to send its first
-    heartbeat (a first run compiles its kernels), if longer than ``timeout_s``."""
+    heartbeat (a first run compiles its kernels), if longer than ``timeout_s``;
+    ``hooks``: more pymavlink message hooks (``--web``'s feed)."""
     conn = connect(url, max(timeout_s, startup_s),
                    lambda: say("waiting for the vehicle's heartbeat (a first start "
                                "compiles its kernels: about a minute)"))  # fmt: skip
@@ -94,6 +96,7 @@ def fly_mission(
                             nav_items=len(nav),
                             tlog=str(tlog) if tlog else None)  # fmt: skip
     conn.message_hooks.append(lambda _conn, msg: summary.record.add(msg))
+    conn.message_hooks.extend(hooks)
     stop_recording = record(conn, tlog)[1] if tlog is not None else None
     try:
         _wait_armable(conn, timeout_s)

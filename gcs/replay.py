@@ -25,6 +25,7 @@ import dataclasses
 import difflib
 import math
 import re
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -72,8 +73,9 @@ def supervisor_param_names() -> dict[str, str]:
     return {d.name: d.field for d in store.defs if d.group == "supervisor"}
 
 
-def read_tlog(path: Path) -> FlightRecord:
-    """Every message of the tlog at ``path`` fed to a :class:`FlightRecord`."""
+def read_tlog(path: Path, also: Callable[[Any], None] | None = None) -> FlightRecord:
+    """Every message of the tlog at ``path`` fed to a :class:`FlightRecord` (and to
+    ``also``, if given: ``--web``'s feed)."""
     from pymavlink import mavutil
 
     if not path.is_file():
@@ -97,6 +99,8 @@ def read_tlog(path: Path) -> FlightRecord:
             if m.get_type() != "BAD_DATA":
                 framed += 8 + len(m.get_msgbuf())
                 record.add(m)
+                if also is not None:
+                    also(m)
     finally:
         log.close()
     # random bytes can hold a frame that passes its 16-bit CRC by chance, not a tlog's worth

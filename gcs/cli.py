@@ -780,8 +780,14 @@ def main(argv: list[str] | None = None) -> int:
         cli,
         "gcs",
         argv,
-        usage_errors=(MissionFileError, ParamFileError, UnknownParam, ReplayError, WhatIfError,
-                      WebError),
+        usage_errors=(
+            MissionFileError,
+            ParamFileError,
+            UnknownParam,
+            ReplayError,
+            WhatIfError,
+            WebError,
+        ),
         runtime_errors=(LinkError, NotInLogError),
     )
 

@@ -44,15 +44,26 @@ def find_chromium() -> str | None:
 class Chromium:
     """A headless browser with one page (tab) attached."""
 
-    def __init__(self, binary: str, width: int = 1250, height: int = 1000) -> None:
+    def __init__(self, binary: str, width: int = 1250, height: int = 830) -> None:
         self._profile = tempfile.TemporaryDirectory(prefix="chromium-", ignore_cleanup_errors=True)
         self.proc = subprocess.Popen(
-            [binary, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
-             "--disable-dev-shm-usage", "--remote-debugging-address=127.0.0.1",
-             "--remote-debugging-port=0", f"--user-data-dir={self._profile.name}",
-             f"--window-size={width},{height}", "about:blank"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
+            [
+                binary,
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--no-first-run",
+                "--disable-dev-shm-usage",
+                "--remote-debugging-address=127.0.0.1",
+                "--remote-debugging-port=0",
+                f"--user-data-dir={self._profile.name}",
+                f"--window-size={width},{height}",
+                "about:blank",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         self.stderr: list[str] = []
         found = threading.Event()
         url: list[str] = []
@@ -68,8 +79,9 @@ class Chromium:
         threading.Thread(target=pump, daemon=True).start()
         if not found.wait(timeout=60.0):
             self.close()
-            raise RuntimeError("chromium did not open its DevTools socket:\n"
-                               + "\n".join(self.stderr[-20:]))  # fmt: skip
+            raise RuntimeError(
+                "chromium did not open its DevTools socket:\n" + "\n".join(self.stderr[-20:])
+            )
         self._loop = asyncio.new_event_loop()
 
         async def connect() -> Any:
@@ -86,8 +98,9 @@ class Chromium:
     async def _read(self) -> Any:
         return await self._ws.read_message()
 
-    def call(self, method: str, params: dict[str, Any] | None = None,
-             timeout_s: float = 30.0) -> dict[str, Any]:  # fmt: skip
+    def call(
+        self, method: str, params: dict[str, Any] | None = None, timeout_s: float = 30.0
+    ) -> dict[str, Any]:
         """Send one CDP command (to the page once one is open); its result."""
         self._id += 1
         msg: dict[str, Any] = {"id": self._id, "method": method, "params": params or {}}
@@ -110,17 +123,22 @@ class Chromium:
         if self.session is not None:
             self.call("Target.closeTarget", {"targetId": self._target})
         self._target = self.call("Target.createTarget", {"url": "about:blank"})["targetId"]
-        self.session = self.call("Target.attachToTarget",
-                                 {"targetId": self._target, "flatten": True})["sessionId"]  # fmt: skip
+        self.session = self.call(
+            "Target.attachToTarget", {"targetId": self._target, "flatten": True}
+        )["sessionId"]
         width, height = self.size
-        self.call("Emulation.setDeviceMetricsOverride",
-                  {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": False})  # fmt: skip
+        self.call(
+            "Emulation.setDeviceMetricsOverride",
+            {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": False},
+        )
         self.call("Page.navigate", {"url": url})
 
     def evaluate(self, expression: str) -> Any:
         """The JSON value of a JavaScript expression in the page."""
-        result = self.call("Runtime.evaluate", {"expression": expression,
-                                                "returnByValue": True, "awaitPromise": True})  # fmt: skip
+        result = self.call(
+            "Runtime.evaluate",
+            {"expression": expression, "returnByValue": True, "awaitPromise": True},
+        )
         if "exceptionDetails" in result:
             raise RuntimeError(f"in the page: {result['exceptionDetails']}")
         return result["result"].get("value")

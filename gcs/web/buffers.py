@@ -3,7 +3,7 @@
 Each buffer holds rows ``(t, value...)`` in time order, ``t`` in vehicle
 seconds. Rows are only appended until the buffer is full; then it decimates
 (the bucket width doubles and the rows are bucketed again) and starts a new
-*generation*. A reader keeps a cursor ``(generation, rows seen)``:
+*generation* (a number no other buffer had). A reader keeps a cursor ``(generation, rows seen)``:
 :meth:`Rows.delta` gives either the rows appended since (to stream) or, after
 a decimation or a change in place, all rows (to replace). So a page that was
 closed and reopened, or fell behind, catches up from the buffer, and no
@@ -20,6 +20,7 @@ buffer ever holds more than its capacity, however long the flight.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -29,6 +30,9 @@ __all__ = ["Cursor", "Envelope", "Rows", "Runs", "Sampled"]
 Row = tuple[Any, ...]
 Cursor = tuple[int, int]  # (generation, rows seen)
 START: Cursor = (-1, 0)  # a reader that has seen nothing
+#: generations are unique across buffers, so a buffer made anew (a new flight) is never
+#: mistaken for the one a reader followed
+_GENERATIONS = itertools.count()
 
 
 class Rows:
@@ -40,11 +44,11 @@ class Rows:
         self.names = tuple(names)
         self.capacity = capacity
         self.rows: list[Row] = []
-        self.generation = 0
+        self.generation = next(_GENERATIONS)
 
     def _replace(self, rows: list[Row]) -> None:
         self.rows = rows
-        self.generation += 1
+        self.generation = next(_GENERATIONS)
 
     def clear(self) -> None:
         self._replace([])
@@ -112,8 +116,8 @@ class Envelope(Rows):
         if k == kb:
             self._open = (kb, row if v < lo[1] else lo, row if v > hi[1] else hi)
         elif k > kb:
-            self.flush()
-            self._open = (k, row, row)
+            self.flush()  # may decimate: the bucket of t at the new width
+            self._open = (_bucket(t, self.width_s), row, row)
 
     def flush(self) -> None:
         """Append the open bucket's rows."""
@@ -159,12 +163,12 @@ class Runs(Rows):
         if self.rows and self.rows[-1][2] == value:
             start = self.rows[-1][0]
             self.rows[-1] = (start, t, value)
-            self.generation += 1  # changed in place: readers replace (runs are few)
+            self.generation = next(_GENERATIONS)  # changed in place: readers replace (runs are few)
             return
         if self.rows:  # the previous run lasts until this one starts
             start, _, old = self.rows[-1]
             self.rows[-1] = (start, t, old)
-            self.generation += 1
+            self.generation = next(_GENERATIONS)
         self.rows.append((t, t, value))
         if len(self.rows) > self.capacity:
             self._replace(self.rows[len(self.rows) // 2 :])

@@ -118,7 +118,8 @@ class Feed:
         self.status: dict[str, str] = {}
         self.params: dict[str, tuple[float, int]] = {}
         self.thresholds = _thresholds({})
-        self.version = 0  # bumped by every change of status, messages or thresholds
+        # bumped by every change of status, messages or thresholds (and by a start over)
+        self.version = getattr(self, "version", 0) + 1
         self.now_s = -math.inf  # the latest vehicle time heard [s]
         self.flight_offset_s: float | None = None  # vehicle time - flight time (SUP)
         self.have_local = False
@@ -223,7 +224,7 @@ class Feed:
         if not self._clock(t):
             return
         lat, lon, up = m.lat * 1e-7, m.lon * 1e-7, m.relative_alt / 1e3
-        self._set("position", f"{lat:.6f}, {lon:.6f}, {up:.1f} m up")
+        self._set("position", f"{lat:.6f}, {lon:.6f}, {round(up, 1) + 0.0:.1f} m up")
         if self.have_local or not (abs(lat) <= 90 and abs(lon) <= 180):
             return
         import pymap3d

@@ -13,6 +13,7 @@ from pymavlink import mavutil
 
 from gcs.web.buffers import START, Cursor, Envelope, Rows, Runs, Sampled
 from gcs.web.feed import CAPACITY, Feed, law_runs_of_events
+from mavcontract.streams import Law, event_text
 
 M = mavutil.mavlink
 times = st.floats(0.0, 1000.0, allow_nan=False)
@@ -90,16 +91,12 @@ def test_runs_tile_time_and_change_value_at_each_boundary(data: list[tuple[float
 
 
 def test_runs_of_events_follow_the_switches() -> None:
-    events = [
-        (3.0, "warning", "warning t=1.00s ..."),
-        (4.0, "switch", "switch t=2.00s geometric"),
-        (9.0, "switch_back", "switch_back t=7.00s euler"),
-    ]
-    assert law_runs_of_events(events, 0.0, 12.0) == [
-        (0.0, 4.0, 0.0),
-        (4.0, 9.0, 1.0),
-        (9.0, 12.0, 0.0),
-    ]
+    texts = [event_text("warning", 1.0, 0.7, 0.3, Law.EULER),
+             event_text("switch", 2.0, 0.7, 0.3, Law.GEOMETRIC),
+             event_text("switch_back", 7.0, 0.4, 0.1, Law.EULER)]  # fmt: skip
+    events = [(t, text.split(" ")[0], text) for t, text in zip((3.0, 4.0, 9.0), texts, strict=True)]
+    assert law_runs_of_events(events, 0.0, 12.0) == [(0.0, 4.0, 0.0), (4.0, 9.0, 1.0),
+                                                     (9.0, 12.0, 0.0)]  # fmt: skip
 
 
 # -- the feed, from MAVLink messages -------------------------------------------------

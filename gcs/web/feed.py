@@ -26,7 +26,6 @@ All methods are thread-safe: the link thread adds while the server reads.
 from __future__ import annotations
 
 import math
-import re
 import threading
 from collections import deque
 from dataclasses import dataclass
@@ -34,18 +33,15 @@ from typing import Any
 
 from pymavlink import mavutil
 
-from autopilot.link.gcs import SUPERVISOR_VECT
 from gcs.commands import armed, mode_name
-from gcs.flightlog import FlightRecord, is_switch_event
+from gcs.flightlog import FlightRecord
+from gcs.flightlog import _name as _text
 from gcs.web.buffers import START, Cursor, Envelope, Rows, Runs, Sampled
+from mavcontract.streams import LAW_CODES, SUPERVISOR_VECT, law_name, parse_event, tier_name
 
 __all__ = ["Feed", "Thresholds", "law_runs_of_events"]
 
 M = mavutil.mavlink
-LAW_VALUES = {"euler": 0.0, "geometric": 1.0}
-LAW_NAMES = {v: k for k, v in LAW_VALUES.items()}
-TIER_NAMES = {0.0: "low", 1.0: "medium", 2.0: "high"}
-EVENT_T = re.compile(r"^(warning|switch|switch_back) t=([0-9.]+)s")
 CAPACITY = 4000  # rows per series: a 10-minute flight decimates once or twice
 BUCKET_S = 0.1  # the finest bucket: the 10 Hz of the switch telemetry
 RESTART_S = 1.0  # the vehicle clock going back by more than this: a new boot, start over
@@ -63,16 +59,16 @@ class Thresholds:
     source: str  # "vehicle" (PARAM_VALUE SW_*) or "defaults"
 
 
-def _text(raw: Any) -> str:
-    if isinstance(raw, bytes):
-        raw = raw.decode("ascii", errors="replace")
-    return str(raw).split("\x00", 1)[0]
-
-
 def _thresholds(params: dict[str, tuple[float, int]]) -> Thresholds:
-    from gcs.replay import logged_params
+    """From the PARAM_VALUE SW_* heard (decoded as ``gcs replay`` does), else the defaults."""
+    if params:
+        from gcs.replay import logged_params
 
-    prm, _variant, from_log = logged_params(FlightRecord(params=dict(params)))
+        prm, _variant, from_log = logged_params(FlightRecord(params=dict(params)))
+    else:
+        from mavcontract.presets import get_preset
+
+        prm, from_log = get_preset("paper").supervisor, False
     return Thresholds(prm.p_th, prm.hysteresis * prm.p_th, prm.psi_medium, prm.psi_high,
                       "vehicle" if from_log else "defaults")  # fmt: skip
 
@@ -87,7 +83,8 @@ def law_runs_of_events(
     for t, kind, text in sorted(events):
         if kind not in ("switch", "switch_back"):
             continue
-        new = LAW_VALUES.get(text.rsplit(" ", 1)[-1], 1.0 - law)
+        event = parse_event(text)
+        new = LAW_CODES[event.law] if event is not None else 1.0 - law
         if new != law and t >= start:
             runs.append((start, t, law))
             start, law = t, new
@@ -166,9 +163,9 @@ class Feed:
                 self.psi.add(t, v)
             elif name == "law":
                 self.law.add(t, v)
-                self._set("law", LAW_NAMES.get(v, f"{v:g}"))
+                self._set("law", law_name(v))
             elif name == "tier":
-                self._set("tier", TIER_NAMES.get(v, f"{v:g}"))
+                self._set("tier", tier_name(v))
             elif name == "E_J":
                 self._set("energy", f"{v / 1e3:.2f} kJ")
         elif kind == "DEBUG_VECT" and _text(m.name) == SUPERVISOR_VECT:
@@ -235,15 +232,12 @@ class Feed:
         self.track.add((t, float(n), float(e), up))
 
     def _statustext(self, text: str, severity: int) -> None:
-        if is_switch_event(text):
-            match = EVENT_T.match(text)
-            kind = text.split(" ", 1)[0]
-            if match and self.flight_offset_s is not None:
-                t = float(match.group(2)) + self.flight_offset_s
-            else:
-                t = self.now_s
+        event = parse_event(text)
+        if event is not None:
+            offset = self.flight_offset_s
+            t = event.t + offset if offset is not None else self.now_s
             if math.isfinite(t):
-                self.events.rows.append((t, kind, text))
+                self.events.rows.append((t, event.kind, text))
                 if len(self.events.rows) > self.capacity:
                     self.events._replace(self.events.rows[len(self.events.rows) // 2 :])
             return
@@ -268,9 +262,8 @@ class Feed:
             offset = self.flight_offset_s or 0.0
             rows = []
             for text in texts:
-                match = EVENT_T.match(text)
-                if match:
-                    rows.append((float(match.group(2)) + offset, match.group(1), text))
+                if (event := parse_event(text)) is not None:
+                    rows.append((event.t + offset, event.kind, text))
             self.what_if._replace(rows)
             first = self.law.rows[0] if self.law.rows else None
             t0 = first[0] if first else (rows[0][0] if rows else 0.0)

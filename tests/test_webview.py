@@ -74,12 +74,16 @@ def browser() -> Iterator[Chromium]:
 
 
 class Gcs:
-    """A ``gcs`` command that serves a page: its lines as they come, stopped with Ctrl-C."""
+    """A ``gcs`` command that serves a page: its lines as they come, stopped with Ctrl-C.
+
+    It runs in a process group of its own (with the SITL it starts), so :meth:`stop`
+    ends all of it, whatever state a failed test left it in."""
 
     def __init__(self, *args: str) -> None:
         self.proc = subprocess.Popen(
-            [*GCS, *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1
-        )
+            [*GCS, *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            bufsize=1, start_new_session=True,
+        )  # fmt: skip
         self.lines: list[str] = []
         self._q: queue.Queue[str] = queue.Queue()
         threading.Thread(target=self._pump, daemon=True).start()
@@ -118,9 +122,20 @@ class Gcs:
             self.stop()
 
     def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait(timeout=10)
+        """Ctrl-C to the whole group (gcs stops its SITL), then SIGKILL to what is left."""
+        for sig, wait_s in ((signal.SIGINT, 20.0), (signal.SIGKILL, 10.0)):
+            try:
+                os.killpg(self.proc.pid, sig)
+            except ProcessLookupError:
+                return  # the group is gone
+            end = time.monotonic() + wait_s
+            while time.monotonic() < end:
+                try:
+                    os.killpg(self.proc.pid, 0)
+                except ProcessLookupError:
+                    return
+                self.proc.poll()
+                time.sleep(0.2)
 
 
 def page_state(browser: Chromium, until: Any, timeout_s: float) -> dict[str, Any]:

@@ -217,3 +217,36 @@ def test_ten_minute_flight_stays_within_the_buffers() -> None:
     size = len(str(standalone_docs_json([doc])))
     rows = sum(len(b.rows) * len(b.names) for b in feed.series().values())
     assert size < 40 * rows + 500_000  # the document is the buffers, not the 60 000 steps
+
+
+def test_another_vehicles_log_shows_its_track_and_not_in_log_for_the_rest() -> None:
+    """An ArduPilot-like log: heartbeats and GLOBAL_POSITION_INT only. The track comes
+    from the fixes (NED about the first one); our switch values read "not in log"."""
+    from bokeh.document import Document
+
+    from gcs.flightlog import NOT_IN_LOG
+    from gcs.web.page import build_page
+
+    feed = Feed(NOT_IN_LOG)
+    heartbeat = M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                            M.MAV_MODE_FLAG_SAFETY_ARMED, 5, 4, 3)  # fmt: skip
+    feed.add(M.MAVLink(None).parse_buffer(heartbeat.pack(M.MAVLink(None)))[0])
+    for k in range(50):  # 1 m north per second at 5 Hz, 3 m up
+        t = k * 0.2
+        fix = M.MAVLink_global_position_int_message(
+            int(t * 1e3), int((47.0 + t / 111_195.0) * 1e7), int(8.0 * 1e7), 503_000, 3000,
+            0, 0, 0, 0)  # fmt: skip
+        feed.add(M.MAVLink(None).parse_buffer(fix.pack(M.MAVLink(None)))[0])
+    north = [r[1] for r in feed.track.rows]
+    assert len(north) >= 45 and north[0] == pytest.approx(0.0, abs=1e-6)
+    assert north[-1] == pytest.approx(9.8, abs=0.1)
+    assert all(r[3] == pytest.approx(3.0) for r in feed.track.rows)
+    doc = Document()
+    build_page(feed, "someone else's log", replay=True)(doc)
+    status = doc.get_model_by_name("status").text
+    assert "<td>yes</td>" in status  # armed, from the heartbeat
+    for key in ("law", "tier", "energy", "battery"):
+        assert f"<b>{key}</b></td><td>{NOT_IN_LOG}</td>" in status, key
+    assert not feed.p.rows and not feed.law.rows and not feed.events.rows
+    titles = [m.text for m in doc.models if type(m).__name__ == "Title" and m.text]
+    assert sum(t.endswith(f": {NOT_IN_LOG}") for t in titles) == 3  # P, Psi, the law band

@@ -86,7 +86,8 @@ class Gcs:
         )  # fmt: skip
         self.lines: list[str] = []
         self._q: queue.Queue[str] = queue.Queue()
-        threading.Thread(target=self._pump, daemon=True).start()
+        self._pump_thread = threading.Thread(target=self._pump, daemon=True)
+        self._pump_thread.start()
 
     def _pump(self) -> None:
         assert self.proc.stdout is not None
@@ -113,13 +114,17 @@ class Gcs:
         raise AssertionError(f"no line matching {rx.pattern!r}:\n" + "\n".join(self.lines[-40:]))
 
     def interrupt(self) -> int:
-        """Ctrl-C (the page stays up until then); the exit code."""
+        """Ctrl-C (the page stays up until then); the exit code, every line read."""
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
         try:
-            return self.proc.wait(timeout=30)
+            code = self.proc.wait(timeout=30)
         finally:
             self.stop()
+        self._pump_thread.join(timeout=10)
+        while not self._q.empty():
+            self.lines.append(self._q.get())
+        return code
 
     def stop(self) -> None:
         """Ctrl-C to the whole group (gcs stops its SITL), then SIGKILL to what is left."""
@@ -252,3 +257,27 @@ def test_web_port_taken_is_one_line_and_exit_2(tmp_path: Path) -> None:
         )
     assert out.returncode == 2, out.stderr
     assert "--web-port" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_watch_page_follows_a_vehicle_it_only_listens_to(
+    browser: Chromium, free_udp_port: Any
+) -> None:
+    """``gcs watch --web`` beside a SITL flying T3 by itself: no SUP, no SW_* asked for,
+    so P comes from the 10 Hz NAMED_VALUE_FLOAT and the thresholds are the defaults."""
+    from gcs.sitl import Sitl, SitlConfig
+
+    port = free_udp_port()
+    gcs = Gcs("watch", "--web", "--web-port", "0", "--plain",
+              "--connect", f"udpin:127.0.0.1:{port}", "--timeout", "300")  # fmt: skip
+    try:
+        with Sitl(SitlConfig(fly="T3", speed="max", gcs=[f"udpout:127.0.0.1:{port}"])) as sitl:
+            url = gcs.wait_for(URL, FLIGHT_S).group(1)
+            browser.open(url)
+            state = page_state(browser, switched, FLIGHT_S)
+            sitl.wait("sim", FLIGHT_S)  # the flight to its end
+        assert max(state["p"]) > state["p_th"] and "(defaults)" in state["status"]
+        assert len(state["track"]) > 10 and len(state["reference"]) > 10
+        assert gcs.interrupt() == 0
+        assert any("vehicle: switch t=" in line for line in gcs.lines)  # the plain lines too
+    finally:
+        gcs.stop()

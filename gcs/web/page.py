@@ -264,5 +264,11 @@ def build_page(feed: Feed, title: str, replay: bool) -> Any:
         sync()
         if not replay:
             doc.add_periodic_callback(sync, REFRESH_MS)
+            return
+        shown = {top: feed.track, alt: feed.track, p_fig: feed.p, psi_fig: feed.psi,
+                 band: feed.law}  # fmt: skip
+        for fig, buf in shown.items():  # a log is whole: what is empty now is not in it
+            if not buf.rows:
+                fig.title.text = f"{fig.title.text}: {feed.missing}"  # type: ignore[union-attr]
 
     return build

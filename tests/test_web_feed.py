@@ -250,3 +250,15 @@ def test_another_vehicles_log_shows_its_track_and_not_in_log_for_the_rest() -> N
     assert not feed.p.rows and not feed.law.rows and not feed.events.rows
     titles = [m.text for m in doc.models if type(m).__name__ == "Title" and m.text]
     assert sum(t.endswith(f": {NOT_IN_LOG}") for t in titles) == 3  # P, Psi, the law band
+
+
+def test_the_feed_follows_the_first_vehicle_it_hears() -> None:
+    feed = Feed()
+    for i, (system, p) in enumerate(((1, 0.3), (2, 0.9), (1, 0.4)), start=1):
+        mav = M.MAVLink(None, srcSystem=system, srcComponent=1)
+        for msg in (M.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3),
+                    M.MAVLink_named_value_float_message(1000 * i, b"P", p),
+                    M.MAVLink_named_value_float_message(1000 * i + 500, b"P", p)):  # fmt: skip
+            feed.add(M.MAVLink(None).parse_buffer(msg.pack(mav))[0])
+    feed.finish()
+    assert [round(r[1], 3) for r in feed.p.rows] == [0.3, 0.3, 0.4, 0.4]  # not system 2's

@@ -270,11 +270,17 @@ def test_watch_page_follows_a_vehicle_it_only_listens_to(
     gcs = Gcs("watch", "--web", "--web-port", "0", "--plain",
               "--connect", f"udpin:127.0.0.1:{port}", "--timeout", "300")  # fmt: skip
     try:
-        with Sitl(SitlConfig(fly="T3", speed="max", gcs=[f"udpout:127.0.0.1:{port}"])) as sitl:
+        # give_up_s: at --speed max the vehicle gives up after give_up_s / 20 of wall time;
+        # 200 s of sim time is 10 s of wall, room for a loaded machine
+        cfg = SitlConfig(fly="T3", speed="max", gcs=[f"udpout:127.0.0.1:{port}"], give_up_s=200)
+        with Sitl(cfg) as sitl:
             url = gcs.wait_for(URL, FLIGHT_S).group(1)
             browser.open(url)
-            state = page_state(browser, switched, FLIGHT_S)
-            sitl.wait("sim", FLIGHT_S)  # the flight to its end
+            page_state(browser, lambda s: switched(s) or bool(sitl.dead()), FLIGHT_S)
+            sitl.wait("sim", FLIGHT_S)  # the flight to its end (and its lines read)
+            time.sleep(1.0)  # the page's last refresh
+            state = browser.evaluate(STATE_JS)
+            assert switched(state), f"no switch on the page: {state}\n{sitl.text('sim')[-3000:]}"
         assert max(state["p"]) > state["p_th"] and "(defaults)" in state["status"]
         assert len(state["track"]) > 10 and len(state["reference"]) > 10
         assert gcs.interrupt() == 0

@@ -15,9 +15,11 @@ tlog (``gcs replay --web``) and keeps, in bounded buffers
   placed at their flight time when ``SUP`` gave the flight clock's offset,
   else when they arrived; every other STATUSTEXT as a message (severity
   WARNING or worse flagged: the failsafes);
-- the status: HEARTBEAT (mode, armed), MISSION_CURRENT, BATTERY_STATUS,
-  NAMED_VALUE_FLOAT ``tier`` and ``E_J``; the thresholds from PARAM_VALUE
-  ``SW_*`` when the link or log holds them, else the defaults.
+- the status: HEARTBEAT (mode, armed; the first vehicle's heartbeat picks the
+  system id followed, as ``gcs watch`` follows the one it connected to),
+  MISSION_CURRENT, BATTERY_STATUS, NAMED_VALUE_FLOAT ``tier`` and ``E_J``; the
+  thresholds from PARAM_VALUE ``SW_*`` when the link or log holds them, else
+  the defaults.
 
 A reader (a page) asks :meth:`Feed.delta` with its cursors for what changed.
 All methods are thread-safe: the link thread adds while the server reads.
@@ -122,7 +124,8 @@ class Feed:
         self.have_local = False
         self.have_sup = False
         self.origin: tuple[float, float, float] | None = None  # first fix (GLOBAL fallback)
-        self.count = 0
+        self.count = getattr(self, "count", 0)  # messages taken, over every start over
+        self.system: int | None = getattr(self, "system", None)  # the vehicle's system id
 
     # -- input ------------------------------------------------------------------
     def __call__(self, _conn: Any, m: Any) -> None:
@@ -135,6 +138,8 @@ class Feed:
         if kind == "BAD_DATA":
             return
         with self._lock:
+            if self.system is not None and m.get_srcSystem() != self.system:
+                return  # another vehicle, or a ground station, on the same link or log
             self.count += 1
             try:
                 self._add(kind, m)
@@ -195,6 +200,7 @@ class Feed:
         elif kind == "HEARTBEAT":
             if m.type == M.MAV_TYPE_GCS or m.autopilot == M.MAV_AUTOPILOT_INVALID:
                 return
+            self.system = m.get_srcSystem()  # the first vehicle heard is the one shown
             self._set("mode", mode_name(m))
             self._set("armed", "yes" if armed(m) else "no")
         elif kind == "MISSION_CURRENT":

@@ -709,8 +709,8 @@ def watch(
     from gcs.web import ask_for_track, open_view
 
     plain = plain or not sys.stdout.isatty()
+    view = open_view(f"gcs watch {connect}", web_port, click.echo) if web else None  # port first
     conn = connect_vehicle(connect, timeout)
-    view = open_view(f"gcs watch {connect}", web_port, click.echo) if web else None
     if view is not None:
         conn.message_hooks.append(view.feed)
         ask_for_track(conn)

@@ -1,5 +1,7 @@
 """``gcs fly T3 --web`` and ``gcs replay --web`` in a real browser (headless Chromium).
 
+``gcs fly T3 --web --connect`` flies the SITL ``gcs fly`` would start (the
+test starts it, with more patience for a loaded machine: :func:`patient_sitl`).
 The page is opened as soon as ``gcs fly`` prints its URL, before the vehicle
 flies, so everything it shows arrived live. The checks read the page's own
 Bokeh models back (the data sources and threshold lines by name, see
@@ -159,36 +161,44 @@ def switched(state: dict[str, Any]) -> bool:
     return "switch" in (state["events"] or []) and {0.0, 1.0} <= set(state["law"] or [])
 
 
+def patient_sitl(port: int, **kw: Any) -> Any:
+    """The SITL ``gcs fly`` starts (T3's gust), sending to ``port``, but with room for a
+    loaded machine: at --speed max the vehicle gives up after give_up_s / 20 of wall time
+    without the autopilot (0.5 s by default); 200 s of sim time is 10 s of wall."""
+    from gcs.sitl import Sitl, SitlConfig
+
+    cfg = {"fly": "none", "scenario": "T3", "speed": "max", "give_up_s": 200.0} | kw
+    return Sitl(SitlConfig(gcs=[f"udpout:127.0.0.1:{port}"], **cfg))
+
+
 @pytest.fixture(scope="module")
-def flight(tmp_path_factory: pytest.TempPathFactory, browser: Chromium) -> Iterator[dict[str, Any]]:
+def flight(
+    tmp_path_factory: pytest.TempPathFactory, browser: Chromium, free_udp_port: Any
+) -> Iterator[dict[str, Any]]:
     """T3 flown by ``gcs fly --web``, the page open from before the takeoff."""
     tlog = tmp_path_factory.mktemp("web") / "t3.tlog"
-    gcs = Gcs("fly", "T3", "--web", "--web-port", "0", "--tlog", str(tlog))
-    try:
-        url = gcs.wait_for(URL, 60.0).group(1)
-        browser.open(url)
-        early = page_state(browser, lambda s: True, 30.0)  # BokehJS up and the document in
-        gcs.wait_for("armed, AUTO.MISSION", FLIGHT_S)
-        live = page_state(browser, switched, FLIGHT_S)
-        gcs.wait_for("stays up until Ctrl-C", FLIGHT_S)
-        shot = Path(os.environ.get("WEBVIEW_SCREENSHOT", tlog.with_suffix(".png")))
-        time.sleep(1.0)  # the last 100 ms refresh
-        browser.open(url)  # a new tab: the flight as the buffers hold it
-        reopened = page_state(browser, switched, 30.0)
-        time.sleep(1.0)  # BokehJS draws after the document is in
-        browser.screenshot(shot)
-        code = gcs.interrupt()
-        yield {
-            "early": early,
-            "live": live,
-            "reopened": reopened,
-            "tlog": tlog,
-            "code": code,
-            "lines": gcs.lines,
-            "shot": shot,
-        }
-    finally:
-        gcs.stop()
+    port = free_udp_port()
+    with patient_sitl(port):
+        gcs = Gcs("fly", "T3", "--web", "--web-port", "0", "--tlog", str(tlog),
+                  "--connect", f"udpin:127.0.0.1:{port}", "--timeout", "300")  # fmt: skip
+        try:
+            url = gcs.wait_for(URL, 60.0).group(1)
+            browser.open(url)
+            early = page_state(browser, lambda s: True, 30.0)  # BokehJS up, the document in
+            gcs.wait_for("armed, AUTO.MISSION", FLIGHT_S)
+            live = page_state(browser, switched, FLIGHT_S)
+            gcs.wait_for("stays up until Ctrl-C", FLIGHT_S)
+            shot = Path(os.environ.get("WEBVIEW_SCREENSHOT", tlog.with_suffix(".png")))
+            time.sleep(1.0)  # the last 100 ms refresh
+            browser.open(url)  # a new tab: the flight as the buffers hold it
+            reopened = page_state(browser, switched, 30.0)
+            time.sleep(1.0)  # BokehJS draws after the document is in
+            browser.screenshot(shot)
+            code = gcs.interrupt()
+        finally:
+            gcs.stop()
+    yield {"early": early, "live": live, "reopened": reopened, "tlog": tlog, "code": code,
+           "lines": gcs.lines, "shot": shot}  # fmt: skip
 
 
 def test_live_page_shows_the_switch_the_threshold_crossing_and_the_track(
@@ -264,16 +274,11 @@ def test_watch_page_follows_a_vehicle_it_only_listens_to(
 ) -> None:
     """``gcs watch --web`` beside a SITL flying T3 by itself: no SUP, no SW_* asked for,
     so P comes from the 10 Hz NAMED_VALUE_FLOAT and the thresholds are the defaults."""
-    from gcs.sitl import Sitl, SitlConfig
-
     port = free_udp_port()
     gcs = Gcs("watch", "--web", "--web-port", "0", "--plain",
               "--connect", f"udpin:127.0.0.1:{port}", "--timeout", "300")  # fmt: skip
     try:
-        # give_up_s: at --speed max the vehicle gives up after give_up_s / 20 of wall time;
-        # 200 s of sim time is 10 s of wall, room for a loaded machine
-        cfg = SitlConfig(fly="T3", speed="max", gcs=[f"udpout:127.0.0.1:{port}"], give_up_s=200)
-        with Sitl(cfg) as sitl:
+        with patient_sitl(port, fly="T3", scenario=None) as sitl:
             url = gcs.wait_for(URL, FLIGHT_S).group(1)
             browser.open(url)
             page_state(browser, lambda s: switched(s) or bool(sitl.dead()), FLIGHT_S)

@@ -1,9 +1,14 @@
-"""Mission planning: per-leg slowing, holds, acceptance radii, a speed change in flight."""
+"""Mission planning: per-leg slowing, holds, acceptance radii, a speed change in flight;
+no overshoot (Hypothesis over random missions), speed kept on a straight line."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from autopilot.control.types import State
 from autopilot.flight.manager import FlightManager, MissionStep
@@ -101,3 +106,85 @@ def test_change_speed_replans_smoothly_from_the_reference() -> None:
     assert t + mgr._plan.duration_s < slow_end  # type: ignore[union-attr]  # faster now
     assert mgr.change_speed(float("nan"), t) is not None
     assert mgr.change_speed(500.0, t) is not None
+
+
+# -- the reference never overshoots or backs away; it keeps its speed on a line ----------
+
+BOX_SLACK_M = 0.5  # the reference may leave a leg's bounding box by at most this
+
+
+def _check_box_and_limit(plan, pts: np.ndarray, limit: float) -> None:  # type: ignore[no-untyped-def]
+    """Between given points i and i + 1 (their times) the reference stays in their
+    bounding box plus BOX_SLACK_M; everywhere its acceleration is within the limit."""
+    for i in range(len(pts) - 1):
+        t = np.linspace(plan.times[i], plan.times[i + 1], 2000)
+        x = plan.sample(t)
+        lo = np.minimum(pts[i], pts[i + 1]) - BOX_SLACK_M
+        hi = np.maximum(pts[i], pts[i + 1]) + BOX_SLACK_M
+        assert (x >= lo).all() and (x <= hi).all(), (
+            f"leg {i}: left its box by {max((lo - x).max(), (x - hi).max()):.2f} m"
+        )
+    t = np.linspace(0.0, plan.duration_s, 20000)
+    assert np.linalg.norm(plan.sample(t, 2), axis=1).max() <= limit * 1.02
+
+
+coord = st.floats(-60.0, 60.0, allow_nan=False)
+alt = st.floats(-40.0, -1.0, allow_nan=False)
+point = st.tuples(coord, coord, alt)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(point, min_size=2, max_size=8),
+    st.lists(st.floats(0.5, 15.0), min_size=7, max_size=7),
+    st.lists(st.sampled_from([0.0, 0.0, 0.0, 1.5]), min_size=8, max_size=8),
+    st.floats(1.0, 10.0),
+)
+def test_random_missions_stay_in_the_box_within_the_limit(
+    points: list[tuple[float, float, float]], speeds: list[float], holds: list[float],
+    limit: float,
+) -> None:  # fmt: skip
+    pts = np.array(points)
+    n = len(pts)
+    hold = [0.0, *holds[1 : n - 1], 0.0]
+    assume(np.linalg.norm(np.diff(pts, axis=0), axis=1).max() > 1e-3)  # two distinct points
+    plan = plan_mission(list(pts), speeds[: n - 1], limit, hold)
+    _check_box_and_limit(plan, pts, limit)
+
+
+def test_takeoff_then_a_far_waypoint_never_backs_away() -> None:
+    # the issue-13 mission: climb to 10 m, then 10 m north (the old spline went 7 m south)
+    pts = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -10.0], [10.0, 0.0, -10.0]])
+    plan = plan_mission(list(pts), [1.5, 5.0], 9.3)
+    _check_box_and_limit(plan, pts, 9.3)
+    t = np.linspace(0.0, plan.duration_s, 2000)
+    x = np.array([plan.at(float(tt)).x for tt in t])
+    assert x[:, 2].min() >= -10.0 - 1e-6  # never above the waypoint's 10 m
+    assert x[:, 0].min() >= -1e-6  # never south of the start
+
+
+def test_a_straight_line_keeps_its_speed_through_fly_through_waypoints() -> None:
+    # from a start at rest, through W1, W2, W3 (20 m apart, fly-through), on to an end point
+    speed = 5.0
+    mgr = FlightManager(5.0, speed, 9.3)
+    mgr.mission = [MissionStep("waypoint", i, np.array([0.0, 20.0 * i, -5.0])) for i in range(1, 5)]
+    assert mgr.request(Request.MISSION, 0.0, _state(np.array([0.0, 0.0, -5.0]))) is None
+    plan = mgr._plan
+    w1, w3 = plan.times[1], plan.times[3]  # type: ignore[union-attr]
+    t = np.arange(w1, w3, 0.01)
+    v = np.array([np.linalg.norm(plan.at(float(tt)).x_dot) for tt in t])  # type: ignore[union-attr]
+    assert v.min() >= 0.8 * speed, f"slowed to {v.min():.2f} m/s between W1 and W3"
+    assert v.max() <= 1.05 * speed
+
+
+def test_a_corner_slows_only_as_much_as_its_turn_needs() -> None:
+    speeds = []
+    for deg in (10.0, 45.0, 135.0):
+        a = math.radians(deg)
+        turn = np.array([0.0, 0.0, 0.0]) + 20.0 * np.array([math.sin(a), math.cos(a), 0.0])
+        pts = [np.array([0.0, -40.0, -5.0]), np.array([0.0, -20.0, -5.0]), np.zeros(3) - [0, 0, 5],
+               turn - [0, 0, 5], 2 * turn - [0, 0, 5]]  # fmt: skip
+        plan = plan_mission(pts, [5.0] * 4, 9.3)
+        speeds.append(float(np.linalg.norm(plan.at(float(plan.times[2])).x_dot)))
+    assert speeds[0] > 0.95 * 5.0  # a 10 degree turn: almost at cruise
+    assert speeds[0] > speeds[1] > speeds[2]  # the sharper the turn, the slower

@@ -1,14 +1,35 @@
 """References the flight modes fly: hold, point to point, and a mission's waypoints.
 
 All in world NED. A point-to-point move is a quintic (minimum-jerk shaped)
-blend per axis from rest to rest. A mission's waypoints become one smooth,
-time-parametrised reference: each leg takes its length over the speed in
-force (DO_CHANGE_SPEED, else the default), and a quintic spline through the
-waypoints at those times (at rest at both ends, and at every waypoint with a
-hold time) gives continuous position, velocity, acceleration and jerk. Where a
-leg asks for more than the vehicle can do (``max_accel`` along the path) that
-leg, and only it, is stretched in time until it is within the limit; the
-plan says which legs were slowed and by how much (:meth:`MissionPlan.slowed`).
+blend per axis from rest to rest.
+
+A mission becomes one reference made of per-leg profiles: every waypoint is a
+knot with a position, a velocity and an acceleration, and each leg is, per
+axis, the quintic with those values at both ends, so position, velocity and
+acceleration are continuous everywhere (no acceleration step, so no jerk
+spike in the supervisor's index at a junction). The knots are chosen so that
+the reference never overshoots and never backs away:
+
+- *Velocity at a fly-through waypoint*, per axis: the time-weighted mean of
+  the two legs' cruise velocities (speed x direction), which on a straight
+  line is the cruise velocity itself (no slowing between collinear
+  waypoints); zero in an axis where the two legs go opposite ways or one of
+  them does not move (the turn then passes the waypoint with that axis at
+  rest, so a right-angle corner along the axes stops, a shallow one keeps
+  most of its speed). At a stop (a hold, the end) the velocity is zero.
+- *Acceleration at a waypoint*: the change of cruise velocity over the mean
+  leg time (zero on a straight line), zero in an axis a leg does not move.
+- *Leg time*: length over the speed in force, longer (up to 1.875 x, a
+  rest-to-rest quintic) when the leg starts or ends slow.
+- Then every leg is checked on a fine grid: each axis must stay within the
+  leg's bounding box (``BOX_TOL_M``; the end values are shrunk, in that axis,
+  until it does), and the acceleration (and jerk, if limited) within the
+  limits (the leg, and the speed at its ends, are slowed until it is). The
+  plan says which legs were slowed and by how much (:meth:`MissionPlan.slowed`).
+
+What cannot be planned (a non-finite point, a leg longer than ``MAX_LEG_M``,
+a leg whose limits cannot be met) raises :class:`PlanError` with the reason:
+the planner never returns a reference it cannot keep.
 """
 
 from __future__ import annotations
@@ -23,7 +44,31 @@ from scipy.interpolate import make_interp_spline
 from autopilot.control.types import Reference
 from autopilot.trajectory.profiles import Blend, Step
 
-__all__ = ["Hold", "MissionPlan", "PointToPoint", "Slowed", "plan_mission"]
+__all__ = [
+    "BOX_TOL_M",
+    "MAX_LEG_M",
+    "Hold",
+    "MissionPlan",
+    "PlanError",
+    "PointToPoint",
+    "Slowed",
+    "plan_mission",
+]
+
+#: how far [m] a leg's reference may leave the bounding box of its two waypoints
+BOX_TOL_M = 0.25
+#: the longest leg [m] the planner takes (the local NED frame is flat: beyond
+#: this the reference is no longer the geodetic leg a ground station drew)
+MAX_LEG_M = 200_000.0
+#: the slowest a leg may be flown [m/s] (below it the leg is refused: it cannot be planned)
+MIN_SPEED_M_S = 0.05
+_RAMP = 1.875  # a rest-to-rest quintic peaks at 1.875 x its mean speed
+_GRID = np.linspace(0.0, 1.0, 41)
+_ATTEMPTS = 80  # rounds of shrinking and slowing before the planner stops at every point
+
+
+class PlanError(ValueError):
+    """A mission the planner cannot turn into a reference; the message says which leg, why."""
 
 
 class Hold:
@@ -45,8 +90,7 @@ class PointToPoint:
     ) -> None:
         self.p0, self.p1 = np.asarray(p0, float), np.asarray(p1, float)
         distance = float(np.linalg.norm(self.p1 - self.p0))
-        # a quintic blend peaks at 1.875 x its mean speed
-        self.duration_s = max(min_s, 1.875 * distance / max(speed_m_s, 0.1))
+        self.duration_s = max(min_s, _RAMP * distance / max(speed_m_s, 0.1))
         self._axes = [Blend(float(a), (Step(0.0, self.duration_s, float(b - a)),))
                       for a, b in zip(self.p0, self.p1, strict=True)]  # fmt: skip
 
@@ -68,30 +112,48 @@ class Slowed:
     asked_m_s2: float
 
 
-class _Piece:
-    """One rest-to-rest (or from-the-current-motion) quintic spline through points."""
+def _quintic(
+    p0: np.ndarray, v0: np.ndarray, a0: np.ndarray,
+    p1: np.ndarray, v1: np.ndarray, a1: np.ndarray, T: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """Coefficients ``c[k, i, axis]`` of x(t) = sum_i c_i t^i on [0, T_k] per leg k, from
+    the position, velocity and acceleration at both ends (all (n, 3); T (n,))."""
+    T1 = T[:, None]
+    d = p1 - p0 - v0 * T1 - 0.5 * a0 * T1**2
+    dv = (v1 - v0 - a0 * T1) * T1
+    da = (a1 - a0) * T1**2
+    c = np.empty((len(T), 6, 3))
+    c[:, 0], c[:, 1], c[:, 2] = p0, v0, 0.5 * a0
+    c[:, 3] = (10.0 * d - 4.0 * dv + 0.5 * da) / T1**3
+    c[:, 4] = (-15.0 * d + 7.0 * dv - da) / T1**4
+    c[:, 5] = (6.0 * d - 3.0 * dv + 0.5 * da) / T1**5
+    return c
 
-    def __init__(self, spline: object, duration_s: float) -> None:
-        self.spline, self.duration_s = spline, duration_s
 
-    def at(self, t: float) -> Reference:
-        tt = min(max(t, 0.0), self.duration_s)
-        s = self.spline
-        return Reference.of(s(tt), s(tt, 1), s(tt, 2), s(tt, 3))  # type: ignore[operator]
+def _eval(c: np.ndarray, t: np.ndarray, order: int) -> np.ndarray:
+    """The ``order``-th derivative of the legs ``c`` (n, 6, 3) at times ``t`` (n, m)."""
+    out = np.zeros((*t.shape, 3))
+    for i in range(5, order - 1, -1):  # Horner, on the differentiated polynomial
+        k = math.factorial(i) // math.factorial(i - order)
+        out = out * t[..., None] + k * c[:, None, i, :]
+    return out
 
 
 @dataclass
 class MissionPlan:
     """A smooth reference through waypoints, with the time each is reached.
 
-    Pieces are splines between the points where the vehicle must stop (hold
-    times), with holds between them; ``times[i]`` is when point i is reached
-    (the start of its hold; a repeated point shares the time of the one it
-    repeats), ``leg_factors[k]`` how much leg k was stretched.
+    ``knots`` are the times [s] of the kept points and of the ends of their
+    holds; between two knots the reference is one quintic per axis
+    (``coeffs``). ``times[i]`` is when given point i is reached (the start of
+    its hold; a repeated point shares the time of the one it repeats),
+    ``leg_factors[k]`` how much leg k was stretched, ``asked_m_s2[k]`` the peak
+    acceleration it asked before.
     """
 
     times: np.ndarray  # (n,) [s] from the plan's start, one per point given
-    pieces: list[tuple[float, _Piece | Hold]]  # (start time [s], piece), in time order
+    knots: np.ndarray  # (s + 1,) [s] segment boundaries
+    coeffs: np.ndarray  # (s, 6, 3) per-segment polynomial in time since its start
     duration_s: float
     kept: np.ndarray  # (m,) indices of the points given that the plan flies (no repeats)
     leg_factors: np.ndarray  # (m - 1,) 1.0 = as asked; leg k ends at point kept[k + 1]
@@ -120,44 +182,190 @@ class MissionPlan:
             i = j + 1
         return runs
 
+    def _segment(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        k = np.clip(np.searchsorted(self.knots, t, side="right") - 1, 0, len(self.coeffs) - 1)
+        return k, np.clip(t - self.knots[k], 0.0, self.knots[k + 1] - self.knots[k])
+
     def at(self, t: float) -> Reference:
-        starts = [p[0] for p in self.pieces]
-        k = max(0, bisect.bisect_right(starts, t) - 1)
-        t0, piece = self.pieces[k]
-        return piece.at(t - t0)
+        k, tt = self._segment(np.array([t]))
+        c, p = self.coeffs[k[0]], float(tt[0]) ** np.arange(6)
+        return Reference.of(p @ c, (_D1 * p[:5]) @ c[1:], (_D2 * p[:4]) @ c[2:],
+                            (_D3 * p[:3]) @ c[3:])  # fmt: skip
+
+    def sample(self, t: np.ndarray, order: int = 0) -> np.ndarray:
+        """The ``order``-th derivative of the reference (n, 3) at times ``t`` (n,) [s]."""
+        k, tt = self._segment(np.asarray(t, dtype=float))
+        return _eval(self.coeffs[k], tt[:, None], order)[:, 0]
 
 
-_REST = np.zeros(3)
+_D1, _D2, _D3 = np.arange(1.0, 6.0), np.array([2.0, 6.0, 12.0, 20.0]), np.array([6.0, 24.0, 60.0])
+
+
+@dataclass
+class _Legs:
+    """The mission's kept points and what the planner knows of each leg."""
+
+    pts: np.ndarray  # (m, 3) [m]
+    length: np.ndarray  # (m - 1,) [m]
+    unit: np.ndarray  # (m - 1, 3) direction
+    speed: np.ndarray  # (m - 1,) [m/s] asked
+    stop: np.ndarray  # (m,) bool: at rest at this point (start, holds, end)
+
+
+def _local_derivs(pts: np.ndarray, tn: np.ndarray, stop: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Velocity and acceleration (m, 3) at every point, read off the quintic spline
+    through the points between two stops at the times ``tn`` [s] (third and fourth
+    derivatives zero at its ends, so a straight line flown at one speed is
+    reproduced exactly, and a dense smooth mission closely). Stops get zeros."""
+    m = len(pts)
+    v, a = np.zeros((m, 3)), np.zeros((m, 3))
+    zero = [(3, np.zeros(3)), (4, np.zeros(3))]
+    cuts = np.flatnonzero(stop)
+    for i0, i1 in zip(cuts[:-1], cuts[1:], strict=True):
+        if i1 - i0 < 2:
+            continue
+        sl = slice(i0, i1 + 1)
+        spline = make_interp_spline(tn[sl], pts[sl], k=5, bc_type=(zero, zero))
+        v[i0 + 1 : i1] = spline(tn[i0 + 1 : i1], 1)
+        a[i0 + 1 : i1] = spline(tn[i0 + 1 : i1], 2)
+    return v, a
+
+
+def _ramp_length(w0: float, w1: float, accel: float) -> float:
+    """Distance [m] a smoothstep change of speed from ``w0`` to ``w1`` [m/s] needs to
+    stay within ``accel`` [m/s^2]: peak 1.5 dw / T with T = 2 d / (w0 + w1)."""
+    return 0.75 * abs(w1 - w0) * (w0 + w1) / accel
+
+
+def _speed_caps(length: np.ndarray, speed: np.ndarray, accel: float) -> np.ndarray:
+    """The fastest [m/s] each point may be passed, no faster than ``speed`` there, so
+    that every leg can change speed within its length (forward, then backward)."""
+    caps = speed.astype(float).copy()
+    for order in (range(len(length)), range(len(length) - 1, -1, -1)):
+        for k in order:
+            a, b = (k, k + 1) if order.step == 1 else (k + 1, k)
+            if caps[b] > caps[a] and _ramp_length(caps[a], caps[b], accel) > length[k]:
+                caps[b] = math.sqrt(caps[a] ** 2 + accel * length[k] / 0.75)
+    return caps
+
+
+def _knot_states(
+    legs: _Legs, shrink_v: np.ndarray, shrink_a: np.ndarray, slow: np.ndarray,
+    stretch: np.ndarray, v0: np.ndarray, a0: np.ndarray, accel: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """Velocity, acceleration (m, 3) at every point and the time (m - 1,) of every leg.
+
+    ``slow`` (per point) scales the speed there, ``stretch`` (per leg) the time of a
+    leg that starts or ends near rest, ``accel`` is what the speed caps allow."""
+    nominal = legs.length / legs.speed
+    v, a = _local_derivs(legs.pts, np.concatenate([[0.0], np.cumsum(nominal)]), legs.stop)
+    # an axis a leg does not move in stays still at both its ends (straight legs stay straight)
+    still = np.abs(legs.unit) <= 1e-9
+    fixed = np.zeros(v.shape, bool)
+    fixed[:-1] |= still
+    fixed[1:] |= still
+    v[fixed], a[fixed] = 0.0, 0.0
+    v[0] = v0
+    ends = _along(v, legs.unit)  # as estimated: the speeds the leg times are made for
+    norm = np.linalg.norm(v, axis=1)
+    caps = _speed_caps(legs.length, norm, accel) if math.isfinite(accel) else norm
+    g = np.minimum(1.0, caps / np.maximum(norm, 1e-9)) * slow
+    v *= shrink_v * g[:, None]
+    a *= shrink_a * (g**2)[:, None]
+    a *= np.minimum(1.0, accel / np.maximum(np.linalg.norm(a, axis=1), 1e-9))[:, None]
+    v[0], a[0] = v0, a0
+    # leg time: where both ends were estimated near the speed, length over speed, scaled
+    # as their speeds were; else the time of a smooth change between the end speeds,
+    # or, if longer, of a rest-to-rest quintic peaking at the speed (or at what
+    # ``accel`` allows on the leg: its peak is 5.77 L / T^2)
+    w = _along(v, legs.unit)
+    near = np.minimum(ends[0], ends[1]) >= 0.5 * legs.speed
+    ratio = (w[0] + w[1]) / np.maximum(ends[0] + ends[1], 1e-9)
+    peak = np.minimum(legs.speed, _RAMP * np.sqrt(accel * legs.length / 5.7735)) / stretch
+    smooth = np.maximum(0.5 * (w[0] + w[1]), peak / _RAMP)
+    return v, a, legs.length / np.where(near, legs.speed * ratio, smooth)
+
+
+def _along(v: np.ndarray, unit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The speed [m/s] along each leg at its start and at its end (0 if backwards)."""
+    start = np.maximum(np.einsum("ij,ij->i", v[:-1], unit), 0.0)
+    end = np.maximum(np.einsum("ij,ij->i", v[1:], unit), 0.0)
+    return start, end
+
+
+def _outside_box(c: np.ndarray, p0: np.ndarray, p1: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """(n, 3) how far [m] each leg leaves its bounding box, per axis."""
+    x = _eval(c, _GRID[None, :] * T[:, None], 0)  # (n, g, 3)
+    lo, hi = np.minimum(p0, p1)[:, None, :], np.maximum(p0, p1)[:, None, :]
+    return np.maximum(lo - x, x - hi).max(axis=1).clip(min=0.0)
+
+
+def _peak_accel(c: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """(n,) the largest acceleration [m/s^2] of each leg."""
+    return np.linalg.norm(_eval(c, _GRID[None, :] * T[:, None], 2), axis=2).max(axis=1)
 
 
 def _fit(
-    pts: np.ndarray, dt: np.ndarray, max_accel: float, v0: np.ndarray, a0: np.ndarray
-) -> tuple[object, np.ndarray, np.ndarray]:
-    """Quintic spline through ``pts`` (starting with velocity ``v0``, acceleration
-    ``a0``; ending at rest), each leg stretched until its peak acceleration is
-    within ``max_accel``. Returns the spline, the leg stretch factors and the
-    peak acceleration each leg asked before stretching."""
-    factors = np.ones(dt.size)
-    asked = np.zeros(dt.size)
-    bc = ([(1, v0), (2, a0)], [(1, _REST), (2, _REST)])
-    probe = np.linspace(0.0, 1.0, 24)
-    spline = None
-    for attempt in range(24):
-        times = np.concatenate([[0.0], np.cumsum(dt * factors)])
-        spline = make_interp_spline(times, pts, k=5, bc_type=bc)
-        t_probe = times[:-1, None] + probe[None, :] * np.diff(times)[:, None]
-        acc = np.linalg.norm(spline(t_probe.ravel(), 2), axis=1).reshape(t_probe.shape)
-        peaks = acc.max(axis=1)
-        if attempt == 0:
-            asked = peaks.copy()
-        over = peaks > max_accel
-        if not over.any() or not np.isfinite(peaks).all():
-            break
-        if attempt < 16:  # stretch only the legs that ask too much
-            factors[over] *= np.sqrt(peaks[over] / max_accel) * 1.02
-        else:  # neighbours keep pushing each other over: stretch all alike
-            factors *= math.sqrt(float(peaks.max()) / max_accel) * 1.02
-    return spline, factors, asked
+    legs: _Legs, max_accel: float, v0: np.ndarray, a0: np.ndarray
+) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
+    """Per-leg quintics within the box and the acceleration limit: the coefficients,
+    the leg times, and the peak acceleration each leg asked before any slowing.
+    If no such plan is found in ``_ATTEMPTS`` rounds, the vehicle stops at every point."""
+    m = len(legs.pts)
+    shrink_v, shrink_a = np.ones((m, 3)), np.ones((m, 3))
+    slow, stretch = np.ones(m), np.ones(m - 1)
+    replan = bool(np.any(v0) or np.any(a0))  # the first leg starts as the vehicle flies
+    p0, p1 = legs.pts[:-1], legs.pts[1:]
+    plan_accel = 0.8 * max_accel  # what the speed caps plan with: a margin for the corners
+    v, a, T = _knot_states(legs, shrink_v, shrink_a, slow, stretch, v0, a0, np.inf)
+    asked = _peak_accel(_quintic(p0, v[:-1], a[:-1], p1, v[1:], a[1:], T), T)
+    for _ in range(_ATTEMPTS):
+        v, a, T = _knot_states(legs, shrink_v, shrink_a, slow, stretch, v0, a0, plan_accel)
+        c = _quintic(p0, v[:-1], a[:-1], p1, v[1:], a[1:], T)
+        acc = _peak_accel(c, T)
+        out = _outside_box(c, p0, p1, T)
+        if replan:
+            out[0] = 0.0
+        bad, fast = out > BOX_TOL_M, acc > max_accel
+        if not (bad.any() or fast.any()):
+            return (c, T), asked
+        for k, axis in zip(*np.nonzero(bad), strict=True):
+            for i in (k, k + 1):  # the ends of leg k, in that axis
+                if i == 0 and replan:
+                    continue
+                if shrink_a[i, axis] > 0.05:
+                    shrink_a[i, axis] *= 0.5
+                else:
+                    shrink_a[i, axis] = 0.0
+                    shrink_v[i, axis] *= 0.7
+        for k in np.flatnonzero(fast):  # fly the leg slower: its time, its ends' speed
+            r = math.sqrt(max_accel / acc[k]) * 0.98
+            stretch[k] /= r
+            slow[k + 1] *= r
+            if k > 0 or not replan:
+                slow[k] *= r
+    return _stop_at_every_point(legs, max_accel, v0, a0), asked
+
+
+def _stop_at_every_point(
+    legs: _Legs, max_accel: float, v0: np.ndarray, a0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The plan that always exists: at rest at every point, each leg a rest-to-rest
+    quintic (monotone in every axis, so in its box) no faster than its speed and
+    within ``max_accel`` (peak 5.77 L / T^2); a replan's first leg starts as it flies."""
+    m = len(legs.pts)
+    v, a = np.zeros((m, 3)), np.zeros((m, 3))
+    v[0], a[0] = v0, a0
+    T = np.maximum(_RAMP * legs.length / legs.speed,
+                   np.sqrt(5.7735 * legs.length / (0.98 * max_accel)))  # fmt: skip
+    p0, p1 = legs.pts[:-1], legs.pts[1:]
+    for _ in range(60):
+        c = _quintic(p0, v[:-1], a[:-1], p1, v[1:], a[1:], T)
+        acc = _peak_accel(c, T)
+        if acc[0] <= max_accel:
+            return c, T
+        T[0] *= math.sqrt(acc[0] / max_accel) * 1.02
+    raise PlanError(f"leg 0: cannot be flown within {max_accel:.1f} m/s^2 from the current motion")
 
 
 def plan_mission(
@@ -171,44 +379,67 @@ def plan_mission(
     """Waypoints (NED) from the current position on; ``speeds[i]`` [m/s] for leg
     i -> i+1; ``holds_s[i]`` [s] to stop at point i (0: fly through). The plan
     starts with ``start_velocity`` / ``start_accel`` (default at rest) and ends at
-    rest; legs that ask more than ``max_accel_m_s2`` are slowed, each by its own
-    factor (see :meth:`MissionPlan.slowed`)."""
+    rest; legs that ask more than ``max_accel_m_s2`` are slowed, each by its own factor (see :meth:`MissionPlan.slowed`).
+
+    Raises :class:`PlanError` (with the leg and the reason) for what cannot be planned.
+    """
     pts = np.array(points, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 3 or not np.isfinite(pts).all():
+        raise PlanError("a waypoint is not a finite NED point")
     n_given = len(pts)
     holds = np.array(holds_s if holds_s is not None else [0.0] * len(pts), dtype=float)
-    legs = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    keep = np.concatenate([[True], legs > 1e-3])  # drop repeated points (their holds add up)
+    speeds_arr = np.array(speeds, dtype=float)
+    if len(holds) != n_given or len(speeds_arr) != n_given - 1:
+        raise PlanError("one speed per leg and one hold per point are needed")
+    if not (np.isfinite(holds).all() and (holds >= 0.0).all()):
+        raise PlanError("a hold time is not a finite number of seconds")
+    if not (np.isfinite(speeds_arr).all() and (speeds_arr >= MIN_SPEED_M_S).all()):
+        raise PlanError(f"a leg speed is not finite or under {MIN_SPEED_M_S} m/s")
+    if not (math.isfinite(max_accel_m_s2) and max_accel_m_s2 > 0.0):
+        raise PlanError("the acceleration limit must be finite and positive")
+    lengths = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    keep = np.concatenate([[True], lengths > 1e-3])  # drop repeated points (their holds add up)
     kept = np.flatnonzero(keep)
     for i in np.flatnonzero(~keep):
         holds[np.flatnonzero(keep[: i + 1])[-1]] += holds[i]
     pts, holds = pts[keep], holds[keep]
-    speeds_kept = np.array([s for s, k in zip(speeds, keep[1:], strict=True) if k], dtype=float)
     if len(pts) < 2:
-        raise ValueError("a mission needs two distinct points")
-    legs = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    dt = np.maximum(legs / np.maximum(speeds_kept, 0.1), 0.2)
-    stops = [0, *[i for i in range(1, len(pts) - 1) if holds[i] > 0.0], len(pts) - 1]
-    v0 = _REST if start_velocity is None else np.asarray(start_velocity, float)
-    a0 = _REST if start_accel is None else np.asarray(start_accel, float)
-    pieces: list[tuple[float, _Piece | Hold]] = []
+        raise PlanError("a mission needs two distinct points")
+    speed = speeds_arr[keep[1:]]
+    diff = np.diff(pts, axis=0)
+    length = np.linalg.norm(diff, axis=1)
+    if length.max() > MAX_LEG_M:
+        k = int(np.argmax(length))
+        raise PlanError(f"leg {k}: {length[k]:.0f} m, longer than {MAX_LEG_M:.0f} m")
+    stop = np.zeros(len(pts), bool)
+    stop[[0, -1]] = True
+    stop[1:-1] = holds[1:-1] > 0.0
+    legs = _Legs(pts, length, diff / length[:, None], speed, stop)
+    v0 = np.zeros(3) if start_velocity is None else np.asarray(start_velocity, float)
+    a0 = np.zeros(3) if start_accel is None else np.asarray(start_accel, float)
+    if not (np.isfinite(v0).all() and np.isfinite(a0).all()):
+        raise PlanError("the start velocity or acceleration is not finite")
+    (coeffs, T), asked = _fit(legs, max_accel_m_s2, v0, a0)
+    ones = np.ones((len(pts), 3))
+    _, _, T_asked = _knot_states(legs, ones, ones, np.ones(len(pts)), np.ones(len(T)), v0, a0,
+                                 np.inf)  # fmt: skip
+    # insert the holds as constant segments
+    seg_c, seg_t = [], [0.0]
     times = np.zeros(len(pts))
-    factors = np.ones(len(pts) - 1)
-    asked = np.zeros(len(pts) - 1)
-    t = 0.0
-    for n, (i0, i1) in enumerate(zip(stops[:-1], stops[1:], strict=True)):
-        seg_dt = dt[i0:i1].copy()
-        if n > 0 or not np.any(v0):  # from rest: a rest-to-rest blend needs 1.875x
-            seg_dt[0] *= 1.875
-        seg_dt[-1] *= 1.875
-        spline, f, a = _fit(pts[i0 : i1 + 1], seg_dt, max_accel_m_s2, v0, a0)
-        v0 = a0 = _REST
-        factors[i0:i1], asked[i0:i1] = f, a
-        seg_times = np.concatenate([[0.0], np.cumsum(seg_dt * f)])
-        pieces.append((t, _Piece(spline, float(seg_times[-1]))))
-        times[i0 + 1 : i1 + 1] = t + seg_times[1:]  # times[i0]: when its hold began
-        t += float(seg_times[-1])
-        if holds[i1] > 0.0 and i1 < len(pts) - 1:
-            pieces.append((t, Hold(pts[i1])))
-            t += float(holds[i1])
+    for k in range(len(T)):
+        times[k] = seg_t[-1]  # point k reached: its hold begins
+        if k > 0 and holds[k] > 0.0:
+            hold = np.zeros((6, 3))
+            hold[0] = pts[k]
+            seg_c.append(hold)
+            seg_t.append(seg_t[-1] + float(holds[k]))
+        seg_c.append(coeffs[k])
+        seg_t.append(seg_t[-1] + float(T[k]))
+    times[-1] = seg_t[-1]
+    total = seg_t[-1]
+    if not math.isfinite(total):
+        raise PlanError("the plan's duration is not finite")
     owner = np.cumsum(keep) - 1  # given point -> the kept point it is (or repeats)
-    return MissionPlan(times[owner[:n_given]], pieces, t, kept, factors, asked)
+    factors = T / T_asked
+    return MissionPlan(times[owner[:n_given]], np.array(seg_t), np.array(seg_c), total,
+                       kept, factors, asked)  # fmt: skip

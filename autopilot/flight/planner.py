@@ -65,6 +65,7 @@ MIN_SPEED_M_S = 0.05
 _RAMP = 1.875  # a rest-to-rest quintic peaks at 1.875 x its mean speed
 _GRID = np.linspace(0.0, 1.0, 41)
 _ATTEMPTS = 80  # rounds of shrinking and slowing before the planner stops at every point
+_STILL = 1e-4  # a leg whose direction has less than this in an axis does not move in it
 
 
 class PlanError(ValueError):
@@ -231,6 +232,23 @@ def _local_derivs(pts: np.ndarray, tn: np.ndarray, stop: np.ndarray) -> tuple[np
     return v, a
 
 
+def _limit_accel(a: np.ndarray, legs: _Legs) -> np.ndarray:
+    """Keep the spline's knot accelerations near the three-point estimate (the change
+    of the legs' cruise velocities over their mean time): per axis between -1/2 and
+    2 x it, so the spline's ringing next to a sharp feature does not bend the
+    straight legs around it (on a line flown at one speed the estimate is 0)."""
+    cruise = legs.speed[:, None] * legs.unit
+    d_in, d_out = cruise[:-1], cruise[1:]
+    t = legs.length / legs.speed
+    a3 = 2.0 * (d_out - d_in) / (t[:-1] + t[1:])[:, None]
+    ai = a[1:-1]
+    ai = np.clip(ai, np.minimum(-0.5 * a3, 2.0 * a3), np.maximum(-0.5 * a3, 2.0 * a3))
+    a = a.copy()
+    a[1:-1] = ai
+    a[legs.stop] = 0.0
+    return a
+
+
 def _ramp_length(w0: float, w1: float, accel: float) -> float:
     """Distance [m] a smoothstep change of speed from ``w0`` to ``w1`` [m/s] needs to
     stay within ``accel`` [m/s^2]: peak 1.5 dw / T with T = 2 d / (w0 + w1)."""
@@ -250,25 +268,28 @@ def _speed_caps(length: np.ndarray, speed: np.ndarray, accel: float) -> np.ndarr
 
 
 def _knot_states(
-    legs: _Legs, shrink_v: np.ndarray, shrink_a: np.ndarray, slow: np.ndarray,
+    legs: _Legs, shrink_v: np.ndarray, shrink_a: np.ndarray,
     stretch: np.ndarray, v0: np.ndarray, a0: np.ndarray, accel: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """Velocity, acceleration (m, 3) at every point and the time (m - 1,) of every leg.
 
-    ``slow`` (per point) scales the speed there, ``stretch`` (per leg) the time of a
-    leg that starts or ends near rest, ``accel`` is what the speed caps allow."""
+    ``stretch`` (per leg) slows a leg: its time, and the speed at its ends (a point
+    is passed as slowly as the slower of its legs asks); ``accel`` is what the speed
+    caps allow."""
     nominal = legs.length / legs.speed
     v, a = _local_derivs(legs.pts, np.concatenate([[0.0], np.cumsum(nominal)]), legs.stop)
     # an axis a leg does not move in stays still at both its ends (straight legs stay straight)
-    still = np.abs(legs.unit) <= 1e-9
+    still = np.abs(legs.unit) <= _STILL
     fixed = np.zeros(v.shape, bool)
     fixed[:-1] |= still
     fixed[1:] |= still
     v[fixed], a[fixed] = 0.0, 0.0
+    a = _limit_accel(a, legs)
     v[0] = v0
     ends = _along(v, legs.unit)  # as estimated: the speeds the leg times are made for
     norm = np.linalg.norm(v, axis=1)
     caps = _speed_caps(legs.length, norm, accel) if math.isfinite(accel) else norm
+    slow = 1.0 / np.maximum(np.concatenate([[1.0], stretch]), np.concatenate([stretch, [1.0]]))
     g = np.minimum(1.0, caps / np.maximum(norm, 1e-9)) * slow
     v *= shrink_v * g[:, None]
     a *= shrink_a * (g**2)[:, None]
@@ -313,14 +334,14 @@ def _fit(
     If no such plan is found in ``_ATTEMPTS`` rounds, the vehicle stops at every point."""
     m = len(legs.pts)
     shrink_v, shrink_a = np.ones((m, 3)), np.ones((m, 3))
-    slow, stretch = np.ones(m), np.ones(m - 1)
+    stretch = np.ones(m - 1)
     replan = bool(np.any(v0) or np.any(a0))  # the first leg starts as the vehicle flies
     p0, p1 = legs.pts[:-1], legs.pts[1:]
     plan_accel = 0.8 * max_accel  # what the speed caps plan with: a margin for the corners
-    v, a, T = _knot_states(legs, shrink_v, shrink_a, slow, stretch, v0, a0, np.inf)
+    v, a, T = _knot_states(legs, shrink_v, shrink_a, stretch, v0, a0, np.inf)
     asked = _peak_accel(_quintic(p0, v[:-1], a[:-1], p1, v[1:], a[1:], T), T)
     for _ in range(_ATTEMPTS):
-        v, a, T = _knot_states(legs, shrink_v, shrink_a, slow, stretch, v0, a0, plan_accel)
+        v, a, T = _knot_states(legs, shrink_v, shrink_a, stretch, v0, a0, plan_accel)
         c = _quintic(p0, v[:-1], a[:-1], p1, v[1:], a[1:], T)
         acc = _peak_accel(c, T)
         out = _outside_box(c, p0, p1, T)
@@ -338,12 +359,7 @@ def _fit(
                 else:
                     shrink_a[i, axis] = 0.0
                     shrink_v[i, axis] *= 0.7
-        for k in np.flatnonzero(fast):  # fly the leg slower: its time, its ends' speed
-            r = math.sqrt(max_accel / acc[k]) * 0.98
-            stretch[k] /= r
-            slow[k + 1] *= r
-            if k > 0 or not replan:
-                slow[k] *= r
+        stretch[fast] *= np.sqrt(acc[fast] / max_accel) * 1.02  # fly those legs slower
     return _stop_at_every_point(legs, max_accel, v0, a0), asked
 
 
@@ -421,8 +437,7 @@ def plan_mission(
         raise PlanError("the start velocity or acceleration is not finite")
     (coeffs, T), asked = _fit(legs, max_accel_m_s2, v0, a0)
     ones = np.ones((len(pts), 3))
-    _, _, T_asked = _knot_states(legs, ones, ones, np.ones(len(pts)), np.ones(len(T)), v0, a0,
-                                 np.inf)  # fmt: skip
+    _, _, T_asked = _knot_states(legs, ones, ones, np.ones(len(T)), v0, a0, np.inf)
     # insert the holds as constant segments
     seg_c, seg_t = [], [0.0]
     times = np.zeros(len(pts))

@@ -17,14 +17,22 @@ from typing import Any
 import click
 
 from autopilot import __version__
-from autopilot.link.process import SPEED, HomeType, run_cli
+from autopilot.link.process import SEED, SPEED, HomeType, run_cli
 from autopilot.params import NOISE_PRESETS, PRESETS
 from autopilot.supervisor import Variant
 from autopilot.trajectory import TRAJECTORIES, make_trajectory
 from gcs.commands import MODES as MODE_NAMES
 from gcs.link import LinkError, clear_mission, download_mission, target, upload_mission
 from gcs.link import connect as connect_vehicle
-from gcs.missionfile import FileItem, MissionFile, MissionFileError, make_mission, read, write
+from gcs.missionfile import (
+    FileItem,
+    MissionFile,
+    MissionFileError,
+    check_flyable,
+    make_mission,
+    read,
+    write,
+)
 from gcs.params import ParamFileError, UnknownParam
 from gcs.replay import NotInLogError, ReplayError, WhatIfError
 from gcs.signing import signing
@@ -63,7 +71,7 @@ def trajectories() -> None:
     default=None,
     help="Disturbances (default: the reference's own; T3 adds the gust).",
 )
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.option(
     "--speed", type=SPEED, default="1", show_default=True, help="N times real time, or 'max'."
 )
@@ -165,7 +173,7 @@ def sitl(
     show_default=True,
     help="SITL speed-up (N times real time, or 'max').",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="SITL sensor-noise seed.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="SITL sensor-noise seed.")
 @click.option(
     "--scenario",
     type=click.Choice(["calm", *TRAJECTORIES], case_sensitive=False),
@@ -217,6 +225,7 @@ def fly(
         plan = make_mission(name)
     else:
         plan = read(Path(target))  # MissionFileError -> exit 2 before anything starts
+        check_flyable(plan, target)
         name = Path(target).stem
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     tlog = tlog or Path("logs") / f"{stamp}-{name}.tlog"
@@ -358,6 +367,7 @@ def mission_show(file: Path) -> None:
 def mission_upload(file: Path, connect: str, timeout: float) -> None:
     """Upload a mission FILE to the vehicle (the file is checked before anything is sent)."""
     m = read(file)
+    check_flyable(m, file)  # to clear the vehicle's mission: gcs mission clear
     for note in m.notes:
         click.echo(f"note: {note}")
     conn = connect_vehicle(connect, timeout)

@@ -13,7 +13,12 @@
   leg's mean speed, and a landing at its end. The scenario's disturbances (the
   T3 gust) are not in the file: they belong to the vehicle (``--scenario``).
 
-Every error names the file and line and is a :class:`MissionFileError`.
+Every error names the file (and the line, where the file has lines that
+matter: a WPL line, the JSON syntax error of a .plan; else the mission item)
+and is a :class:`MissionFileError`: bytes that are not UTF-8, a JSON value of
+the wrong type anywhere, numbers out of range or not finite. :func:`check_flyable`
+also refuses a file with no position item (a header-only WPL), so ``gcs fly``
+and ``gcs mission upload`` stop before starting or sending anything.
 """
 
 from __future__ import annotations
@@ -29,7 +34,15 @@ import pymap3d
 from autopilot.params import Home
 from autopilot.trajectory import make_trajectory
 
-__all__ = ["FileItem", "MissionFile", "MissionFileError", "make_mission", "read", "write"]
+__all__ = [
+    "FileItem",
+    "MissionFile",
+    "MissionFileError",
+    "check_flyable",
+    "make_mission",
+    "read",
+    "write",
+]
 
 NAV_WAYPOINT, NAV_LAND, NAV_TAKEOFF, DO_CHANGE_SPEED = 16, 21, 22, 178
 FRAME_MISSION, FRAME_GLOBAL, FRAME_RELATIVE = 2, 0, 3
@@ -60,6 +73,10 @@ class MissionFile:
     notes: list[str] = field(default_factory=list)
 
 
+#: the commands that carry a position: a mission needs one to be flown
+POSITION_COMMANDS = (NAV_WAYPOINT, 19, NAV_LAND, NAV_TAKEOFF)
+
+
 def _number(text: str, where: str) -> float:
     try:
         return float(text)
@@ -67,7 +84,37 @@ def _number(text: str, where: str) -> float:
         raise MissionFileError(f"{where}: {text!r} is not a number") from None
 
 
+def _integer(value: object, what: str, where: str, top: int) -> int:
+    """A whole number in [0, top] from WPL text or a JSON value."""
+    if isinstance(value, str):
+        value = _number(value, where)
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise MissionFileError(f"{where}: {what} {value!r} is not a number")
+    if not (math.isfinite(value) and value == int(value) and 0 <= value <= top):
+        raise MissionFileError(f"{where}: {what} {value!r} is not a whole number in 0..{top}")
+    return int(value)
+
+
+def _decode(path: Path, data: bytes) -> str:
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise MissionFileError(f"{path}:{line}: not UTF-8 text (byte {exc.start})") from None
+
+
+_FLOAT32_MAX = 3.4028234663852886e38  # a MISSION_ITEM_INT parameter or z is a float32
+_DEGE7_MAX = (2**31 - 1) / 1e7  # x, y are int32 degE7
+
+
 def _check_coords(item: FileItem, where: str) -> None:
+    for name, v in (*zip(("param1", "param2", "param3", "param4"), item.params, strict=True),
+                    ("altitude", item.alt)):  # fmt: skip
+        if math.isfinite(v) and abs(v) > _FLOAT32_MAX:
+            raise MissionFileError(f"{where}: {name} {v:g} does not fit a MAVLink float")
+    for name, v in (("x (latitude)", item.lat), ("y (longitude)", item.lon)):
+        if not math.isnan(v) and not abs(v) <= _DEGE7_MAX:
+            raise MissionFileError(f"{where}: {name} {v:g} does not fit MISSION_ITEM_INT")
     if item.frame == FRAME_MISSION or item.command == DO_CHANGE_SPEED:
         return
     if not (math.isfinite(item.lat) and -90.0 <= item.lat <= 90.0):
@@ -81,9 +128,10 @@ def _check_coords(item: FileItem, where: str) -> None:
 def read(path: Path) -> MissionFile:
     """Read a .waypoints/.txt (WPL) or .plan file."""
     try:
-        text = Path(path).read_text()
+        data = Path(path).read_bytes()
     except OSError as exc:
         raise MissionFileError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    text = _decode(path, data)
     if Path(path).suffix.lower() == ".plan":
         return _read_plan(path, text)
     return _read_wpl(path, text)
@@ -108,10 +156,12 @@ def _read_wpl(path: Path, text: str) -> MissionFile:
         if seq != expected:
             raise MissionFileError(f"{where}: sequence number {fields[0]}, expected {expected}")
         expected += 1
-        current, frame, command = (int(_number(f, where)) for f in fields[1:4])
+        current = _integer(fields[1], "current", where, 1)
+        frame = _integer(fields[2], "frame", where, 255)
+        command = _integer(fields[3], "command", where, 65535)
         p = tuple(_number(f, where) for f in fields[4:8])
         lat, lon, alt = (_number(f, where) for f in fields[8:11])
-        auto = int(_number(fields[11], where))
+        auto = _integer(fields[11], "autocontinue", where, 1)
         item = FileItem(frame, command, p, lat, lon, alt, auto)  # type: ignore[arg-type]
         _check_coords(item, where)
         if seq == 0 and frame == FRAME_GLOBAL and current == 1:
@@ -128,27 +178,74 @@ def _read_plan(path: Path, text: str) -> MissionFile:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise MissionFileError(f"{path}:{exc.lineno}: not JSON: {exc.msg}") from None
+    except RecursionError:
+        raise MissionFileError(f"{path}: not a plan: JSON nested too deep") from None
     if not isinstance(data, dict) or data.get("fileType") != "Plan":
         raise MissionFileError(f"{path}: not a QGroundControl plan (fileType is not 'Plan')")
     mission = data.get("mission", {})
+    if not isinstance(mission, dict):
+        raise MissionFileError(f"{path}: 'mission' is {_kind(mission)}, not an object")
     out = MissionFile([])
     home = mission.get("plannedHomePosition")
-    if isinstance(home, list) and len(home) == 3:
-        out.home = (float(home[0]), float(home[1]), float(home[2]))
-    for i, it in enumerate(mission.get("items", [])):
+    if home is not None:
+        out.home = _home(home, f"{path}: plannedHomePosition")
+    items = mission.get("items", [])
+    if not isinstance(items, list):
+        raise MissionFileError(f"{path}: mission 'items' is {_kind(items)}, not a list")
+    for i, it in enumerate(items):
         where = f"{path}: mission item {i}"
+        if not isinstance(it, dict):
+            raise MissionFileError(f"{where}: {_kind(it)}, not an object")
         if it.get("type") != "SimpleItem":
             raise MissionFileError(f"{where}: {it.get('type')!r} items are not supported")
-        params = [math.nan if v is None else float(v) for v in it.get("params", [])]
-        if len(params) != 7:
-            raise MissionFileError(f"{where}: params has {len(params)} values, not 7")
-        auto = int(bool(it.get("autoContinue", True)))
+        raw = it.get("params", [])
+        if not isinstance(raw, list) or len(raw) != 7:
+            n = len(raw) if isinstance(raw, list) else _kind(raw)
+            raise MissionFileError(f"{where}: params has {n} values, not 7")
+        params = [_param(v, where) for v in raw]
+        auto = it.get("autoContinue", True)
+        if not isinstance(auto, bool):
+            raise MissionFileError(f"{where}: autoContinue {auto!r} is not true or false")
         p4 = (params[0], params[1], params[2], params[3])
-        item = FileItem(int(it["frame"]), int(it["command"]), p4, params[4], params[5],
-                        params[6], auto)  # fmt: skip
+        item = FileItem(_integer(it.get("frame"), "frame", where, 255),
+                        _integer(it.get("command"), "command", where, 65535), p4,
+                        params[4], params[5], params[6], int(auto))  # fmt: skip
         _check_coords(item, where)
         out.items.append(item)
     return out
+
+
+def _kind(value: object) -> str:
+    return "null" if value is None else f"a {type(value).__name__} ({str(value)[:20]!r})"
+
+
+def _param(value: object, where: str) -> float:
+    """A plan parameter: a number, or null (unset, NaN)."""
+    if value is None:
+        return math.nan
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise MissionFileError(f"{where}: parameter {value!r} is not a number or null")
+    try:
+        return float(value)
+    except OverflowError:  # an integer too large for a float
+        raise MissionFileError(f"{where}: parameter {value!r} is out of range") from None
+
+
+def _home(value: object, where: str) -> tuple[float, float, float]:
+    if not isinstance(value, list) or len(value) != 3:
+        raise MissionFileError(f"{where}: not [lat, lon, alt]")
+    lat, lon, alt = (_param(v, where) for v in value)
+    ok = -90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0 and math.isfinite(alt)
+    if not ok:
+        raise MissionFileError(f"{where}: {value!r} is not a position on Earth")
+    return (lat, lon, alt)
+
+
+def check_flyable(mission: MissionFile, path: Path | str) -> None:
+    """Refuse a mission with no position item (nothing to fly, e.g. a header-only WPL)."""
+    if not any(it.command in POSITION_COMMANDS for it in mission.items):
+        n = len(mission.items)
+        raise MissionFileError(f"{path}: no waypoint, takeoff or landing to fly ({n} items)")
 
 
 def write(path: Path, mission: MissionFile) -> None:

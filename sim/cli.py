@@ -15,7 +15,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from autopilot.link.process import SPEED, HomeType, install_signal_stop, run_cli
+from autopilot.link.process import SEED, SPEED, HomeType, install_signal_stop, run_cli
 from autopilot.link.udp import parse_url
 from autopilot.params import NOISE_PRESETS, PRESETS, BatteryParams, Home, get_preset
 from autopilot.supervisor import Variant
@@ -126,7 +126,7 @@ def cli() -> None:
     help="Sensor noise (with --estimator ekf): realistic MEMS, or the paper's Sec. 3.1 figures.",
 )
 @click.option(
-    "--seed", type=int, default=0, show_default=True, help="Seed of start offsets and sensor noise."
+    "--seed", type=SEED, default=0, show_default=True, help="Seed of start offsets and sensor noise."
 )
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead.")
 @click.option(
@@ -238,7 +238,7 @@ def _start_vector(text: str | None) -> np.ndarray | None:
     show_default=True,
     help="N times real time, or 'max' (as fast as the autopilot answers).",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Sensor noise seed.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Sensor noise seed.")
 @click.option(
     "--scenario",
     default="calm",
@@ -384,7 +384,7 @@ PROBABILITY = click.FloatRange(0.0, 1.0)
     show_default=True,
     help="Probability one byte of a datagram is changed.",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the fault draws.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the fault draws.")
 @click.option(
     "--report-s",
     type=click.FloatRange(0.1),

@@ -147,3 +147,42 @@ def test_corrupt_mission_file_is_reported_and_ignored(tmp_path: Path, msg: str, 
     server = MissionServer(HOME, lambda: LIMITS, path)
     assert server.items == [], msg
     assert len(server.notes) == 1 and "ignored" in server.notes[0], msg
+
+
+# -- the geofence and the hard limits hold whatever MIS_DIST_1WP / MIS_DIST_WPS say ------
+
+FENCE = Limits(first_m=0.0, leg_m=0.0, fence_hor_m=1000.0, fence_ver_m=120.0)  # MIS_DIST off
+
+
+@pytest.mark.parametrize(("msg", "limits", "change", "code", "words"), [
+    ("the issue's waypoint at lat 90 / lon 180, distance checks off", FENCE,
+     {"x": 900_000_000, "y": 1_800_000_000}, ms.INVALID_PARAM5_X, "outside GF_MAX_HOR_DIST"),
+    ("outside the horizontal fence", FENCE, {"x": HOME[0] + int(1500 * E7_PER_M)},
+     ms.INVALID_PARAM5_X, "outside GF_MAX_HOR_DIST 1000"),
+    ("above the vertical fence", FENCE, {"z": 150.0}, ms.INVALID_PARAM7,
+     "above GF_MAX_VER_DIST 120"),
+    ("fence off: the antipode is beyond the hard limit", Limits(),
+     {"x": -HOME[0], "y": HOME[1] - 1_800_000_000}, ms.INVALID_PARAM5_X, "hard limit"),
+    ("fence off: 200 km away is beyond the hard limit", Limits(),
+     {"x": HOME[0] + int(200_000 * E7_PER_M)}, ms.INVALID_PARAM5_X, "hard limit"),
+])  # fmt: skip
+def test_outside_the_fence_or_the_hard_limits_is_refused(
+    msg: str, limits: Limits, change: dict[str, object], code: int, words: str
+) -> None:
+    items = _good()
+    items[2] = dataclasses.replace(items[2], **change)  # type: ignore[arg-type]
+    got, reason = validate(items, HOME, limits)
+    assert got == code and words in reason, f"{msg}: {got} {reason}"
+
+
+def test_inside_the_fence_is_accepted_with_the_distance_checks_off() -> None:
+    assert validate(_good(), HOME, FENCE) == (ms.ACCEPTED, "ok")  # 900 m out, 5 m up
+    on_edge = _good()
+    on_edge[2] = dataclasses.replace(on_edge[2], z=120.0)
+    assert validate(on_edge, HOME, FENCE)[0] == ms.ACCEPTED
+
+
+def test_limits_come_from_the_parameters() -> None:
+    values = {"MIS_DIST_1WP": 1.0, "MIS_DIST_WPS": 2.0, "GF_MAX_HOR_DIST": 3.0,
+              "GF_MAX_VER_DIST": 4.0}  # fmt: skip
+    assert Limits.from_params(values.__getitem__) == Limits(1.0, 2.0, 3.0, 4.0)

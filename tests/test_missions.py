@@ -164,3 +164,54 @@ def test_failed_upload_at_item_k_leaves_the_old_mission(gcs: tuple[Any, Sitl], k
     )
     assert _upload(conn, below) == M.MAV_MISSION_INVALID_PARAM7  # below home
     assert _same(_download(conn), before)
+
+
+def _param_set(conn: Any, name: str, value: float) -> None:
+    conn.mav.param_set_send(1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32)
+    end = time.monotonic() + 10
+    while time.monotonic() < end:
+        m = _wait(conn, "PARAM_VALUE")
+        if m is not None and m.param_id == name:
+            assert abs(m.param_value - value) < 1e-6, f"{name} not set"
+            return
+    raise TimeoutError(f"no PARAM_VALUE for {name}")
+
+
+def _refusal(conn: Any, items: list[Any]) -> tuple[int, str]:
+    """Upload ``items``; the MISSION_ACK code and the STATUSTEXT that says why."""
+    while _wait(conn, "STATUSTEXT", timeout=0.2) is not None:
+        pass  # older text
+    code = _upload(conn, items)
+    end = time.monotonic() + 5
+    while time.monotonic() < end:
+        m = _wait(conn, "STATUSTEXT", timeout=1.0)
+        if m is not None and m.text.startswith("item"):
+            return code, m.text
+    return code, ""
+
+
+def test_far_or_high_waypoint_refused_whatever_the_distance_checks_say(
+    gcs: tuple[Any, Sitl],
+) -> None:
+    conn, _ = gcs
+    good = _items(3)
+    assert _upload(conn, good) == M.MAV_MISSION_ACCEPTED
+    try:
+        _param_set(conn, "MIS_DIST_1WP", 0.0)  # the distance checks off, as in the issue
+        _param_set(conn, "MIS_DIST_WPS", 0.0)
+        far = _items(3)
+        far[2].x, far[2].y = 900_000_000, 1_800_000_000  # lat 90, lon 180
+        code, text = _refusal(conn, far)
+        assert code == M.MAV_MISSION_INVALID_PARAM5_X and "GF_MAX_HOR_DIST" in text, text
+        high = _items(3)
+        high[1].z = 500.0  # above GF_MAX_VER_DIST (120 m)
+        code, text = _refusal(conn, high)
+        assert code == M.MAV_MISSION_INVALID_PARAM7 and "GF_MAX_VER_DIST" in text, text
+        _param_set(conn, "GF_MAX_HOR_DIST", 0.0)  # the fence off too: the hard limit holds
+        code, text = _refusal(conn, far)
+        assert code == M.MAV_MISSION_INVALID_PARAM5_X and "hard limit" in text, text
+        assert _same(_download(conn), good)  # every refusal kept the old mission
+    finally:
+        for name, value in (("MIS_DIST_1WP", 900.0), ("MIS_DIST_WPS", 900.0),
+                            ("GF_MAX_HOR_DIST", 1000.0)):  # fmt: skip
+            _param_set(conn, name, value)

@@ -15,7 +15,7 @@ import numpy as np
 
 from autopilot.control.types import Reference, State
 from autopilot.flight.modes import Mode, Request, next_mode
-from autopilot.flight.planner import Hold, MissionPlan, PointToPoint, plan_mission
+from autopilot.flight.planner import Hold, MissionPlan, PlanError, PointToPoint, plan_mission
 
 __all__ = ["FlightManager", "MissionStep", "StepReport"]
 
@@ -89,11 +89,20 @@ class FlightManager:
             return "no state estimate yet"
         if new is Mode.MISSION and not any(s.point is not None for s in self.mission):
             return "no mission"
-        self._enter(new, t, state)
+        try:
+            self._enter(new, t, state)
+        except PlanError as exc:  # a mission the planner cannot fly is refused, and says why
+            return f"mission cannot be flown: {exc}"
         return None
 
     def _enter(self, mode: Mode, t: float, state: State) -> None:
+        """Switch to ``mode``; a MISSION the planner cannot fly raises PlanError, and
+        then nothing has changed."""
         x = np.array(state.x, dtype=float)
+        if mode is Mode.MISSION:
+            plan = self._mission_plan(x)  # first: it may raise
+            self.mode, self._t0, self._plan, self._landed_since = mode, t, plan, None
+            return
         self.mode, self._t0, self._targets, self._after_mission = mode, t, [], None
         self._landed_since = None
         if mode is Mode.TAKEOFF:
@@ -105,8 +114,6 @@ class FlightManager:
             self._plan = PointToPoint(x, ground, DESCENT_M_S)
         elif mode is Mode.RTL:
             self._plan = PointToPoint(x, np.array([self.home[0], self.home[1], x[2]]), self.speed)
-        elif mode is Mode.MISSION:
-            self._plan = self._mission_plan(x)
         elif mode is Mode.STANDBY:
             self._plan = None
 
@@ -116,18 +123,20 @@ class FlightManager:
         the reference stays smooth. None if done, else why not."""
         if not (math.isfinite(speed_m_s) and 0.1 <= speed_m_s <= MAX_SPEED_M_S):
             return f"speed {speed_m_s:g} m/s out of range (0.1-{MAX_SPEED_M_S:g})"
-        self.speed = speed_m_s
         plan = self._plan
         if self.mode is Mode.MISSION and isinstance(plan, MissionPlan) and self._targets:
             ref = plan.at(t - self._t0)
-            pending = self._targets[0].seq
+            try:
+                self._plan = self._mission_plan(
+                    np.array(ref.x),
+                    from_seq=self._targets[0].seq,
+                    speed=speed_m_s,
+                    start=(np.array(ref.x_dot), np.array(ref.x_ddot)),
+                )
+            except PlanError as exc:  # the plan in force stays
+                return f"mission cannot be replanned at {speed_m_s:g} m/s: {exc}"
             self._t0 = t
-            self._plan = self._mission_plan(
-                np.array(ref.x),
-                from_seq=pending,
-                speed=speed_m_s,
-                start=(np.array(ref.x_dot), np.array(ref.x_ddot)),
-            )
+        self.speed = speed_m_s
         return None
 
     def _mission_plan(
@@ -138,12 +147,15 @@ class FlightManager:
         start: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> MissionPlan:
         """The plan from ``x`` through the mission items from ``from_seq`` on (a
-        replan starts at ``speed`` with the ``start`` velocity and acceleration)."""
+        replan starts at ``speed`` with the ``start`` velocity and acceleration);
+        sets the targets, what follows the mission and the notes only once it exists
+        (PlanError leaves them as they were)."""
         points = [x]
         speeds: list[float] = []
         holds = [0.0]
         seqs = [-1]
         radii = [0.0]
+        after: Request | None = None
         speed = self.speed if speed is None else speed
         on_ground = x[2] > -0.3 and start is None
         first = next((st for st in self.mission if st.point is not None), None)
@@ -161,7 +173,7 @@ class FlightManager:
                 speed = step.value
                 continue
             if step.kind == "rtl":
-                self._after_mission = Request.RTL
+                after = Request.RTL
                 break
             if step.point is None:
                 continue
@@ -176,10 +188,11 @@ class FlightManager:
             seqs.append(step.seq)
             radii.append(step.accept_m if step.accept_m > 0.0 else DEFAULT_ACCEPT_M)
             if step.kind == "land":
-                self._after_mission = Request.LAND
+                after = Request.LAND
                 break
         v0, a0 = start if start is not None else (None, None)
         plan = plan_mission(points, speeds, self.max_accel, holds, v0, a0)
+        self._after_mission = after
         self._targets = [
             _Target(float(tm), sq, np.asarray(pt, float), r)
             for tm, sq, pt, r in zip(plan.times, seqs, points, radii, strict=True)

@@ -38,8 +38,19 @@ hold / loiter time finite, 0..3600 s                     INVALID_PARAM1
 acceptance radius finite, 0..1000 m                      INVALID_PARAM2
 speed finite, (0, 30] m/s                                INVALID
 takeoff only as the first position item                  INVALID
+inside the geofence: <= GF_MAX_HOR_DIST from home        INVALID_PARAM5_X
+inside the geofence: altitude <= GF_MAX_VER_DIST         INVALID_PARAM7
+within the hard limits, whatever the parameters say:     INVALID_PARAM5_X /
+<= ``HARD_MAX_HOR_M`` from home, <= ``HARD_MAX_ALT_M`` up INVALID_PARAM7
 home to first item <= MIS_DIST_1WP, legs <= MIS_DIST_WPS INVALID_PARAM5_X
 =======================================================  ==================
+
+The geofence and the hard limits hold whatever MIS_DIST_1WP / MIS_DIST_WPS say
+(0 turns those off, not the fence): as PX4 refuses a mission it cannot fly, a
+waypoint the vehicle could never reach inside its fence is refused at upload.
+The hard limits are the largest fence the parameters allow (their maxima), so
+with the fence off (0) a waypoint across the world is still refused.
+Distances are great-circle (haversine) distances on the mean Earth radius.
 """
 
 from __future__ import annotations
@@ -54,6 +65,9 @@ from pathlib import Path
 from typing import Any
 
 import pymap3d
+from pymap3d.haversine import anglesep
+
+from autopilot.parameters import SAFETY
 
 __all__ = ["MissionItem", "MissionServer", "validate"]
 
@@ -63,6 +77,12 @@ NAV_COMMANDS = {NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LAND, NAV_TAKEOFF}
 SUPPORTED = NAV_COMMANDS | {NAV_RTL, DO_CHANGE_SPEED}
 RELATIVE_FRAMES = {3, 6}  # MAV_FRAME_GLOBAL_RELATIVE_ALT, ..._INT
 MAX_ITEMS = 2000
+#: the farthest from home [m] and the highest above it [m] any item may be: the largest
+#: geofence the parameters allow (GF_MAX_HOR_DIST, GF_MAX_VER_DIST maxima)
+HARD_MAX_HOR_M = float(SAFETY["GF_MAX_HOR_DIST"][2])
+HARD_MAX_ALT_M = float(SAFETY["GF_MAX_VER_DIST"][2])
+_WGS84 = pymap3d.Ellipsoid.from_name("wgs84")
+_EARTH_RADIUS_M = (2.0 * _WGS84.semimajor_axis + _WGS84.semiminor_axis) / 3.0  # mean radius
 REQUEST_RETRY_S = 0.25
 MAX_RETRIES = 5
 
@@ -113,16 +133,45 @@ def _degE7(value: float) -> int:
 
 @dataclass(frozen=True)
 class Limits:
-    """Distance limits [m] (0: no limit): home to the first position item, between items."""
+    """Mission limits [m] (0: off): home to the first position item (MIS_DIST_1WP),
+    between items (MIS_DIST_WPS), the geofence from home (GF_MAX_HOR_DIST) and up
+    (GF_MAX_VER_DIST)."""
 
     first_m: float = 0.0
     leg_m: float = 0.0
+    fence_hor_m: float = 0.0
+    fence_ver_m: float = 0.0
+
+    @staticmethod
+    def from_params(get: Callable[[str], float]) -> Limits:
+        """From the parameters ``get(name)`` returns."""
+        return Limits(get("MIS_DIST_1WP"), get("MIS_DIST_WPS"), get("GF_MAX_HOR_DIST"),
+                      get("GF_MAX_VER_DIST"))  # fmt: skip
 
 
 def _horizontal_m(a: tuple[int, int], b: tuple[int, int]) -> float:
-    """Horizontal distance [m] between two (lat, lon) degE7 points."""
-    n, e, _ = pymap3d.geodetic2ned(b[0] * 1e-7, b[1] * 1e-7, 0.0, a[0] * 1e-7, a[1] * 1e-7, 0.0)
-    return math.hypot(n, e)
+    """Great-circle distance [m] between two (lat, lon) degE7 points."""
+    sep = anglesep(a[1] * 1e-7, a[0] * 1e-7, b[1] * 1e-7, b[0] * 1e-7)
+    return math.radians(float(sep)) * _EARTH_RADIUS_M
+
+
+def _fence(items: list[MissionItem], home: tuple[int, int] | None, lim: Limits) -> tuple[int, str]:
+    """Every position item inside the geofence (where it is on) and the hard limits."""
+    hor = lim.fence_hor_m if 0.0 < lim.fence_hor_m <= HARD_MAX_HOR_M else HARD_MAX_HOR_M
+    ver = lim.fence_ver_m if 0.0 < lim.fence_ver_m <= HARD_MAX_ALT_M else HARD_MAX_ALT_M
+    hor_name = "GF_MAX_HOR_DIST" if hor == lim.fence_hor_m else "the hard limit (fence off)"
+    ver_name = "GF_MAX_VER_DIST" if ver == lim.fence_ver_m else "the hard limit (fence off)"
+    for it in items:
+        if it.command not in NAV_COMMANDS:
+            continue
+        if it.z > ver:
+            return INVALID_PARAM7, f"item {it.seq}: {it.z:.0f} m up, above {ver_name} {ver:g} m"
+        if home is not None:
+            d = _horizontal_m(home, (it.x, it.y))
+            if d > hor:
+                return INVALID_PARAM5_X, (f"item {it.seq}: {d:.0f} m from home, outside "
+                                          f"{hor_name} {hor:g} m")  # fmt: skip
+    return ACCEPTED, "ok"
 
 
 def _distances(items: list[MissionItem], home: tuple[int, int], lim: Limits) -> tuple[int, str]:
@@ -146,7 +195,8 @@ def validate(
 ) -> tuple[int, str]:
     """(MAV_MISSION_RESULT, reason) for a complete list; ACCEPTED if it can be flown.
 
-    ``home`` (lat, lon degE7) and ``limits`` add the distance checks.
+    ``limits`` add the geofence (its altitude always, its distance with ``home``,
+    lat, lon degE7) and, with ``home``, the MIS_DIST checks; the hard limits always hold.
     """
     if len(items) > MAX_ITEMS:
         return NO_SPACE, f"{len(items)} items, at most {MAX_ITEMS}"
@@ -180,9 +230,10 @@ def validate(
             math.isfinite(it.params[1]) and 0.0 < it.params[1] <= 30.0
         ):
             return INVALID, f"{where}: speed {it.params[1]} m/s out of range (0, 30]"
-    if home is not None:
+    code, reason = _fence(items, home, limits)
+    if code == ACCEPTED and home is not None:
         return _distances(items, home, limits)
-    return ACCEPTED, "ok"
+    return code, reason
 
 
 @dataclass

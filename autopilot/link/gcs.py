@@ -170,8 +170,7 @@ class GcsLink:
         self._next_heartbeat = 0.0
         self._t0_wall = time.monotonic()
         home_e7 = (int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)))
-        self.missions = MissionServer(home_e7, lambda: Limits(params.get("MIS_DIST_1WP"),
-                                                              params.get("MIS_DIST_WPS")),
+        self.missions = MissionServer(home_e7, lambda: Limits.from_params(params.get),
                                       mission_path)  # fmt: skip
         #: why arming is refused now (None: it is not); set by the autopilot
         self.arm_check: Callable[[], str | None] = lambda: None

@@ -8,7 +8,7 @@ from collections.abc import Callable
 
 import click
 
-__all__ = ["SPEED", "HomeType", "install_signal_stop", "run_cli"]
+__all__ = ["SEED", "SPEED", "HomeType", "install_signal_stop", "run_cli"]
 
 
 def run_cli(
@@ -99,3 +99,5 @@ class HomeType(click.ParamType):
 
 
 SPEED = _Speed()
+#: a random seed: numpy takes any whole number >= 0 (a negative one is a usage error)
+SEED = click.IntRange(min=0)

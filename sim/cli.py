@@ -126,7 +126,11 @@ def cli() -> None:
     help="Sensor noise (with --estimator ekf): realistic MEMS, or the paper's Sec. 3.1 figures.",
 )
 @click.option(
-    "--seed", type=SEED, default=0, show_default=True, help="Seed of start offsets and sensor noise."
+    "--seed",
+    type=SEED,
+    default=0,
+    show_default=True,
+    help="Seed of start offsets and sensor noise.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead.")
 @click.option(

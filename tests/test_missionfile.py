@@ -73,12 +73,14 @@ def test_wpl_lines_of_arbitrary_fields(lines: list[str]) -> None:
 
 JSON = st.recursive(
     st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
-    lambda inner: st.lists(inner, max_size=8) | st.dictionaries(st.text(max_size=8), inner,
-                                                                max_size=6),  # fmt: skip
+    lambda inner: (
+        st.lists(inner, max_size=8) | st.dictionaries(st.text(max_size=8), inner, max_size=6)
+    ),  # fmt: skip
     max_leaves=40,
 )
-NUMBERISH = st.none() | st.booleans() | st.integers(-(2**70), 2**70) | st.floats() | st.text(
-    max_size=3)
+NUMBERISH = (
+    st.none() | st.booleans() | st.integers(-(2**70), 2**70) | st.floats() | st.text(max_size=3)
+)
 ITEM = st.fixed_dictionaries(
     {"type": st.sampled_from(["SimpleItem", "ComplexItem"]) | JSON},
     optional={
@@ -127,8 +129,10 @@ def _bad_files(tmp: Path) -> dict[str, Path]:
     return {k: p for k, (p, _) in files.items()}
 
 
-@pytest.mark.parametrize("command", [["fly"], ["mission", "show"],
-                                     ["mission", "upload", "--connect", "udpin:127.0.0.1:9"]])  # fmt: skip
+UPLOAD = ["mission", "upload", "--connect", "udpin:127.0.0.1:9"]
+
+
+@pytest.mark.parametrize("command", [["fly"], ["mission", "show"], UPLOAD])
 def test_bad_mission_files_are_one_line_and_exit_2(tmp_path: Path, command: list[str]) -> None:
     for what, path in _bad_files(tmp_path).items():
         if what == "header only" and command[-1] == "show":

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from autopilot.control.types import State
 from autopilot.flight.manager import FlightManager, MissionStep
 from autopilot.flight.modes import Mode, Request
-from autopilot.flight.planner import plan_mission
+from autopilot.flight.planner import MAX_LEG_M, MissionPlan, PlanError, plan_mission
 
 LIMIT = 4.0  # m/s^2
 
@@ -113,7 +113,7 @@ def test_change_speed_replans_smoothly_from_the_reference() -> None:
 BOX_SLACK_M = 0.5  # the reference may leave a leg's bounding box by at most this
 
 
-def _check_box_and_limit(plan, pts: np.ndarray, limit: float) -> None:  # type: ignore[no-untyped-def]
+def _check_box_and_limit(plan: MissionPlan, pts: np.ndarray, limit: float) -> None:
     """Between given points i and i + 1 (their times) the reference stays in their
     bounding box plus BOX_SLACK_M; everywhere its acceleration is within the limit."""
     for i in range(len(pts) - 1):
@@ -188,3 +188,19 @@ def test_a_corner_slows_only_as_much_as_its_turn_needs() -> None:
         speeds.append(float(np.linalg.norm(plan.at(float(plan.times[2])).x_dot)))
     assert speeds[0] > 0.95 * 5.0  # a 10 degree turn: almost at cruise
     assert speeds[0] > speeds[1] > speeds[2]  # the sharper the turn, the slower
+
+
+def test_a_mission_the_planner_cannot_fly_is_refused_with_its_reason() -> None:
+    air = _state(np.array([0.0, 0.0, -5.0]))
+    far = MissionStep("waypoint", 1, np.array([MAX_LEG_M * 2.0, 0.0, -5.0]))
+    mgr = _manager([far])
+    assert mgr.request(Request.TAKEOFF, 0.0, _state(np.zeros(3))) is None
+    assert mgr.request(Request.HOLD, 0.5, air) is None
+    why = mgr.request(Request.MISSION, 1.0, air)
+    assert why is not None and "cannot be flown" in why and "leg 0" in why, why
+    assert mgr.mode is Mode.HOLD  # nothing changed: the vehicle holds where it was
+    ref, rep = mgr.reference(1.1, air)
+    np.testing.assert_allclose(ref.x, air.x, atol=1e-9)
+    assert not rep.reached and not rep.notes
+    with pytest.raises(PlanError, match="finite"):
+        plan_mission([np.zeros(3), np.array([np.nan, 0.0, 0.0])], [1.0], 4.0)

@@ -34,7 +34,6 @@ the planner never returns a reference it cannot keep.
 
 from __future__ import annotations
 
-import bisect
 import math
 from dataclasses import dataclass
 
@@ -395,7 +394,8 @@ def plan_mission(
     """Waypoints (NED) from the current position on; ``speeds[i]`` [m/s] for leg
     i -> i+1; ``holds_s[i]`` [s] to stop at point i (0: fly through). The plan
     starts with ``start_velocity`` / ``start_accel`` (default at rest) and ends at
-    rest; legs that ask more than ``max_accel_m_s2`` are slowed, each by its own factor (see :meth:`MissionPlan.slowed`).
+    rest; legs that ask more than ``max_accel_m_s2`` are slowed, each by its own
+    factor (see :meth:`MissionPlan.slowed`).
 
     Raises :class:`PlanError` (with the leg and the reason) for what cannot be planned.
     """

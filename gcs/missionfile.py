@@ -31,8 +31,8 @@ from pathlib import Path
 import numpy as np
 import pymap3d
 
-from autopilot.params import Home
-from autopilot.trajectory import make_trajectory
+from mavcontract.presets import Home
+from mavcontract.trajectory import make_trajectory
 
 __all__ = [
     "FileItem",

@@ -10,22 +10,31 @@ acceleration are continuous everywhere (no acceleration step, so no jerk
 spike in the supervisor's index at a junction). The knots are chosen so that
 the reference never overshoots and never backs away:
 
-- *Velocity at a fly-through waypoint*, per axis: the time-weighted mean of
-  the two legs' cruise velocities (speed x direction), which on a straight
-  line is the cruise velocity itself (no slowing between collinear
-  waypoints); zero in an axis where the two legs go opposite ways or one of
-  them does not move (the turn then passes the waypoint with that axis at
-  rest, so a right-angle corner along the axes stops, a shallow one keeps
-  most of its speed). At a stop (a hold, the end) the velocity is zero.
-- *Acceleration at a waypoint*: the change of cruise velocity over the mean
-  leg time (zero on a straight line), zero in an axis a leg does not move.
-- *Leg time*: length over the speed in force, longer (up to 1.875 x, a
-  rest-to-rest quintic) when the leg starts or ends slow.
-- Then every leg is checked on a fine grid: each axis must stay within the
-  leg's bounding box (``BOX_TOL_M``; the end values are shrunk, in that axis,
-  until it does), and the acceleration (and jerk, if limited) within the
-  limits (the leg, and the speed at its ends, are slowed until it is). The
-  plan says which legs were slowed and by how much (:meth:`MissionPlan.slowed`).
+- *Estimates*: velocity and acceleration at each waypoint are read off the
+  quintic spline through the waypoints between two stops, timed by leg length
+  over the speed in force (so a dense mission made from a smooth reference
+  is flown as that reference, and a straight line at one speed exactly:
+  cruise velocity, no acceleration, no slowing at its waypoints). The
+  acceleration is kept within -1/2..2 x the three-point estimate (the change
+  of the legs' cruise velocities), so a sharp feature does not make the
+  spline bend the straight legs near it; an axis a leg does not move in
+  (less than ``_STILL`` of its direction) has velocity and acceleration zero
+  at both its ends, so a right-angle corner along the axes stops and a
+  straight leg stays straight. At a stop (the start, a hold, the end): rest.
+- *Speed caps*: the speed at each waypoint is lowered (forward, then
+  backward) until every leg can change speed within its length at 0.8 x the
+  acceleration limit; the acceleration is capped there too.
+- *Leg time*: length over the speed in force where both ends were estimated
+  near that speed (scaled as their speeds were lowered); else the time of a
+  smooth change between its end speeds, or, if longer, of a rest-to-rest
+  quintic peaking at the speed (or at what the limit allows on that leg).
+- *Checks*: every leg is sampled; an axis that leaves the leg's bounding
+  box by more than ``BOX_TOL_M`` has its end values shrunk, a leg over the
+  acceleration limit is slowed (its time and the speed at its ends), until
+  none is; the plan says which legs were slowed and by how much
+  (:meth:`MissionPlan.slowed`). If that does not settle in ``_ATTEMPTS``
+  rounds, the vehicle stops at every waypoint: rest-to-rest quintics, each
+  monotone in every axis and within the limit, the plan that always exists.
 
 What cannot be planned (a non-finite point, a leg longer than ``MAX_LEG_M``,
 a leg whose limits cannot be met) raises :class:`PlanError` with the reason:

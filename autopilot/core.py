@@ -86,7 +86,12 @@ class Autopilot:
             lateral = math.sqrt(
                 max(veh.max_total_thrust_n**2 / veh.mass_kg**2 - veh.gravity_m_s2**2, 1.0)
             )
-            self.manager = FlightManager(TAKEOFF_ALT_M, MISSION_SPEED_M_S, 0.5 * lateral)
+            # a mission's reference asks at most half the lateral acceleration the
+            # thrust allows, and at most twice the jerk j_lim (Table 5) that P's jerk
+            # term is scaled by: where legs join P then stays well under P_th (T2 and
+            # T4 missions: P <= 0.5), while the printed T1/T3 turn still crosses it
+            self.manager = FlightManager(TAKEOFF_ALT_M, MISSION_SPEED_M_S, 0.5 * lateral,
+                                         2.0 * preset.supervisor.jerk_limit_m_s3)  # fmt: skip
         else:
             self._ref_duration = trajectory.duration_s
             seconds = trajectory.duration_s if duration_s is None else duration_s

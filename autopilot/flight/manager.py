@@ -64,11 +64,13 @@ class FlightManager:
     """Flight modes over references (see :mod:`autopilot.flight.modes`)."""
 
     def __init__(
-        self, takeoff_alt_m: float, default_speed_m_s: float, max_accel_m_s2: float
-    ) -> None:
+        self, takeoff_alt_m: float, default_speed_m_s: float, max_accel_m_s2: float,
+        max_jerk_m_s3: float = math.inf,
+    ) -> None:  # fmt: skip
         self.takeoff_alt_m = takeoff_alt_m
         self.speed = default_speed_m_s
         self.max_accel = max_accel_m_s2
+        self.max_jerk = max_jerk_m_s3  # what a mission's reference may ask [m/s^3]
         self.mode = Mode.STANDBY
         self.mission: list[MissionStep] = []
         self._plan: Hold | PointToPoint | MissionPlan | None = None
@@ -191,7 +193,7 @@ class FlightManager:
                 after = Request.LAND
                 break
         v0, a0 = start if start is not None else (None, None)
-        plan = plan_mission(points, speeds, self.max_accel, holds, v0, a0)
+        plan = plan_mission(points, speeds, self.max_accel, holds, v0, a0, self.max_jerk)
         self._after_mission = after
         self._targets = [
             _Target(float(tm), sq, np.asarray(pt, float), r)

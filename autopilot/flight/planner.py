@@ -30,8 +30,9 @@ the reference never overshoots and never backs away:
   quintic peaking at the speed (or at what the limit allows on that leg).
 - *Checks*: every leg is sampled; an axis that leaves the leg's bounding
   box by more than ``BOX_TOL_M`` has its end values shrunk, a leg over the
-  acceleration limit is slowed (its time and the speed at its ends), until
-  none is; the plan says which legs were slowed and by how much
+  acceleration or the jerk limit is slowed (its time and the speed at its
+  ends), until none is (the jerk limit keeps the supervisor's jerk term, which
+  is computed from this reference, from spiking where a leg changes speed); the plan says which legs were slowed and by how much
   (:meth:`MissionPlan.slowed`). If that does not settle in ``_ATTEMPTS``
   rounds, the vehicle stops at every waypoint: rest-to-rest quintics, each
   monotone in every axis and within the limit, the plan that always exists.
@@ -334,8 +335,13 @@ def _peak_accel(c: np.ndarray, T: np.ndarray) -> np.ndarray:
     return np.linalg.norm(_eval(c, _GRID[None, :] * T[:, None], 2), axis=2).max(axis=1)
 
 
+def _peak_jerk(c: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """(n,) the largest jerk [m/s^3] of each leg."""
+    return np.linalg.norm(_eval(c, _GRID[None, :] * T[:, None], 3), axis=2).max(axis=1)
+
+
 def _fit(
-    legs: _Legs, max_accel: float, v0: np.ndarray, a0: np.ndarray
+    legs: _Legs, max_accel: float, max_jerk: float, v0: np.ndarray, a0: np.ndarray
 ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
     """Per-leg quintics within the box and the acceleration limit: the coefficients,
     the leg times, and the peak acceleration each leg asked before any slowing.
@@ -355,8 +361,9 @@ def _fit(
         out = _outside_box(c, p0, p1, T)
         if replan:
             out[0] = 0.0
-        bad, fast = out > BOX_TOL_M, acc > max_accel
-        if not (bad.any() or fast.any()):
+        jerk = _peak_jerk(c, T)
+        bad, fast, jerky = out > BOX_TOL_M, acc > max_accel, jerk > max_jerk
+        if not (bad.any() or fast.any() or jerky.any()):
             return (c, T), asked
         for k, axis in zip(*np.nonzero(bad), strict=True):
             for i in (k, k + 1):  # the ends of leg k, in that axis
@@ -367,28 +374,32 @@ def _fit(
                 else:
                     shrink_a[i, axis] = 0.0
                     shrink_v[i, axis] *= 0.7
-        stretch[fast] *= np.sqrt(acc[fast] / max_accel) * 1.02  # fly those legs slower
-    return _stop_at_every_point(legs, max_accel, v0, a0), asked
+        # fly those legs slower: acceleration goes with 1 / time^2, jerk with 1 / time^3
+        grow = np.maximum(np.sqrt(acc / max_accel), np.cbrt(jerk / max_jerk))
+        stretch[fast | jerky] *= grow[fast | jerky] * 1.02
+    return _stop_at_every_point(legs, max_accel, max_jerk, v0, a0), asked
 
 
 def _stop_at_every_point(
-    legs: _Legs, max_accel: float, v0: np.ndarray, a0: np.ndarray
+    legs: _Legs, max_accel: float, max_jerk: float, v0: np.ndarray, a0: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """The plan that always exists: at rest at every point, each leg a rest-to-rest
     quintic (monotone in every axis, so in its box) no faster than its speed and
-    within ``max_accel`` (peak 5.77 L / T^2); a replan's first leg starts as it flies."""
+    within the limits (peaks 5.77 L / T^2, 60 L / T^3); a replan's first leg
+    starts as it flies."""
     m = len(legs.pts)
     v, a = np.zeros((m, 3)), np.zeros((m, 3))
     v[0], a[0] = v0, a0
-    T = np.maximum(_RAMP * legs.length / legs.speed,
-                   np.sqrt(5.7735 * legs.length / (0.98 * max_accel)))  # fmt: skip
+    T = np.maximum.reduce([_RAMP * legs.length / legs.speed,
+                           np.sqrt(5.7735 * legs.length / (0.98 * max_accel)),
+                           np.cbrt(60.0 * legs.length / (0.98 * max_jerk))])  # fmt: skip
     p0, p1 = legs.pts[:-1], legs.pts[1:]
     for _ in range(60):
         c = _quintic(p0, v[:-1], a[:-1], p1, v[1:], a[1:], T)
-        acc = _peak_accel(c, T)
-        if acc[0] <= max_accel:
+        acc, jerk = _peak_accel(c, T), _peak_jerk(c, T)
+        if acc[0] <= max_accel and jerk[0] <= max_jerk:
             return c, T
-        T[0] *= math.sqrt(acc[0] / max_accel) * 1.02
+        T[0] *= max(math.sqrt(acc[0] / max_accel), math.cbrt(jerk[0] / max_jerk)) * 1.02
     raise PlanError(f"leg 0: cannot be flown within {max_accel:.1f} m/s^2 from the current motion")
 
 
@@ -399,12 +410,13 @@ def plan_mission(
     holds_s: list[float] | None = None,
     start_velocity: np.ndarray | None = None,
     start_accel: np.ndarray | None = None,
+    max_jerk_m_s3: float = math.inf,
 ) -> MissionPlan:
     """Waypoints (NED) from the current position on; ``speeds[i]`` [m/s] for leg
     i -> i+1; ``holds_s[i]`` [s] to stop at point i (0: fly through). The plan
     starts with ``start_velocity`` / ``start_accel`` (default at rest) and ends at
-    rest; legs that ask more than ``max_accel_m_s2`` are slowed, each by its own
-    factor (see :meth:`MissionPlan.slowed`).
+    rest; legs that ask more than ``max_accel_m_s2`` or ``max_jerk_m_s3`` are
+    slowed, each by its own factor (see :meth:`MissionPlan.slowed`).
 
     Raises :class:`PlanError` (with the leg and the reason) for what cannot be planned.
     """
@@ -444,7 +456,7 @@ def plan_mission(
     a0 = np.zeros(3) if start_accel is None else np.asarray(start_accel, float)
     if not (np.isfinite(v0).all() and np.isfinite(a0).all()):
         raise PlanError("the start velocity or acceleration is not finite")
-    (coeffs, T), asked = _fit(legs, max_accel_m_s2, v0, a0)
+    (coeffs, T), asked = _fit(legs, max_accel_m_s2, max_jerk_m_s3, v0, a0)
     ones = np.ones((len(pts), 3))
     _, _, T_asked = _knot_states(legs, ones, ones, np.ones(len(T)), v0, a0, np.inf)
     # insert the holds as constant segments

@@ -113,9 +113,12 @@ def test_change_speed_replans_smoothly_from_the_reference() -> None:
 BOX_SLACK_M = 0.5  # the reference may leave a leg's bounding box by at most this
 
 
-def _check_box_and_limit(plan: MissionPlan, pts: np.ndarray, limit: float) -> None:
+def _check_box_and_limit(
+    plan: MissionPlan, pts: np.ndarray, limit: float, jerk: float = math.inf
+) -> None:
     """Between given points i and i + 1 (their times) the reference stays in their
-    bounding box plus BOX_SLACK_M; everywhere its acceleration is within the limit."""
+    bounding box plus BOX_SLACK_M; everywhere its acceleration (and jerk) is within
+    the limit."""
     for i in range(len(pts) - 1):
         t = np.linspace(plan.times[i], plan.times[i + 1], 2000)
         x = plan.sample(t)
@@ -126,6 +129,7 @@ def _check_box_and_limit(plan: MissionPlan, pts: np.ndarray, limit: float) -> No
         )
     t = np.linspace(0.0, plan.duration_s, 20000)
     assert np.linalg.norm(plan.sample(t, 2), axis=1).max() <= limit * 1.02
+    assert np.linalg.norm(plan.sample(t, 3), axis=1).max() <= jerk * 1.02
 
 
 coord = st.floats(-60.0, 60.0, allow_nan=False)
@@ -139,17 +143,18 @@ point = st.tuples(coord, coord, alt)
     st.lists(st.floats(0.5, 15.0), min_size=7, max_size=7),
     st.lists(st.sampled_from([0.0, 0.0, 0.0, 1.5]), min_size=8, max_size=8),
     st.floats(1.0, 10.0),
+    st.sampled_from([math.inf, 30.0, 8.0]),
 )
 def test_random_missions_stay_in_the_box_within_the_limit(
     points: list[tuple[float, float, float]], speeds: list[float], holds: list[float],
-    limit: float,
+    limit: float, jerk: float,
 ) -> None:  # fmt: skip
     pts = np.array(points)
     n = len(pts)
     hold = [0.0, *holds[1 : n - 1], 0.0]
     assume(np.linalg.norm(np.diff(pts, axis=0), axis=1).max() > 1e-3)  # two distinct points
-    plan = plan_mission(list(pts), speeds[: n - 1], limit, hold)
-    _check_box_and_limit(plan, pts, limit)
+    plan = plan_mission(list(pts), speeds[: n - 1], limit, hold, max_jerk_m_s3=jerk)
+    _check_box_and_limit(plan, pts, limit, jerk)
 
 
 def test_takeoff_then_a_far_waypoint_never_backs_away() -> None:
@@ -166,7 +171,7 @@ def test_takeoff_then_a_far_waypoint_never_backs_away() -> None:
 def test_a_straight_line_keeps_its_speed_through_fly_through_waypoints() -> None:
     # from a start at rest, through W1, W2, W3 (20 m apart, fly-through), on to an end point
     speed = 5.0
-    mgr = FlightManager(5.0, speed, 9.3)
+    mgr = FlightManager(5.0, speed, 9.3, 30.0)  # the vehicle's limits
     mgr.mission = [MissionStep("waypoint", i, np.array([0.0, 20.0 * i, -5.0])) for i in range(1, 5)]
     assert mgr.request(Request.MISSION, 0.0, _state(np.array([0.0, 0.0, -5.0]))) is None
     plan = mgr._plan

@@ -206,7 +206,7 @@ class FlightManager:
             items = f"item {hi}" if lo == hi else f"items {lo}-{hi}"
             self._notes.append(  # within one 50-character STATUSTEXT
                 f"{items} slowed x{run.factor:.2f} "
-                f"({run.asked_m_s2:.0f}>{self.max_accel:.1f} m/s^2)"
+                f"(asked {run.asked_m_s2:.0f} m/s2 {run.asked_m_s3:.0f} m/s3)"
             )
         return plan
 

@@ -32,7 +32,8 @@ the reference never overshoots and never backs away:
   box by more than ``BOX_TOL_M`` has its end values shrunk, a leg over the
   acceleration or the jerk limit is slowed (its time and the speed at its
   ends), until none is (the jerk limit keeps the supervisor's jerk term, which
-  is computed from this reference, from spiking where a leg changes speed); the plan says which legs were slowed and by how much
+  is computed from this reference, from spiking where a leg changes speed);
+  the plan says which legs were slowed and by how much
   (:meth:`MissionPlan.slowed`). If that does not settle in ``_ATTEMPTS``
   rounds, the vehicle stops at every waypoint: rest-to-rest quintics, each
   monotone in every axis and within the limit, the plan that always exists.
@@ -114,12 +115,14 @@ class PointToPoint:
 @dataclass(frozen=True)
 class Slowed:
     """A run of consecutive legs the planner slowed: legs ``first``..``last`` (leg i
-    ends at point i + 1), by up to ``factor`` (duration), as they asked ``asked_m_s2``."""
+    ends at point i + 1), by up to ``factor`` (duration), as they asked up to
+    ``asked_m_s2`` and ``asked_m_s3`` (peak acceleration and jerk, unslowed)."""
 
     first: int
     last: int
     factor: float
     asked_m_s2: float
+    asked_m_s3: float
 
 
 def _quintic(
@@ -157,8 +160,8 @@ class MissionPlan:
     holds; between two knots the reference is one quintic per axis
     (``coeffs``). ``times[i]`` is when given point i is reached (the start of
     its hold; a repeated point shares the time of the one it repeats),
-    ``leg_factors[k]`` how much leg k was stretched, ``asked_m_s2[k]`` the peak
-    acceleration it asked before.
+    ``leg_factors[k]`` how much leg k was stretched, ``asked_m_s2[k]`` and
+    ``asked_m_s3[k]`` the peak acceleration and jerk it asked before.
     """
 
     times: np.ndarray  # (n,) [s] from the plan's start, one per point given
@@ -168,6 +171,7 @@ class MissionPlan:
     kept: np.ndarray  # (m,) indices of the points given that the plan flies (no repeats)
     leg_factors: np.ndarray  # (m - 1,) 1.0 = as asked; leg k ends at point kept[k + 1]
     asked_m_s2: np.ndarray  # (m - 1,) peak acceleration each leg asked, unslowed
+    asked_m_s3: np.ndarray  # (m - 1,) and peak jerk
 
     @property
     def slowed_by(self) -> float:
@@ -188,7 +192,8 @@ class MissionPlan:
                 j += 1
             sl = slice(i, j + 1)
             runs.append(Slowed(i, j, float(self.leg_factors[sl].max()),
-                               float(self.asked_m_s2[sl].max())))  # fmt: skip
+                               float(self.asked_m_s2[sl].max()),
+                               float(self.asked_m_s3[sl].max())))  # fmt: skip
             i = j + 1
         return runs
 
@@ -344,7 +349,7 @@ def _fit(
     legs: _Legs, max_accel: float, max_jerk: float, v0: np.ndarray, a0: np.ndarray
 ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
     """Per-leg quintics within the box and the acceleration limit: the coefficients,
-    the leg times, and the peak acceleration each leg asked before any slowing.
+    the leg times, and the peak acceleration and jerk each leg asked before any slowing.
     If no such plan is found in ``_ATTEMPTS`` rounds, the vehicle stops at every point."""
     m = len(legs.pts)
     shrink_v, shrink_a = np.ones((m, 3)), np.ones((m, 3))
@@ -353,7 +358,8 @@ def _fit(
     p0, p1 = legs.pts[:-1], legs.pts[1:]
     plan_accel = 0.8 * max_accel  # what the speed caps plan with: a margin for the corners
     v, a, T = _knot_states(legs, shrink_v, shrink_a, stretch, v0, a0, np.inf)
-    asked = _peak_accel(_quintic(p0, v[:-1], a[:-1], p1, v[1:], a[1:], T), T)
+    c = _quintic(p0, v[:-1], a[:-1], p1, v[1:], a[1:], T)
+    asked = np.stack([_peak_accel(c, T), _peak_jerk(c, T)])
     for _ in range(_ATTEMPTS):
         v, a, T = _knot_states(legs, shrink_v, shrink_a, stretch, v0, a0, plan_accel)
         c = _quintic(p0, v[:-1], a[:-1], p1, v[1:], a[1:], T)
@@ -478,4 +484,4 @@ def plan_mission(
     owner = np.cumsum(keep) - 1  # given point -> the kept point it is (or repeats)
     factors = T / T_asked
     return MissionPlan(times[owner[:n_given]], np.array(seg_t), np.array(seg_c), total,
-                       kept, factors, asked)  # fmt: skip
+                       kept, factors, asked[0], asked[1])  # fmt: skip

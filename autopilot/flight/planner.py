@@ -357,8 +357,10 @@ def _fit(
     replan = bool(np.any(v0) or np.any(a0))  # the first leg starts as the vehicle flies
     p0, p1 = legs.pts[:-1], legs.pts[1:]
     plan_accel = 0.8 * max_accel  # what the speed caps plan with: a margin for the corners
-    asked = np.zeros((2, m - 1))
-    for attempt in range(_ATTEMPTS):
+    v, a, T = _knot_states(legs, shrink_v, shrink_a, stretch, v0, a0, np.inf)
+    c = _quintic(p0, v[:-1], a[:-1], p1, v[1:], a[1:], T)
+    asked = np.stack([_peak_accel(c, T), _peak_jerk(c, T)])
+    for _ in range(_ATTEMPTS):
         v, a, T = _knot_states(legs, shrink_v, shrink_a, stretch, v0, a0, plan_accel)
         c = _quintic(p0, v[:-1], a[:-1], p1, v[1:], a[1:], T)
         acc = _peak_accel(c, T)
@@ -366,8 +368,6 @@ def _fit(
         if replan:
             out[0] = 0.0
         jerk = _peak_jerk(c, T)
-        if attempt == 0:  # what the legs ask, speed caps in force, before any slowing
-            asked = np.stack([acc, jerk])
         bad, fast, jerky = out > BOX_TOL_M, acc > max_accel, jerk > max_jerk
         if not (bad.any() or fast.any() or jerky.any()):
             return (c, T), asked

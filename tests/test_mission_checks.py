@@ -156,11 +156,11 @@ FENCE = Limits(first_m=0.0, leg_m=0.0, fence_hor_m=1000.0, fence_ver_m=120.0)  #
 
 @pytest.mark.parametrize(("msg", "limits", "change", "code", "words"), [
     ("the issue's waypoint at lat 90 / lon 180, distance checks off", FENCE,
-     {"x": 900_000_000, "y": 1_800_000_000}, ms.INVALID_PARAM5_X, "outside GF_MAX_HOR_DIST"),
+     {"x": 900_000_000, "y": 1_800_000_000}, ms.INVALID_PARAM5_X, "> GF_MAX_HOR_DIST"),
     ("outside the horizontal fence", FENCE, {"x": HOME[0] + int(1500 * E7_PER_M)},
-     ms.INVALID_PARAM5_X, "outside GF_MAX_HOR_DIST 1000"),
+     ms.INVALID_PARAM5_X, "> GF_MAX_HOR_DIST 1000"),
     ("above the vertical fence", FENCE, {"z": 150.0}, ms.INVALID_PARAM7,
-     "above GF_MAX_VER_DIST 120"),
+     "> GF_MAX_VER_DIST 120"),
     ("fence off: the antipode is beyond the hard limit", Limits(),
      {"x": -HOME[0], "y": HOME[1] - 1_800_000_000}, ms.INVALID_PARAM5_X, "hard limit"),
     ("fence off: 200 km away is beyond the hard limit", Limits(),
@@ -180,6 +180,14 @@ def test_inside_the_fence_is_accepted_with_the_distance_checks_off() -> None:
     on_edge = _good()
     on_edge[2] = dataclasses.replace(on_edge[2], z=120.0)
     assert validate(on_edge, HOME, FENCE)[0] == ms.ACCEPTED
+
+
+def test_every_fence_reason_fits_one_statustext() -> None:
+    far = dataclasses.replace(_good()[2], seq=1999, x=-HOME[0], y=HOME[1] - 1_800_000_000)
+    high = dataclasses.replace(far, x=HOME[0], y=HOME[1], z=9999.0)
+    for items, limits in (([far], FENCE), ([far], Limits()), ([high], FENCE)):
+        code, reason = validate(items, HOME, limits)
+        assert code != ms.ACCEPTED and len(reason) <= 50, reason
 
 
 def test_limits_come_from_the_parameters() -> None:

@@ -159,18 +159,18 @@ def _fence(items: list[MissionItem], home: tuple[int, int] | None, lim: Limits) 
     """Every position item inside the geofence (where it is on) and the hard limits."""
     hor = lim.fence_hor_m if 0.0 < lim.fence_hor_m <= HARD_MAX_HOR_M else HARD_MAX_HOR_M
     ver = lim.fence_ver_m if 0.0 < lim.fence_ver_m <= HARD_MAX_ALT_M else HARD_MAX_ALT_M
-    hor_name = "GF_MAX_HOR_DIST" if hor == lim.fence_hor_m else "the hard limit (fence off)"
-    ver_name = "GF_MAX_VER_DIST" if ver == lim.fence_ver_m else "the hard limit (fence off)"
+    # each reason fits one 50-character STATUSTEXT
+    hor_name = "GF_MAX_HOR_DIST" if hor == lim.fence_hor_m else "hard limit"
+    ver_name = "GF_MAX_VER_DIST" if ver == lim.fence_ver_m else "hard limit"
     for it in items:
         if it.command not in NAV_COMMANDS:
             continue
         if it.z > ver:
-            return INVALID_PARAM7, f"item {it.seq}: {it.z:.0f} m up, above {ver_name} {ver:g} m"
+            return INVALID_PARAM7, f"item {it.seq}: {it.z:.0f} m up > {ver_name} {ver:g} m"
         if home is not None:
             d = _horizontal_m(home, (it.x, it.y))
             if d > hor:
-                return INVALID_PARAM5_X, (f"item {it.seq}: {d:.0f} m from home, outside "
-                                          f"{hor_name} {hor:g} m")  # fmt: skip
+                return INVALID_PARAM5_X, f"item {it.seq}: {d:.0f} m out > {hor_name} {hor:g} m"
     return ACCEPTED, "ok"
 
 

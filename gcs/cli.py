@@ -19,14 +19,22 @@ import click
 from gcs.commands import MODES as MODE_NAMES
 from gcs.link import LinkError, clear_mission, download_mission, target, upload_mission
 from gcs.link import connect as connect_vehicle
-from gcs.missionfile import FileItem, MissionFile, MissionFileError, make_mission, read, write
+from gcs.missionfile import (
+    FileItem,
+    MissionFile,
+    MissionFileError,
+    check_flyable,
+    make_mission,
+    read,
+    write,
+)
 from gcs.params import ParamFileError, UnknownParam
 from gcs.replay import NotInLogError, ReplayError, WhatIfError
 from gcs.signing import signing
 from gcs.web import WebError, web_options
 from mavcontract import __version__
 from mavcontract.presets import NOISE_PRESETS, PRESETS
-from mavcontract.process import SPEED, HomeType, run_cli
+from mavcontract.process import SEED, SPEED, HomeType, run_cli
 from mavcontract.streams import Variant
 from mavcontract.trajectory import TRAJECTORIES, make_trajectory
 
@@ -64,7 +72,7 @@ def trajectories() -> None:
     default=None,
     help="Disturbances (default: the reference's own; T3 adds the gust).",
 )
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.option(
     "--speed", type=SPEED, default="1", show_default=True, help="N times real time, or 'max'."
 )
@@ -166,7 +174,7 @@ def sitl(
     show_default=True,
     help="SITL speed-up (N times real time, or 'max').",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="SITL sensor-noise seed.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="SITL sensor-noise seed.")
 @click.option(
     "--scenario",
     type=click.Choice(["calm", *TRAJECTORIES], case_sensitive=False),
@@ -220,6 +228,7 @@ def fly(
         plan = make_mission(name)
     else:
         plan = read(Path(target))  # MissionFileError -> exit 2 before anything starts
+        check_flyable(plan, target)
         name = Path(target).stem
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     tlog = tlog or Path("logs") / f"{stamp}-{name}.tlog"
@@ -388,6 +397,7 @@ def mission_show(file: Path) -> None:
 def mission_upload(file: Path, connect: str, timeout: float) -> None:
     """Upload a mission FILE to the vehicle (the file is checked before anything is sent)."""
     m = read(file)
+    check_flyable(m, file)  # to clear the vehicle's mission: gcs mission clear
     for note in m.notes:
         click.echo(f"note: {note}")
     conn = connect_vehicle(connect, timeout)

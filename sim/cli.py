@@ -17,7 +17,7 @@ import click
 import numpy as np
 
 from mavcontract.presets import NOISE_PRESETS, PRESETS, BatteryParams, Home, get_preset
-from mavcontract.process import SPEED, HomeType, install_signal_stop, run_cli
+from mavcontract.process import SEED, SPEED, HomeType, install_signal_stop, run_cli
 from mavcontract.streams import Variant
 from mavcontract.trajectory import TRAJECTORIES
 from mavcontract.udp import parse_url
@@ -131,7 +131,11 @@ def cli() -> None:
     help="Sensor noise (with --estimator ekf): realistic MEMS, or the paper's Sec. 3.1 figures.",
 )
 @click.option(
-    "--seed", type=int, default=0, show_default=True, help="Seed of start offsets and sensor noise."
+    "--seed",
+    type=SEED,
+    default=0,
+    show_default=True,
+    help="Seed of start offsets and sensor noise.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead.")
 @click.option(
@@ -255,7 +259,7 @@ def _start_on(name: str, seed: int) -> tuple[np.ndarray, float]:
     show_default=True,
     help="N times real time, or 'max' (as fast as the autopilot answers).",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Sensor noise seed.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Sensor noise seed.")
 @click.option(
     "--scenario",
     default="calm",
@@ -419,7 +423,7 @@ PROBABILITY = click.FloatRange(0.0, 1.0)
     show_default=True,
     help="Probability one byte of a datagram is changed.",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the fault draws.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the fault draws.")
 @click.option(
     "--report-s",
     type=click.FloatRange(0.1),

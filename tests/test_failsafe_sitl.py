@@ -237,6 +237,10 @@ def _battery_phase(g: Ground, state: Path, sent: list[Any]) -> None:
         assert [[getattr(m, k) for k in keys] for m in back] == [
             [getattr(m, k) for k in keys] for m in sent
         ]
+        # its 5 m items would be outside the 3 m fence set below, which the pre-arm
+        # mission check refuses (items inside the geofence): clear it first
+        g.conn.mav.mission_clear_all_send(1, 1)
+        assert download_mission(g.conn) == []
         g.until(g.prearm_ok, 30, "pre-arm checks to pass")
         g.set_param("GF_MAX_VER_DIST", 3.0)  # under the 5 m takeoff: the fence stops the climb
         battery = g.conn.recv_match(type="BATTERY_STATUS", blocking=True, timeout=5)

@@ -14,10 +14,10 @@ from pathlib import Path
 import click
 
 from autopilot import __version__
+from autopilot.lawcli import law_choice, law_options
 from autopilot.link.process import SPEED, HomeType, install_signal_stop, run_cli
 from autopilot.link.udp import parse_url
 from autopilot.params import NOISE_PRESETS, PRESETS, Home, get_preset, spec_of
-from autopilot.supervisor import Variant
 from autopilot.trajectory import TRAJECTORIES
 
 
@@ -91,9 +91,7 @@ def presets(preset: str) -> None:
     help="Reference flown once the estimator has aligned (auto-arm); 'none': sit on the "
     "ground and fly what a ground station asks (arm, takeoff, missions, land, RTL).",
 )
-@click.option(
-    "--law", type=click.Choice([v.value for v in Variant]), default="switched", show_default=True
-)
+@law_options("switched")
 @click.option("--preset", type=click.Choice(list(PRESETS)), default="paper", show_default=True)
 @click.option(
     "--noise",
@@ -119,8 +117,9 @@ def presets(preset: str) -> None:
 )
 def serve(
     sim_url: str, gcs_urls: tuple[str, ...], no_gcs: bool, state_dir: Path | None,
-    signing_key: Path | None, trajectory: str, law: str,
-    preset: str, noise: str, speed: float, home: tuple[float, float, float] | None,
+    signing_key: Path | None, trajectory: str, law: str, euler_law: str | None,
+    geometric_law: str | None, preset: str, noise: str, speed: float,
+    home: tuple[float, float, float] | None,
     log_path: Path | None,
 ) -> None:  # fmt: skip
     """The flight-controller process: HIL lockstep with the vehicle, MAVLink to ground stations.
@@ -128,6 +127,7 @@ def serve(
     \b
     Example:
       autopilot serve --fly T2 --law switched
+      autopilot serve --fly T2 --law examples.my_law:MyLaw
     """
     from autopilot.serve import AutopilotOptions, serve_autopilot
 
@@ -142,8 +142,9 @@ def serve(
         VehicleSigning(signing_key, state_dir)
     except SigningError as exc:
         raise click.BadParameter(str(exc), param_hint="--signing-key") from None
+    chosen = law_choice(law, euler_law, geometric_law, get_preset(preset))
     opts = AutopilotOptions(
-        preset=get_preset(preset), variant=Variant(law),
+        preset=get_preset(preset), variant=chosen.variant, custom=chosen.custom,
         trajectory=None if trajectory.lower() == "none" else trajectory.upper(),
         sim=sim_url, gcs=[] if no_gcs else list(gcs_urls),
         home=Home(*home) if home else Home(), noise=noise,

@@ -3,6 +3,13 @@
 This is the piece the in-process simulator and the SITL autopilot process
 share. It takes a state (truth or estimate) and the reference of the step and
 returns rotor thrusts; no I/O, no clocks.
+
+Either side of the switched pair may be a law of the user's
+(:mod:`autopilot.control.custom`). Such a law is guarded: if its ``update`` or
+``reset`` raises, or it returns something that is not a finite
+``Command`` (thrust >= 0, moment of shape (3,)), the built-in Euler law flies
+that step and the rest of the flight (no more switching), and a ``law_fault``
+event says why.
 """
 
 from __future__ import annotations
@@ -13,12 +20,13 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
+from autopilot.control.custom import check_command, load_law_class
 from autopilot.control.euler import EulerPD
 from autopilot.control.geometric import GeometricSE3
 from autopilot.control.mixer import Mixer
 from autopilot.control.types import Command, Reference, State
 from autopilot.params import Preset
-from autopilot.supervisor import Law, Supervisor, SupervisorOutput, Tier, Variant
+from autopilot.supervisor import Event, Law, Supervisor, SupervisorOutput, Tier, Variant
 
 __all__ = ["LAWS", "ControlLaw", "FlightController", "StepResult"]
 
@@ -63,31 +71,101 @@ class FlightController:
     preset : Preset
     variant : Variant
         Switching rule, or a fixed law.
+    custom : mapping Law -> str, optional
+        Sides flown by a user's law instead of the built-in one: the slot and
+        its ``package.module:Class`` or entry point name (``LawChoice.custom``).
+
+    Raises
+    ------
+    LawSpecError
+        If a custom law cannot be imported; any exception of its constructor
+        passes through (the command lines turn both into one line, exit 2).
     """
 
-    def __init__(self, preset: Preset, variant: Variant) -> None:
+    def __init__(
+        self, preset: Preset, variant: Variant, custom: Mapping[Law, str] | None = None
+    ) -> None:
         self.preset = preset
         self.variant = variant
-        self.laws = {law: entry.factory(preset) for law, entry in LAWS.items()}
+        self._classes = {law: load_law_class(spec) for law, spec in (custom or {}).items()}
+        #: the first fault of a custom law (a ``law_fault`` event), None while all is well
+        self.fault: Event | None = None
+        self.laws = self._build(preset)
         self.mixer = Mixer(preset.vehicle)
         self.supervisor = Supervisor(
             preset.supervisor, variant, preset.sim.ts_s, preset.vehicle.gravity_m_s2
         )
         self._last = SupervisorOutput(self.supervisor.law, 0.0, 0.0, Tier.LOW, ())
+        self._t = 0.0  # time [s] of the last step
+        self._unsaid: Event | None = None  # a fault the next step's output must carry
+
+    def _build(self, preset: Preset) -> dict[Law, ControlLaw]:
+        built = {law: entry.factory(preset) for law, entry in LAWS.items()}
+        if self.fault is None:
+            built.update({law: cls(preset) for law, cls in self._classes.items()})
+        return built
+
+    @property
+    def guarded(self) -> bool:
+        """A custom law is flying one side (and has not faulted)."""
+        return bool(self._classes) and self.fault is None
 
     def retune(self, preset: Preset, variant: Variant) -> None:
         """Apply new parameters from the next step on (the laws are stateless; the
-        supervisor keeps the law in charge and its history)."""
-        self.preset, self.variant = preset, variant
-        self.laws = {law: entry.factory(preset) for law, entry in LAWS.items()}
+        supervisor keeps the law in charge and its history). After a law fault the
+        built-in Euler law keeps flying alone."""
+        self.preset = preset
+        self.variant = variant if self.fault is None else Variant.EULER
+        try:
+            self.laws = self._build(preset)
+        except Exception as exc:  # noqa: BLE001 - a custom constructor
+            self._fall_back(self._t, self._last.p, self._last.psi, f"constructor: {_why(exc)}")
         self.mixer = Mixer(preset.vehicle)
-        self.supervisor.retune(preset.supervisor, variant)
+        self.supervisor.retune(preset.supervisor, self.variant)
 
     def reset(self, t0: float = 0.0) -> None:
         """Start a new flight at ``t0`` [s]."""
         self.supervisor.reset(t0)
-        for law in self.laws.values():
-            law.reset()
+        for law in list(self.laws):
+            self._reset(t0, law)
+
+    def _reset(self, t: float, law: Law) -> None:
+        if not self.guarded or law not in self._classes:
+            self.laws[law].reset()
+            return
+        try:
+            self.laws[law].reset()
+        except Exception as exc:  # noqa: BLE001 - user code
+            self._fall_back(t, self._last.p, self._last.psi, f"{law.value} reset(): {_why(exc)}")
+
+    def _update(self, t: float, state: State, ref: Reference, law: Law) -> Command:
+        """``law``'s command; a custom law is checked, and on a fault Euler answers."""
+        self._t = t
+        if not self.guarded or law not in self._classes:
+            return self.laws[law].update(t, state, ref)
+        try:
+            return check_command(self.laws[law].update(t, state, ref))
+        except Exception as exc:  # noqa: BLE001 - user code: any failure falls back
+            self._fall_back(t, self._last.p, self._last.psi, f"{law.value} update(): {_why(exc)}")
+        return self.laws[Law.EULER].update(t, state, ref)
+
+    def _fall_back(self, t: float, p: float, psi: float, reason: str) -> None:
+        """From now on the built-in laws, Euler in charge, no switching."""
+        self.fault = Event(t, "law_fault", p, psi, self._last.tier, Law.EULER, reason)
+        self.laws = self._build(self.preset)
+        self.laws[Law.EULER].reset()
+        self.variant = Variant.EULER
+        self.supervisor.law = Law.EULER
+        self.supervisor.retune(self.supervisor.prm, Variant.EULER)
+        self.supervisor.events.append(self.fault)
+        self._unsaid = self.fault
+
+    def _say_fault(self, out: SupervisorOutput) -> SupervisorOutput:
+        """``out`` with a new fault among its events, Euler in charge (once per fault)."""
+        if self._unsaid is None:
+            return out
+        fault, self._unsaid = self._unsaid, None
+        return SupervisorOutput(Law.EULER, out.p, out.psi, out.tier, (*out.events, fault))
 
     def step(
         self, t: float, state: State, ref: Reference, measured: Reference | None = None
@@ -107,19 +185,29 @@ class FlightController:
         """
         before = self.supervisor.law
         out = self.supervisor.step(t, state, ref if measured is None else measured)
+        self._last = out
         if out.events:
             if any(e.kind == "warning" for e in out.events):
-                self.laws[Law.GEOMETRIC].reset()  # prepare it (Table 4, medium tier)
+                self._reset(t, Law.GEOMETRIC)  # prepare it (Table 4, medium tier)
             if out.law is not before:
-                self.laws[out.law].reset()
-        cmd = self.laws[out.law].update(t, state, ref)
-        self._last = out
+                self._reset(t, out.law)
+        cmd = self._update(t, state, ref, self.supervisor.law)
+        out = self._last = self._say_fault(out)
         return StepResult(self.mixer.mix(cmd), cmd, out)
 
     def step_fixed(self, t: float, state: State, ref: Reference, law: Law) -> StepResult:
         """One step of ``law`` alone: the supervisor is not advanced (a hold)."""
         if not np.isfinite(state.vector).all() or not np.isfinite(ref.vector).all():
             raise ValueError("non-finite state or reference given to the flight controller")
-        cmd = self.laws[law].update(t, state, ref)
+        if self.fault is not None:
+            law = Law.EULER
+        cmd = self._update(t, state, ref, law)
         out = SupervisorOutput(law, self._last.p, self._last.psi, self._last.tier, ())
+        out = self._say_fault(out)
         return StepResult(self.mixer.mix(cmd), cmd, out)
+
+
+def _why(exc: BaseException) -> str:
+    """One line: the exception's type and message."""
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__

@@ -16,6 +16,7 @@ manoeuvre to switch on).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import NamedTuple
 
 import numpy as np
@@ -61,6 +62,8 @@ class Autopilot:
         NED position errors [m] added, step by step, to the reference the
         supervisor measures (not the one the laws track): the trajectory
         measurement noise of the paper's Table 9 scenario.
+    custom : mapping Law -> str, optional
+        Sides flown by a user's law (see :class:`FlightController`).
     """
 
     def __init__(
@@ -72,6 +75,7 @@ class Autopilot:
         auto_arm: bool = True,
         duration_s: float | None = None,
         supervisor_offsets: np.ndarray | None = None,
+        custom: Mapping[Law, str] | None = None,
     ) -> None:
         self.preset = preset
         self.supervisor_offsets = supervisor_offsets
@@ -97,7 +101,7 @@ class Autopilot:
         #: the reference of the last controller step (logs), whichever mode made it
         self.last_reference: Reference | None = None
         self.estimator = Estimator(sensors, preset.estimator, preset.vehicle.gravity_m_s2)
-        self.controller = FlightController(preset, variant)
+        self.controller = FlightController(preset, variant, custom)
         self.auto_arm = auto_arm
         self.armed = False
         self.t_arm: float | None = None

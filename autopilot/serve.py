@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from autopilot.control.custom import LawChoice
 from autopilot.core import Actuation, Autopilot, warm_up
 from autopilot.energy import rotor_power_w
 from autopilot.estimation.estimator import Measurement
@@ -84,6 +85,7 @@ class AutopilotOptions:
     log_path: Path | None = None
     state_dir: Path | None = None
     signing_key: Path | None = None  # MAVLink 2 signing on the GCS links (link/vehicle_signing)
+    custom: dict[Law, str] = field(default_factory=dict)  # sides flown by a user's law
 
 
 class FlightLog:
@@ -265,7 +267,8 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
     preset = opts.preset
     traj = make_trajectory(opts.trajectory) if opts.trajectory else None
     warm_up(preset)
-    ap = Autopilot(preset, opts.variant, traj, NOISE_PRESETS[opts.noise], auto_arm=traj is not None)
+    ap = Autopilot(preset, opts.variant, traj, NOISE_PRESETS[opts.noise], auto_arm=traj is not None,
+                   custom=opts.custom)  # fmt: skip
     sim = Endpoint(opts.sim, SYSTEM_ID, COMPONENT_ID)
     answer = HilAnswerer(ap, opts.home, sim.mav)
     params_path = opts.state_dir / "params.json" if opts.state_dir else None
@@ -303,7 +306,8 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
     next_heartbeat = 0.0
     energy_j, energy_arm = 0.0, None  # rotor energy [J] since the arming at t_arm
     what = f"flying {traj.name}" if traj else "waiting for a ground station (missions, modes)"
-    _say(f"{what} with law {opts.variant.value}, preset {preset.name}; "
+    label = LawChoice(opts.variant, opts.custom.get(Law.EULER), opts.custom.get(Law.GEOMETRIC))
+    _say(f"{what} with law {label.label}, preset {preset.name}; "
          f"sim link {opts.sim}")  # fmt: skip
     try:
         while not stop():

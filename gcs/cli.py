@@ -10,6 +10,7 @@ and ``log record`` drive and follow any vehicle.
 from __future__ import annotations
 
 import math
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -44,6 +45,60 @@ def trajectories() -> None:
         click.echo(f"{name:<6} {tr.duration_s:6.2f} s  {tr.description}")
 
 
+#: the entry point group installed packages name their laws in (autopilot.control.custom)
+LAW_ENTRY_POINTS = "dualswitch.laws"
+LAW_SPEC = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*")
+LAW_HELP = ("A variant (" + ", ".join(v.value for v in Variant) + ") or a law of your own, "
+            "package.module:Class or an installed dualswitch.laws entry point; "
+            "autopilot serve imports it.")  # fmt: skip
+
+
+def _law_spec(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+    """A law as the autopilot's command line takes it: checked for its form only (the
+    ground station never imports the law; ``autopilot serve`` does and says if it fails)."""
+    if value is None:
+        return None
+    from importlib.metadata import entry_points
+
+    names = {v.value for v in Variant} if param.name == "law" else set()
+    if value.lower() in names:
+        return value.lower()
+    if LAW_SPEC.fullmatch(value) or value in entry_points(group=LAW_ENTRY_POINTS).names:
+        return value
+    raise click.BadParameter(
+        f"{value!r} is not {'a variant, ' if names else ''}package.module:Class or an installed law"
+    )
+
+
+def _law_options(f: Any) -> Any:
+    """``--law``, ``--euler-law``, ``--geometric-law``: passed through to ``autopilot serve``."""
+    for side in ("geometric", "euler"):
+        f = click.option(
+            f"--{side}-law",
+            default=None,
+            callback=_law_spec,
+            metavar="MODULE:CLASS",
+            help=f"The {side} side of the switched pair.",
+        )(f)
+    return click.option(
+        "--law",
+        default="switched",
+        show_default=True,
+        callback=_law_spec,
+        metavar="VARIANT|MODULE:CLASS",
+        help=LAW_HELP,
+    )(f)
+
+
+def _side_laws(euler_law: str | None, geometric_law: str | None) -> list[str]:
+    """The autopilot options that replace a side of the switched pair."""
+    out = []
+    for flag, spec in (("--euler-law", euler_law), ("--geometric-law", geometric_law)):
+        if spec:
+            out += [flag, spec]
+    return out
+
+
 @cli.command()
 @click.option(
     "--fly",
@@ -53,9 +108,7 @@ def trajectories() -> None:
     help="Reference the autopilot flies once aligned; 'none': the vehicle waits on the "
     "ground for a ground station (arm, takeoff, mission, land).",
 )
-@click.option(
-    "--law", type=click.Choice([v.value for v in Variant]), default="switched", show_default=True
-)
+@_law_options
 @click.option("--preset", type=click.Choice(list(PRESETS)), default="paper", show_default=True)
 @click.option(
     "--scenario",
@@ -87,7 +140,8 @@ def trajectories() -> None:
               "(default logs/<date>-sitl-<fly>.tlog).")  # fmt: skip
 @click.option("--no-tlog", is_flag=True, help="Record no tlog.")
 def sitl(
-    fly: str, law: str, preset: str, scenario: str | None, seed: int, speed: float, noise: str,
+    fly: str, law: str, euler_law: str | None, geometric_law: str | None, preset: str,
+    scenario: str | None, seed: int, speed: float, noise: str,
     home: tuple[float, float, float] | None, sim_port: int, duration: float | None,
     tlog: Path | None, no_tlog: bool,
 ) -> None:  # fmt: skip
@@ -112,6 +166,7 @@ def sitl(
         scenario=scenario.upper() if scenario else None,
         seed=seed, speed="max" if math.isinf(speed) else repr(speed), noise=noise,
         sim_port=sim_port, duration_s=duration, home=",".join(map(repr, home)) if home else None,
+        autopilot_args=_side_laws(euler_law, geometric_law),
     )  # fmt: skip
     recorder = None
     if not no_tlog:
@@ -172,9 +227,7 @@ def sitl(
     default=None,
     help="SITL disturbances (default: the trajectory's, e.g. T3's gust).",
 )
-@click.option(
-    "--law", type=click.Choice([v.value for v in Variant]), default="switched", show_default=True
-)
+@_law_options
 @click.option(
     "--tlog",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -191,7 +244,8 @@ def sitl(
 )
 def fly(
     target: str, connect: str | None, speed: float, seed: int, scenario: str | None, law: str,
-    tlog: Path | None, as_json: bool, timeout: float,
+    euler_law: str | None, geometric_law: str | None, tlog: Path | None, as_json: bool,
+    timeout: float,
 ) -> None:  # fmt: skip
     """Fly TARGET (T1-T4, BRAKE, T1F... or a mission file): upload, arm, fly, land, disarm.
 
@@ -229,7 +283,8 @@ def fly(
         scen = scenario.upper() if scenario else (name if name in TRAJECTORIES else "calm")
         cfg = SitlConfig(fly="none", law=law, scenario=scen, seed=seed,
                          speed="max" if math.isinf(speed) else repr(speed),
-                         gcs=[f"udpout:127.0.0.1:{port}"])  # fmt: skip
+                         gcs=[f"udpout:127.0.0.1:{port}"],
+                         autopilot_args=_side_laws(euler_law, geometric_law))  # fmt: skip
         sitl_run = Sitl(cfg)
         sitl_run.start()
         url = f"udpin:127.0.0.1:{port}"

@@ -15,6 +15,7 @@ from pathlib import Path
 import click
 import numpy as np
 
+from autopilot.lawcli import law_choice, law_options
 from autopilot.link.process import SPEED, HomeType, install_signal_stop, run_cli
 from autopilot.link.udp import parse_url
 from autopilot.params import NOISE_PRESETS, PRESETS, BatteryParams, Home, get_preset
@@ -42,6 +43,11 @@ def _format_summary(r: FlightResult) -> str:
         f"  real time     {r.realtime_factor:8.0f} x    (flight loop, {r.wall_s:.3f} s wall)",
         f"  switches      {r.switches:8d}",
     ]
+    if r.law_fault is not None:
+        f = r.law_fault
+        lines.append(
+            f"  LAW FAULT     t={f.t:.2f} s: {f.reason}; the built-in Euler law flew on from there"
+        )
     if r.estimator == "ekf":
         rej = ", ".join(f"{k} {v}" for k, v in r.rejected.items())
         lines += [
@@ -96,14 +102,7 @@ def cli() -> None:
 @click.argument(
     "trajectory", required=False, type=click.Choice(list(TRAJECTORIES), case_sensitive=False)
 )
-@click.option(
-    "--law",
-    type=click.Choice(LAW_CHOICES, case_sensitive=False),
-    default=Variant.DUAL.value,
-    show_default=True,
-    help="euler | geometric (fixed laws), switched (dual threshold), proactive | attitude "
-    "(single threshold, Sec. 4.3).",
-)
+@law_options(Variant.DUAL.value)
 @click.option(
     "--preset",
     type=click.Choice(list(PRESETS), case_sensitive=False),
@@ -149,6 +148,8 @@ def cli() -> None:
 def run(
     trajectory: str | None,
     law: str,
+    euler_law: str | None,
+    geometric_law: str | None,
     preset: str,
     estimator: str,
     noise: str,
@@ -165,10 +166,13 @@ def run(
     Examples:
       sim run T2 --law switched --preset paper
       sim run T4 --law geometric --json
+      sim run T2 --law examples.my_law:MyLaw          # a law of your own
+      sim run T2 --geometric-law examples.my_law:MyLaw  # ... as one side of the pair
       sim run T1F --plot t1f.png
       sim run T2 --plot-estimate ekf.png --noise paper
       sim run --all --preset tuned
     """
+    chosen = law_choice(law, euler_law, geometric_law, get_preset(preset.lower()))
     if all_:
         click.echo(_table8(preset.lower(), seed, estimator.lower(), noise.lower()))
         return
@@ -181,7 +185,7 @@ def run(
             "give a TRAJECTORY (one of " + ", ".join(TRAJECTORIES) + ") or --all"
         )
     result = fly(
-        trajectory.upper(), Variant(law.lower()), get_preset(preset.lower()), seed,
+        trajectory.upper(), chosen, get_preset(preset.lower()), seed,
         estimator=estimator.lower(), noise=noise.lower(), wire_codec=wire,
     )  # fmt: skip
     if as_json:

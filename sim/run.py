@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from autopilot.control.custom import LawChoice
 from autopilot.control.rotation import euler_to_quat
 from autopilot.control.types import State
 from autopilot.core import Actuation, Autopilot, warm_up
@@ -101,6 +102,11 @@ class FlightResult:
         return sum(e.kind in ("switch", "switch_back") for e in self.events)
 
     @property
+    def law_fault(self) -> Event | None:
+        """The custom law's fault (the built-in Euler law flew on from there), if any."""
+        return next((e for e in self.events if e.kind == "law_fault"), None)
+
+    @property
     def realtime_factor(self) -> float:
         """Simulated seconds per wall-clock second of the flight loop."""
         return self.duration_s / self.wall_s if self.wall_s > 0 else math.inf
@@ -123,6 +129,7 @@ class FlightResult:
             "cpu_us_per_step": self.cpu_us_per_step,
             "est_cpu_ms": self.est_cpu_ms,
             "switches": self.switches,
+            "law_fault": None if self.law_fault is None else self.law_fault.as_dict(),
             "events": [e.as_dict() for e in self.events],
             "max_thrust_n": self.max_thrust_n,
             "wall_s": self.wall_s,
@@ -200,7 +207,7 @@ def to_measurement(r: Reading) -> Measurement:
 
 def fly(
     trajectory: str | Trajectory,
-    variant: Variant,
+    variant: Variant | LawChoice,
     preset: Preset,
     seed: int = 0,
     wind: Gust | None = None,
@@ -214,6 +221,9 @@ def fly(
     supervisor_offsets: np.ndarray | None = None,
 ) -> FlightResult:
     """Fly ``trajectory`` with the law ``variant`` under ``preset``.
+
+    ``variant`` may be a :class:`LawChoice` (a user's law alone, or as a side of
+    the switched pair); the result's ``law`` is then its label.
 
     ``wind`` defaults to the scenario's own (T3: the lateral gust); the flight
     lasts the trajectory's duration unless ``duration_s`` is given, and ends
@@ -233,6 +243,8 @@ def fly(
         raise ValueError("wire_codec needs estimator='ekf' (the SITL always flies on the EKF)")
     if estimator not in ("truth", "ekf"):
         raise ValueError(f"estimator must be 'truth' or 'ekf', not {estimator!r}")
+    choice = variant if isinstance(variant, LawChoice) else LawChoice(variant)
+    variant = choice.variant
     traj = make_trajectory(trajectory) if isinstance(trajectory, str) else trajectory
     if wind is None:
         wind = wind_for(traj.name)
@@ -250,7 +262,7 @@ def fly(
     assumed = filter_noise or sens_prm or NOISE_PRESETS[noise]
     ap = Autopilot(
         preset, variant, traj, assumed, auto_arm=True, duration_s=n * ts,
-        supervisor_offsets=supervisor_offsets,
+        supervisor_offsets=supervisor_offsets, custom=choice.custom,
     )  # fmt: skip
     est = ap.estimator if sens_prm is not None else None
     if est is None:
@@ -341,7 +353,7 @@ def fly(
     hover = hover_power_w(veh.hover_thrust_n, veh.yaw_coeff_m, veh.k_f)
     result = FlightResult(
         trajectory=traj.name,
-        law=variant.value,
+        law=choice.label,
         preset=preset.name,
         seed=seed,
         estimator=estimator,

@@ -146,7 +146,10 @@ class Snapshot:
 
 
 def event_text(e: Event) -> str:
-    """The STATUSTEXT of a supervisor event (50 characters at most)."""
+    """The STATUSTEXT of a supervisor event (50 characters at most; a law fault says
+    why in full, sent as chunks)."""
+    if e.kind == "law_fault":
+        return f"law fault t={e.t:.2f}s, Euler law flies: {e.reason}"
     return f"{e.kind} t={e.t:.2f}s P={e.p:.3g} Psi={e.psi:.2f} {e.law.value}"[:50]
 
 
@@ -342,7 +345,9 @@ class GcsLink:
     def event(self, e: Event) -> None:
         """A STATUSTEXT (severity NOTICE) for a supervisor event."""
         text = event_text(e)
-        sev = M.MAV_SEVERITY_WARNING if e.kind == "warning" else M.MAV_SEVERITY_NOTICE
+        sev = {"warning": M.MAV_SEVERITY_WARNING, "law_fault": M.MAV_SEVERITY_CRITICAL}.get(
+            e.kind, M.MAV_SEVERITY_NOTICE
+        )
         self.say(text, sev)
 
     def say(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:

@@ -87,7 +87,8 @@ class FlightController:
     ) -> None:
         self.preset = preset
         self.variant = variant
-        self._classes = {law: load_law_class(spec) for law, spec in (custom or {}).items()}
+        self._specs = dict(custom or {})
+        self._classes = {law: load_law_class(spec) for law, spec in self._specs.items()}
         #: the first fault of a custom law (a ``law_fault`` event), None while all is well
         self.fault: Event | None = None
         self.laws = self._build(preset)
@@ -119,7 +120,7 @@ class FlightController:
         try:
             self.laws = self._build(preset)
         except Exception as exc:  # noqa: BLE001 - a custom constructor
-            self._fall_back(self._t, self._last.p, self._last.psi, f"constructor: {_why(exc)}")
+            self._fall_back(self._t, f"constructor: {_why(exc)}")
         self.mixer = Mixer(preset.vehicle)
         self.supervisor.retune(preset.supervisor, self.variant)
 
@@ -136,7 +137,7 @@ class FlightController:
         try:
             self.laws[law].reset()
         except Exception as exc:  # noqa: BLE001 - user code
-            self._fall_back(t, self._last.p, self._last.psi, f"{law.value} reset(): {_why(exc)}")
+            self._fall_back(t, f"{self._specs[law]} reset(): {_why(exc)}")
 
     def _update(self, t: float, state: State, ref: Reference, law: Law) -> Command:
         """``law``'s command; a custom law is checked, and on a fault Euler answers."""
@@ -146,12 +147,13 @@ class FlightController:
         try:
             return check_command(self.laws[law].update(t, state, ref))
         except Exception as exc:  # noqa: BLE001 - user code: any failure falls back
-            self._fall_back(t, self._last.p, self._last.psi, f"{law.value} update(): {_why(exc)}")
+            self._fall_back(t, f"{self._specs[law]} update(): {_why(exc)}")
         return self.laws[Law.EULER].update(t, state, ref)
 
-    def _fall_back(self, t: float, p: float, psi: float, reason: str) -> None:
+    def _fall_back(self, t: float, reason: str) -> None:
         """From now on the built-in laws, Euler in charge, no switching."""
-        self.fault = Event(t, "law_fault", p, psi, self._last.tier, Law.EULER, reason)
+        last = self._last
+        self.fault = Event(t, "law_fault", last.p, last.psi, last.tier, Law.EULER, reason)
         self.laws = self._build(self.preset)
         self.laws[Law.EULER].reset()
         self.variant = Variant.EULER

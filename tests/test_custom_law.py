@@ -196,7 +196,8 @@ def test_sitl_says_the_fault_and_keeps_flying(
     monkeypatch.chdir(HERE)  # autopilot serve imports law_samples from its directory
     gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255)
     port = gcs.port.getsockname()[1]
-    cfg = SitlConfig(fly="T2", law="law_samples:Raises", speed="max", duration_s=8.0,
+    # 4x real time, not max: at max speed telemetry can overrun the test's UDP buffer
+    cfg = SitlConfig(fly="T2", law="law_samples:Raises", speed="4", duration_s=8.0,
                      gcs=[f"udpout:127.0.0.1:{port}"],
                      autopilot_log=tmp_path / "ap.npz")  # fmt: skip
     texts: list[str] = []
@@ -213,7 +214,7 @@ def test_sitl_says_the_fault_and_keeps_flying(
     finally:
         gcs.close()
     assert any(t.startswith("law fault t=1.00s, Euler law flies") for t in texts), texts
-    assert "law_fault" in printed and "my law broke" in printed
+    assert "law_fault" in printed and "my law broke" in printed, printed
     saved = np.load(tmp_path / "ap.npz")
     events = json.loads(str(saved["events"]))
     fault = next(e for e in events if e["kind"] == "law_fault")

@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from autopilot.control.custom import LawChoice
 from autopilot.params import get_preset
-from autopilot.supervisor import Variant
 from autopilot.trajectory import make_trajectory
 from sim.reproduce.definitions import critical_intervals, judge
 from sim.reproduce.noise import TABLE9_NOISE
@@ -54,13 +54,21 @@ class FlightSpec:
 
     table: str
     trajectory: str
-    law: str  # a Variant value: euler | geometric | switched | proactive | attitude
+    law: str  # a Variant value (euler | geometric | switched | proactive | attitude) or a
+    # user's law flown alone, package.module:Class (autopilot.control.custom)
     preset: str = "paper"
     estimator: str = "ekf"
     seed: int = 0
     p_th: float | None = None  # None: the preset's
     measurement_noise: bool = False  # Table 9's noise on what the supervisor measures
     keep_trace: bool = False  # return the histories too (figures)
+    euler_law: str | None = None  # a user's law on the Euler side of a switching rule
+    geometric_law: str | None = None  # ... on the geometric side
+
+    @property
+    def choice(self) -> LawChoice:
+        """The law(s) this flight flies."""
+        return LawChoice.parse(self.law, self.euler_law, self.geometric_law)
 
 
 def gust_phase(seed: int) -> float:
@@ -86,9 +94,10 @@ def run_flight(spec: FlightSpec) -> dict[str, Any]:
     if spec.measurement_noise:
         n = int(round(traj.duration_s / ts))
         offsets = TABLE9_NOISE.position_offsets(n, ts, np.random.default_rng([spec.seed, 9]))
+    choice = spec.choice
     res = fly(
         traj,
-        Variant(spec.law),
+        choice,
         preset,
         seed=spec.seed,
         wind=wind,
@@ -100,7 +109,7 @@ def run_flight(spec: FlightSpec) -> dict[str, Any]:
     row: dict[str, Any] = {
         "table": spec.table,
         "trajectory": traj.name,
-        "law": spec.law,
+        "law": choice.label,
         "preset": spec.preset,
         "estimator": spec.estimator,
         "seed": spec.seed,
@@ -127,6 +136,7 @@ def run_flight(spec: FlightSpec) -> dict[str, Any]:
         "warnings": sum(e.kind == "warning" for e in res.events),
         "first_switch_s": next((e.t for e in res.events if e.kind == "switch"), math.nan),
         "est_pos_rmse_m": res.est_pos_rmse_m,
+        "law_fault": "" if res.law_fault is None else res.law_fault.reason,
         "cpu_ms": res.cpu_ms,
         "cpu_us_per_step": res.cpu_us_per_step,
         "wall_s": res.wall_s,

@@ -70,6 +70,18 @@ TARGETS = ("table6", "table8", "table9", "figures", "report", "all")
     show_default=True,
     help="The report whose generated tables 'report' and 'all' refresh.",
 )
+@click.option(
+    "--law",
+    "laws",
+    multiple=True,
+    metavar="LAW",
+    help="Fly these laws in table8 instead of euler, geometric, switched (repeatable): a "
+    "variant or your own package.module:Class.",
+)
+@click.option("--euler-law", default=None, metavar="MODULE:CLASS",
+              help="Your law on the Euler side of every switching rule flown.")  # fmt: skip
+@click.option("--geometric-law", default=None, metavar="MODULE:CLASS",
+              help="Your law on the geometric side of every switching rule flown.")  # fmt: skip
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def reproduce(
     target: str,
@@ -80,6 +92,9 @@ def reproduce(
     workers: int | None,
     out: Path,
     report_path: Path,
+    laws: tuple[str, ...],
+    euler_law: str | None,
+    geometric_law: str | None,
     quiet: bool,
 ) -> None:
     """Run the paper's campaigns (Tables 6, 8, 9), draw its figures, refresh REPRODUCTION.md.
@@ -94,12 +109,14 @@ def reproduce(
       sim reproduce all                                # every table, figure and the report
       sim reproduce table9 --scheduler tcp://10.0.0.5:8786
       sim reproduce figures --out docs/reproduction    # redraw from existing CSVs
+      sim reproduce table8 --law examples.my_law:MyLaw --law switched --out my_results
     """
     from sim.reproduce.campaign import dask_client, git_commit
-    from sim.reproduce.tables import CAMPAIGNS
+    from sim.reproduce.tables import CAMPAIGNS, LAW_CAMPAIGNS
 
     target = target.lower()
     tables = list(CAMPAIGNS) if target == "all" else [target] if target in CAMPAIGNS else []
+    law_kw = _law_options(tables, laws, euler_law, geometric_law)
     commit = git_commit()
     if tables:
         where = scheduler or ("one process" if workers == 0 else "a Dask LocalCluster")
@@ -107,7 +124,9 @@ def reproduce(
         with dask_client(scheduler, workers) as client:
             for table in tables:
                 chosen = presets or (("paper", "tuned") if table == "table8" else ("paper",))
-                specs = [s for p in chosen for s in CAMPAIGNS[table](seeds, p, estimator)]
+                kw = law_kw if table in LAW_CAMPAIGNS else {}
+                specs = [s for p in chosen for s in CAMPAIGNS[table](seeds, p, estimator, **kw)]
+                specs = [_with_sides(s, euler_law, geometric_law) for s in specs]
                 _run_table(table, specs, client, out, commit, quiet)
     if target in ("figures", "all"):
         from sim.reproduce.figures import draw_all
@@ -122,6 +141,31 @@ def reproduce(
 
         changed = _need_results(out, lambda o: refresh(report_path, o))
         click.echo(f"report {report_path}: {changed} generated block(s) refreshed")
+
+
+def _law_options(
+    tables: list[str], laws: tuple[str, ...], euler_law: str | None, geometric_law: str | None
+) -> dict[str, Any]:
+    """Check ``--law``/``--euler-law``/``--geometric-law`` (importing the classes) before
+    anything flies; the keyword arguments of the campaigns that take laws."""
+    from autopilot.lawcli import law_choice
+    from sim.reproduce.tables import LAW_CAMPAIGNS
+
+    if laws and not set(tables) & set(LAW_CAMPAIGNS):
+        raise click.UsageError(f"--law chooses the laws of {', '.join(LAW_CAMPAIGNS)} only")
+    for law in laws or ("switched",):
+        law_choice(law, None, None)
+    law_choice("switched", euler_law, geometric_law)
+    return {"laws": tuple(laws)} if laws else {}
+
+
+def _with_sides(spec: FlightSpec, euler_law: str | None, geometric_law: str | None) -> FlightSpec:
+    """``spec`` with the user's sides on a switching rule (a fixed or custom law unchanged)."""
+    import dataclasses
+
+    if spec.law not in ("switched", "proactive", "attitude") or not (euler_law or geometric_law):
+        return spec
+    return dataclasses.replace(spec, euler_law=euler_law, geometric_law=geometric_law)
 
 
 def _run_table(

@@ -22,7 +22,7 @@ import pandas as pd
 
 from sim.reproduce.campaign import FlightSpec, expand
 
-__all__ = ["CAMPAIGNS", "P_TH_SWEEP", "summarise"]
+__all__ = ["CAMPAIGNS", "LAW_CAMPAIGNS", "P_TH_SWEEP", "summarise"]
 
 P_TH_SWEEP = tuple(round(0.40 + 0.05 * i, 2) for i in range(9))
 TABLE8_TRAJECTORIES = ("T1", "T2", "T3", "T4", "T1F", "T3F")
@@ -41,9 +41,14 @@ def table6(seeds: int, preset: str, estimator: str) -> list[FlightSpec]:
 
 
 def table8(
-    seeds: int, preset: str, estimator: str, trajectories: tuple[str, ...] = TABLE8_TRAJECTORIES
+    seeds: int,
+    preset: str,
+    estimator: str,
+    trajectories: tuple[str, ...] = TABLE8_TRAJECTORIES,
+    laws: tuple[str, ...] = TABLE8_LAWS,
 ) -> list[FlightSpec]:
-    return expand("table8", trajectories, TABLE8_LAWS, seeds, preset=preset, estimator=estimator)
+    """Every path by every law; ``laws`` may name a user's law (``module:Class``)."""
+    return expand("table8", trajectories, laws, seeds, preset=preset, estimator=estimator)
 
 
 def table9(seeds: int, preset: str, estimator: str) -> list[FlightSpec]:
@@ -58,11 +63,15 @@ def table9(seeds: int, preset: str, estimator: str) -> list[FlightSpec]:
     )
 
 
-CAMPAIGNS: dict[str, Callable[[int, str, str], list[FlightSpec]]] = {
+CAMPAIGNS: dict[str, Callable[..., list[FlightSpec]]] = {
     "table6": table6,
     "table8": table8,
     "table9": table9,
 }
+
+
+#: the campaigns whose laws ``--law`` may choose (the others compare switching rules)
+LAW_CAMPAIGNS = ("table8",)
 
 
 def _mean_std(g: pd.core.groupby.DataFrameGroupBy, column: str) -> pd.DataFrame:

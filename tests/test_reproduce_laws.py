@@ -1,0 +1,53 @@
+"""``sim reproduce`` with a user's law: a campaign flies it, and its mistakes are exit 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+from sim.reproduce.campaign import run_campaign
+from sim.reproduce.cli import _with_sides
+from sim.reproduce.tables import summarise, table8
+
+ROOT = Path(__file__).resolve().parents[1]
+SIM = [sys.executable, "-m", "sim.cli"]
+EXAMPLE = "examples.my_law:MyLaw"
+
+
+def test_a_campaign_flies_the_example_beside_a_builtin_law() -> None:
+    specs = table8(2, "paper", "truth", trajectories=("T2",), laws=(EXAMPLE, "euler"))
+    rows = run_campaign(specs)
+    frame = pd.DataFrame([{k: v for k, v in r.items() if k != "trace"} for r in rows])
+    assert list(frame["law"]) == [EXAMPLE, EXAMPLE, "euler", "euler"]
+    assert (frame["exit_status"] == "complete").all() and (frame["law_fault"] == "").all()
+    summary = summarise("table8", frame).set_index("law")
+    assert summary.loc[EXAMPLE, "flights"] == 2
+    assert summary.loc[EXAMPLE, "rmse_m_mean"] < 0.3
+
+
+def test_sides_go_to_switching_rules_only() -> None:
+    (fixed, switched) = table8(
+        1, "paper", "truth", trajectories=("T2",), laws=("euler", "switched")
+    )
+    assert _with_sides(fixed, None, EXAMPLE) == fixed
+    side = _with_sides(switched, None, EXAMPLE)
+    assert side.choice.label == f"switched[geometric={EXAMPLE}]"
+    (row,) = run_campaign([side])
+    assert row["law"] == side.choice.label and row["exit_status"] == "complete"
+
+
+def test_law_mistakes_before_anything_flies(tmp_path: Path) -> None:
+    for args, words in (
+        (["table6", "--law", EXAMPLE], "--law chooses the laws of table8 only"),
+        (["table8", "--law", "nowhere:Law"], "cannot import 'nowhere'"),
+        (["table8", "--geometric-law", "examples.my_law:Nope"], "has no 'Nope'"),
+    ):
+        out = subprocess.run([*SIM, "reproduce", *args, "--workers", "0", "--out", str(tmp_path)],
+                             cwd=ROOT, capture_output=True, text=True, timeout=120,
+                             check=False)  # fmt: skip
+        assert out.returncode == 2, out.stderr
+        assert words in out.stderr and "Traceback" not in out.stderr
+        assert not list(tmp_path.iterdir())  # nothing written

@@ -8,15 +8,20 @@ matter (geometric / Euler is what the paper's CPU claim rests on: 1297/266 =
 (``sim run``'s loop, sim seconds per wall second, median of several flights).
 
 Absolute times drift on a shared machine; the ratios, measured interleaved in
-the same process, are the figures to quote.
+the same process, are the figures to quote. The geometric/Euler ratio of the
+pure laws (no supervisor: the per-flight CPU column of the campaigns runs the
+supervisor for the fixed laws too) is measured on its own first: many short
+interleaved pairs, one ratio per pair, median and spread of the ratios.
 
-    python benchmarks/step_cost.py [--repeats 15] [--flights 5]
+    python benchmarks/step_cost.py [--repeats 15] [--flights 5] [--pairs 301]
+    python benchmarks/step_cost.py --laws-only --pairs 1001
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import time
 import timeit
 from collections.abc import Callable
 
@@ -72,13 +77,53 @@ def _pieces() -> dict[str, Callable[[], object]]:
 
 
 def measure(repeats: int, number: int = 2000) -> dict[str, float]:
-    """Median microseconds per call of each piece, interleaved repeats."""
+    """Median microseconds per call of each piece (thread CPU time), interleaved repeats."""
     pieces = _pieces()
     samples: dict[str, list[float]] = {k: [] for k in pieces}
     for _ in range(repeats):
         for name, fn in pieces.items():
-            samples[name].append(timeit.timeit(fn, number=number) / number * 1e6)
+            samples[name].append(timeit.timeit(fn, number=number, timer=time.thread_time)
+                                 / number * 1e6)  # fmt: skip
     return {k: statistics.median(v) for k, v in samples.items()}
+
+
+def law_ratio(pairs: int, number: int = 500) -> dict[str, float]:
+    """Geometric / Euler cost of the pure laws (no supervisor, no mixer): ``pairs``
+    interleaved (Euler, geometric) timings of ``number`` calls each, in alternating
+    order; the median, quartiles and extremes of the per-pair ratio, and the median
+    microseconds per call of each law. Timed on this thread's CPU clock, so the
+    time other processes hold the core is not counted (on a shared 2-core machine
+    wall-clock pairs spread over 0.1-50x)."""
+    pieces = _pieces()
+    euler, geometric = pieces["euler law"], pieces["geometric law"]
+    us_e: list[float] = []
+    us_g: list[float] = []
+    ratios: list[float] = []
+    for i in range(pairs):
+        order = ((euler, us_e), (geometric, us_g))
+        for fn, store in order if i % 2 == 0 else order[::-1]:
+            store.append(timeit.timeit(fn, number=number, timer=time.thread_time) / number * 1e6)
+        ratios.append(us_g[-1] / us_e[-1])
+    q1, med, q3 = np.percentile(ratios, [25, 50, 75])
+    return {
+        "euler_us": statistics.median(us_e),
+        "geometric_us": statistics.median(us_g),
+        "ratio_median": float(med),
+        "ratio_q1": float(q1),
+        "ratio_q3": float(q3),
+        "ratio_min": min(ratios),
+        "ratio_max": max(ratios),
+    }
+
+
+def print_law_ratio(pairs: int) -> None:
+    r = law_ratio(pairs)
+    print(f"pure laws, no supervisor: {pairs} interleaved pairs of 500 calls each, thread CPU time")
+    print(f"  euler law      median {r['euler_us']:6.2f} us/call")
+    print(f"  geometric law  median {r['geometric_us']:6.2f} us/call")
+    print(f"  geometric / euler  median {r['ratio_median']:.2f}x, quartiles "
+          f"{r['ratio_q1']:.2f}-{r['ratio_q3']:.2f}x, range {r['ratio_min']:.2f}-"
+          f"{r['ratio_max']:.2f}x   (paper Table 8 CPU: 1297 / 266 = 4.88x)")  # fmt: skip
 
 
 def realtime_factors(flights: int) -> dict[str, float]:
@@ -98,7 +143,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--flights", type=int, default=5)
+    ap.add_argument("--pairs", type=int, default=301, help="pairs for the pure-law ratio")
+    ap.add_argument("--laws-only", action="store_true", help="only the pure-law ratio")
     args = ap.parse_args()
+    print_law_ratio(args.pairs)
+    if args.laws_only:
+        return
     us = measure(args.repeats)
     print(f"per-step cost, median of {args.repeats} interleaved repeats (us/call)")
     for name, v in us.items():

@@ -145,13 +145,16 @@ class FlightResult:
         return out
 
 
-def initial_state(traj: Trajectory, preset: Preset, rng: np.random.Generator) -> np.ndarray:
-    """On the reference at t = 0 with its velocity, level, plus seeded offsets."""
+def initial_state(
+    traj: Trajectory, preset: Preset, rng: np.random.Generator, at_rest: bool = False
+) -> np.ndarray:
+    """On the reference at t = 0 with its velocity (``at_rest``: at rest there, hovering),
+    level, plus seeded offsets."""
     ref = traj.sample(0.0)
     off = preset.offsets
     s = np.zeros(13)
     s[0:3] = ref.x + rng.normal(0.0, off.position_m, 3)
-    s[3:6] = ref.x_dot
+    s[3:6] = 0.0 if at_rest else ref.x_dot
     roll, pitch, yaw = rng.normal(0.0, off.attitude_rad, 3)
     s[6:10] = euler_to_quat(roll, pitch, ref.yaw + yaw)
     return s
@@ -219,6 +222,7 @@ def fly(
     wire_codec: bool = False,
     sensors_hook: Callable[[float, list[Reading]], list[Reading]] | None = None,
     supervisor_offsets: np.ndarray | None = None,
+    at_rest: bool = False,
 ) -> FlightResult:
     """Fly ``trajectory`` with the law ``variant`` under ``preset``.
 
@@ -238,6 +242,9 @@ def fly(
     SITL's MAVLink messages (packed and decoded in process, no sockets): the
     same float32/degE7/cm quantisation and code path as ``sim serve`` +
     ``autopilot serve``, so a lockstep SITL flight reproduces it exactly.
+    ``at_rest`` starts the vehicle hovering at the reference's first point
+    instead of flying through it with the reference's velocity (the EKF then
+    aligns at rest too).
     """
     if wire_codec and estimator != "ekf":
         raise ValueError("wire_codec needs estimator='ekf' (the SITL always flies on the EKF)")
@@ -253,7 +260,7 @@ def fly(
     rng = np.random.default_rng(seed)
 
     warm_up(preset)
-    start = initial_state(traj, preset, rng)
+    start = initial_state(traj, preset, rng, at_rest)
     sens_prm = NOISE_PRESETS[noise] if estimator == "ekf" else None
     world = SimulatedVehicle(
         preset.vehicle, start, sens_prm, np.random.default_rng([seed, 1]),

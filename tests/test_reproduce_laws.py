@@ -41,7 +41,7 @@ def test_sides_go_to_switching_rules_only() -> None:
 
 def test_law_mistakes_before_anything_flies(tmp_path: Path) -> None:
     for args, words in (
-        (["table6", "--law", EXAMPLE], "--law chooses the laws of table8 only"),
+        (["table6", "--law", EXAMPLE], "--law chooses the laws of table8, atrest only"),
         (["table8", "--law", "nowhere:Law"], "cannot import 'nowhere'"),
         (["table8", "--geometric-law", "examples.my_law:Nope"], "has no 'Nope'"),
     ):

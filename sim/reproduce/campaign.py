@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from autopilot.control.custom import LawChoice
+from autopilot.control.rotation import quat_to_euler
 from autopilot.params import get_preset
 from autopilot.trajectory import make_trajectory
 from sim.reproduce.definitions import critical_intervals, judge
@@ -46,6 +47,8 @@ __all__ = [
 ]
 
 TIMING_COLUMNS = ("cpu_ms", "cpu_us_per_step", "wall_s")
+#: the true state at the first switch to geometric (what Psi saw then)
+SWITCH_STATE_COLUMNS = ("switch_p_rad_s", "switch_q_rad_s", "switch_r_rad_s", "switch_tilt_deg")
 
 
 @dataclass(frozen=True)
@@ -64,6 +67,7 @@ class FlightSpec:
     keep_trace: bool = False  # return the histories too (figures)
     euler_law: str | None = None  # a user's law on the Euler side of a switching rule
     geometric_law: str | None = None  # ... on the geometric side
+    at_rest: bool = False  # start hovering at the path's first point, not on it at speed
 
     @property
     def choice(self) -> LawChoice:
@@ -103,6 +107,7 @@ def run_flight(spec: FlightSpec) -> dict[str, Any]:
         wind=wind,
         estimator=spec.estimator,
         supervisor_offsets=offsets,
+        at_rest=spec.at_rest,
     )
     intervals = critical_intervals(traj, ts, preset.vehicle.gravity_m_s2)
     verdict = judge([(e.t, e.kind, e.reason) for e in res.events], intervals)
@@ -115,6 +120,7 @@ def run_flight(spec: FlightSpec) -> dict[str, Any]:
         "seed": spec.seed,
         "p_th": preset.supervisor.p_th,
         "measurement_noise": spec.measurement_noise,
+        "at_rest": spec.at_rest,
         "gust_phase_rad": phase if wind is not None else math.nan,
         "exit_status": res.exit_status.name.lower(),
         "duration_s": res.duration_s,
@@ -135,6 +141,7 @@ def run_flight(spec: FlightSpec) -> dict[str, Any]:
         "events": len(res.events),
         "warnings": sum(e.kind == "warning" for e in res.events),
         "first_switch_s": next((e.t for e in res.events if e.kind == "switch"), math.nan),
+        **_at_first_switch(res),
         "est_pos_rmse_m": res.est_pos_rmse_m,
         "law_fault": "" if res.law_fault is None else res.law_fault.reason,
         "cpu_ms": res.cpu_ms,
@@ -156,6 +163,19 @@ def run_flight(spec: FlightSpec) -> dict[str, Any]:
             "events": [(e.t, e.kind, e.p, e.psi, e.reason) for e in res.events],
         }
     return row
+
+
+def _at_first_switch(res: Any) -> dict[str, float]:
+    """Body rates p, q, r [rad/s] and tilt [deg] (truth) at the first switch to geometric."""
+    t = next((e.t for e in res.events if e.kind == "switch"), None)
+    log = res.log
+    if t is None or not len(log.t):
+        return dict.fromkeys(SWITCH_STATE_COLUMNS, math.nan)
+    k = min(int(round(t / (log.t[1] - log.t[0]))) if len(log.t) > 1 else 0, len(log.t) - 1)
+    roll, pitch, _ = quat_to_euler(log.state[k, 6:10])
+    tilt = math.degrees(math.acos(max(-1.0, min(1.0, math.cos(roll) * math.cos(pitch)))))
+    p, q, r = (float(x) for x in log.state[k, 10:13])
+    return dict(zip(SWITCH_STATE_COLUMNS, (p, q, r, tilt), strict=True))
 
 
 def _mean_ms(values_s: Sequence[float]) -> float:

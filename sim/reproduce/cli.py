@@ -17,7 +17,7 @@ if TYPE_CHECKING:
 __all__ = ["reproduce"]
 
 T = TypeVar("T")
-TARGETS = ("table6", "table8", "table9", "figures", "report", "all")
+TARGETS = ("table6", "table8", "table9", "atrest", "figures", "report", "all")
 
 
 @click.command()
@@ -34,7 +34,7 @@ TARGETS = ("table6", "table8", "table9", "figures", "report", "all")
     "presets",
     type=click.Choice(list(PRESETS)),
     multiple=True,
-    help="Preset(s) to fly (repeatable). Default: both for table8, paper otherwise.",
+    help="Preset(s) to fly (repeatable). Default: both for table8 and atrest, paper otherwise.",
 )
 @click.option(
     "--estimator",
@@ -75,8 +75,8 @@ TARGETS = ("table6", "table8", "table9", "figures", "report", "all")
     "laws",
     multiple=True,
     metavar="LAW",
-    help="Fly these laws in table8 instead of euler, geometric, switched (repeatable): a "
-    "variant or your own package.module:Class.",
+    help="Fly these laws in table8 and atrest instead of euler, geometric, switched "
+    "(repeatable): a variant or your own package.module:Class.",
 )
 @click.option("--euler-law", default=None, metavar="MODULE:CLASS",
               help="Your law on the Euler side of every switching rule flown.")  # fmt: skip
@@ -123,7 +123,9 @@ def reproduce(
         click.echo(f"starting {where}", err=True)
         with dask_client(scheduler, workers) as client:
             for table in tables:
-                chosen = presets or (("paper", "tuned") if table == "table8" else ("paper",))
+                chosen = presets or (
+                    ("paper", "tuned") if table in ("table8", "atrest") else ("paper",)
+                )
                 kw = law_kw if table in LAW_CAMPAIGNS else {}
                 specs = [s for p in chosen for s in CAMPAIGNS[table](seeds, p, estimator, **kw)]
                 specs = [_with_sides(s, euler_law, geometric_law) for s in specs]

@@ -50,7 +50,7 @@ def _cell(frame: pd.DataFrame, key: tuple[str, str], column: str) -> float:
 def _made_by(rows: pd.DataFrame, table: str) -> str:
     seeds = rows["seed"].nunique()
     presets = sorted(set(rows["preset"]))
-    default = ["paper", "tuned"] if table == "table8" else ["paper"]
+    default = ["paper", "tuned"] if table in ("table8", "atrest") else ["paper"]
     flag = "" if presets == default else "".join(f" --preset {p}" for p in presets)
     est = "" if set(rows["estimator"]) == {"ekf"} else " --estimator truth"
     commit = ", ".join(sorted(set(rows["git_commit"].astype(str))))
@@ -146,12 +146,106 @@ def table9_block(out: Path) -> str:
     return "\n".join(lines) + "\n" + _made_by(rows, "table9")
 
 
+def method_block(out: Path) -> str:
+    """What is flown, read from the presets (not from a CSV)."""
+    from autopilot.params import PRESETS, get_preset
+
+    lines = [
+        "| preset | step Ts [s] | RK4 sub-steps per step | motor lag tau [s] | c = k_M/k_f [m] |",
+        "|---|---|---|---|---|",
+    ]
+    for name in PRESETS:
+        p = get_preset(name)
+        lines.append(
+            f"| {name} | {p.sim.ts_s:g} | {p.sim.substeps} | {p.vehicle.motor_tau_s:g}"
+            f"{' (none)' if p.vehicle.motor_tau_s == 0 else ''} | {p.vehicle.yaw_coeff_m:g} |"
+        )
+    return "\n".join(lines) + "\n\n_Made by `sim reproduce report` from `autopilot/params.py`._\n"
+
+
+def energy_bound_block(out: Path) -> str:
+    """The bound on any energy ratio that needs neither c nor k_f (Eq. 43's power
+    per rotor, c f sqrt(f / k_f), grows as f^1.5; nothing flies under hover thrust
+    on average for long, nothing over the rotor limit)."""
+    from autopilot.params import get_preset
+
+    veh = get_preset("paper").vehicle
+    hover = veh.hover_thrust_n / 4.0
+    bound = (veh.rotor_max_thrust_n / hover) ** 1.5
+    lines = [
+        f"Full thrust ({veh.rotor_max_thrust_n:g} N per rotor) against hover "
+        f"({hover:.2f} N per rotor): at most ({veh.rotor_max_thrust_n:g}/{hover:.2f})^1.5 "
+        f"= **{bound:.2f}x** hover power, whatever c and k_f are.",
+        "",
+        "| path | paper Euler [kJ] | paper proposed [kJ] | ratio | over the bound? |",
+        "|---|---|---|---|---|",
+    ]
+    for traj, laws in paper.TABLE8["energy_kj"].items():
+        e, prop = laws[0][0], laws[2][0]
+        ratio = e / prop
+        lines.append(
+            f"| {traj} | {e:.2f} | {prop:.2f} | {ratio:.2f} | {'yes' if ratio > bound else 'no'} |"
+        )
+    return "\n".join(lines) + "\n\n_Made by `sim reproduce report` from the paper preset._\n"
+
+
+def atrest_block(out: Path) -> str:
+    """T2/T4 RMSE started on the path (table8) and at rest (atrest), beside the paper."""
+    rest = summarise("atrest", load_rows(out, "atrest")).set_index(["preset", "trajectory", "law"])
+    on = summarise("table8", load_rows(out, "table8")).set_index(["preset", "trajectory", "law"])
+    lines = [
+        "| preset | path | law | RMSE on the path [m] | RMSE from rest [m] | energy from rest [kJ] "
+        "| paper RMSE [m] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for preset, traj, law in rest.index:
+        key = (preset, traj, law)
+        theirs = paper.TABLE8["rmse_m"].get(traj)
+        idx = ("euler", "geometric", "switched").index(law) if law in LAW_NAMES else -1
+        ref = f"{theirs[idx][0]:.2f} ± {theirs[idx][1]:.2f}" if theirs and 0 <= idx < 3 else "-"
+        on_path = (
+            _pm(on.loc[key, "rmse_m_mean"], on.loc[key, "rmse_m_std"], 3) if key in on.index
+            else "-"
+        )  # fmt: skip
+        lines.append(
+            f"| {preset} | {traj} | {LAW_NAMES.get(law, law)} | {on_path} | "
+            f"{_pm(rest.loc[key, 'rmse_m_mean'], rest.loc[key, 'rmse_m_std'], 3)} | "
+            f"{_pm(rest.loc[key, 'energy_kj_mean'], rest.loc[key, 'energy_kj_std'], 2)} | {ref} |"
+        )
+    return "\n".join(lines) + "\n" + _made_by(load_rows(out, "atrest"), "atrest")
+
+
+def brake_psi_block(out: Path) -> str:
+    """What each rule's first switch on BRAKE sees (true state): body rates and tilt."""
+    rows = load_rows(out, "table9")
+    lines = [
+        "| rule | first switch [s] | roll rate p [rad/s] | pitch rate q [rad/s] "
+        "| yaw rate r [rad/s] | tilt [deg] |",
+        "|---|---|---|---|---|---|",
+    ]
+    cols = ("first_switch_s", "switch_p_rad_s", "switch_q_rad_s", "switch_r_rad_s",
+            "switch_tilt_deg")  # fmt: skip
+    for law, g in rows.groupby("law", sort=False):
+        seed0 = g[g["seed"] == 0].iloc[0]
+        cells = [f"{float(seed0[c]):.2f} ({g[c].mean():.2f} ± {g[c].std():.2f})" for c in cols]
+        lines.append(f"| {LAW_NAMES.get(str(law), law)} | {' | '.join(cells)} |")
+    return (
+        "\n".join(lines)
+        + "\n\nSeed 0, and in brackets mean ± std over the seeds."
+        + _made_by(rows, "table9")
+    )
+
+
 #: block name -> how to render it from an output directory
 BLOCKS: dict[str, Callable[[Path], str]] = {
+    "method": method_block,
+    "energy-bound": energy_bound_block,
     "table8-paper": lambda out: table8_block(out, "paper"),
     "table8-tuned": lambda out: table8_block(out, "tuned"),
     "table6": table6_block,
     "table9": table9_block,
+    "atrest": atrest_block,
+    "brake-psi": brake_psi_block,
 }
 
 _BLOCK = re.compile(r"(<!-- generated: ([\w-]+) -->\n)(.*?)(<!-- end: \2 -->)", re.DOTALL)

@@ -63,15 +63,28 @@ def table9(seeds: int, preset: str, estimator: str) -> list[FlightSpec]:
     )
 
 
+ATREST_TRAJECTORIES = ("T2", "T4")
+
+
+def atrest(
+    seeds: int, preset: str, estimator: str, laws: tuple[str, ...] = TABLE8_LAWS
+) -> list[FlightSpec]:
+    """T2 and T4 by the three laws, started at rest at the path's first point (the paper
+    does not say how its flights start; ours otherwise start on the path at its speed)."""
+    return expand("atrest", ATREST_TRAJECTORIES, laws, seeds, preset=preset,
+                  estimator=estimator, at_rest=True)  # fmt: skip
+
+
 CAMPAIGNS: dict[str, Callable[..., list[FlightSpec]]] = {
     "table6": table6,
     "table8": table8,
     "table9": table9,
+    "atrest": atrest,
 }
 
 
 #: the campaigns whose laws ``--law`` may choose (the others compare switching rules)
-LAW_CAMPAIGNS = ("table8",)
+LAW_CAMPAIGNS = ("table8", "atrest")
 
 
 def _mean_std(g: pd.core.groupby.DataFrameGroupBy, column: str) -> pd.DataFrame:
@@ -80,7 +93,7 @@ def _mean_std(g: pd.core.groupby.DataFrameGroupBy, column: str) -> pd.DataFrame:
 
 def summarise(table: str, rows: pd.DataFrame) -> pd.DataFrame:
     """The summary of one table's rows (one line per group)."""
-    if table == "table8":
+    if table in ("table8", "atrest"):
         g = rows.groupby(["preset", "trajectory", "law"], sort=False)
         parts = [_mean_std(g, c) for c in ("rmse_m", "energy_kj", "cpu_ms", "switches")]
         out = pd.concat([*parts, g["hover_floor_kj"].mean(), g.size().rename("flights")], axis=1)

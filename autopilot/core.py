@@ -64,6 +64,10 @@ class Autopilot:
         measurement noise of the paper's Table 9 scenario.
     custom : mapping Law -> str, optional
         Sides flown by a user's law (see :class:`FlightController`).
+    lookahead_s : float
+        The supervisor measures the named reference this far ahead [s] (a
+        look-ahead variant of the proactive layer: P of where the path will be;
+        Psi still of the present state). 0: the paper's rule.
     """
 
     def __init__(
@@ -76,10 +80,12 @@ class Autopilot:
         duration_s: float | None = None,
         supervisor_offsets: np.ndarray | None = None,
         custom: Mapping[Law, str] | None = None,
+        lookahead_s: float = 0.0,
     ) -> None:
         self.preset = preset
         self.supervisor_offsets = supervisor_offsets
         self.ts = preset.sim.ts_s
+        self.lookahead_steps = int(round(lookahead_s / self.ts))
         self.trajectory = trajectory
         #: with no named reference, flight modes (takeoff, mission, land...) decide what to fly
         self.manager: FlightManager | None = None
@@ -192,6 +198,10 @@ class Autopilot:
     def _measured(self, k: int, ref: Reference) -> Reference | None:
         """The reference as the supervisor measures it at step ``k`` (None: exact)."""
         offsets = self.supervisor_offsets
+        if self.lookahead_steps:
+            ref = self.reference(k + self.lookahead_steps)
+            if offsets is None or k >= len(offsets):
+                return ref
         if offsets is None or k >= len(offsets):
             return None
         vector = ref.vector.copy()

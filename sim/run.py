@@ -223,6 +223,7 @@ def fly(
     sensors_hook: Callable[[float, list[Reading]], list[Reading]] | None = None,
     supervisor_offsets: np.ndarray | None = None,
     at_rest: bool = False,
+    lookahead_s: float = 0.0,
 ) -> FlightResult:
     """Fly ``trajectory`` with the law ``variant`` under ``preset``.
 
@@ -244,7 +245,8 @@ def fly(
     ``autopilot serve``, so a lockstep SITL flight reproduces it exactly.
     ``at_rest`` starts the vehicle hovering at the reference's first point
     instead of flying through it with the reference's velocity (the EKF then
-    aligns at rest too).
+    aligns at rest too). ``lookahead_s`` [s] makes the supervisor measure the
+    reference that far ahead (the look-ahead variant; see :class:`Autopilot`).
     """
     if wire_codec and estimator != "ekf":
         raise ValueError("wire_codec needs estimator='ekf' (the SITL always flies on the EKF)")
@@ -269,7 +271,7 @@ def fly(
     assumed = filter_noise or sens_prm or NOISE_PRESETS[noise]
     ap = Autopilot(
         preset, variant, traj, assumed, auto_arm=True, duration_s=n * ts,
-        supervisor_offsets=supervisor_offsets, custom=choice.custom,
+        supervisor_offsets=supervisor_offsets, custom=choice.custom, lookahead_s=lookahead_s,
     )  # fmt: skip
     est = ap.estimator if sens_prm is not None else None
     if est is None:

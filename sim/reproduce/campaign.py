@@ -32,7 +32,6 @@ import numpy as np
 from autopilot.control.custom import LawChoice
 from autopilot.control.rotation import quat_to_euler
 from autopilot.params import get_preset
-from autopilot.trajectory import make_trajectory
 from sim.reproduce.definitions import critical_intervals, judge
 from sim.reproduce.noise import TABLE9_NOISE
 
@@ -68,6 +67,10 @@ class FlightSpec:
     euler_law: str | None = None  # a user's law on the Euler side of a switching rule
     geometric_law: str | None = None  # ... on the geometric side
     at_rest: bool = False  # start hovering at the path's first point, not on it at speed
+    speed_scale: float = 1.0  # fly the path this many times as fast (sim.reproduce.scaled)
+    lookahead_s: float = 0.0  # the supervisor measures the reference this far ahead [s]
+    hysteresis: float | None = None  # switch back under this fraction of P_th (None: preset's)
+    burst_scale: float = 1.0  # Table 9's noise burst sigma times this (with measurement_noise)
 
     @property
     def choice(self) -> LawChoice:
@@ -82,22 +85,28 @@ def gust_phase(seed: int) -> float:
 
 def run_flight(spec: FlightSpec) -> dict[str, Any]:
     """Fly ``spec``; return its row (and, with ``keep_trace``, a ``"trace"`` dict)."""
+    from sim.reproduce.scaled import demanded_thrust_ratio, scaled
     from sim.run import fly
     from sim.wind import wind_for
 
     preset = get_preset(spec.preset)
+    sup = preset.supervisor
     if spec.p_th is not None:
-        preset = dataclasses.replace(
-            preset, supervisor=dataclasses.replace(preset.supervisor, p_th=spec.p_th)
-        )
-    traj = make_trajectory(spec.trajectory)
+        sup = dataclasses.replace(sup, p_th=spec.p_th)
+    if spec.hysteresis is not None:
+        sup = dataclasses.replace(sup, hysteresis=spec.hysteresis)
+    preset = dataclasses.replace(preset, supervisor=sup)
+    traj = scaled(spec.trajectory, spec.speed_scale)
     ts = preset.sim.ts_s
     phase = gust_phase(spec.seed)
     wind = wind_for(traj.name, phase)
     offsets = None
     if spec.measurement_noise:
         n = int(round(traj.duration_s / ts))
-        offsets = TABLE9_NOISE.position_offsets(n, ts, np.random.default_rng([spec.seed, 9]))
+        noise = dataclasses.replace(
+            TABLE9_NOISE, burst_sigma_m_s2=TABLE9_NOISE.burst_sigma_m_s2 * spec.burst_scale
+        )
+        offsets = noise.position_offsets(n, ts, np.random.default_rng([spec.seed, 9]))
     choice = spec.choice
     res = fly(
         traj,
@@ -108,12 +117,15 @@ def run_flight(spec: FlightSpec) -> dict[str, Any]:
         estimator=spec.estimator,
         supervisor_offsets=offsets,
         at_rest=spec.at_rest,
+        lookahead_s=spec.lookahead_s,
     )
     intervals = critical_intervals(traj, ts, preset.vehicle.gravity_m_s2)
     verdict = judge([(e.t, e.kind, e.reason) for e in res.events], intervals)
     row: dict[str, Any] = {
         "table": spec.table,
         "trajectory": traj.name,
+        "base_trajectory": spec.trajectory,
+        "demand_ratio": demanded_thrust_ratio(traj, preset.vehicle),
         "law": choice.label,
         "preset": spec.preset,
         "estimator": spec.estimator,
@@ -121,6 +133,10 @@ def run_flight(spec: FlightSpec) -> dict[str, Any]:
         "p_th": preset.supervisor.p_th,
         "measurement_noise": spec.measurement_noise,
         "at_rest": spec.at_rest,
+        "speed_scale": spec.speed_scale,
+        "lookahead_s": spec.lookahead_s,
+        "hysteresis": preset.supervisor.hysteresis,
+        "burst_scale": spec.burst_scale,
         "gust_phase_rad": phase if wind is not None else math.nan,
         "exit_status": res.exit_status.name.lower(),
         "duration_s": res.duration_s,

@@ -17,7 +17,7 @@ if TYPE_CHECKING:
 __all__ = ["reproduce"]
 
 T = TypeVar("T")
-TARGETS = ("table6", "table8", "table9", "atrest", "figures", "report", "all")
+TARGETS = ("table6", "table8", "table9", "atrest", "sweep", "figures", "report", "all")
 
 
 @click.command()
@@ -82,6 +82,22 @@ TARGETS = ("table6", "table8", "table9", "atrest", "figures", "report", "all")
               help="Your law on the Euler side of every switching rule flown.")  # fmt: skip
 @click.option("--geometric-law", default=None, metavar="MODULE:CLASS",
               help="Your law on the geometric side of every switching rule flown.")  # fmt: skip
+@click.option(
+    "--family",
+    "families",
+    multiple=True,
+    type=click.Choice(["T1F", "T4", "BRAKE"]),
+    help="sweep: the paths to scale (repeatable; default all three).",
+)
+@click.option(
+    "--level",
+    "levels",
+    multiple=True,
+    type=click.FloatRange(0.48, 2.0),
+    help="sweep: peak demanded thrust / maximum thrust (repeatable; default "
+    "0.55 0.7 0.85 1.0 1.15).",
+)
+@click.option("--no-sensitivity", is_flag=True, help="sweep: skip the sensitivity run.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def reproduce(
     target: str,
@@ -95,6 +111,9 @@ def reproduce(
     laws: tuple[str, ...],
     euler_law: str | None,
     geometric_law: str | None,
+    families: tuple[str, ...],
+    levels: tuple[float, ...],
+    no_sensitivity: bool,
     quiet: bool,
 ) -> None:
     """Run the paper's campaigns (Tables 6, 8, 9), draw its figures, refresh REPRODUCTION.md.
@@ -110,6 +129,8 @@ def reproduce(
       sim reproduce table9 --scheduler tcp://10.0.0.5:8786
       sim reproduce figures --out docs/reproduction    # redraw from existing CSVs
       sim reproduce table8 --law examples.my_law:MyLaw --law switched --out my_results
+      sim reproduce sweep --seeds 10                   # where switching pays (CSV, PNG, report)
+      sim reproduce sweep --seeds 1 --family BRAKE --level 0.7 --no-sensitivity
     """
     from sim.reproduce.campaign import dask_client, git_commit
     from sim.reproduce.tables import CAMPAIGNS, LAW_CAMPAIGNS
@@ -130,6 +151,9 @@ def reproduce(
                 specs = [s for p in chosen for s in CAMPAIGNS[table](seeds, p, estimator, **kw)]
                 specs = [_with_sides(s, euler_law, geometric_law) for s in specs]
                 _run_table(table, specs, client, out, commit, quiet)
+    if target == "sweep":
+        _sweep(seeds, presets, estimator, scheduler, workers, out, report_path, commit, quiet,
+               families, levels, no_sensitivity)  # fmt: skip
     if target in ("figures", "all"):
         from sim.reproduce.figures import draw_all
 
@@ -142,6 +166,32 @@ def reproduce(
             raise click.ClickException(f"{report_path}: no such report to refresh")
 
         changed = _need_results(out, lambda o: refresh(report_path, o))
+        click.echo(f"report {report_path}: {changed} generated block(s) refreshed")
+
+
+def _sweep(
+    seeds: int, presets: tuple[str, ...], estimator: str, scheduler: str | None,
+    workers: int | None, out: Path, report_path: Path, commit: str, quiet: bool,
+    families: tuple[str, ...], levels: tuple[float, ...], no_sensitivity: bool,
+) -> None:  # fmt: skip
+    """The aggressiveness sweep and the sensitivity run, their figures and report blocks."""
+    from sim.reproduce import sweep
+    from sim.reproduce.campaign import dask_client
+    from sim.reproduce.report import refresh
+
+    preset = presets[0] if presets else "paper"
+    specs = sweep.sweep_specs(seeds, preset, estimator, families or sweep.FAMILIES,
+                              levels or sweep.LEVELS)  # fmt: skip
+    with dask_client(scheduler, workers) as client:
+        _run_table("sweep", specs, client, out, commit, quiet)
+        if not no_sensitivity:
+            sens = sweep.sensitivity_specs(seeds, preset, estimator)
+            _run_table("sensitivity", sens, client, out, commit, quiet)
+    for path in sweep.draw_sweep(out):
+        click.echo(f"figure {path}")
+    if report_path.is_file():
+        names = ("sweep",) if no_sensitivity else ("sweep", "sensitivity")
+        changed = refresh(report_path, out, names)
         click.echo(f"report {report_path}: {changed} generated block(s) refreshed")
 
 

@@ -12,6 +12,7 @@ import math
 import re
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -246,7 +247,16 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "table9": table9_block,
     "atrest": atrest_block,
     "brake-psi": brake_psi_block,
+    "sweep": lambda out: _sweep().sweep_block(out),
+    "sensitivity": lambda out: _sweep().sensitivity_block(out),
 }
+
+
+def _sweep() -> Any:
+    from sim.reproduce import sweep
+
+    return sweep
+
 
 _BLOCK = re.compile(r"(<!-- generated: ([\w-]+) -->\n)(.*?)(<!-- end: \2 -->)", re.DOTALL)
 
@@ -255,15 +265,16 @@ def render(name: str, out: Path) -> str:
     return BLOCKS[name](out)
 
 
-def refresh(report: Path, out: Path) -> int:
-    """Rewrite every generated block of ``report`` from ``out``; return how many."""
+def refresh(report: Path, out: Path, names: tuple[str, ...] | None = None) -> int:
+    """Rewrite every generated block of ``report`` (or only those in ``names``) from
+    ``out``; return how many."""
     text = report.read_text()
     count = 0
 
     def fill(match: re.Match[str]) -> str:
         nonlocal count
         name = match.group(2)
-        if name not in BLOCKS:
+        if name not in BLOCKS or (names is not None and name not in names):
             return match.group(0)
         count += 1
         return f"{match.group(1)}{render(name, out)}{match.group(4)}"

@@ -93,6 +93,12 @@ def _mean_std(g: pd.core.groupby.DataFrameGroupBy, column: str) -> pd.DataFrame:
 
 def summarise(table: str, rows: pd.DataFrame) -> pd.DataFrame:
     """The summary of one table's rows (one line per group)."""
+    if table in ("sweep", "sensitivity"):
+        from sim.reproduce import sweep
+
+        return (
+            sweep.summarise_sweep(rows) if table == "sweep" else sweep.summarise_sensitivity(rows)
+        )
     if table in ("table8", "atrest"):
         g = rows.groupby(["preset", "trajectory", "law"], sort=False)
         parts = [_mean_std(g, c) for c in ("rmse_m", "energy_kj", "cpu_ms", "switches")]

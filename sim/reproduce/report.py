@@ -187,6 +187,17 @@ def energy_bound_block(out: Path) -> str:
         lines.append(
             f"| {traj} | {e:.2f} | {prop:.2f} | {ratio:.2f} | {'yes' if ratio > bound else 'no'} |"
         )
+    from sim.metrics import hover_power_w
+
+    floor_10s = hover_power_w(veh.hover_thrust_n, veh.yaw_coeff_m, veh.k_f) * 10.0 / 1e3
+    proposed_t1 = paper.TABLE8["energy_kj"]["T1"][2][0]
+    c_equal = veh.yaw_coeff_m * proposed_t1 / floor_10s
+    lines += [
+        "",
+        f"The hover floor itself scales with c: 10 s of hover is {floor_10s:.2f} kJ with our "
+        f"c = {veh.yaw_coeff_m:g} m, and would equal the paper's proposed-method T1 energy "
+        f"({proposed_t1:g} kJ) only with c = {c_equal:.4f} m. The ratio above needs no c.",
+    ]
     return "\n".join(lines) + "\n\n_Made by `sim reproduce report` from the paper preset._\n"
 
 

@@ -13,12 +13,11 @@ from pathlib import Path
 
 import click
 
-from autopilot import __version__
-from autopilot.lawcli import law_choice, law_options
-from autopilot.link.process import SPEED, HomeType, install_signal_stop, run_cli
-from autopilot.link.udp import parse_url
-from autopilot.params import NOISE_PRESETS, PRESETS, Home, get_preset, spec_of
-from autopilot.trajectory import TRAJECTORIES
+from mavcontract import __version__
+from mavcontract.presets import NOISE_PRESETS, PRESETS, Home, get_preset, spec_of
+from mavcontract.process import SPEED, HomeType, install_signal_stop, law_options, run_cli
+from mavcontract.trajectory import TRAJECTORIES
+from mavcontract.udp import parse_url
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -142,6 +141,8 @@ def serve(
         VehicleSigning(signing_key, state_dir)
     except SigningError as exc:
         raise click.BadParameter(str(exc), param_hint="--signing-key") from None
+    from autopilot.lawcli import law_choice
+
     chosen = law_choice(law, euler_law, geometric_law, get_preset(preset))
     opts = AutopilotOptions(
         preset=get_preset(preset), variant=chosen.variant, custom=chosen.custom,

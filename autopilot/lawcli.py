@@ -1,43 +1,17 @@
-"""The law options every command line that flies shares: ``--law``, ``--euler-law``,
-``--geometric-law`` (see :mod:`autopilot.control.custom` for the contract)."""
+"""The law options' values made real: parsed, imported and built once, before anything
+flies (the options themselves are ``mavcontract.process.law_options``)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import TypeVar
+from typing import TYPE_CHECKING
 
 import click
 
-from autopilot.control.custom import VARIANTS, LawChoice, LawSpecError, load_law_class
-from autopilot.params import Preset
+if TYPE_CHECKING:  # the loader imports the supervisor (numba): only when a command runs
+    from autopilot.control.custom import LawChoice
+    from mavcontract.presets import Preset
 
-__all__ = ["LAW_HELP", "law_choice", "law_options"]
-
-F = TypeVar("F", bound=Callable[..., object])
-
-LAW_HELP = (
-    "euler | geometric (fixed laws), switched (dual threshold), proactive | attitude "
-    "(single threshold, Sec. 4.3), or a law of your own flown alone: package.module:Class "
-    "or an installed dualswitch.laws entry point."
-)
-SIDE_HELP = "Fly the {side} side of the switched pair with this law (package.module:Class)."
-
-
-def law_options(default: str = "switched") -> Callable[[F], F]:
-    """Add ``--law``, ``--euler-law`` and ``--geometric-law`` to a click command."""
-
-    def decorate(f: F) -> F:
-        for side in ("geometric", "euler"):
-            f = click.option(
-                f"--{side}-law", f"{side}_law", default=None, metavar="MODULE:CLASS",
-                help=SIDE_HELP.format(side=side),
-            )(f)  # fmt: skip
-        metavar = "|".join(VARIANTS) + "|MODULE:CLASS"
-        return click.option(
-            "--law", default=default, show_default=True, metavar=metavar, help=LAW_HELP
-        )(f)
-
-    return decorate
+__all__ = ["law_choice"]
 
 
 def law_choice(
@@ -45,6 +19,8 @@ def law_choice(
 ) -> LawChoice:
     """The parsed options, every custom class imported (and built once on ``preset``);
     a mistake is a ``click.BadParameter`` (one line, exit 2)."""
+    from autopilot.control.custom import LawChoice, LawSpecError, load_law_class
+
     try:
         choice = LawChoice.parse(law, euler_law, geometric_law)
     except LawSpecError as exc:

@@ -9,7 +9,7 @@ Frames: world NED, body FRD; units SI (see README, "Bring your own law").
 import numpy as np
 
 from autopilot.control.types import Command, Reference, State
-from autopilot.params import Preset
+from mavcontract.presets import Preset
 
 
 class MyLaw:

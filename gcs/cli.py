@@ -10,18 +10,12 @@ and ``log record`` drive and follow any vehicle.
 from __future__ import annotations
 
 import math
-import re
 import sys
 from pathlib import Path
 from typing import Any
 
 import click
 
-from autopilot import __version__
-from autopilot.link.process import SPEED, HomeType, run_cli
-from autopilot.params import NOISE_PRESETS, PRESETS
-from autopilot.supervisor import Variant
-from autopilot.trajectory import TRAJECTORIES, make_trajectory
 from gcs.commands import MODES as MODE_NAMES
 from gcs.link import LinkError, clear_mission, download_mission, target, upload_mission
 from gcs.link import connect as connect_vehicle
@@ -29,6 +23,10 @@ from gcs.missionfile import FileItem, MissionFile, MissionFileError, make_missio
 from gcs.params import ParamFileError, UnknownParam
 from gcs.replay import NotInLogError, ReplayError, WhatIfError
 from gcs.signing import signing
+from mavcontract import __version__
+from mavcontract.presets import NOISE_PRESETS, PRESETS
+from mavcontract.process import SPEED, HomeType, law_options, run_cli
+from mavcontract.trajectory import TRAJECTORIES, make_trajectory
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -43,51 +41,6 @@ def trajectories() -> None:
     for name in TRAJECTORIES:
         tr = make_trajectory(name)
         click.echo(f"{name:<6} {tr.duration_s:6.2f} s  {tr.description}")
-
-
-#: the entry point group installed packages name their laws in (autopilot.control.custom)
-LAW_ENTRY_POINTS = "dualswitch.laws"
-LAW_SPEC = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*")
-LAW_HELP = ("A variant (" + ", ".join(v.value for v in Variant) + ") or a law of your own, "
-            "package.module:Class or an installed dualswitch.laws entry point; "
-            "autopilot serve imports it.")  # fmt: skip
-
-
-def _law_spec(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
-    """A law as the autopilot's command line takes it: checked for its form only (the
-    ground station never imports the law; ``autopilot serve`` does and says if it fails)."""
-    if value is None:
-        return None
-    from importlib.metadata import entry_points
-
-    names = {v.value for v in Variant} if param.name == "law" else set()
-    if value.lower() in names:
-        return value.lower()
-    if LAW_SPEC.fullmatch(value) or value in entry_points(group=LAW_ENTRY_POINTS).names:
-        return value
-    raise click.BadParameter(
-        f"{value!r} is not {'a variant, ' if names else ''}package.module:Class or an installed law"
-    )
-
-
-def _law_options(f: Any) -> Any:
-    """``--law``, ``--euler-law``, ``--geometric-law``: passed through to ``autopilot serve``."""
-    for side in ("geometric", "euler"):
-        f = click.option(
-            f"--{side}-law",
-            default=None,
-            callback=_law_spec,
-            metavar="MODULE:CLASS",
-            help=f"The {side} side of the switched pair.",
-        )(f)
-    return click.option(
-        "--law",
-        default="switched",
-        show_default=True,
-        callback=_law_spec,
-        metavar="VARIANT|MODULE:CLASS",
-        help=LAW_HELP,
-    )(f)
 
 
 def _side_laws(euler_law: str | None, geometric_law: str | None) -> list[str]:
@@ -108,7 +61,7 @@ def _side_laws(euler_law: str | None, geometric_law: str | None) -> list[str]:
     help="Reference the autopilot flies once aligned; 'none': the vehicle waits on the "
     "ground for a ground station (arm, takeoff, mission, land).",
 )
-@_law_options
+@law_options()
 @click.option("--preset", type=click.Choice(list(PRESETS)), default="paper", show_default=True)
 @click.option(
     "--scenario",
@@ -227,7 +180,7 @@ def sitl(
     default=None,
     help="SITL disturbances (default: the trajectory's, e.g. T3's gust).",
 )
-@_law_options
+@law_options()
 @click.option(
     "--tlog",
     type=click.Path(dir_okay=False, path_type=Path),

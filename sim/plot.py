@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -15,8 +16,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from autopilot.params import SupervisorParams, get_preset  # noqa: E402
-from sim.run import FlightResult  # noqa: E402
+from mavcontract.presets import SupervisorParams, get_preset  # noqa: E402
+
+if TYPE_CHECKING:
+    from sim.run import FlightResult
 
 __all__ = ["FlightTraces", "draw_flight", "plot_flight"]
 
@@ -66,6 +69,7 @@ def draw_flight(log: FlightTraces, path: Path | str) -> None:
     ax3.set_xlabel("east [m]")
     ax3.set_ylabel("north [m]")
     ax3.set_zlabel("up [m]")
+    ax3.set_aspect("equal")  # one metre is one metre on every axis: a wobble looks its size
     ax3.legend(loc="upper left")
     ax3.set_title(log.title)
 

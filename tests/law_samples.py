@@ -14,7 +14,7 @@ import numpy as np
 from autopilot.control.euler import EulerPD
 from autopilot.control.geometric import GeometricSE3
 from autopilot.control.types import Command, Reference, State
-from autopilot.params import Preset
+from mavcontract.presets import Preset
 
 FAULT_T = 1.0
 

@@ -18,9 +18,9 @@ from hypothesis import strategies as st
 
 from autopilot.control.custom import LawChoice, LawSpecError, check_command, load_law_class
 from autopilot.control.types import Command
-from autopilot.params import Preset
 from autopilot.supervisor import Law, Variant
 from gcs.sitl import Sitl, SitlConfig
+from mavcontract.presets import Preset
 from sim.run import ExitStatus, fly
 
 ROOT = Path(__file__).resolve().parents[1]

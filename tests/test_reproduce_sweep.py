@@ -11,9 +11,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from autopilot.params import Preset, get_preset
 from autopilot.supervisor import Variant
-from autopilot.trajectory import make_trajectory
+from mavcontract.presets import Preset, get_preset
+from mavcontract.trajectory import make_trajectory
 from sim.reproduce import sweep
 from sim.reproduce.campaign import run_campaign
 from sim.reproduce.scaled import TimeScaled, demanded_thrust_ratio, speed_for_ratio

@@ -31,13 +31,13 @@ import math
 import os
 import sys
 from dataclasses import dataclass
-from importlib import metadata
 from typing import Any
 
 import numpy as np
 
 from autopilot.control.types import Command
 from autopilot.supervisor import Law, Variant
+from mavcontract.lawspec import ENTRY_POINT_GROUP, VARIANTS, installed_laws
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -48,9 +48,6 @@ __all__ = [
     "load_law_class",
 ]
 
-ENTRY_POINT_GROUP = "dualswitch.laws"
-VARIANTS = tuple(v.value for v in Variant)
-
 
 class LawSpecError(ValueError):
     """A law spec that names nothing loadable, or a class that breaks the contract."""
@@ -58,7 +55,7 @@ class LawSpecError(ValueError):
 
 def entry_point_laws() -> dict[str, str]:
     """Installed laws: entry point name -> ``module:Class`` (nothing is imported)."""
-    return {ep.name: ep.value for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
+    return installed_laws()
 
 
 def _import_module(name: str) -> Any:

@@ -31,7 +31,7 @@ import numpy as np
 
 from autopilot.control.custom import LawChoice
 from autopilot.control.rotation import quat_to_euler
-from autopilot.params import get_preset
+from mavcontract.presets import get_preset
 from sim.reproduce.definitions import critical_intervals, judge
 from sim.reproduce.noise import TABLE9_NOISE
 

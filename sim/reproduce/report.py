@@ -149,7 +149,7 @@ def table9_block(out: Path) -> str:
 
 def method_block(out: Path) -> str:
     """What is flown, read from the presets (not from a CSV)."""
-    from autopilot.params import PRESETS, get_preset
+    from mavcontract.presets import PRESETS, get_preset
 
     lines = [
         "| preset | step Ts [s] | RK4 sub-steps per step | motor lag tau [s] | c = k_M/k_f [m] |",
@@ -161,14 +161,15 @@ def method_block(out: Path) -> str:
             f"| {name} | {p.sim.ts_s:g} | {p.sim.substeps} | {p.vehicle.motor_tau_s:g}"
             f"{' (none)' if p.vehicle.motor_tau_s == 0 else ''} | {p.vehicle.yaw_coeff_m:g} |"
         )
-    return "\n".join(lines) + "\n\n_Made by `sim reproduce report` from `autopilot/params.py`._\n"
+    made = "\n\n_Made by `sim reproduce report` from `mavcontract/presets.py`._\n"
+    return "\n".join(lines) + made
 
 
 def energy_bound_block(out: Path) -> str:
     """The bound on any energy ratio that needs neither c nor k_f (Eq. 43's power
     per rotor, c f sqrt(f / k_f), grows as f^1.5; nothing flies under hover thrust
     on average for long, nothing over the rotor limit)."""
-    from autopilot.params import get_preset
+    from mavcontract.presets import get_preset
 
     veh = get_preset("paper").vehicle
     hover = veh.hover_thrust_n / 4.0

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from autopilot.params import VehicleParams
-from autopilot.trajectory import Trajectory, make_trajectory
-from autopilot.trajectory.base import Kinematics
+from mavcontract.presets import VehicleParams
+from mavcontract.trajectory import Trajectory, make_trajectory
+from mavcontract.trajectory.base import Kinematics
 
 __all__ = ["TimeScaled", "demanded_thrust_ratio", "scaled", "speed_for_ratio"]
 

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from autopilot.params import get_preset
+from mavcontract.presets import get_preset
 from sim.reproduce.campaign import FlightSpec
 from sim.reproduce.scaled import speed_for_ratio
 

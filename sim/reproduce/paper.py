@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["TABLE6", "TABLE8", "TABLE9_CLAIMS"]
+__all__ = ["TABLE6", "TABLE7", "TABLE8", "TABLE8_IMPROVEMENT", "TABLE9_CLAIMS"]
 
 #: Table 8: metric -> trajectory -> (Euler, geometric, proposed), each (mean, std)
 TABLE8: dict[str, dict[str, tuple[tuple[float, float], ...]]] = {
@@ -24,6 +24,20 @@ TABLE8: dict[str, dict[str, tuple[tuple[float, float], ...]]] = {
         "T3": ((285, 18), (1350, 55), (965, 38)),
         "T4": ((275, 15), (1305, 48), (950, 35)),
     },
+}
+
+#: Table 8's "Improvement Rate" column [%]: the proposed method against geometric control
+TABLE8_IMPROVEMENT: dict[str, dict[str, float]] = {
+    "rmse_m": {"T1": 19.4, "T2": 18.6, "T3": 22.5, "T4": 18.5},
+    "energy_kj": {"T1": 45.9, "T2": 45.9, "T3": 46.1, "T4": 45.6},
+    "cpu_ms": {"T1": 27.7, "T2": 28.4, "T3": 28.5, "T4": 27.2},
+}
+
+#: Table 7's "core challenge" figures: (path, quantity) -> value as printed
+TABLE7: dict[tuple[str, str], float] = {
+    ("T1", "kappa_max_1_m"): 3.5,
+    ("T2", "jerk_max_m_s3"): 15.0,
+    ("T4", "kappa_avg_1_m"): 2.8,
 }
 
 #: Table 6: P_th -> (false switches per minute, average delay ms, score S)

@@ -67,8 +67,9 @@ def table8_block(out: Path, preset: str) -> str:
     s = summarise("table8", rows).set_index(["trajectory", "law"])
     laws = ("euler", "geometric", "switched")
     lines = [
-        "| path | metric | Euler PD | geometric | switched | paper (E / G / proposed) |",
-        "|---|---|---|---|---|---|",
+        "| path | metric | Euler PD | geometric | switched | paper (E / G / proposed) "
+        "| switched vs geometric: paper / ours |",
+        "|---|---|---|---|---|---|---|",
     ]
     for traj in dict.fromkeys(rows["trajectory"]):
         for metric, label, digits in (
@@ -86,8 +87,13 @@ def table8_block(out: Path, preset: str) -> str:
                 for law in laws
             ]
             theirs = paper.TABLE8.get(metric, {}).get(traj)
-            ref = " / ".join(f"{m:g}" for m, _ in theirs) if theirs else "-"
-            lines.append(f"| {traj} | {label} | {' | '.join(ours)} | {ref} |")
+            ref = " / ".join(f"{m:g} ± {sd:g}" for m, sd in theirs) if theirs else "-"
+            gain = paper.TABLE8_IMPROVEMENT.get(metric, {}).get(traj)
+            geo = _cell(s, (traj, "geometric"), f"{metric}_mean")
+            sw = _cell(s, (traj, "switched"), f"{metric}_mean")
+            mine = 100.0 * (geo - sw) / geo if geo else math.nan
+            vs = f"{gain:+.1f} % / {mine:+.1f} %" if gain is not None else "-"
+            lines.append(f"| {traj} | {label} | {' | '.join(ours)} | {ref} | {vs} |")
         floor = s.xs(traj, level="trajectory")["hover_floor_kj"].mean()
         done = int(s.xs(traj, level="trajectory")["completed"].sum())
         total = int(s.xs(traj, level="trajectory")["flights"].sum())
@@ -96,9 +102,11 @@ def table8_block(out: Path, preset: str) -> str:
             for law in laws
         ]
         lines.append(
-            f"| {traj} | flights that hit the ground | {' | '.join(map(str, strikes))} | - |"
+            f"| {traj} | flights that hit the ground | {' | '.join(map(str, strikes))} | - | |"
         )
-        lines.append(f"| {traj} | hover floor [kJ]; completed | {floor:.2f} | | | {done}/{total} |")
+        lines.append(
+            f"| {traj} | hover floor [kJ]; completed | {floor:.2f} | | | {done}/{total} | |"
+        )
     return "\n".join(lines) + "\n" + _made_by(rows, "table8")
 
 
@@ -249,9 +257,42 @@ def brake_psi_block(out: Path) -> str:
     )
 
 
+def table7_block(out: Path) -> str:
+    """Table 7's figures of the printed paths, computed from them (no flight)."""
+    import numpy as np
+
+    from mavcontract.trajectory import make_trajectory
+
+    def kin(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        tr = make_trajectory(name)
+        g = tr.grid(np.arange(0.0, tr.duration_s, 1e-3))
+        return g.x_dot, g.x_ddot, g.x_dddot
+
+    def curvature(name: str) -> np.ndarray:
+        v, a, _ = kin(name)
+        speed = np.linalg.norm(v, axis=1)
+        return np.linalg.norm(np.cross(v, a), axis=1) / np.maximum(speed, 1e-9) ** 3
+
+    ours = {
+        ("T1", "kappa_max_1_m"): ("max curvature on the turn (5-10 s) [1/m]",
+                                  float(curvature("T1")[5000:].max())),
+        ("T2", "jerk_max_m_s3"): ("max jerk |d^3x/dt^3| [m/s^3]",
+                                  float(np.linalg.norm(kin("T2")[2], axis=1).max())),
+        ("T4", "kappa_avg_1_m"): ("mean curvature [1/m]", float(curvature("T4").mean())),
+    }  # fmt: skip
+    lines = ["| path | quantity | paper (Table 7) | printed path |", "|---|---|---|---|"]
+    for key, (label, value) in ours.items():
+        lines.append(f"| {key[0]} | {label} | {paper.TABLE7[key]:g} | {value:.2f} |")
+    return (
+        "\n".join(lines) + "\n\n_Made by `sim reproduce report` from "
+        "`mavcontract/trajectory` (1 ms samples over each path's duration)._\n"
+    )
+
+
 #: block name -> how to render it from an output directory
 BLOCKS: dict[str, Callable[[Path], str]] = {
     "method": method_block,
+    "table7": table7_block,
     "energy-bound": energy_bound_block,
     "table8-paper": lambda out: table8_block(out, "paper"),
     "table8-tuned": lambda out: table8_block(out, "tuned"),

@@ -237,3 +237,15 @@ def test_a_fault_is_said_once_by_the_next_step_output(paper: Preset) -> None:
              for k in range(3)]  # fmt: skip
     assert kinds == [["law_fault"], [], []]
     assert ctrl.step_fixed(0.05, state, ref, Law.GEOMETRIC).supervision.law is Law.EULER
+
+
+@given(st.text(max_size=40))
+def test_the_form_check_never_raises_and_accepts_module_class(text: str) -> None:
+    from mavcontract import lawspec
+
+    why = lawspec.form_error(text)
+    assert why is None or (isinstance(why, str) and "is not a law" in why)
+    if lawspec.SPEC.fullmatch(text) or text.lower() in lawspec.VARIANTS:
+        assert why is None
+    assert lawspec.form_error("a.b:C") is None and lawspec.form_error("switched") is None
+    assert lawspec.form_error("switched", variant_allowed=False) is not None

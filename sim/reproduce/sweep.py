@@ -24,6 +24,7 @@ import contextlib
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -301,10 +302,21 @@ def _fig_metric(s: pd.DataFrame, out: Path, metric: str, label: str, name: str) 
         ax.set_xlabel("peak demanded thrust / maximum thrust")
         ax.set_ylabel(label)
         if metric == "rmse_m_mean":
-            ax.set_yscale("log")
+            _plain_log(ax, "y")
     axes[0][-1].legend(fontsize=7)
     fig.tight_layout()
     return _save(fig, out / "figures" / name)
+
+
+def _plain_log(ax: Any, which: str) -> None:
+    """A log scale on axis ``which`` labelled 0.1, 0.2, 0.5, 1, 2 ... (no crowded minors)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    (ax.set_xscale if which == "x" else ax.set_yscale)("log")
+    axis = ax.xaxis if which == "x" else ax.yaxis
+    axis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(NullFormatter())
 
 
 def _fig_pareto(s: pd.DataFrame, out: Path) -> Path:
@@ -330,7 +342,7 @@ def _fig_pareto(s: pd.DataFrame, out: Path) -> Path:
                            label=str(p["config"]))  # fmt: skip
             fr = pts[pts["config"].isin(front)].sort_values("rmse_m_mean")
             ax.plot(fr["rmse_m_mean"], fr["energy_kj_mean"], color="0.5", lw=0.8)
-            ax.set_xscale("log")
+            _plain_log(ax, "x")
             ax.set_title(f"{fam}, demand {level:.2f}", fontsize=8)
             if i == len(families) - 1:
                 ax.set_xlabel("RMSE [m]")

@@ -420,6 +420,13 @@ def sweep_block(out: Path) -> str:
     else:
         verdict = ("**No configuration beats both pure laws on RMSE and on energy at any point "
                    "of the sweep.**")  # fmt: skip
+    on_rmse = []
+    for (fam, level), pts in s.groupby(["base_trajectory", "demand_level"], sort=False):
+        by = pts.set_index("config")
+        best_pure = min(by.loc[p, "rmse_m_mean"] for p in PURE if p in by.index)
+        on_rmse += [f"{c} on {fam} at {level:.2f}" for c, r in by.iterrows()
+                    if c not in PURE and r["rmse_m_mean"] < best_pure]  # fmt: skip
+    verdict += " On mean RMSE alone (any energy): " + ("; ".join(on_rmse) or "none") + "."
     seeds = rows["seed"].nunique()
     return (
         verdict + "\n\n" + "\n".join(lines)

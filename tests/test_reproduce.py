@@ -172,7 +172,8 @@ def test_report_refreshes_only_its_blocks(
     assert "stale" not in text and "left alone" in text
     assert "| T1F | RMSE [m] |" in text
     assert "`sim reproduce table8 --seeds 2 --preset paper`" in text
-    assert "| T2 | RMSE [m] |" in text and "2.87 / 0.59 / 0.48" in text  # paper beside ours
+    assert "| T2 | RMSE [m] |" in text and "2.87 ± 0.15 / 0.59 ± 0.06 / 0.48 ± 0.04" in text
+    assert "| +18.6 % / " in text  # the paper's improvement rate beside ours
 
 
 def test_table6_score_is_min_max_normalised() -> None:

@@ -114,7 +114,7 @@ def table6_block(out: Path) -> str:
     rows = load_rows(out, "table6")
     s = summarise("table6", rows)
     lines = [
-        "| P_th | rule | false switches [1/min] | delay [ms] | missed | score S "
+        "| P_th | rule | false switches [1/min] | delay [ms] (± over seeds) | missed | score S "
         "| paper (false/min, ms, S) |",
         "|---|---|---|---|---|---|---|",
     ]
@@ -125,7 +125,8 @@ def table6_block(out: Path) -> str:
             ref = ""
         lines.append(
             f"| {r['p_th']:.2f} | {LAW_NAMES[r['law']]} | {_num(r['false_per_min'], 2)} | "
-            f"{_num(r['delay_ms'], 0)} | {int(r['missed'])} | {_num(r['score'], 2)} | {ref} |"
+            f"{_pm(r['delay_ms'], r['delay_ms_std'], 0)} | {int(r['missed'])} | "
+            f"{_num(r['score'], 2)} | {ref} |"
         )
     return "\n".join(lines) + "\n" + _made_by(rows, "table6")
 
@@ -150,9 +151,38 @@ def table9_block(out: Path) -> str:
     ]
     claims = paper.TABLE9_CLAIMS
     for col, label, digits in cols:
-        ours = [_num(float(s.loc[law, col]), digits) for law in laws]
+        std = "switches_std" if col == "switches_mean" else f"{col}_std"
+        ours = [
+            _pm(float(s.loc[law, col]), float(s.loc[law, std]), digits)
+            if std in s.columns
+            else _num(float(s.loc[law, col]), digits)
+            for law in laws
+        ]
         lines.append(f"| {label} | {' | '.join(ours)} | {claims.get(col, '')} |")
+    for test in _false_switch_tests(rows, laws):
+        lines += ["", test]
     return "\n".join(lines) + "\n" + _made_by(rows, "table9")
+
+
+def _false_switch_tests(rows: pd.DataFrame, laws: list[str]) -> list[str]:
+    """Fisher's exact test of false against justified switches, the dual rule against
+    each single-threshold rule (the paper claims p < 0.01 without saying which test)."""
+    from scipy.stats import fisher_exact
+
+    g = rows.groupby("law")
+    out = []
+    for other in (law for law in laws if law != "switched"):
+        table = [
+            [int(g["false_switches"].sum()[law]),
+             int(g["switches_up"].sum()[law] - g["false_switches"].sum()[law])]
+            for law in ("switched", other)
+        ]  # fmt: skip
+        p = float(fisher_exact(table).pvalue)
+        out.append(
+            f"Fisher's exact test, false vs justified switches, switched {table[0]} against "
+            f"{LAW_NAMES[other]} {table[1]}: p = {p:.2g}."
+        )
+    return out
 
 
 def method_block(out: Path) -> str:

@@ -112,6 +112,7 @@ def summarise(table: str, rows: pd.DataFrame) -> pd.DataFrame:
             {
                 "false_per_min": g["false_switches"].sum() / (g["duration_s"].sum() / 60.0),
                 "delay_ms": g["delay_ms"].mean(),
+                "delay_ms_std": g["delay_ms"].std(),
                 "missed": g["missed"].sum(),
                 "switches_up": g["switches_up"].mean(),
                 "flights": g.size(),
@@ -131,10 +132,15 @@ def summarise(table: str, rows: pd.DataFrame) -> pd.DataFrame:
                 "switches_mean": g["switches"].mean(),
                 "switches_std": g["switches"].std(),
                 "delay_ms": g["delay_ms"].mean(),
+                "delay_ms_std": g["delay_ms"].std(),
                 "lead_warning_to_switch_ms": g["lead_warning_to_switch_ms"].mean(),
+                "lead_warning_to_switch_ms_std": g["lead_warning_to_switch_ms"].std(),
                 "lead_warning_to_critical_ms": g["lead_warning_to_critical_ms"].mean(),
+                "lead_warning_to_critical_ms_std": g["lead_warning_to_critical_ms"].std(),
                 "max_height_error_m": g["max_height_error_m"].mean(),
+                "max_height_error_m_std": g["max_height_error_m"].std(),
                 "rmse_m": g["rmse_m"].mean(),
+                "rmse_m_std": g["rmse_m"].std(),
                 "missed": g["missed"].sum(),
                 "flights": g.size(),
             }

@@ -158,6 +158,8 @@ def run_flight(spec: FlightSpec) -> dict[str, Any]:
         "warnings": sum(e.kind == "warning" for e in res.events),
         "first_switch_s": next((e.t for e in res.events if e.kind == "switch"), math.nan),
         **_at_first_switch(res),
+        "psi_medium_s": _first_at_or_over(res.log.t, res.log.psi, preset.supervisor.psi_medium),
+        "psi_high_s": _first_at_or_over(res.log.t, res.log.psi, preset.supervisor.psi_high),
         "est_pos_rmse_m": res.est_pos_rmse_m,
         "law_fault": "" if res.law_fault is None else res.law_fault.reason,
         "cpu_ms": res.cpu_ms,
@@ -192,6 +194,12 @@ def _at_first_switch(res: Any) -> dict[str, float]:
     tilt = math.degrees(math.acos(max(-1.0, min(1.0, math.cos(roll) * math.cos(pitch)))))
     p, q, r = (float(x) for x in log.state[k, 10:13])
     return dict(zip(SWITCH_STATE_COLUMNS, (p, q, r, tilt), strict=True))
+
+
+def _first_at_or_over(t: np.ndarray, values: np.ndarray, level: float) -> float:
+    """First time [s] ``values`` reach ``level`` (NaN if never): Figure 6's Psi timings."""
+    hit = values >= level
+    return float(t[np.argmax(hit)]) if hit.any() else math.nan
 
 
 def _mean_ms(values_s: Sequence[float]) -> float:

@@ -221,6 +221,42 @@ def fig10_energy(out: Path, dest: Path) -> Path:
     return _bars(out, dest, "energy_kj", "rotor energy [kJ]", "fig10_energy.png", True)
 
 
+def fig9c_cpu(out: Path, dest: Path) -> Path:
+    """Figure 9c: controller + supervisor CPU per flight (the per-flight column; a loaded
+    machine's figure, see benchmarks/step_cost.py for the laws' own cost)."""
+    return _bars(out, dest, "cpu_ms", "controller + supervisor CPU per flight [ms]",
+                 "fig9c_cpu.png", False)  # fmt: skip
+
+
+def fig10_rmse_box(out: Path, dest: Path) -> Path:
+    """Figure 10 (RMSE boxplot): RMSE over the seeds by path and law, paper preset."""
+    rows = load_rows(out, "table8")
+    rows = rows[rows["preset"] == "paper"]
+    trajs = list(dict.fromkeys(rows["trajectory"]))
+    laws = ["euler", "geometric", "switched"]
+    fig, ax = plt.subplots(figsize=(8, 3.8), constrained_layout=True)
+    width = 0.8 / len(laws)
+    for i, law in enumerate(laws):
+        data = [rows[(rows["trajectory"] == t) & (rows["law"] == law)]["rmse_m"] for t in trajs]
+        pos = np.arange(len(trajs)) + (i - 1) * width
+        box = ax.boxplot(data, positions=pos, widths=width * 0.9, patch_artist=True,
+                         manage_ticks=False)  # fmt: skip
+        for patch in box["boxes"]:
+            patch.set_facecolor(COLOURS[law])
+            patch.set_alpha(0.6)
+        theirs = paper.TABLE8["rmse_m"]
+        px = [j for j, t in enumerate(trajs) if t in theirs]
+        ax.scatter(pos[px], [theirs[trajs[j]][i][0] for j in px], marker="x", color="k",
+                   zorder=4, label="paper" if i == 0 else None)  # fmt: skip
+        ax.plot([], [], color=COLOURS[law], lw=6, alpha=0.6, label=LABELS[law])
+    ax.set_xticks(np.arange(len(trajs)), trajs)
+    ax.set_yscale("log")
+    ax.set_ylabel("position RMSE [m] (log), seeds as boxes")
+    ax.set_title("RMSE over the seeds, preset paper, on the EKF")
+    ax.legend(fontsize=7)
+    return _save(fig, dest / "fig10_rmse_box.png")
+
+
 def fig11_timeline(out: Path, dest: Path) -> Path:
     """Figure 11: switch timeline with P, Psi and thresholds (T4: none; T1F: one)."""
     traces = load_traces(out, "table8")
@@ -352,7 +388,9 @@ FIGURES: dict[str, tuple[str | None, Callable[[Path, Path], Path]]] = {
     "fig6": ("table8", fig6_confirmation),
     "fig8": ("table8", fig8_tracks),
     "fig9": ("table8", fig9_rmse),
+    "fig9c": ("table8", fig9c_cpu),
     "fig10": ("table8", fig10_energy),
+    "fig10box": ("table8", fig10_rmse_box),
     "fig11": ("table8", fig11_timeline),
     "fig12": ("table9", fig12_height_error),
     "fig13": ("table9", fig13_warning_timing),

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["TABLE6", "TABLE7", "TABLE8", "TABLE8_IMPROVEMENT", "TABLE9_CLAIMS"]
+__all__ = ["FIGURE6_PSI", "TABLE6", "TABLE7", "TABLE8", "TABLE8_IMPROVEMENT", "TABLE9_CLAIMS"]
 
 #: Table 8: metric -> trajectory -> (Euler, geometric, proposed), each (mean, std)
 TABLE8: dict[str, dict[str, tuple[tuple[float, float], ...]]] = {
@@ -39,6 +39,9 @@ TABLE7: dict[tuple[str, str], float] = {
     ("T2", "jerk_max_m_s3"): 15.0,
     ("T4", "kappa_avg_1_m"): 2.8,
 }
+
+#: Figure 6: Psi tier -> time [s] it is reached (the paper's text, on its T3 run)
+FIGURE6_PSI: dict[str, float] = {"psi_medium_s": 3.4, "psi_high_s": 6.2}
 
 #: Table 6: P_th -> (false switches per minute, average delay ms, score S)
 TABLE6: dict[float, tuple[float, float, float]] = {

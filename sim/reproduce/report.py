@@ -319,10 +319,27 @@ def table7_block(out: Path) -> str:
     )
 
 
+def figure6_block(out: Path) -> str:
+    """When Psi first reaches the medium (0.4) and high (0.6) tiers, switched law."""
+    rows = load_rows(out, "table8")
+    rows = rows[(rows["law"] == "switched") & rows["trajectory"].isin(["T3", "T3F", "T1F"])]
+    lines = [
+        "| preset | path | Psi >= 0.4 at [s] | Psi >= 0.6 at [s] |",
+        "|---|---|---|---|",
+        f"| paper (Figure 6, T3) | | {paper.FIGURE6_PSI['psi_medium_s']:g} | "
+        f"{paper.FIGURE6_PSI['psi_high_s']:g} |",
+    ]
+    for (preset, traj), g in rows.groupby(["preset", "trajectory"], sort=False):
+        cells = [_pm(g[c].mean(), g[c].std(), 2) for c in ("psi_medium_s", "psi_high_s")]
+        lines.append(f"| {preset} | {traj} | {' | '.join(cells)} |")
+    return "\n".join(lines) + "\n" + _made_by(load_rows(out, "table8"), "table8")
+
+
 #: block name -> how to render it from an output directory
 BLOCKS: dict[str, Callable[[Path], str]] = {
     "method": method_block,
     "table7": table7_block,
+    "figure6": figure6_block,
     "energy-bound": energy_bound_block,
     "table8-paper": lambda out: table8_block(out, "paper"),
     "table8-tuned": lambda out: table8_block(out, "tuned"),

@@ -41,7 +41,7 @@ def test_sides_go_to_switching_rules_only() -> None:
 
 def test_law_mistakes_before_anything_flies(tmp_path: Path) -> None:
     for args, words in (
-        (["table6", "--law", EXAMPLE], "--law chooses the laws of table8, atrest only"),
+        (["table6", "--law", EXAMPLE], "--law chooses the laws of table8, atrest, sweep only"),
         (["table8", "--law", "nowhere:Law"], "cannot import 'nowhere'"),
         (["table8", "--geometric-law", "examples.my_law:Nope"], "has no 'Nope'"),
     ):
@@ -51,3 +51,17 @@ def test_law_mistakes_before_anything_flies(tmp_path: Path) -> None:
         assert out.returncode == 2, out.stderr
         assert words in out.stderr and "Traceback" not in out.stderr
         assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_the_sweep_flies_a_users_law_beside_the_pure_ones(tmp_path: Path) -> None:
+    out = subprocess.run(
+        [*SIM, "reproduce", "sweep", "--seeds", "1", "--family", "BRAKE", "--level", "0.7",
+         "--no-sensitivity", "--law", EXAMPLE, "--workers", "0", "--out", str(tmp_path),
+         "--report", str(tmp_path / "none.md"), "--quiet"],
+        cwd=ROOT, capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    rows = pd.read_csv(tmp_path / "sweep.csv")
+    assert list(rows["law"]) == ["euler", "geometric", EXAMPLE]
+    assert (rows["exit_status"] == "complete").all()
+    assert (tmp_path / "figures" / "fig_sweep_pareto.png").stat().st_size > 5_000

@@ -75,7 +75,8 @@ TARGETS = ("table6", "table8", "table9", "atrest", "sweep", "figures", "report",
     "laws",
     multiple=True,
     metavar="LAW",
-    help="Fly these laws in table8 and atrest instead of euler, geometric, switched "
+    help="Fly these laws in table8 and atrest instead of euler, geometric, switched, in "
+    "sweep beside euler and geometric instead of every rule "
     "(repeatable): a variant or your own package.module:Class.",
 )
 @click.option("--euler-law", default=None, metavar="MODULE:CLASS",
@@ -137,7 +138,7 @@ def reproduce(
 
     target = target.lower()
     tables = list(CAMPAIGNS) if target == "all" else [target] if target in CAMPAIGNS else []
-    law_kw = _law_options(tables, laws, euler_law, geometric_law)
+    law_kw = _law_options([*tables, target], laws, euler_law, geometric_law)
     commit = git_commit()
     if tables:
         where = scheduler or ("one process" if workers == 0 else "a Dask LocalCluster")
@@ -153,7 +154,7 @@ def reproduce(
                 _run_table(table, specs, client, out, commit, quiet)
     if target == "sweep":
         _sweep(seeds, presets, estimator, scheduler, workers, out, report_path, commit, quiet,
-               families, levels, no_sensitivity)  # fmt: skip
+               families, levels, no_sensitivity, laws, euler_law, geometric_law)  # fmt: skip
     if target in ("figures", "all"):
         from sim.reproduce.figures import draw_all
 
@@ -173,19 +174,26 @@ def _sweep(
     seeds: int, presets: tuple[str, ...], estimator: str, scheduler: str | None,
     workers: int | None, out: Path, report_path: Path, commit: str, quiet: bool,
     families: tuple[str, ...], levels: tuple[float, ...], no_sensitivity: bool,
+    laws: tuple[str, ...] = (), euler_law: str | None = None, geometric_law: str | None = None,
 ) -> None:  # fmt: skip
-    """The aggressiveness sweep and the sensitivity run, their figures and report blocks."""
+    """The aggressiveness sweep and the sensitivity run, their figures and report blocks.
+    ``laws`` (``--law``): fly these beside the two fixed laws instead of every rule."""
     from sim.reproduce import sweep
     from sim.reproduce.campaign import dask_client
     from sim.reproduce.report import refresh
 
     preset = presets[0] if presets else "paper"
+    configs = sweep.CONFIGS
+    if laws:
+        configs = tuple(dict.fromkeys([(p, 0.0) for p in sweep.PURE] + [(x, 0.0) for x in laws]))
     specs = sweep.sweep_specs(seeds, preset, estimator, families or sweep.FAMILIES,
-                              levels or sweep.LEVELS)  # fmt: skip
+                              levels or sweep.LEVELS, configs)  # fmt: skip
+    specs = [_with_sides(s, euler_law, geometric_law) for s in specs]
     with dask_client(scheduler, workers) as client:
         _run_table("sweep", specs, client, out, commit, quiet)
         if not no_sensitivity:
-            sens = sweep.sensitivity_specs(seeds, preset, estimator)
+            sens = [_with_sides(s, euler_law, geometric_law)
+                    for s in sweep.sensitivity_specs(seeds, preset, estimator)]  # fmt: skip
             _run_table("sensitivity", sens, client, out, commit, quiet)
     for path in sweep.draw_sweep(out):
         click.echo(f"figure {path}")

@@ -84,7 +84,7 @@ CAMPAIGNS: dict[str, Callable[..., list[FlightSpec]]] = {
 
 
 #: the campaigns whose laws ``--law`` may choose (the others compare switching rules)
-LAW_CAMPAIGNS = ("table8", "atrest")
+LAW_CAMPAIGNS = ("table8", "atrest", "sweep")
 
 
 def _mean_std(g: pd.core.groupby.DataFrameGroupBy, column: str) -> pd.DataFrame:

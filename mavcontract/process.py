@@ -9,7 +9,7 @@ from typing import Any
 
 import click
 
-__all__ = ["SPEED", "HomeType", "install_signal_stop", "law_options", "run_cli"]
+__all__ = ["SEED", "SPEED", "HomeType", "install_signal_stop", "law_options", "run_cli"]
 
 
 def run_cli(
@@ -100,6 +100,8 @@ class HomeType(click.ParamType):
 
 
 SPEED = _Speed()
+#: a random seed: numpy takes any whole number >= 0 (a negative one is a usage error)
+SEED = click.IntRange(min=0)
 
 
 def _law_form(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:

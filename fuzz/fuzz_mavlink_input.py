@@ -33,7 +33,7 @@ import autopilot.core  # noqa: E402, F401
 with atheris.instrument_imports(include=["autopilot", "fuzz_harness", "pymavlink"]):
     from fuzz_harness import INBOUND, Harness, M, accepted_mission_is_valid
 
-    from autopilot.serve import mission_steps
+    from autopilot.node import mission_steps
     from mavcontract.presets import Home
 
 TYPES = sorted(M.mavlink_map.values(), key=lambda c: c.id)

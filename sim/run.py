@@ -144,18 +144,25 @@ def initial_state(traj: Trajectory, preset: Preset, rng: np.random.Generator) ->
 
 
 class _Wire:
-    """Both ends of the HIL link in one process: messages packed and decoded, no sockets."""
+    """Both ends of the HIL link in one process: messages packed and decoded, no sockets.
 
-    def __init__(self, ap: Autopilot, world: SimulatedVehicle, preset: Preset) -> None:
-        from autopilot.serve import COMPONENT_ID as AP_COMPONENT
-        from autopilot.serve import HilAnswerer
+    The autopilot end is the node ``autopilot serve`` runs (:mod:`autopilot.node`),
+    with no ground station and the sim clock as its wall clock.
+    """
+
+    def __init__(self, ap: Autopilot, world: SimulatedVehicle, preset: Preset,
+                 variant: Variant) -> None:  # fmt: skip
+        from autopilot.node import COMPONENT_ID as AP_COMPONENT
+        from autopilot.node import AutopilotNode, AutopilotOptions
         from mavcontract.udp import mavlink
         from sim.hil import COMPONENT_ID as SIM_COMPONENT
 
         self.world, self.home = world, Home()
         self.sim_mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=SIM_COMPONENT)
+        self.ap_mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=AP_COMPONENT)
         self.rx = mavlink.MAVLink(None)
-        self.answer = HilAnswerer(ap, self.home, mavlink.MAVLink(None, 1, AP_COMPONENT))
+        opts = AutopilotOptions(preset, variant, None, gcs=[], home=self.home)
+        self.node = AutopilotNode(opts, echo=lambda _text: None, autopilot=ap)
         self.step_us = int(round(preset.sim.ts_s * 1e6))
         self.f_max = preset.vehicle.rotor_max_thrust_n
         self.ap = ap
@@ -169,16 +176,16 @@ class _Wire:
         from sim.hil import sensor_messages
 
         t_us = j * self.step_us
-        act: Actuation | None = None
         reply = None
+        node = self.node
         for m in sensor_messages(self.sim_mav, self.world.sense(t), truth, t_us, self.home):
-            d = self._over_the_wire(m, self.sim_mav)
-            if d.get_type() == "HIL_GPS":
-                self.answer.gps(d)
-            elif d.get_type() == "HIL_SENSOR":
-                reply, act = self.answer.sensor(d)
+            for dest, out in node.on_sim(self._over_the_wire(m, self.sim_mav), t):
+                if dest == "sim" and out.get_type() == "HIL_ACTUATOR_CONTROLS":
+                    reply = out
+        node.tick(t)  # the step's follow-up (failsafes, telemetry), as the runner does
+        act = node.act
         assert reply is not None and act is not None
-        r = self._over_the_wire(reply, self.answer.mav)
+        r = self._over_the_wire(reply, self.ap_mav)
         rotors = rotor_thrusts_from_controls(r.controls, self.f_max)
         return act._replace(armed=bool(r.mode & 128)), rotors, self.ap.estimate
 
@@ -266,7 +273,7 @@ def fly(
     max_steps = n + int(math.ceil(4.0 * preset.estimator.align_s / ts)) + 10
     clock = time.perf_counter_ns
     wall0 = time.perf_counter()
-    wire = _Wire(ap, world, preset) if wire_codec else None
+    wire = _Wire(ap, world, preset, variant) if wire_codec else None
     for j in range(max_steps):
         t = j * ts
         truth = world.truth(t).copy()

@@ -1,9 +1,10 @@
 """The autopilot's ground-station input, in process, for fuzzing (Hypothesis and atheris).
 
-A real :class:`GcsLink` bound to ``udpin:127.0.0.1:0``, fed datagrams over
-UDP from a client socket, polled once per batch; a probe (PARAM_REQUEST_READ
-of index 0) checks it still answers. The link is the one ``autopilot serve``
-runs; only the control loop around it is missing.
+The node and sockets ``autopilot serve`` runs (:class:`AutopilotNode` behind
+:class:`Ports`, one link bound to ``udpin:127.0.0.1:0``), fed datagrams over
+UDP from a client socket, pumped once per batch; a probe (PARAM_REQUEST_READ
+of index 0) checks it still answers. Only the vehicle is missing: the node
+reports a fixed state (5 m up, level) instead of a control step's.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import math
 import os
 import socket
+import time
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -18,10 +20,11 @@ os.environ.setdefault("MAVLINK20", "1")
 import numpy as np  # noqa: E402
 
 from autopilot.flight.modes import Mode  # noqa: E402
-from autopilot.link.gcs import GcsLink, Snapshot  # noqa: E402
-from autopilot.parameters import ParameterStore  # noqa: E402
+from autopilot.link.gcs import Snapshot  # noqa: E402
+from autopilot.node import AutopilotNode, AutopilotOptions  # noqa: E402
+from autopilot.serve import Ports  # noqa: E402
 from autopilot.supervisor import Law, Variant  # noqa: E402
-from mavcontract.presets import Home, get_preset  # noqa: E402
+from mavcontract.presets import get_preset  # noqa: E402
 from mavcontract.udp import mavlink as M  # noqa: E402
 
 __all__ = ["INBOUND", "M", "Harness", "accepted_mission_is_valid"]
@@ -37,21 +40,30 @@ SUPPORTED_COMMANDS = {16, 19, 20, 21, 22, 178}
 NAV_COMMANDS = {16, 19, 21, 22}
 
 
-def _snapshot() -> Snapshot:
-    state = np.zeros(13)
-    state[2], state[9] = -5.0, 1.0  # 5 m up, level (quaternion x, y, z, w)
-    return Snapshot(t=1.0, armed=False, flying=False, done=False, state=state, aligned=True,
-                    healthy=True, p=0.0, psi=0.0, law=Law.EULER, tier=0, gps_fix=3,
-                    satellites=10, innovation={"gps": 0.1}, mode=Mode.STANDBY)  # fmt: skip
+_STATE = np.zeros(13)
+_STATE[2], _STATE[9] = -5.0, 1.0  # 5 m up, level (quaternion x, y, z, w)
+_SNAPSHOT = Snapshot(t=1.0, armed=False, flying=False, done=False, state=_STATE, aligned=True,
+                     healthy=True, p=0.0, psi=0.0, law=Law.EULER, tier=0, gps_fix=3,
+                     satellites=10, innovation={"gps": 0.1}, mode=Mode.STANDBY)  # fmt: skip
+
+
+class _Node(AutopilotNode):
+    """The autopilot node reporting a fixed state: streams and REQUEST_MESSAGE answer."""
+
+    def snapshot(self) -> Snapshot:
+        return _SNAPSHOT
 
 
 class Harness:
-    """One GcsLink and one client socket (system 255, component 190) talking to it."""
+    """One autopilot node on one link, and one client socket (system 255, component 190)."""
 
     def __init__(self) -> None:
-        store = ParameterStore(get_preset("paper"), Variant.DUAL)
-        self.link = GcsLink(["udpin:127.0.0.1:0"], store, Home())
-        self.ep = self.link.endpoints[0]
+        opts = AutopilotOptions(get_preset("paper"), Variant.DUAL, None,
+                                gcs=["udpin:127.0.0.1:0"])  # fmt: skip
+        self.node = _Node(opts, echo=lambda _text: None)
+        self.ports = Ports(None, opts.gcs)
+        self.link = self.node.gcs
+        self.ep = self.ports.gcs[0]
         self.address = self.ep.local_address
         self.client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.client.bind(("127.0.0.1", 0))
@@ -60,12 +72,20 @@ class Harness:
         self.parser = M.MAVLink(None)
         self.parser.robust_parsing = True
         self.frames = 0  # datagrams sent to the link
-        self.link.telemetry(_snapshot())  # streams and REQUEST_MESSAGE answer from a state
+        self.pump()
         self.drain()
 
     def close(self) -> None:
-        self.link.close()
+        self.ports.close()
         self.client.close()
+
+    def pump(self) -> None:
+        """What ``autopilot serve`` does in one pass: read (at most a batch), answer, tick."""
+        for link, sender, msgs in self.ports.wait(0.0):
+            for m in msgs:
+                self.ports.send(self.node.on_gcs(m, (link, sender), time.monotonic()),
+                                (link, sender))  # fmt: skip
+        self.ports.send(self.node.tick(time.monotonic()))
 
     def feed(self, datagrams: list[bytes]) -> None:
         """Send each datagram to the link, then let it handle them (one poll per 50)."""
@@ -73,8 +93,8 @@ class Harness:
             self.client.sendto(data, self.address)
             self.frames += 1
             if i % 50 == 49:
-                self.link.poll()
-        self.link.poll()
+                self.pump()
+        self.pump()
         self.drain()
 
     def drain(self) -> None:
@@ -96,7 +116,7 @@ class Harness:
         for _ in range(3):  # UDP on loopback does not lose, but be fair to a busy machine
             self.client.sendto(self.pack(M.MAVLink_param_request_read_message(1, 1, b"", 0)),
                                self.address)  # fmt: skip
-            self.link.poll()
+            self.pump()
             try:
                 while True:
                     data = self.client.recvfrom(65535)[0]

@@ -20,8 +20,8 @@ from fuzz_harness import INBOUND, Harness, M, accepted_mission_is_valid
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from autopilot.node import mission_steps
 from autopilot.parameters import ParameterStore
-from autopilot.serve import mission_steps
 from autopilot.supervisor import Variant
 from mavcontract.presets import Home, get_preset
 

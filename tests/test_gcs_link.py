@@ -81,9 +81,10 @@ def test_change_speed_command(link: tuple[Any, Sitl]) -> None:
     ack = _command(gcs, M.MAV_CMD_DO_CHANGE_SPEED, 1, -1, -1)  # -1: no change
     assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
     ack = _command(gcs, M.MAV_CMD_DO_CHANGE_SPEED, 1, 4.0, -1)
-    assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
     said = _recv(gcs, "STATUSTEXT", cond=lambda m: m.text.startswith("speed 4 m/s"))
     assert said is not None  # carried out, or refused with the reason
+    # T1 is a named reference: no speed to change, and the ACK says so
+    assert "refused" in said.text and ack is not None and ack.result == M.MAV_RESULT_DENIED
 
 
 def _param_list(gcs: Any) -> dict[int, Any]:
@@ -192,18 +193,19 @@ def test_timesync_and_ping(link: tuple[Any, Sitl]) -> None:
 
 @pytest.mark.parametrize("length", [30, 120, 100])
 def test_long_statustext_goes_in_chunks(udp_port: int, length: int) -> None:
-    from autopilot.link.gcs import GcsLink
-    from autopilot.parameters import ParameterStore
+    from autopilot.node import AutopilotNode, AutopilotOptions
+    from autopilot.serve import Ports
     from autopilot.supervisor import Variant
-    from mavcontract.presets import Home, get_preset
+    from mavcontract.presets import get_preset
 
     text = "".join(chr(ord("a") + i % 26) for i in range(length))
     station = mavutil.mavlink_connection(f"udpin:127.0.0.1:{udp_port}")
-    link = GcsLink(
-        [f"udpout:127.0.0.1:{udp_port}"], ParameterStore(get_preset("paper"), Variant.DUAL), Home()
-    )
+    opts = AutopilotOptions(get_preset("paper"), Variant.DUAL, None,
+                            gcs=[f"udpout:127.0.0.1:{udp_port}"])  # fmt: skip
+    node = AutopilotNode(opts, echo=lambda _text: None)
+    link = Ports(None, opts.gcs)
     try:
-        link.say(text)
+        link.send(node.gcs.say(text))
         chunks = []
         while True:
             m = station.recv_match(type="STATUSTEXT", blocking=True, timeout=2.0)

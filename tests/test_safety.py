@@ -302,13 +302,12 @@ def test_a_resent_step_does_not_fuse_its_gps_fix_twice() -> None:
     from types import SimpleNamespace
 
     from autopilot.core import Autopilot
-    from autopilot.serve import HilAnswerer
+    from autopilot.node import HilAnswerer
     from mavcontract.presets import NOISE_PRESETS, Home
-    from mavcontract.udp import mavlink
 
     paper = get_preset("paper")
     ap = Autopilot(paper, Variant.DUAL, None, NOISE_PRESETS["mems"], auto_arm=False)
-    answer = HilAnswerer(ap, Home(), mavlink.MAVLink(None))
+    answer = HilAnswerer(ap, Home())
     fix = SimpleNamespace(time_usec=100_000, lat=473977420, lon=85455940, alt=488_000, vn=0,
                           ve=0, vd=0, fix_type=3, satellites_visible=12)  # fmt: skip
     answer.gps(fix)

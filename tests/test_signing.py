@@ -137,26 +137,35 @@ def test_a_bad_key_file_is_a_usage_error(tmp_path: Path, capsys: pytest.CaptureF
 
 
 def test_signing_key_file_then_turned_off_by_a_signed_zero_key(tmp_path: Path) -> None:
-    """In process (a real GcsLink on UDP): --signing-key's path, and SETUP_SIGNING off."""
-    from autopilot.link.gcs import GcsLink
-    from autopilot.parameters import ParameterStore
+    """In process (the node and ports of autopilot serve, on UDP): --signing-key's path,
+    and SETUP_SIGNING off."""
+    from autopilot.node import AutopilotNode, AutopilotOptions
+    from autopilot.serve import Ports
     from autopilot.supervisor import Variant
-    from mavcontract.presets import Home, get_preset
+    from mavcontract.presets import get_preset
     from mavcontract.signing import write_key
 
     key = write_key(tmp_path / "k.key")
     signing = VehicleSigning(tmp_path / "k.key", None)
-    link = GcsLink(["udpin:127.0.0.1:0"], ParameterStore(get_preset("paper"), Variant.DUAL),
-                   Home(), signing=signing)  # fmt: skip
+    opts = AutopilotOptions(get_preset("paper"), Variant.DUAL, None, gcs=["udpin:127.0.0.1:0"])
+    node = AutopilotNode(opts, echo=lambda _text: None)
+    ports = Ports(None, opts.gcs)
+    signing.apply(ports.gcs)
+    node.gcs.setup_signing = lambda m, _peer: signing.on_setup_signing(m, ports.gcs)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.settimeout(0.05)
-    to = link.endpoints[0].local_address
+    to = ports.gcs[0].local_address
+
+    def poll() -> None:  # one pass of the serve loop
+        for link, sender, msgs in ports.wait(0.05):
+            for m in msgs:
+                ports.send(node.on_gcs(m, (link, sender), time.monotonic()), (link, sender))
 
     def answered(frame: bytes, index: int) -> bool:
         sock.sendto(frame, to)
         for _ in range(10):
-            link.poll()
+            poll()
             try:
                 data = sock.recvfrom(65535)[0]
             except TimeoutError:
@@ -173,10 +182,10 @@ def test_signing_key_file_then_turned_off_by_a_signed_zero_key(tmp_path: Path) -
         assert not answered(_param_request(plain, 1), 1)
         off = M.MAVLink_setup_signing_message(1, 1, [0] * 32, 0)
         sock.sendto(bytes(off.pack(signer)), to)
-        link.poll()
+        poll()
         assert signing.key is None and answered(_param_request(plain, 2), 2)
     finally:
-        link.close()
+        ports.close()
         sock.close()
     stamp_file = tmp_path / "k.key.timestamp"  # no state dir: beside the key file
     assert int(stamp_file.read_text()) > now_timestamp() - 60 * TICKS_PER_S

@@ -11,9 +11,14 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   sender; REQUEST_MESSAGE, SET/GET_MESSAGE_INTERVAL, ARM_DISARM,
   REQUEST_AUTOPILOT_CAPABILITIES are handled, anything else is UNSUPPORTED.
 - TIMESYNC answered (tc1 = our time in ns, ts1 echoed), PING echoed.
-- Parameters: PARAM_REQUEST_LIST, PARAM_REQUEST_READ (by name or index),
-  PARAM_SET (validated; the PARAM_VALUE reply is the acknowledgement and
-  carries the old value if refused), via :class:`ParameterStore`.
+- Parameters: PARAM_REQUEST_READ (by name or index), PARAM_SET (validated;
+  the PARAM_VALUE reply is the acknowledgement and carries the old value if
+  refused), via :class:`ParameterStore`. PARAM_REQUEST_LIST is answered at a
+  bounded rate, as PX4 paces its parameter stream: ``PARAM_BURST`` values
+  every ``PARAM_BURST_S`` of wall time, shared by the peers asking; a
+  repeated request joins the answer under way (it goes on until every
+  parameter has been sent once more after the latest request), so a flood of
+  requests costs no more output than one.
 - Telemetry at PX4's default rates, on the simulation clock: ATTITUDE,
   ATTITUDE_QUATERNION, GLOBAL_POSITION_INT, LOCAL_POSITION_NED, VFR_HUD,
   SYS_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION,
@@ -21,6 +26,14 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
 - Missions: the full upload/download/clear/set-current protocol with
   re-requests and timeouts (``autopilot.flight.mission``), MISSION_CURRENT at
   1 Hz; the mission persists in the state directory if one is given.
+  MISSION_REQUEST_LIST gets at most one MISSION_COUNT per peer every
+  ``MISSION_LIST_MIN_S``; one asked for sooner is answered when that is over.
+- Commands that ask the autopilot for something (ARM_DISARM, NAV_TAKEOFF /
+  LAND / RETURN_TO_LAUNCH, MISSION_START, DO_SET_MODE, DO_CHANGE_SPEED) are
+  carried out when they arrive (:class:`Vehicle`); the COMMAND_ACK says what
+  happened: ACCEPTED, DENIED (not possible now: not armed, no mission, a
+  pre-arm check) or TEMPORARILY_REJECTED (a failsafe holds a safer mode), with
+  the reason as STATUSTEXT.
 - Safety: ARM is refused (COMMAND_ACK DENIED, STATUSTEXT "Preflight Fail:
   why") while ``arm_check`` names a failing pre-arm check (force arm, param2
   21196, skips them); the SYS_STATUS pre-arm bit is the same check. The sim
@@ -38,26 +51,27 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   supervisor ran, off by default (a ground station asks for it with
   SET_MESSAGE_INTERVAL; ``gcs fly`` asks for every step).
 
-Several endpoints at once (by default UDP 14550 for ground stations and
-14540 for API clients, as PX4 SITL); each answers on the address that talked.
+No sockets and no clock here (sans-I/O, as h11): :class:`GcsLink` takes a
+message, its sender (an opaque token) and the wall time, and returns
+``(destination, message)`` pairs; ``autopilot serve`` runs one on several
+endpoints (by default UDP 14550 for ground stations and 14540 for API
+clients, as PX4 SITL), answering each request on the address that sent it.
 """
 
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from autopilot.control.rotation import quat_to_euler
 from autopilot.flight.manager import MAX_SPEED_M_S
-from autopilot.flight.mission import Limits, MissionServer
+from autopilot.flight.mission import REQUEST_RETRY_S, Limits, MissionServer
 from autopilot.flight.modes import PX4_MODES, REQUEST_OF_PX4, Mode, Request
-from autopilot.link.vehicle_signing import VehicleSigning
 from autopilot.parameters import ParameterStore
 from autopilot.supervisor import Event, Law
 from mavcontract import __version__
@@ -66,11 +80,21 @@ from mavcontract.hil import BatteryReading
 from mavcontract.modes import decode_custom_mode, encode_custom_mode
 from mavcontract.presets import Home
 from mavcontract.streams import LAW_CODES, SUPERVISOR_VECT, event_text
-from mavcontract.udp import Endpoint, mavlink
+from mavcontract.udp import mavlink
 
-__all__ = ["GcsLink", "Snapshot"]
+__all__ = ["GCS", "GcsLink", "Out", "Snapshot", "Vehicle"]
 
 M = mavlink
+#: destination "every ground station" (any other destination is a peer token)
+GCS = "gcs"
+#: what a step of the protocol returns: (destination, message) pairs, in sending order
+Out = list[tuple[Any, Any]]
+_ENC = M.MAVLink(None)  # builds messages (packing is the runner's, per link)
+HEARTBEAT_S = 1.0  # wall seconds between HEARTBEATs
+PARAM_BURST = 10  # PARAM_VALUE per burst, over all peers asking for the list
+PARAM_BURST_S = 0.02  # wall seconds between bursts: at most 500 PARAM_VALUE/s
+MISSION_LIST_MIN_S = 0.1  # wall seconds between two MISSION_COUNT answers to one peer
+MAX_LIST_PEERS = 8  # list requests in progress at once (the oldest dropped beyond)
 CAPABILITIES = (
     M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
     | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
@@ -146,58 +170,84 @@ class Snapshot:
     battery: BatteryReading | None = None
 
 
+class Vehicle(Protocol):
+    """What the link asks of the autopilot it speaks for (:class:`autopilot.node.AutopilotNode`).
+
+    Each request is a method call; its return value decides the COMMAND_ACK,
+    so a refusal is never acknowledged as accepted.
+    """
+
+    def sim_time(self) -> float:
+        """Sensor time [s] of the last control step (0 before the first)."""
+        ...
+
+    def snapshot(self) -> Snapshot | None:
+        """What telemetry reports now (None before the first control step)."""
+        ...
+
+    def arm(self, want: bool, force: bool) -> tuple[int, list[tuple[str, int]]]:
+        """ARM_DISARM: (MAV_RESULT, STATUSTEXTs as (text, severity))."""
+        ...
+
+    def change_mode(self, req: Request) -> tuple[int, list[tuple[str, int]]]:
+        """A mode change: (MAV_RESULT, STATUSTEXTs)."""
+        ...
+
+    def change_speed(self, speed_m_s: float) -> tuple[int, list[tuple[str, int]]]:
+        """DO_CHANGE_SPEED [m/s]: (MAV_RESULT, STATUSTEXTs)."""
+        ...
+
+
+@dataclass
+class _ParamStream:
+    """A PARAM_REQUEST_LIST being answered to one peer: ``left`` values to go from ``cursor``."""
+
+    cursor: int = 0
+    left: int = 0
+
+
 class GcsLink:
-    """All ground-station endpoints of one autopilot."""
+    """The ground-station protocol of one autopilot, without sockets (sans-I/O).
+
+    Every method takes what arrived (a message and the opaque ``peer`` token
+    the runner gives for its sender) and the wall time [s], and returns
+    ``(destination, message)`` pairs to send: ``GCS`` for every ground
+    station, or a peer token for the sender of a request. Messages are built,
+    not packed: the runner packs them per link (sequence numbers, signing).
+    """
 
     def __init__(
-        self, urls: list[str], params: ParameterStore, home: Home, system_id: int = 1,
-        component_id: int = 1, signing: VehicleSigning | None = None,
+        self, params: ParameterStore, home: Home, vehicle: Vehicle, system_id: int = 1,
         mission_path: Path | None = None,
     ) -> None:  # fmt: skip
-        self.endpoints = [Endpoint(u, system_id, component_id) for u in urls]
         self.system_id = system_id
-        self.signing = signing  # MAVLink 2 signing (off unless a key is given or installed)
-        if signing is not None:
-            signing.apply(self.endpoints)
         self.params = params
         self.home = home
+        self.vehicle = vehicle
         self.intervals = dict(DEFAULT_INTERVALS)
         self._next_send: dict[int, float] = {}
-        self._next_heartbeat = 0.0
-        self._t0_wall = time.monotonic()
+        self.next_due = -math.inf  # sim time [s] the next stream is due
+        self._next_heartbeat = -math.inf  # wall time [s]
         home_e7 = (int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)))
         self.missions = MissionServer(home_e7, lambda: Limits(params.get("MIS_DIST_1WP"),
                                                               params.get("MIS_DIST_WPS")),
                                       mission_path)  # fmt: skip
         #: why arming is refused now (None: it is not); set by the autopilot
         self.arm_check: Callable[[], str | None] = lambda: None
+        #: SETUP_SIGNING handler (the runner's: signing lives with the links); what it did
+        self.setup_signing: Callable[[Any, Any], str] | None = None
         self.gcs_heartbeat_t: float | None = None  # sim time of the last GCS HEARTBEAT
-        self.gcs_heartbeat_wall = 0.0  # and its wall time (time.monotonic)
-        self._mission_ep: Endpoint | None = None  # where the upload in progress came from
-        self.arm_request: bool | None = None  # set by ARM_DISARM, read by the autopilot
-        self.mode_requests: list[tuple[Request, Endpoint]] = []  # read by the autopilot
-        self.speed_requests: list[float] = []  # DO_CHANGE_SPEED [m/s], read by the autopilot
+        self.gcs_heartbeat_wall = 0.0  # and its wall time [s]
+        self._mission_peer: Any = None  # where the upload in progress came from
+        self._param_streams: dict[Any, _ParamStream] = {}
+        self._next_param_wall = -math.inf
+        self._mission_lists: dict[Any, tuple[float, Any]] = {}  # peer -> (last answer, pending)
         self._statustext_id = 0  # of the last chunked STATUSTEXT
         self.mission_complete = False
         self.rejected = 0  # messages that could not be handled
         self.errors: dict[str, int] = {}  # their exception types, counted
-        self.force_disarm = False
-        self._snapshot: Snapshot | None = None
-
-    def close(self) -> None:
-        if self.signing is not None:
-            self.signing.save(force=True)
-        for ep in self.endpoints:
-            ep.close()
 
     # -- helpers -------------------------------------------------------------
-    def _boot_ms(self, t: float) -> int:
-        return int(t * 1000.0) & 0xFFFFFFFF
-
-    def _all(self, msg: Any) -> None:
-        for ep in self.endpoints:
-            ep.send(msg)
-
     def custom_mode(self, snap: Snapshot | None) -> int:
         if snap is None:
             mode = PX4_MODES[Mode.STANDBY]
@@ -207,39 +257,75 @@ class GcsLink:
             mode = PX4_MODES[snap.mode]
         return encode_custom_mode(mode)
 
-    # -- periodic ---------------------------------------------------------------
-    def heartbeat(self) -> None:
-        """HEARTBEAT to every endpoint if a second (wall) has passed."""
-        now = time.monotonic()
-        if now < self._next_heartbeat:
-            return
-        self._next_heartbeat = now + 1.0
-        if self.signing is not None:
-            self.signing.save()  # the time stamp, every SAVE_S
-        snap = self._snapshot
-        armed = snap is not None and snap.armed
-        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (M.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
-        status = M.MAV_STATE_ACTIVE if armed else M.MAV_STATE_STANDBY
-        for ep in self.endpoints:
-            ep.mav.heartbeat_send(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
-                                  self.custom_mode(snap), status)  # fmt: skip
+    # -- timed -----------------------------------------------------------------
+    def tick(self, wall: float) -> Out:
+        """HEARTBEAT once a second (wall), mission re-requests, paced list answers."""
+        out: Out = []
+        if wall >= self._next_heartbeat:
+            self._next_heartbeat = wall + HEARTBEAT_S
+            snap = self.vehicle.snapshot()
+            armed = snap is not None and snap.armed
+            base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
+                M.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
+            )
+            status = M.MAV_STATE_ACTIVE if armed else M.MAV_STATE_STANDBY
+            beat = _ENC.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
+                                         self.custom_mode(snap), status)  # fmt: skip
+            out.append((GCS, beat))
+        if self._mission_peer is not None:
+            self._reply(out, self._mission_peer, self.missions.tick(wall))
+            if self.missions.upload is None:
+                self._mission_done(out)
+        if self._param_streams and wall >= self._next_param_wall:
+            self._param_burst(out, wall)
+        if self._mission_lists:
+            self._mission_list_due(out, wall)
+        return out
 
-    def telemetry(self, snap: Snapshot) -> None:
-        """Send every stream that is due at sim time ``snap.t``."""
-        self._snapshot = snap
+    def next_heartbeat_now(self) -> None:
+        """Send the next HEARTBEAT at the next :meth:`tick` (the mode changed)."""
+        self._next_heartbeat = -math.inf
+
+    def next_wake(self) -> float:
+        """Wall time [s] :meth:`tick` next has something to do."""
+        wake = self._next_heartbeat
+        if self._param_streams:
+            wake = min(wake, self._next_param_wall)
+        up = self.missions.upload
+        if self._mission_peer is not None and up is not None:
+            wake = min(wake, up.last_request + REQUEST_RETRY_S)
+        for last, pending in self._mission_lists.values():
+            if pending is not None:
+                wake = min(wake, last + MISSION_LIST_MIN_S)
+        return wake
+
+    def telemetry(self, t: float) -> Out:
+        """Every stream due at sim time ``t`` [s]; the snapshot is built only if one is."""
+        if t + 1e-9 < self.next_due:
+            return []
+        snap = self.vehicle.snapshot()
+        out: Out = []
+        if snap is None:
+            return out
         for msg_id, interval in self.intervals.items():
             if interval <= 0:
                 continue
             due = self._next_send.get(msg_id, 0.0)
-            if snap.t + 1e-9 < due:
+            if t + 1e-9 < due:
                 continue
-            self._next_send[msg_id] = max(due + interval, snap.t)
+            self._next_send[msg_id] = max(due + interval, t)
             for msg in self._stream(msg_id, snap):
-                self._all(msg)
+                out.append((GCS, msg))
+        self._update_due()
+        return out
+
+    def _update_due(self) -> None:
+        due = [self._next_send.get(i, -math.inf) for i, v in self.intervals.items() if v > 0]
+        self.next_due = min(due, default=math.inf)
 
     def _stream(self, msg_id: int, s: Snapshot) -> list[Any]:
-        mav = self.endpoints[0].mav if self.endpoints else M.MAVLink(None)
-        ms = self._boot_ms(s.t)
+        mav = _ENC
+        ms = int(s.t * 1000.0) & 0xFFFFFFFF
         if msg_id == M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
             values = (("P", s.p), ("Psi", s.psi), ("law", LAW_CODES[s.law]),
                       ("tier", float(s.tier)), ("E_J", s.energy_j))  # fmt: skip
@@ -253,9 +339,9 @@ class GcsLink:
             landed = M.MAV_LANDED_STATE_IN_AIR if flying else M.MAV_LANDED_STATE_ON_GROUND
             return [mav.extended_sys_state_encode(M.MAV_VTOL_STATE_UNDEFINED, landed)]
         if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
-            return [self._home_position(mav)]
+            return [self._home_position()]
         if msg_id == M.MAVLINK_MSG_ID_MISSION_CURRENT:
-            return [self._mission_current(mav, s)]
+            return [self._mission_current(s)]
         if msg_id == M.MAVLINK_MSG_ID_ESTIMATOR_STATUS:
             r = s.innovation
             flags = M.ESTIMATOR_ATTITUDE | M.ESTIMATOR_VELOCITY_HORIZ | M.ESTIMATOR_POS_HORIZ_ABS
@@ -317,7 +403,7 @@ class GcsLink:
         return mav.sys_status_encode(present, SENSORS | M.MAV_SYS_STATUS_SENSOR_BATTERY, health,
                                      0, volts_mv, centi_a, pct, 0, 0, 0, 0, 0, 0)  # fmt: skip
 
-    def _mission_current(self, mav: Any, s: Snapshot | None) -> Any:
+    def _mission_current(self, s: Snapshot | None) -> Any:
         ms = self.missions
         if not ms.items:
             state = M.MISSION_STATE_NO_MISSION
@@ -327,21 +413,21 @@ class GcsLink:
             state = M.MISSION_STATE_ACTIVE
         else:
             state = M.MISSION_STATE_NOT_STARTED
-        return mav.mission_current_encode(ms.current, len(ms.items), state, 0)
+        return _ENC.mission_current_encode(ms.current, len(ms.items), state, 0)
 
-    def _home_position(self, mav: Any) -> Any:
+    def _home_position(self) -> Any:
         h = self.home
-        return mav.home_position_encode(int(h.lat_deg * 1e7), int(h.lon_deg * 1e7),
+        return _ENC.home_position_encode(int(h.lat_deg * 1e7), int(h.lon_deg * 1e7),
                                         int(h.alt_m * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
                                         0.0, 0.0, 0.0)  # fmt: skip
 
-    def event(self, e: Event) -> None:
+    def event(self, e: Event) -> Out:
         """A STATUSTEXT (severity NOTICE) for a supervisor event."""
         text = event_text(e.kind, e.t, e.p, e.psi, e.law)
         sev = M.MAV_SEVERITY_WARNING if e.kind == "warning" else M.MAV_SEVERITY_NOTICE
-        self.say(text, sev)
+        return self.say(text, sev)
 
-    def say(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
+    def say(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> Out:
         """A STATUSTEXT to every ground station. Over 50 characters it goes as MAVLink 2
         chunks (same non-zero ``id``, ``chunk_seq`` 0, 1, ...; the last chunk shorter
         than 50, empty if need be), which QGC and MAVProxy put back together."""
@@ -354,141 +440,185 @@ class GcsLink:
                 chunks.append(b"")
             self._statustext_id = self._statustext_id % 65535 + 1
             chunk_id = self._statustext_id
-        for ep in self.endpoints:
-            for seq, chunk in enumerate(chunks):
-                ep.mav.statustext_send(severity, chunk, chunk_id, seq)
+        return [(GCS, _ENC.statustext_encode(severity, chunk, chunk_id, seq))
+                for seq, chunk in enumerate(chunks)]  # fmt: skip
 
     # -- incoming ------------------------------------------------------------------
-    def poll(self) -> None:
-        """Handle whatever the ground stations sent (no waiting); mission re-requests."""
-        if self._mission_ep is not None:
-            self._reply(self._mission_ep, self.missions.tick(time.monotonic()))
-            if self.missions.upload is None:
-                self._mission_done(self._mission_ep)
-        for ep in self.endpoints:
-            for _ in range(50):  # bounded per call: a flood cannot starve the control loop
-                before = ep.datagrams_in
-                msgs = ep.recv(0.0)
-                if ep.datagrams_in == before:
-                    break  # nothing waiting (a garbage datagram must not hide the good ones)
-                with ep.answering(ep.last_sender):
-                    for m in msgs:
-                        try:
-                            self._handle(ep, m)
-                        except Exception as exc:  # noqa: BLE001
-                            # one bad message must never stop the autopilot: count, say, go on
-                            # (``errors`` by type: the fuzz tests fail on any unexpected one)
-                            self.rejected += 1
-                            name = type(exc).__name__
-                            self.errors[name] = self.errors.get(name, 0) + 1
-                            self.say(f"ignored {m.get_type()}: {exc}"[:50], M.MAV_SEVERITY_WARNING)
+    def handle(self, m: Any, peer: Any, wall: float) -> Out:
+        """What to send for one message from a ground station (``peer``: its sender)."""
+        out: Out = []
+        try:
+            self._handle(m, peer, wall, out)
+        except Exception as exc:  # noqa: BLE001
+            # one bad message must never stop the autopilot: count, say, go on
+            # (``errors`` by type: the fuzz tests fail on any unexpected one)
+            self.rejected += 1
+            name = type(exc).__name__
+            self.errors[name] = self.errors.get(name, 0) + 1
+            out += self.say(f"ignored {m.get_type()}: {exc}"[:50], M.MAV_SEVERITY_WARNING)
+        return out
 
-    def _handle(self, ep: Endpoint, m: Any) -> None:
+    def _handle(self, m: Any, peer: Any, wall: float, out: Out) -> None:
         kind = m.get_type()
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
-            self._command(ep, m)
+            self._command(m, peer, out)
         elif kind == "PARAM_REQUEST_LIST":
-            for i in range(self.params.count):
-                self._param_value(ep, self.params.defs[i].name)
+            self._param_list(peer)
         elif kind == "PARAM_REQUEST_READ":
-            self._param_read(ep, m)
+            self._param_read(m, peer, out)
         elif kind == "PARAM_SET":
-            self._param_set(ep, m)
+            self._param_set(m, peer, out)
         elif kind.startswith("MISSION_"):
-            self._mission(ep, m, kind)
+            self._mission(m, kind, peer, wall, out)
         elif kind == "SET_MODE":
             req = REQUEST_OF_PX4.get(decode_custom_mode(int(m.custom_mode)))
             if req is not None:
-                self.mode_requests.append((req, ep))
+                out += self._texts(self.vehicle.change_mode(req)[1])
         elif kind == "HEARTBEAT" and m.type == M.MAV_TYPE_GCS:
-            self.gcs_heartbeat_t = self._snapshot.t if self._snapshot is not None else 0.0
-            self.gcs_heartbeat_wall = time.monotonic()
+            self.gcs_heartbeat_t = self.vehicle.sim_time()
+            self.gcs_heartbeat_wall = wall
         elif kind == "TIMESYNC" and m.tc1 == 0:
-            ep.mav.timesync_send(time.monotonic_ns(), m.ts1)
-        elif kind == "SETUP_SIGNING" and self.signing is not None:
+            out.append((peer, _ENC.timesync_encode(int(wall * 1e9), m.ts1)))
+        elif kind == "SETUP_SIGNING" and self.setup_signing is not None:
             if m.target_system == self.system_id:
-                self.say(self.signing.on_setup_signing(m, self.endpoints))
+                out += self.say(self.setup_signing(m, peer))
         elif kind == "PING" and m.target_system == 0:
-            ep.mav.ping_send(m.time_usec, m.seq, m.get_srcSystem(), m.get_srcComponent())
+            out.append((peer, _ENC.ping_encode(m.time_usec, m.seq, m.get_srcSystem(),
+                                               m.get_srcComponent())))  # fmt: skip
+
+    def _texts(self, texts: list[tuple[str, int]]) -> Out:
+        out: Out = []
+        for text, severity in texts:
+            out += self.say(text, severity)
+        return out
 
     # missions
-    def _reply(self, ep: Endpoint, out: list[tuple[str, dict]]) -> None:
-        for name, kwargs in out:
-            getattr(ep.mav, name + "_send")(**kwargs)
+    def _reply(self, out: Out, peer: Any, msgs: list[tuple[str, dict]]) -> None:
+        for name, kwargs in msgs:
+            out.append((peer, getattr(_ENC, name + "_encode")(**kwargs)))
 
-    def _mission(self, ep: Endpoint, m: Any, kind: str) -> None:
-        peer = (m.get_srcSystem(), m.get_srcComponent())
+    def _mission(self, m: Any, kind: str, peer: Any, wall: float, out: Out) -> None:
+        sender = (m.get_srcSystem(), m.get_srcComponent())
         ms = self.missions
-        now = time.monotonic()
         if kind == "MISSION_COUNT":
-            self._reply(ep, ms.on_count(m, peer, now))
-            self._mission_ep = ep if ms.upload is not None else self._mission_ep
+            self._reply(out, peer, ms.on_count(m, sender, wall))
+            self._mission_peer = peer if ms.upload is not None else self._mission_peer
             if ms.upload is None:
-                self._mission_done(ep)
+                self._mission_done(out, peer)
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
-            self._reply(ep, ms.on_item(m, peer, now))
+            self._reply(out, peer, ms.on_item(m, sender, wall))
             if ms.upload is None:
-                self._mission_done(ep)
+                self._mission_done(out, peer)
         elif kind == "MISSION_REQUEST_LIST":
-            self._reply(ep, ms.on_request_list(m, peer))
+            last, _pending = self._mission_lists.get(peer, (-math.inf, None))
+            if wall - last >= MISSION_LIST_MIN_S:
+                self._mission_lists[peer] = (wall, None)
+                self._reply(out, peer, ms.on_request_list(m, sender))
+            else:  # answered a moment ago: one more answer when the pause is over
+                self._mission_lists[peer] = (last, (m, sender))
+            while len(self._mission_lists) > MAX_LIST_PEERS:
+                del self._mission_lists[next(iter(self._mission_lists))]
         elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-            self._reply(ep, ms.on_request(m, peer, as_int=kind == "MISSION_REQUEST_INT"))
+            self._reply(out, peer, ms.on_request(m, sender, as_int=kind == "MISSION_REQUEST_INT"))
         elif kind == "MISSION_CLEAR_ALL":
-            self._reply(ep, ms.on_clear(m, peer))
+            self._reply(out, peer, ms.on_clear(m, sender))
         elif kind == "MISSION_SET_CURRENT" and ms.set_current(int(m.seq)):
-            ep.send(self._mission_current(ep.mav, self._snapshot))
+            out.append((peer, self._mission_current(self.vehicle.snapshot())))
 
-    def item_reached(self, seq: int) -> None:
+    def _mission_list_due(self, out: Out, wall: float) -> None:
+        for peer, (last, pending) in list(self._mission_lists.items()):
+            if wall - last < MISSION_LIST_MIN_S:
+                continue
+            if pending is None:
+                del self._mission_lists[peer]  # quiet for a while: forget the peer
+                continue
+            m, sender = pending
+            self._mission_lists[peer] = (wall, None)
+            self._reply(out, peer, self.missions.on_request_list(m, sender))
+
+    def item_reached(self, seq: int) -> Out:
         """MISSION_ITEM_REACHED, and the next item becomes current."""
-        for ep in self.endpoints:
-            ep.mav.mission_item_reached_send(seq)
         if seq + 1 < len(self.missions.items):
             self.missions.current = seq + 1
         nav = [it.seq for it in self.missions.items if it.command != 178]
         if nav and seq >= nav[-1]:
             self.mission_complete = True
+        return [(GCS, _ENC.mission_item_reached_encode(seq))]
 
-    def _mission_done(self, ep: Endpoint) -> None:
-        if self._mission_ep is not None and self.missions.last_result:
-            self.say(self.missions.last_result)
+    def _mission_done(self, out: Out, peer: Any = None) -> None:
+        if (self._mission_peer is not None or peer is not None) and self.missions.last_result:
+            out += self.say(self.missions.last_result)
             self.missions.last_result = ""
-        self._mission_ep = None
+        self._mission_peer = None
 
     # parameters
-    def _param_value(self, ep: Endpoint, name: str) -> None:
+    def _param_value(self, name: str) -> Any:
         value, ptype = self.params.encode(name)
-        ep.mav.param_value_send(name.encode(), value, ptype, self.params.count,
-                                self.params.index(name))  # fmt: skip
+        return _ENC.param_value_encode(name.encode(), value, ptype, self.params.count,
+                                       self.params.index(name))  # fmt: skip
 
-    def _param_read(self, ep: Endpoint, m: Any) -> None:
+    def _param_list(self, peer: Any) -> None:
+        """Start a paced answer to ``peer``, or let a repeated request join the one under
+        way: it goes on from where it is until every parameter has been sent once more."""
+        stream = self._param_streams.pop(peer, None) or _ParamStream()
+        stream.left = self.params.count
+        self._param_streams[peer] = stream  # the newest last
+        while len(self._param_streams) > MAX_LIST_PEERS:
+            del self._param_streams[next(iter(self._param_streams))]
+
+    def _param_burst(self, out: Out, wall: float) -> None:
+        """Up to ``PARAM_BURST`` PARAM_VALUE, shared by the peers, every ``PARAM_BURST_S``."""
+        budget = PARAM_BURST
+        count = self.params.count
+        while budget > 0 and self._param_streams:
+            for peer, stream in list(self._param_streams.items()):
+                if budget == 0:
+                    break
+                out.append((peer, self._param_value(self.params.defs[stream.cursor].name)))
+                stream.cursor = (stream.cursor + 1) % count
+                stream.left -= 1
+                budget -= 1
+                if stream.left <= 0:
+                    del self._param_streams[peer]
+        self._next_param_wall = wall + PARAM_BURST_S
+
+    def _known(self, name: str) -> bool:
+        try:
+            self.params.index(name)
+        except KeyError:
+            return False
+        return True
+
+    def _param_read(self, m: Any, peer: Any, out: Out) -> None:
         if m.param_index >= 0:
             if m.param_index < self.params.count:
-                self._param_value(ep, self.params.defs[m.param_index].name)
+                out.append((peer, self._param_value(self.params.defs[m.param_index].name)))
             return
         name = _param_name(m.param_id)
-        if name in self.params._by_name:
-            self._param_value(ep, name)
+        if self._known(name):
+            out.append((peer, self._param_value(name)))
 
-    def _param_set(self, ep: Endpoint, m: Any) -> None:
+    def _param_set(self, m: Any, peer: Any, out: Out) -> None:
         name = _param_name(m.param_id)
-        if name not in self.params._by_name:
+        if not self._known(name):
             return  # PX4 stays silent on unknown names; the client times out
         value = self.params.decode(name, m.param_value, m.param_type)
         reason = self.params.set(name, value)
-        self._param_value(ep, name)  # the new value, or the old one if refused
+        out.append((peer, self._param_value(name)))  # the new value, or the old one if refused
         if reason:
-            self.say(f"param refused: {reason}", M.MAV_SEVERITY_WARNING)
+            out += self.say(f"param refused: {reason}", M.MAV_SEVERITY_WARNING)
 
     # commands
-    def _command(self, ep: Endpoint, m: Any) -> None:
+    def _command(self, m: Any, peer: Any, out: Out) -> None:
         cmd = m.command
         result = M.MAV_RESULT_UNSUPPORTED
         then: list[Any] = []  # sent after the COMMAND_ACK, as clients expect
+        texts: list[tuple[str, int]] = []
         p = (m.param1, m.param2, m.param3, m.param4)
         if cmd == M.MAV_CMD_REQUEST_MESSAGE:
-            result, then = self._request_message(ep, p[0])
+            result, then = self._request_message(p[0])
         elif cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            result, then = self._request_message(ep, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+            result, then = self._request_message(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
         elif cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             result = self._set_interval(_whole(p[0]), p[1])
         elif cmd == M.MAV_CMD_GET_MESSAGE_INTERVAL:
@@ -496,59 +626,56 @@ class GcsLink:
             interval = self.intervals.get(msg_id)
             us = -1 if interval is None or interval <= 0 else min(int(interval * 1e6), 2**31 - 1)
             if 0 <= msg_id <= 0xFFFF:  # else no such message: UNSUPPORTED, nothing to pack
-                then = [ep.mav.message_interval_encode(msg_id, us)]
+                then = [_ENC.message_interval_encode(msg_id, us)]
                 result = M.MAV_RESULT_ACCEPTED
         elif cmd == M.MAV_CMD_DO_SET_MISSION_CURRENT:
             ok = self.missions.set_current(_whole(p[0]))
             result = M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED
-            then = [self._mission_current(ep.mav, self._snapshot)] if ok else []
+            then = [self._mission_current(self.vehicle.snapshot())] if ok else []
         elif cmd in MODE_COMMANDS:
-            self.mode_requests.append((MODE_COMMANDS[cmd], ep))
-            result = M.MAV_RESULT_ACCEPTED  # carried out next step; refusals come as STATUSTEXT
+            result, texts = self.vehicle.change_mode(MODE_COMMANDS[cmd])
         elif cmd == M.MAV_CMD_DO_SET_MODE:
             req = REQUEST_OF_PX4.get((_whole(p[1]), _whole(p[2])))
-            if req is None:
-                result = M.MAV_RESULT_UNSUPPORTED
-            else:
-                self.mode_requests.append((req, ep))
-                result = M.MAV_RESULT_ACCEPTED
+            if req is not None:
+                result, texts = self.vehicle.change_mode(req)
         elif cmd == M.MAV_CMD_DO_CHANGE_SPEED:
-            result = self._change_speed(p[1])
+            result, texts = self._change_speed(p[1])
         elif cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
             force = p[1] == 21196.0  # NaN (MAVSDK's "unset") is not a force
-            armed = self._snapshot is not None and self._snapshot.armed
+            snap = self.vehicle.snapshot()
+            armed = snap is not None and snap.armed
             why = self.arm_check() if p[0] > 0.5 and not armed and not force else None
             if why:
                 result = M.MAV_RESULT_DENIED
-                self.say(f"Preflight Fail: {why}", M.MAV_SEVERITY_CRITICAL)
+                texts = [(f"Preflight Fail: {why}", M.MAV_SEVERITY_CRITICAL)]
             else:
-                self.arm_request, self.force_disarm = p[0] > 0.5, force
-                result = M.MAV_RESULT_ACCEPTED  # the autopilot may still refuse: STATUSTEXT
-        ep.mav.command_ack_send(cmd, result, 0, 0, m.get_srcSystem(), m.get_srcComponent())
-        for msg in then:
-            ep.send(msg)
+                result, texts = self.vehicle.arm(p[0] > 0.5, force)
+        out.append((peer, _ENC.command_ack_encode(cmd, result, 0, 0, m.get_srcSystem(),
+                                                  m.get_srcComponent())))  # fmt: skip
+        out.extend((peer, msg) for msg in then)
+        out += self._texts(texts)
 
-    def _change_speed(self, speed_m_s: float) -> int:
+    def _change_speed(self, speed_m_s: float) -> tuple[int, list[tuple[str, int]]]:
         """DO_CHANGE_SPEED param2: a speed [m/s] (any speed type: we fly ground speed);
         -1 means no change, as in the MAVLink definition."""
         if speed_m_s == -1.0:
-            return M.MAV_RESULT_ACCEPTED
+            return M.MAV_RESULT_ACCEPTED, []
         if not (math.isfinite(speed_m_s) and 0.1 <= speed_m_s <= MAX_SPEED_M_S):
-            return M.MAV_RESULT_DENIED
-        self.speed_requests.append(float(speed_m_s))
-        return M.MAV_RESULT_ACCEPTED
+            return M.MAV_RESULT_DENIED, []
+        return self.vehicle.change_speed(float(speed_m_s))
 
-    def _request_message(self, ep: Endpoint, raw_id: float) -> tuple[int, list[Any]]:
+    def _request_message(self, raw_id: float) -> tuple[int, list[Any]]:
         msg_id = _whole(raw_id)
         if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            version = ep.mav.autopilot_version_encode(
+            version = _ENC.autopilot_version_encode(
                 CAPABILITIES, flight_sw_version(), 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 1
             )
             return M.MAV_RESULT_ACCEPTED, [version]
         if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
-            return M.MAV_RESULT_ACCEPTED, [self._home_position(ep.mav)]
-        if msg_id in self.intervals and self._snapshot is not None:
-            return M.MAV_RESULT_ACCEPTED, self._stream(msg_id, self._snapshot)
+            return M.MAV_RESULT_ACCEPTED, [self._home_position()]
+        snap = self.vehicle.snapshot() if msg_id in self.intervals else None
+        if snap is not None:
+            return M.MAV_RESULT_ACCEPTED, self._stream(msg_id, snap)
         return M.MAV_RESULT_UNSUPPORTED, []
 
     def _set_interval(self, msg_id: int, interval_us: float) -> int:
@@ -563,6 +690,7 @@ class GcsLink:
         else:
             self.intervals[msg_id] = interval_us * 1e-6
         self._next_send.pop(msg_id, None)
+        self._update_due()
         return M.MAV_RESULT_ACCEPTED
 
 

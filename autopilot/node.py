@@ -1,0 +1,503 @@
+"""The autopilot as a MAVLink node without sockets or clock (sans-I/O, as h11).
+
+:class:`AutopilotNode` takes messages and time and returns messages; it owns
+no socket and reads no clock. ``autopilot serve`` feeds it from UDP and
+sends what it returns; ``sim run --wire`` feeds it messages packed and decoded
+in process; the tests feed it scripted exchanges.
+
+- ``on_sim(msg, wall)``: a message from the vehicle. HIL_GPS waits for the
+  step's HIL_SENSOR; HIL_SENSOR runs the control step and returns the
+  HIL_ACTUATOR_CONTROLS of the same ``time_usec`` (lockstep: the autopilot's
+  clock is the sensor time stamp). A HIL_SENSOR repeated with a time already
+  answered (the vehicle re-requesting a lost reply) gets the same answer again
+  without another step; an older one is ignored. HIL_STATE_QUATERNION (truth)
+  goes only to the flight log; BATTERY_STATUS feeds the low-battery failsafe
+  and the ground-station telemetry.
+- ``on_gcs(msg, peer, wall)``: a message from a ground station
+  (:class:`autopilot.link.gcs.GcsLink`); ``peer`` is the runner's token for
+  its sender, used as the destination of the replies.
+- ``tick(wall)``: the work after a step (failsafes, telemetry due, mission
+  progress, log), HEARTBEATs, the sensor-loss check, mission re-requests and
+  paced parameter lists. The reply to a step is returned by ``on_sim`` alone,
+  so the runner sends it before this work and the vehicle steps meanwhile.
+- ``next_wake()``: the wall time the node next needs ``tick`` (a heartbeat,
+  the sensor-loss deadline, a re-request), for the runner's select timeout.
+
+Every method returns ``(destination, message)`` pairs: :data:`SIM`, ``GCS``
+(every ground station) or a peer token. ``wall`` is a monotonic clock in
+seconds, used only for heartbeats, link-loss and retry timers.
+
+Sensor loss: in lockstep no sim time passes while the vehicle is silent, so
+the silence is counted in wall time: no HIL_SENSOR for
+:func:`sensor_loss_wall_s` = FS_SENS_LOSS_T / speed (``--speed max`` counts
+as 1x: it has no pace to scale by), never under ``SENS_LOSS_WALL_FLOOR_S``.
+A vehicle that is merely slow (a busy machine, a large speed-up) sends a
+step every few milliseconds and never trips it; a stopped or dead one does
+within the floor. The failsafe then sees the silence as sim-equivalent
+seconds (wall x speed), so FS_SENS_LOSS_T keeps its meaning at any speed.
+
+Safety (``autopilot.safety``): ARM is refused while a pre-arm check fails;
+every step the failsafes run and the pre-flight auto-disarm counts; what they
+do is said as STATUSTEXT, printed and logged as an event.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from autopilot.core import Actuation, Autopilot
+from autopilot.estimation.estimator import Measurement
+from autopilot.flight.manager import MissionStep
+from autopilot.flight.modes import Mode, Request
+from autopilot.link.gcs import GcsLink, Out, Snapshot
+from autopilot.link.hil import gps_measurement, sensor_measurements
+from autopilot.parameters import ParameterStore
+from autopilot.safety.guard import Notice, SafetyGuard, gcs_silence
+from autopilot.supervisor import Law, Variant
+from mavcontract.energy import rotor_power_w
+from mavcontract.geodesy import geodetic_to_ned
+from mavcontract.hil import (
+    ARMED_FLAG,
+    CUSTOM_MODE_FLAG,
+    LOCKSTEP_FLAG,
+    BatteryReading,
+    battery_reading,
+    decode_truth,
+)
+from mavcontract.presets import NOISE_PRESETS, Home, Preset
+from mavcontract.trajectory import make_trajectory
+from mavcontract.udp import mavlink
+
+__all__ = [
+    "SIM",
+    "AutopilotNode",
+    "AutopilotOptions",
+    "FlightLog",
+    "HilAnswerer",
+    "mission_steps",
+    "sensor_loss_wall_s",
+]
+
+M = mavlink
+SIM = "sim"  # destination: the vehicle link
+SYSTEM_ID = 1
+COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1
+HEARTBEAT_S = 1.0  # wall seconds between HEARTBEATs to the vehicle
+#: the least wall time without a HIL_SENSOR that is a sensor loss [s]: a busy
+#: machine may pause a live vehicle process this long
+SENS_LOSS_WALL_FLOOR_S = 2.0
+_ENC = M.MAVLink(None)
+Texts = list[tuple[str, int]]
+
+
+@dataclass
+class AutopilotOptions:
+    """What ``autopilot serve`` is told on its command line."""
+
+    preset: Preset
+    variant: Variant
+    trajectory: str | None  # None: fly what the ground station asks (modes, missions)
+    sim: str = "udpout:127.0.0.1:4560"
+    gcs: list[str] = field(default_factory=lambda: ["udpout:127.0.0.1:14550"])
+    home: Home = Home()
+    noise: str = "mems"
+    speed: float = 1.0
+    log_path: Path | None = None
+    state_dir: Path | None = None
+    signing_key: Path | None = None  # MAVLink 2 signing on the GCS links (link/vehicle_signing)
+
+
+def sensor_loss_wall_s(loss_t: float, speed: float) -> float:
+    """Wall seconds without a HIL_SENSOR that are a sensor loss, for FS_SENS_LOSS_T
+    ``loss_t`` [sim s] at ``speed`` x real time (inf: ``--speed max``, counted as 1x)."""
+    return max(loss_t / (speed if math.isfinite(speed) else 1.0), SENS_LOSS_WALL_FLOOR_S)
+
+
+class FlightLog:
+    """What the autopilot flew, one row per controller step, written as .npz at exit.
+
+    Columns: t_flight, estimate(13), truth(13, from HIL_STATE_QUATERNION),
+    reference x(3), rotor commands(4), law (0/1), P, Psi. Events go to a JSON
+    list beside it.
+    """
+
+    def __init__(self) -> None:
+        self.rows: list[np.ndarray] = []
+        self.events: list[dict[str, object]] = []
+
+    def save(self, path: Path) -> None:
+        data = np.array(self.rows) if self.rows else np.zeros((0, 38))
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez(tmp, log=data, events=np.array(json.dumps(self.events)))
+        tmp.replace(path)
+
+
+class HilAnswerer:
+    """The autopilot side of one lockstep step: HIL_GPS queued until the step's
+    HIL_SENSOR, then the core runs on all of them and the reply is built."""
+
+    def __init__(self, ap: Autopilot, home: Home) -> None:
+        self.ap, self.home = ap, home
+        self.f_max = ap.preset.vehicle.rotor_max_thrust_n
+        self.pending: list[Measurement] = []
+        self.last_fix = 0
+        self.satellites = 0
+        self.battery: BatteryReading | None = None
+        self.last_gps_us = -1
+
+    @property
+    def charge(self) -> float | None:
+        """The battery's charge fraction, None before the first BATTERY_STATUS."""
+        return None if self.battery is None else self.battery.remaining
+
+    def gps(self, msg: Any) -> None:
+        """Queue a fix for the next step; one the vehicle re-sent (a resent step) is dropped."""
+        if msg.time_usec <= self.last_gps_us:
+            return
+        self.last_gps_us = int(msg.time_usec)
+        self.pending.append(gps_measurement(msg, self.home))
+        self.last_fix, self.satellites = int(msg.fix_type), int(msg.satellites_visible)
+
+    def sensor(self, msg: Any) -> tuple[Any, Actuation]:
+        """The reply to a (new) HIL_SENSOR, and what the autopilot did."""
+        t = msg.time_usec * 1e-6
+        measurements = self.pending + sensor_measurements(msg, self.home)
+        self.pending = []
+        act = self.ap.on_sensors(t, measurements)
+        f = act.rotor_thrusts_n
+        k = 1.0 / self.f_max
+        controls = [f[0] * k, f[1] * k, f[2] * k, f[3] * k] + [0.0] * 12
+        mode = CUSTOM_MODE_FLAG | (ARMED_FLAG if act.armed else 0)
+        reply = _ENC.hil_actuator_controls_encode(msg.time_usec, controls, mode, LOCKSTEP_FLAG)
+        return reply, act
+
+
+def mission_steps(items: list[Any], home: Home) -> list[MissionStep]:
+    """Mission items (degE7, relative altitude) as local NED steps."""
+    kinds = {22: "takeoff", 16: "waypoint", 19: "loiter", 21: "land", 20: "rtl", 178: "speed"}
+    out = []
+    for it in items:
+        kind = kinds[it.command]
+        if kind == "speed":
+            out.append(MissionStep("speed", it.seq, None, float(it.params[1])))
+        elif kind == "rtl":
+            out.append(MissionStep("rtl", it.seq))
+        else:
+            ned = geodetic_to_ned(it.x * 1e-7, it.y * 1e-7, home.alt_m + it.z, home)
+            accept = float(it.params[1]) if kind == "waypoint" else 0.0
+            out.append(MissionStep(kind, it.seq, ned, float(it.params[0]), accept))
+    return out
+
+
+def _print(text: str) -> None:
+    print(f"autopilot: {text}", flush=True)
+
+
+class AutopilotNode:
+    """One autopilot: core, safety and ground-station protocol, driven by messages.
+
+    Parameters
+    ----------
+    opts : AutopilotOptions
+        Preset, law, reference, home, noise, speed and state directory (the
+        links are the runner's).
+    echo : callable
+        Where the console lines go (default: stdout, ``autopilot: ...``).
+    record : bool
+        Keep a :class:`FlightLog` row per controller step (``--log``).
+    autopilot : Autopilot, optional
+        The core to drive (``sim run --wire`` builds its own); default one
+        made from ``opts``.
+    """
+
+    def __init__(self, opts: AutopilotOptions, echo: Callable[[str], None] = _print,
+                 record: bool = False, autopilot: Autopilot | None = None) -> None:  # fmt: skip
+        self.opts, self.echo, self.record = opts, echo, record
+        self.home = opts.home
+        if autopilot is None:
+            traj = make_trajectory(opts.trajectory) if opts.trajectory else None
+            autopilot = Autopilot(opts.preset, opts.variant, traj, NOISE_PRESETS[opts.noise],
+                                  auto_arm=traj is not None)  # fmt: skip
+        self.ap = autopilot
+        self.hil = HilAnswerer(self.ap, opts.home)
+        state = opts.state_dir
+        self.store = ParameterStore(opts.preset, opts.variant,
+                                    state / "params.json" if state else None)  # fmt: skip
+        self.guard = SafetyGuard(self.store)
+        self.gcs = GcsLink(self.store, opts.home, self, SYSTEM_ID,
+                           state / "mission.json" if state else None)  # fmt: skip
+        self.gcs.arm_check = lambda: self.guard.prearm(
+            self.ap, self._sensors_up(), self.hil.last_fix, self.gcs.missions, self.hil.charge
+        )
+        self.log = FlightLog()
+        self.telemetry_on = bool(opts.gcs)  # no ground-station link: no streams to build
+        self.speed = opts.speed
+        self._applied = -1  # parameters applied (store version); -1: apply on the first step
+        self._mission_version = -1
+        self.last_us = -1  # time_usec of the last step answered
+        self._last_reply: Any = None
+        self.act: Actuation | None = None  # of the last step
+        self.truth = np.full(13, np.nan)
+        self._sensor_wall = -math.inf  # wall time of the last HIL_SENSOR
+        self.sensors_lost = False
+        self._next_sim_heartbeat = -math.inf
+        self.energy_j = 0.0  # rotor energy [J] since the arming at _energy_arm [s]
+        self._energy_arm: float | None = None
+        self._after: Actuation | None = None  # a step whose follow-up work is still to do
+        self._snap: Snapshot | None = None  # cache, cleared whenever the state changes
+
+    # -- what the ground-station link asks (autopilot.link.gcs.Vehicle) -------------
+    def sim_time(self) -> float:
+        return max(self.last_us, 0) * 1e-6
+
+    def snapshot(self) -> Snapshot | None:
+        if self.act is None:
+            return None
+        if self._snap is None:
+            self._snap = self._build_snapshot(self.act, self.last_us * 1e-6)
+        return self._snap
+
+    def arm(self, want: bool, force: bool) -> tuple[int, Texts]:
+        ap, t = self.ap, self.sim_time()
+        self._snap = None
+        if want:
+            if ap.armed:
+                return M.MAV_RESULT_ACCEPTED, []
+            if ap.arm(t):
+                return M.MAV_RESULT_ACCEPTED, [("armed", M.MAV_SEVERITY_INFO)]
+            return M.MAV_RESULT_DENIED, [("arming refused: estimator not aligned",
+                                          M.MAV_SEVERITY_WARNING)]  # fmt: skip
+        if not ap.armed:
+            return M.MAV_RESULT_ACCEPTED, []
+        if force:
+            ap.disarm()
+            return M.MAV_RESULT_ACCEPTED, [("disarmed (forced)", M.MAV_SEVERITY_WARNING)]
+        if ap.mode is Mode.STANDBY:  # armed on the ground, motors idle
+            ap.disarm()
+            return M.MAV_RESULT_ACCEPTED, [("disarmed", M.MAV_SEVERITY_INFO)]
+        return M.MAV_RESULT_DENIED, [("disarm refused in flight (force: param2 = 21196)",
+                                      M.MAV_SEVERITY_WARNING)]  # fmt: skip
+
+    def change_mode(self, req: Request) -> tuple[int, Texts]:
+        """A mode change: ACCEPTED and done, TEMPORARILY_REJECTED while a failsafe holds
+        a safer mode, DENIED when it is not possible (not armed, no mission...)."""
+        ap, t = self.ap, self.sim_time()
+        self._sync()  # a mission uploaded just before its MISSION_START is the one flown
+        blocked = self.guard.blocks(req) if ap.armed else None
+        reason = blocked or ap.request(req, t)
+        self._snap = None
+        if reason:
+            self.echo(f"{req.value} refused: {reason}")
+            result = M.MAV_RESULT_TEMPORARILY_REJECTED if blocked else M.MAV_RESULT_DENIED
+            return result, [(f"{req.value} refused: {reason}", M.MAV_SEVERITY_WARNING)]
+        self.echo(f"t={t:.2f} s mode {ap.mode.value}")
+        return M.MAV_RESULT_ACCEPTED, [(f"mode {ap.mode.value}", M.MAV_SEVERITY_INFO)]
+
+    def change_speed(self, speed_m_s: float) -> tuple[int, Texts]:
+        t = self.sim_time()
+        reason = self.ap.change_speed(speed_m_s, t)
+        text = f"speed {speed_m_s:g} m/s" + (f" refused: {reason}" if reason else "")
+        self.echo(f"t={t:.2f} s {text}")
+        sev = M.MAV_SEVERITY_WARNING if reason else M.MAV_SEVERITY_INFO
+        return (M.MAV_RESULT_DENIED if reason else M.MAV_RESULT_ACCEPTED), [(text, sev)]
+
+    # -- input ---------------------------------------------------------------------
+    def start(self) -> Out:
+        """What to say once at start: what loading the state files found."""
+        out: Out = []
+        for note in self.store.warnings + self.gcs.missions.notes:
+            self.echo(note)
+            sev = M.MAV_SEVERITY_WARNING if "ignored" in note else M.MAV_SEVERITY_INFO
+            out += self.gcs.say(note, sev)
+            self.log.events.append({"t": 0.0, "kind": "state", "text": note})
+        return out
+
+    def on_sim(self, m: Any, wall: float) -> Out:
+        """A message from the vehicle; the actuator reply if it was a step's HIL_SENSOR."""
+        kind = m.get_type()
+        if kind == "HIL_SENSOR":
+            return self._step(m, wall)
+        if kind == "HIL_GPS":
+            self.hil.gps(m)
+        elif kind == "HIL_STATE_QUATERNION":
+            self.truth = decode_truth(m, self.home)
+        elif kind == "BATTERY_STATUS":
+            self.hil.battery = battery_reading(m)
+        return []
+
+    def on_gcs(self, m: Any, peer: Any, wall: float) -> Out:
+        """A message from a ground station (``peer``: its sender); the replies."""
+        out = self._follow_up(wall) if self._after is not None else []
+        return out + self.gcs.handle(m, peer, wall)
+
+    def tick(self, wall: float) -> Out:
+        """Whatever is due at ``wall``: a step's follow-up, heartbeats, sensor loss, timers."""
+        out = self._follow_up(wall) if self._after is not None else []
+        if wall >= self._next_sim_heartbeat:
+            self._next_sim_heartbeat = wall + HEARTBEAT_S
+            armed = self.ap.armed
+            state = M.MAV_STATE_ACTIVE if armed else M.MAV_STATE_STANDBY
+            mode = CUSTOM_MODE_FLAG | (ARMED_FLAG if armed else 0)
+            beat = _ENC.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, mode, 0,
+                                         state)  # fmt: skip
+            out.append((SIM, beat))
+        if not self.sensors_lost and wall > self._loss_deadline():
+            out += self._sensor_loss(wall)
+        return out + self.gcs.tick(wall)
+
+    def next_wake(self) -> float:
+        """Wall time [s] :meth:`tick` next has something to do."""
+        if self._after is not None:
+            return -math.inf
+        wake = min(self._next_sim_heartbeat, self.gcs.next_wake())
+        return wake if self.sensors_lost else min(wake, self._loss_deadline())
+
+    # -- the step ---------------------------------------------------------------------
+    def _sensors_up(self) -> bool:
+        return self.last_us >= 0 and not self.sensors_lost
+
+    def _loss_deadline(self) -> float:
+        if self.last_us < 0:
+            return math.inf  # no sensors yet: nothing to lose
+        return self._sensor_wall + sensor_loss_wall_s(self.store.get("FS_SENS_LOSS_T"), self.speed)
+
+    def _sync(self) -> None:
+        """Apply changed parameters and a new mission before they are needed."""
+        ap, store, gcs = self.ap, self.store, self.gcs
+        if store.version != self._applied:
+            ap.apply(store.preset, store.variant)
+            if ap.manager is not None:
+                ap.manager.takeoff_alt_m = store.get("MIS_TAKEOFF_ALT")
+            self._applied = store.version
+        if gcs.missions.version != self._mission_version and ap.manager is not None:
+            self._mission_version = gcs.missions.version
+            ap.manager.mission = mission_steps(gcs.missions.items, self.home)
+            gcs.mission_complete = False
+
+    def _step(self, m: Any, wall: float) -> Out:
+        out = self._follow_up(wall) if self._after is not None else []
+        self._sensor_wall = wall
+        t_us = m.time_usec
+        if self.sensors_lost:
+            self.sensors_lost = False
+            self.echo(f"sensors back at t={t_us * 1e-6:.2f} s")
+        if t_us == self.last_us and self._last_reply is not None:
+            out.append((SIM, self._last_reply))  # a re-request: the same answer
+            return out
+        if t_us < self.last_us:
+            return out  # stale
+        self._sync()
+        self.last_us = t_us
+        self._last_reply, act = self.hil.sensor(m)
+        self.act, self._after, self._snap = act, act, None
+        out.append((SIM, self._last_reply))
+        return out
+
+    def _follow_up(self, wall: float) -> Out:
+        """The rest of a step, after its reply: energy, failsafes, telemetry, mission, log."""
+        act, self._after = self._after, None
+        assert act is not None
+        ap, gcs = self.ap, self.gcs
+        t = self.last_us * 1e-6
+        if ap.t_arm != self._energy_arm:
+            self.energy_j, self._energy_arm = 0.0, ap.t_arm
+        if act.armed:
+            veh = ap.preset.vehicle
+            self.energy_j += float(rotor_power_w(act.rotor_thrusts_n, veh.yaw_coeff_m,
+                                                 veh.k_f)) * ap.ts  # fmt: skip
+        mode_before = ap.mode
+        hb = gcs_silence(t, gcs.gcs_heartbeat_t, wall - gcs.gcs_heartbeat_wall)
+        notices = self.guard.step(ap, self.guard.inputs(ap, t, hb, 0.0, self.hil.charge))
+        out = self._announce(notices, mode_before) if notices else []
+        if self.telemetry_on:
+            out += gcs.telemetry(t)
+        if ap.report is not None:
+            rep, ap.report = ap.report, None
+            for seq in rep.reached:
+                out += gcs.item_reached(seq)
+            for note in rep.notes:
+                out += gcs.say(note)
+                self.echo(note)
+            if rep.mode_changed is not None:
+                self._snap = None
+                out += gcs.say(f"mode {rep.mode_changed.value}")
+                self.echo(f"t={t:.2f} s mode {rep.mode_changed.value}")
+        if act.step is not None:
+            sup = act.step.supervision
+            if self.record and ap.estimate is not None:
+                self.log.rows.append(np.concatenate([
+                    [ap.flight_step(t) * ap.ts], ap.estimate.vector, self.truth,
+                    ap.last_reference.x, act.rotor_thrusts_n,  # type: ignore[union-attr]
+                    [sup.law is Law.GEOMETRIC, sup.p, sup.psi],
+                ]))  # fmt: skip
+            for e in sup.events:
+                out += gcs.event(e)
+                self.log.events.append(e.as_dict())
+                self.echo(f"t={e.t:.2f} s {e.kind} P={e.p:.3g} Psi={e.psi:.3f} "
+                          f"law={e.law.value} ({e.reason})")  # fmt: skip
+        return out
+
+    def _sensor_loss(self, wall: float) -> Out:
+        """No HIL_SENSOR for the wall limit: say so once and run the failsafes."""
+        self.sensors_lost = True
+        ap, gcs = self.ap, self.gcs
+        t_last = self.last_us * 1e-6
+        loss_s = self.store.get("FS_SENS_LOSS_T")
+        self.echo(f"sensor loss: no HIL_SENSOR for {loss_s:g} s after t={t_last:.2f} s")
+        speed = self.speed if math.isfinite(self.speed) else 1.0
+        silent = (wall - self._sensor_wall) * speed  # sim-equivalent seconds
+        hb = gcs_silence(t_last, gcs.gcs_heartbeat_t, wall - gcs.gcs_heartbeat_wall)
+        mode_before = ap.mode
+        notices = self.guard.step(ap, self.guard.inputs(ap, t_last, hb, silent, self.hil.charge))
+        self._snap = None
+        out = self._announce(notices, mode_before)
+        if ap.mode is not mode_before:  # the heartbeat shows the new mode at once
+            gcs.next_heartbeat_now()
+        return out
+
+    def _announce(self, notices: list[Notice], mode_before: Mode) -> Out:
+        """Say, print and log what the safety layer did (and the mode it chose)."""
+        out: Out = []
+        ap = self.ap
+        for n in notices:
+            out += self.gcs.say(n.text, n.severity)
+            self.echo(f"t={n.t:.2f} s {n.text}")
+            self.log.events.append({"t": n.t, "kind": n.kind, "text": n.text,
+                                    "mode": ap.mode.value})  # fmt: skip
+        if notices and ap.mode is not mode_before:
+            self._snap = None
+            out += self.gcs.say(f"mode {ap.mode.value}")
+            self.echo(f"t={notices[0].t:.2f} s mode {ap.mode.value}")
+        return out
+
+    def _build_snapshot(self, act: Actuation, t: float) -> Snapshot:
+        ap = self.ap
+        est = ap.estimator
+        sup = act.step.supervision if act.step is not None else None
+        ref = ap.last_reference if sup else None
+        # the supervisor's clock (as Autopilot.fly passes it): since arming, on the step grid
+        t_flight = None
+        if sup and ap.t_arm is not None:
+            t_flight = t - ap.t_arm if ap.manager is not None else ap.flight_step(t) * ap.ts
+        hil = self.hil
+        return Snapshot(
+            t=t, armed=ap.armed, flying=ap.armed,
+            done=ap.flight_done, state=None if ap.estimate is None else ap.estimate.vector,
+            aligned=est.aligned, healthy=est.healthy if est.aligned else False,
+            p=sup.p if sup else 0.0, psi=sup.psi if sup else 0.0,
+            law=sup.law if sup else ap.controller.supervisor.law,
+            tier=int(sup.tier) if sup else 0, gps_fix=hil.last_fix, satellites=hil.satellites,
+            innovation={k: v.test_ratio for k, v in est.ekf.stats.items()}, mode=ap.mode,
+            reference=None if ref is None else ref.vector, t_flight=t_flight,
+            energy_j=self.energy_j,
+            prearm_ok=self.guard.prearm_ok(t, ap, self._sensors_up(), hil.last_fix,
+                                           self.gcs.missions, hil.charge),
+            battery=hil.battery,
+        )  # fmt: skip

@@ -246,7 +246,7 @@ def _battery_phase(g: Ground, state: Path, sent: list[Any]) -> None:
         g.until(lambda: g.said("Failsafe: geofence"), 10, "the geofence failsafe")
         g.until(lambda: g.sub_mode() == SUB["hold"], 5, "HOLD at the fence")
         refused = g.command(M.MAV_CMD_DO_SET_MODE, 1, 4, 4)  # MISSION is less safe than HOLD
-        assert refused == M.MAV_RESULT_ACCEPTED  # carried out next step, refused there:
+        assert refused == M.MAV_RESULT_TEMPORARILY_REJECTED  # never ACCEPTED, and why:
         g.until(lambda: g.said("mission refused: failsafe active (geofence)"), 5, "the refusal")
         g.until(lambda: g.said("Failsafe: battery low"), 20, "the low-battery warning")
         g.until(lambda: g.said("Failsafe: battery critical"), 10, "battery critical")

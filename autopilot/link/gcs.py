@@ -502,7 +502,8 @@ class GcsLink:
         ms = self.missions
         if kind == "MISSION_COUNT":
             self._reply(out, peer, ms.on_count(m, sender, wall))
-            self._mission_peer = peer if ms.upload is not None else self._mission_peer
+            if ms.upload is not None and ms.upload.peer == sender:  # ours, not one refused
+                self._mission_peer = peer
             if ms.upload is None:
                 self._mission_done(out, peer)
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):

@@ -61,7 +61,7 @@ from autopilot.link.hil import gps_measurement, sensor_measurements
 from autopilot.parameters import ParameterStore
 from autopilot.safety.guard import Notice, SafetyGuard, gcs_silence
 from autopilot.supervisor import Law, Variant
-from mavcontract.energy import rotor_power_w
+from mavcontract.energy import step_power_w
 from mavcontract.geodesy import geodetic_to_ned
 from mavcontract.hil import (
     ARMED_FLAG,
@@ -112,6 +112,7 @@ class AutopilotOptions:
     log_path: Path | None = None
     state_dir: Path | None = None
     signing_key: Path | None = None  # MAVLink 2 signing on the GCS links (link/vehicle_signing)
+    system_id: int = SYSTEM_ID  # MAV_SYS_ID: SITL instance N flies as N + 1
 
 
 def sensor_loss_wall_s(loss_t: float, speed: float) -> float:
@@ -171,9 +172,8 @@ class HilAnswerer:
         measurements = self.pending + sensor_measurements(msg, self.home)
         self.pending = []
         act = self.ap.on_sensors(t, measurements)
-        f = act.rotor_thrusts_n
-        k = 1.0 / self.f_max
-        controls = [f[0] * k, f[1] * k, f[2] * k, f[3] * k] + [0.0] * 12
+        f_max = self.f_max
+        controls = [f / f_max for f in act.rotor_thrusts_n.tolist()] + [0.0] * 12
         mode = CUSTOM_MODE_FLAG | (ARMED_FLAG if act.armed else 0)
         reply = _ENC.hil_actuator_controls_encode(msg.time_usec, controls, mode, LOCKSTEP_FLAG)
         return reply, act
@@ -231,7 +231,7 @@ class AutopilotNode:
         self.store = ParameterStore(opts.preset, opts.variant,
                                     state / "params.json" if state else None)  # fmt: skip
         self.guard = SafetyGuard(self.store)
-        self.gcs = GcsLink(self.store, opts.home, self, SYSTEM_ID,
+        self.gcs = GcsLink(self.store, opts.home, self, opts.system_id,
                            state / "mission.json" if state else None)  # fmt: skip
         self.gcs.arm_check = lambda: self.guard.prearm(
             self.ap, self._sensors_up(), self.hil.last_fix, self.gcs.missions, self.hil.charge
@@ -326,7 +326,7 @@ class AutopilotNode:
             return self._step(m, wall)
         if kind == "HIL_GPS":
             self.hil.gps(m)
-        elif kind == "HIL_STATE_QUATERNION":
+        elif kind == "HIL_STATE_QUATERNION" and self.record:  # truth only goes to the log
             self.truth = decode_truth(m, self.home)
         elif kind == "BATTERY_STATUS":
             self.hil.battery = battery_reading(m)
@@ -410,8 +410,8 @@ class AutopilotNode:
             self.energy_j, self._energy_arm = 0.0, ap.t_arm
         if act.armed:
             veh = ap.preset.vehicle
-            self.energy_j += float(rotor_power_w(act.rotor_thrusts_n, veh.yaw_coeff_m,
-                                                 veh.k_f)) * ap.ts  # fmt: skip
+            power = step_power_w(act.rotor_thrusts_n.tolist(), veh.yaw_coeff_m, veh.k_f)
+            self.energy_j += power * ap.ts
         mode_before = ap.mode
         hb = gcs_silence(t, gcs.gcs_heartbeat_t, wall - gcs.gcs_heartbeat_wall)
         notices = self.guard.step(ap, self.guard.inputs(ap, t, hb, 0.0, self.hil.charge))

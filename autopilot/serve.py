@@ -31,38 +31,51 @@ __all__ = ["AutopilotOptions", "Ports", "serve_autopilot"]
 
 STOP_POLL_S = 0.25  # the longest select wait: how soon a stop signal is noticed [s]
 GCS_BATCH = 50  # datagrams read from one ground-station socket per pass
+DATAGRAM_BYTES = 1400  # the most we put in one datagram (under a 1500-byte Ethernet MTU)
 
 
 class Ports:
     """The sockets of one autopilot: routes the node's output, reads what arrived."""
 
-    def __init__(self, sim_url: str | None, gcs_urls: list[str]) -> None:
-        self.sim = Endpoint(sim_url, SYSTEM_ID, COMPONENT_ID) if sim_url else None
-        self.gcs = [Endpoint(u, SYSTEM_ID, COMPONENT_ID) for u in gcs_urls]
+    def __init__(
+        self, sim_url: str | None, gcs_urls: list[str], system_id: int = SYSTEM_ID
+    ) -> None:
+        self.sim = Endpoint(sim_url, system_id, COMPONENT_ID) if sim_url else None
+        self.gcs = [Endpoint(u, system_id, COMPONENT_ID) for u in gcs_urls]
         self._socks = ([self.sim.sock] if self.sim else []) + [ep.sock for ep in self.gcs]
 
     def send(self, out: Out, requester: tuple[int, Any] | None = None) -> None:
         """Send each (destination, message): SIM, GCS (every station, and the requester
-        if it is not its link's peer), or a peer (link index, address)."""
+        if it is not its link's peer), or a peer (link index, address). What goes to one
+        address in one call leaves as one datagram (frames back to back, as PX4 sends
+        them, at most ``DATAGRAM_BYTES``): one wake-up of the receiver, not one per frame."""
+        if not out:
+            return
+        batches: dict[tuple[int, Any], list[Any]] = {}
         for dest, msg in out:
             if dest is SIM:
                 if self.sim is not None:
                     self.sim.send(msg)
-            elif dest is GCS:
-                for ep in self.gcs:
-                    ep.send(msg)
+                continue
+            if dest is GCS:
+                targets = [(i, ep.peer) for i, ep in enumerate(self.gcs)]
                 if requester is not None and self.gcs[requester[0]].peer != requester[1]:
-                    self._to(dest=requester, msg=msg)
+                    targets.append(requester)
             else:
-                self._to(dest, msg)
-
-    def _to(self, dest: tuple[int, Any], msg: Any) -> None:
-        ep = self.gcs[dest[0]]
-        if dest[1] is None:
-            ep.send(msg)
-            return
-        with contextlib.suppress(OSError):  # peer gone: UDP is lossy, the protocols retry
-            ep.sock.sendto(msg.pack(ep.mav), dest[1])
+                targets = [dest]
+            for target in targets:
+                if target[1] is not None:
+                    batches.setdefault(target, []).append(msg)
+        for (i, addr), msgs in batches.items():
+            ep = self.gcs[i]
+            frames = [bytes(m.pack(ep.mav)) for m in msgs]
+            start = size = 0
+            for k, frame in enumerate(frames + [b""]):
+                if k == len(frames) or (size + len(frame) > DATAGRAM_BYTES and k > start):
+                    with contextlib.suppress(OSError):  # peer gone: UDP is lossy; they retry
+                        ep.sock.sendto(b"".join(frames[start:k]), addr)
+                    start, size = k, 0
+                size += len(frame)
 
     def wait(self, timeout_s: float) -> Iterator[tuple[int, Any, list[Any]]]:
         """After one select: (link, sender, messages) per datagram; link -1 is the vehicle."""
@@ -71,7 +84,7 @@ class Ports:
         for i, ep in links + list(enumerate(self.gcs)):
             if ep.sock not in ready:
                 continue
-            for _ in range(GCS_BATCH if i >= 0 else 1000):
+            for _ in range(GCS_BATCH if i >= 0 else 1):  # the vehicle sends one per step
                 before = ep.datagrams_in
                 msgs = ep.recv(0.0)
                 if ep.datagrams_in == before:
@@ -88,7 +101,7 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
     """Run until stopped (signal or ``stop()``); returns the exit code."""
     warm_up(opts.preset)
     node = AutopilotNode(opts, echo, record=opts.log_path is not None)
-    ports = Ports(opts.sim, opts.gcs)
+    ports = Ports(opts.sim, opts.gcs, opts.system_id)
     signing = VehicleSigning(opts.signing_key, opts.state_dir, echo)
     signing.apply(ports.gcs)
     node.gcs.setup_signing = lambda m, _peer: signing.on_setup_signing(m, ports.gcs)

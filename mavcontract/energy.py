@@ -10,15 +10,24 @@ in-process simulation over the applied thrusts (``sim.metrics``).
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+
 import numpy as np
 
-__all__ = ["hover_power_w", "rotor_power_w"]
+__all__ = ["hover_power_w", "rotor_power_w", "step_power_w"]
 
 
 def rotor_power_w(rotor_thrusts_n: np.ndarray, yaw_coeff_m: float, k_f: float) -> np.ndarray:
     """Mechanical power [W] summed over rotors, for thrusts (..., 4) [N]."""
     f = np.clip(rotor_thrusts_n, 0.0, None)
     return np.sum(yaw_coeff_m * f * np.sqrt(f / k_f), axis=-1)
+
+
+def step_power_w(rotor_thrusts_n: Sequence[float], yaw_coeff_m: float, k_f: float) -> float:
+    """:func:`rotor_power_w` of one step's thrusts [N], in plain floats: the autopilot
+    integrates it every control step, where numpy's per-call cost would dominate."""
+    return sum(yaw_coeff_m * f * math.sqrt(f / k_f) for f in rotor_thrusts_n if f > 0.0)
 
 
 def hover_power_w(weight_n: float, yaw_coeff_m: float, k_f: float) -> float:

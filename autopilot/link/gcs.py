@@ -651,10 +651,10 @@ class GcsLink:
                 texts = [(f"Preflight Fail: {why}", M.MAV_SEVERITY_CRITICAL)]
             else:
                 result, texts = self.vehicle.arm(p[0] > 0.5, force)
+        out += self._texts(texts)  # the why first: a client that stops at the ACK has it
         out.append((peer, _ENC.command_ack_encode(cmd, result, 0, 0, m.get_srcSystem(),
                                                   m.get_srcComponent())))  # fmt: skip
         out.extend((peer, msg) for msg in then)
-        out += self._texts(texts)
 
     def _change_speed(self, speed_m_s: float) -> tuple[int, list[tuple[str, int]]]:
         """DO_CHANGE_SPEED param2: a speed [m/s] (any speed type: we fly ground speed);

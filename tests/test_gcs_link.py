@@ -80,11 +80,18 @@ def test_change_speed_command(link: tuple[Any, Sitl]) -> None:
         assert ack is not None and ack.result == M.MAV_RESULT_DENIED, bad
     ack = _command(gcs, M.MAV_CMD_DO_CHANGE_SPEED, 1, -1, -1)  # -1: no change
     assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
-    ack = _command(gcs, M.MAV_CMD_DO_CHANGE_SPEED, 1, 4.0, -1)
-    said = _recv(gcs, "STATUSTEXT", cond=lambda m: m.text.startswith("speed 4 m/s"))
-    assert said is not None  # carried out, or refused with the reason
+    gcs.mav.command_long_send(1, 1, M.MAV_CMD_DO_CHANGE_SPEED, 0, 1, 4.0, -1, 0, 0, 0, 0)
+    ack = said = None
+    end = time.monotonic() + 10
+    while time.monotonic() < end and (ack is None or said is None):
+        m = gcs.recv_match(type=["COMMAND_ACK", "STATUSTEXT"], blocking=True, timeout=0.5)
+        if m is not None and m.get_type() == "COMMAND_ACK":
+            ack = m if m.command == M.MAV_CMD_DO_CHANGE_SPEED else ack
+        elif m is not None and m.text.startswith("speed 4 m/s"):
+            said = m  # carried out, or refused with the reason
     # T1 is a named reference: no speed to change, and the ACK says so
-    assert "refused" in said.text and ack is not None and ack.result == M.MAV_RESULT_DENIED
+    assert said is not None and "refused" in said.text
+    assert ack is not None and ack.result == M.MAV_RESULT_DENIED
 
 
 def _param_list(gcs: Any) -> dict[int, Any]:

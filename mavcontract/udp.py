@@ -7,9 +7,9 @@ Connection strings as pymavlink spells them:
 - ``udpout:HOST:PORT`` send to that address from an ephemeral port (replies
   come back to it).
 
-Each datagram is parsed on its own, with a fresh parser state, so a truncated
-or corrupt datagram costs only itself: pymavlink's stream parser would
-otherwise wait for bytes that never come and swallow the next good frames.
+Each datagram is parsed on its own, frame by frame, so a truncated or corrupt
+datagram costs only itself: pymavlink's stream parser would otherwise wait
+for bytes that never come and swallow the next good frames.
 Bad frames are counted, never raised. Every socket has a timeout.
 
 This module is the MAVLink transport shared by the autopilot, the simulated
@@ -33,6 +33,9 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 __all__ = ["Endpoint", "mavlink", "parse_url"]
 
 MAX_DATAGRAM = 65535
+_V1, _V2 = mavlink.PROTOCOL_MARKER_V1, mavlink.PROTOCOL_MARKER_V2
+_V1_HEADER, _V2_HEADER = 6, 10  # bytes from the start marker to the payload
+_SIGNATURE = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN  # 13 bytes after the CRC when signed
 
 
 def parse_url(url: str) -> tuple[str, str, int]:
@@ -150,23 +153,37 @@ class Endpoint:
             self.peer = saved if self.kind == "udpout" else self.peer
 
     def parse(self, data: bytes) -> list[Any]:
-        """All good frames of one datagram, parsed with a fresh parser state."""
-        rx = self._rx
-        rx.buf = bytearray()
-        rx.buf_index = 0
-        rx.expected_length = mavlink.HEADER_LEN_V1 + 2
-        rx.have_prefix_error = False
-        try:
-            msgs = rx.parse_buffer(data) or []
-        except Exception:  # noqa: BLE001 - any codec failure is one bad datagram
-            self.bad_frames += 1
-            return []
+        """All good frames of one datagram, each cut out by its header's length and
+        decoded on its own (pymavlink checks the CRC). A bad or truncated frame costs
+        one byte of scanning: the search for the next start marker resumes after
+        its first byte, as pymavlink's robust parser does, without its per-byte
+        stream state (the hot path: one datagram per lockstep step). A frame of an
+        unknown message id cannot be checked (its CRC seed is unknown): it counts as
+        bad, so garbage that looks like a header never hides the frames after it."""
         good = []
-        for m in msgs:
-            if isinstance(m, mavlink.MAVLink_bad_data):
-                self.bad_frames += 1
+        decode = self._rx.decode
+        i, n = 0, len(data)
+        while i < n:
+            start = data[i]
+            if start == _V2 and i + _V2_HEADER <= n:
+                size = _V2_HEADER + data[i + 1] + 2 + (_SIGNATURE if data[i + 2] & 1 else 0)
+            elif start == _V1 and i + _V1_HEADER <= n:
+                size = _V1_HEADER + data[i + 1] + 2
             else:
-                good.append(m)
+                if start in (_V1, _V2):
+                    self.bad_frames += 1  # a header cut short
+                i += 1
+                continue
+            try:
+                m = decode(bytearray(data[i : i + size])) if i + size <= n else None
+            except Exception:  # noqa: BLE001 - any codec failure is one bad frame
+                m = None
+            if m is None or isinstance(m, mavlink.MAVLink_unknown):  # unknown: no CRC to check
+                self.bad_frames += 1
+                i += 1
+                continue
+            good.append(m)
+            i += size
         if self.signing is not None:
             good = [m for m in good if self.signing.accept(m)]
         self.frames_in += len(good)

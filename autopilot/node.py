@@ -33,8 +33,10 @@ the silence is counted in wall time: no HIL_SENSOR for
 as 1x: it has no pace to scale by), never under ``SENS_LOSS_WALL_FLOOR_S``.
 A vehicle that is merely slow (a busy machine, a large speed-up) sends a
 step every few milliseconds and never trips it; a stopped or dead one does
-within the floor. The failsafe then sees the silence as sim-equivalent
-seconds (wall x speed), so FS_SENS_LOSS_T keeps its meaning at any speed.
+within the floor. A tick long after the previous one (the autopilot itself
+was stalled) only looks again: the runner reads its sockets before the next.
+The failsafe then sees the silence as sim-equivalent seconds (wall x speed),
+so FS_SENS_LOSS_T keeps its meaning at any speed.
 
 Safety (``autopilot.safety``): ARM is refused while a pre-arm check fails;
 every step the failsafes run and the pre-flight auto-disarm counts; what they
@@ -246,6 +248,7 @@ class AutopilotNode:
         self.act: Actuation | None = None  # of the last step
         self.truth = np.full(13, np.nan)
         self._sensor_wall = -math.inf  # wall time of the last HIL_SENSOR
+        self._tick_wall = -math.inf  # wall time of the last tick
         self.sensors_lost = False
         self._next_sim_heartbeat = -math.inf
         self.energy_j = 0.0  # rotor energy [J] since the arming at _energy_arm [s]
@@ -348,7 +351,11 @@ class AutopilotNode:
             beat = _ENC.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, mode, 0,
                                          state)  # fmt: skip
             out.append((SIM, beat))
-        if not self.sensors_lost and wall > self._loss_deadline():
+        # a long gap since the last tick is our own stall (a busy machine, SIGSTOP), not
+        # the vehicle's silence: look at the sockets again before calling it a loss
+        stalled = wall - self._tick_wall > 0.5 * SENS_LOSS_WALL_FLOOR_S
+        self._tick_wall = wall
+        if not self.sensors_lost and not stalled and wall > self._loss_deadline():
             out += self._sensor_loss(wall)
         return out + self.gcs.tick(wall)
 

@@ -211,6 +211,13 @@ def test_sensor_loss_counts_wall_time_with_a_floor() -> None:
     assert sum("sensor loss" in line for line in b.lines) == 1
     b.step()
     assert not b.node.sensors_lost and any("sensors back" in line for line in b.lines)
+    # The autopilot itself stalled 5 s (no tick at all): a datagram may be waiting, so the
+    # first tick after the gap does not call it a loss; the runner reads, then ticks again
+    b.wall += 5.0
+    b.tick()
+    assert not b.node.sensors_lost
+    b.step()  # the waiting step
+    assert sum("sensor loss" in line for line in b.lines) == 1
 
 
 def _fly_to_hold(b: Bench) -> None:

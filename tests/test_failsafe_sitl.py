@@ -238,10 +238,12 @@ def _battery_phase(g: Ground, state: Path, sent: list[Any]) -> None:
             [getattr(m, k) for k in keys] for m in sent
         ]
         g.until(g.prearm_ok, 30, "pre-arm checks to pass")
-        g.set_param("GF_MAX_VER_DIST", 3.0)  # under the 5 m takeoff: the fence stops the climb
         battery = g.conn.recv_match(type="BATTERY_STATUS", blocking=True, timeout=5)
         assert battery is not None and 90 <= battery.battery_remaining <= 100
         assert g.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+        # the fence goes under the 5 m takeoff once armed: set before, it would put the
+        # restored 5 m mission outside the fence, which the pre-arm mission check refuses
+        g.set_param("GF_MAX_VER_DIST", 3.0)  # the fence stops the climb
         assert g.command(M.MAV_CMD_NAV_TAKEOFF) == M.MAV_RESULT_ACCEPTED
         g.until(lambda: g.said("Failsafe: geofence"), 10, "the geofence failsafe")
         g.until(lambda: g.sub_mode() == SUB["hold"], 5, "HOLD at the fence")

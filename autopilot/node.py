@@ -115,6 +115,7 @@ class AutopilotOptions:
     state_dir: Path | None = None
     signing_key: Path | None = None  # MAVLink 2 signing on the GCS links (link/vehicle_signing)
     system_id: int = SYSTEM_ID  # MAV_SYS_ID: SITL instance N flies as N + 1
+    custom: dict[Law, str] = field(default_factory=dict)  # sides flown by a user's law
 
 
 def sensor_loss_wall_s(loss_t: float, speed: float) -> float:
@@ -226,7 +227,7 @@ class AutopilotNode:
         if autopilot is None:
             traj = make_trajectory(opts.trajectory) if opts.trajectory else None
             autopilot = Autopilot(opts.preset, opts.variant, traj, NOISE_PRESETS[opts.noise],
-                                  auto_arm=traj is not None)  # fmt: skip
+                                  auto_arm=traj is not None, custom=opts.custom)  # fmt: skip
         self.ap = autopilot
         self.hil = HilAnswerer(self.ap, opts.home)
         state = opts.state_dir

@@ -21,10 +21,12 @@ import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
+from autopilot.control.custom import LawChoice
 from autopilot.core import warm_up
 from autopilot.link.gcs import GCS, Out
 from autopilot.link.vehicle_signing import VehicleSigning
 from autopilot.node import COMPONENT_ID, SIM, SYSTEM_ID, AutopilotNode, AutopilotOptions, _print
+from autopilot.supervisor import Law
 from mavcontract.udp import Endpoint
 
 __all__ = ["AutopilotOptions", "Ports", "serve_autopilot"]
@@ -108,7 +110,8 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
     echo(signing.describe())
     what = f"flying {opts.trajectory}" if opts.trajectory else (
         "waiting for a ground station (missions, modes)")  # fmt: skip
-    echo(f"{what} with law {opts.variant.value}, preset {opts.preset.name}; sim link {opts.sim}")
+    label = LawChoice(opts.variant, opts.custom.get(Law.EULER), opts.custom.get(Law.GEOMETRIC))
+    echo(f"{what} with law {label.label}, preset {opts.preset.name}; sim link {opts.sim}")
     clock = time.monotonic
     try:
         ports.send(node.start())

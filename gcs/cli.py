@@ -34,8 +34,7 @@ from gcs.signing import signing
 from gcs.web import WebError, web_options
 from mavcontract import __version__
 from mavcontract.presets import NOISE_PRESETS, PRESETS
-from mavcontract.process import SEED, SPEED, HomeType, run_cli
-from mavcontract.streams import Variant
+from mavcontract.process import SEED, SPEED, HomeType, law_options, run_cli
 from mavcontract.trajectory import TRAJECTORIES, make_trajectory
 
 
@@ -53,6 +52,15 @@ def trajectories() -> None:
         click.echo(f"{name:<6} {tr.duration_s:6.2f} s  {tr.description}")
 
 
+def _side_laws(euler_law: str | None, geometric_law: str | None) -> list[str]:
+    """The autopilot options that replace a side of the switched pair."""
+    out = []
+    for flag, spec in (("--euler-law", euler_law), ("--geometric-law", geometric_law)):
+        if spec:
+            out += [flag, spec]
+    return out
+
+
 @cli.command()
 @click.option(
     "--fly",
@@ -62,9 +70,7 @@ def trajectories() -> None:
     help="Reference the autopilot flies once aligned; 'none': the vehicle waits on the "
     "ground for a ground station (arm, takeoff, mission, land).",
 )
-@click.option(
-    "--law", type=click.Choice([v.value for v in Variant]), default="switched", show_default=True
-)
+@law_options()
 @click.option("--preset", type=click.Choice(list(PRESETS)), default="paper", show_default=True)
 @click.option(
     "--scenario",
@@ -96,7 +102,8 @@ def trajectories() -> None:
               "(default logs/<date>-sitl-<fly>.tlog).")  # fmt: skip
 @click.option("--no-tlog", is_flag=True, help="Record no tlog.")
 def sitl(
-    fly: str, law: str, preset: str, scenario: str | None, seed: int, speed: float, noise: str,
+    fly: str, law: str, euler_law: str | None, geometric_law: str | None, preset: str,
+    scenario: str | None, seed: int, speed: float, noise: str,
     home: tuple[float, float, float] | None, sim_port: int, duration: float | None,
     tlog: Path | None, no_tlog: bool,
 ) -> None:  # fmt: skip
@@ -121,6 +128,7 @@ def sitl(
         scenario=scenario.upper() if scenario else None,
         seed=seed, speed="max" if math.isinf(speed) else repr(speed), noise=noise,
         sim_port=sim_port, duration_s=duration, home=",".join(map(repr, home)) if home else None,
+        autopilot_args=_side_laws(euler_law, geometric_law),
     )  # fmt: skip
     recorder = None
     if not no_tlog:
@@ -181,9 +189,7 @@ def sitl(
     default=None,
     help="SITL disturbances (default: the trajectory's, e.g. T3's gust).",
 )
-@click.option(
-    "--law", type=click.Choice([v.value for v in Variant]), default="switched", show_default=True
-)
+@law_options()
 @click.option(
     "--tlog",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -201,7 +207,8 @@ def sitl(
 @web_options
 def fly(
     target: str, connect: str | None, speed: float, seed: int, scenario: str | None, law: str,
-    tlog: Path | None, as_json: bool, timeout: float, web: bool, web_port: int,
+    euler_law: str | None, geometric_law: str | None, tlog: Path | None, as_json: bool,
+    timeout: float, web: bool, web_port: int,
 ) -> None:  # fmt: skip
     """Fly TARGET (T1-T4, BRAKE, T1F... or a mission file): upload, arm, fly, land, disarm.
 
@@ -244,7 +251,8 @@ def fly(
         scen = scenario.upper() if scenario else (name if name in TRAJECTORIES else "calm")
         cfg = SitlConfig(fly="none", law=law, scenario=scen, seed=seed,
                          speed="max" if math.isinf(speed) else repr(speed),
-                         gcs=[f"udpout:127.0.0.1:{port}"])  # fmt: skip
+                         gcs=[f"udpout:127.0.0.1:{port}"],
+                         autopilot_args=_side_laws(euler_law, geometric_law))  # fmt: skip
         sitl_run = Sitl(cfg)
         sitl_run.start()
         url = f"udpin:127.0.0.1:{port}"

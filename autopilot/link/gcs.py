@@ -79,7 +79,7 @@ from mavcontract.geodesy import ned_to_geodetic
 from mavcontract.hil import BatteryReading
 from mavcontract.modes import decode_custom_mode, encode_custom_mode
 from mavcontract.presets import Home
-from mavcontract.streams import LAW_CODES, SUPERVISOR_VECT, event_text
+from mavcontract.streams import LAW_CODES, SUPERVISOR_VECT, event_text, law_fault_text
 from mavcontract.udp import mavlink
 
 __all__ = ["GCS", "GcsLink", "Out", "Snapshot", "Vehicle"]
@@ -422,8 +422,11 @@ class GcsLink:
 
     def event(self, e: Event) -> Out:
         """A STATUSTEXT (severity NOTICE) for a supervisor event."""
-        text = event_text(e.kind, e.t, e.p, e.psi, e.law)
-        sev = M.MAV_SEVERITY_WARNING if e.kind == "warning" else M.MAV_SEVERITY_NOTICE
+        if e.kind == "law_fault":
+            text, sev = law_fault_text(e.t, e.reason), M.MAV_SEVERITY_CRITICAL
+        else:
+            text = event_text(e.kind, e.t, e.p, e.psi, e.law)
+            sev = M.MAV_SEVERITY_WARNING if e.kind == "warning" else M.MAV_SEVERITY_NOTICE
         return self.say(text, sev)
 
     def say(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> Out:

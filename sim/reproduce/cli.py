@@ -17,7 +17,7 @@ if TYPE_CHECKING:
 __all__ = ["reproduce"]
 
 T = TypeVar("T")
-TARGETS = ("table6", "table8", "table9", "figures", "report", "all")
+TARGETS = ("table6", "table8", "table9", "atrest", "sweep", "figures", "report", "all")
 
 
 @click.command()
@@ -34,7 +34,7 @@ TARGETS = ("table6", "table8", "table9", "figures", "report", "all")
     "presets",
     type=click.Choice(list(PRESETS)),
     multiple=True,
-    help="Preset(s) to fly (repeatable). Default: both for table8, paper otherwise.",
+    help="Preset(s) to fly (repeatable). Default: both for table8 and atrest, paper otherwise.",
 )
 @click.option(
     "--estimator",
@@ -70,6 +70,35 @@ TARGETS = ("table6", "table8", "table9", "figures", "report", "all")
     show_default=True,
     help="The report whose generated tables 'report' and 'all' refresh.",
 )
+@click.option(
+    "--law",
+    "laws",
+    multiple=True,
+    metavar="LAW",
+    help="Fly these laws in table8 and atrest instead of euler, geometric, switched, in "
+    "sweep beside euler and geometric instead of every rule "
+    "(repeatable): a variant or your own package.module:Class.",
+)
+@click.option("--euler-law", default=None, metavar="MODULE:CLASS",
+              help="Your law on the Euler side of every switching rule flown.")  # fmt: skip
+@click.option("--geometric-law", default=None, metavar="MODULE:CLASS",
+              help="Your law on the geometric side of every switching rule flown.")  # fmt: skip
+@click.option(
+    "--family",
+    "families",
+    multiple=True,
+    type=click.Choice(["T1F", "T4", "BRAKE"]),
+    help="sweep: the paths to scale (repeatable; default all three).",
+)
+@click.option(
+    "--level",
+    "levels",
+    multiple=True,
+    type=click.FloatRange(0.48, 2.0),
+    help="sweep: peak demanded thrust / maximum thrust (repeatable; default "
+    "0.55 0.7 0.85 1.0 1.15).",
+)
+@click.option("--no-sensitivity", is_flag=True, help="sweep: skip the sensitivity run.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def reproduce(
     target: str,
@@ -80,6 +109,12 @@ def reproduce(
     workers: int | None,
     out: Path,
     report_path: Path,
+    laws: tuple[str, ...],
+    euler_law: str | None,
+    geometric_law: str | None,
+    families: tuple[str, ...],
+    levels: tuple[float, ...],
+    no_sensitivity: bool,
     quiet: bool,
 ) -> None:
     """Run the paper's campaigns (Tables 6, 8, 9), draw its figures, refresh REPRODUCTION.md.
@@ -94,21 +129,32 @@ def reproduce(
       sim reproduce all                                # every table, figure and the report
       sim reproduce table9 --scheduler tcp://10.0.0.5:8786
       sim reproduce figures --out docs/reproduction    # redraw from existing CSVs
+      sim reproduce table8 --law examples.my_law:MyLaw --law switched --out my_results
+      sim reproduce sweep --seeds 10                   # where switching pays (CSV, PNG, report)
+      sim reproduce sweep --seeds 1 --family BRAKE --level 0.7 --no-sensitivity
     """
     from sim.reproduce.campaign import dask_client, git_commit
-    from sim.reproduce.tables import CAMPAIGNS
+    from sim.reproduce.tables import CAMPAIGNS, LAW_CAMPAIGNS
 
     target = target.lower()
     tables = list(CAMPAIGNS) if target == "all" else [target] if target in CAMPAIGNS else []
+    law_kw = _law_options([*tables, target], laws, euler_law, geometric_law)
     commit = git_commit()
     if tables:
         where = scheduler or ("one process" if workers == 0 else "a Dask LocalCluster")
         click.echo(f"starting {where}", err=True)
         with dask_client(scheduler, workers) as client:
             for table in tables:
-                chosen = presets or (("paper", "tuned") if table == "table8" else ("paper",))
-                specs = [s for p in chosen for s in CAMPAIGNS[table](seeds, p, estimator)]
+                chosen = presets or (
+                    ("paper", "tuned") if table in ("table8", "atrest") else ("paper",)
+                )
+                kw = law_kw if table in LAW_CAMPAIGNS else {}
+                specs = [s for p in chosen for s in CAMPAIGNS[table](seeds, p, estimator, **kw)]
+                specs = [_with_sides(s, euler_law, geometric_law) for s in specs]
                 _run_table(table, specs, client, out, commit, quiet)
+    if target == "sweep":
+        _sweep(seeds, presets, estimator, scheduler, workers, out, report_path, commit, quiet,
+               families, levels, no_sensitivity, laws, euler_law, geometric_law)  # fmt: skip
     if target in ("figures", "all"):
         from sim.reproduce.figures import draw_all
 
@@ -122,6 +168,64 @@ def reproduce(
 
         changed = _need_results(out, lambda o: refresh(report_path, o))
         click.echo(f"report {report_path}: {changed} generated block(s) refreshed")
+
+
+def _sweep(
+    seeds: int, presets: tuple[str, ...], estimator: str, scheduler: str | None,
+    workers: int | None, out: Path, report_path: Path, commit: str, quiet: bool,
+    families: tuple[str, ...], levels: tuple[float, ...], no_sensitivity: bool,
+    laws: tuple[str, ...] = (), euler_law: str | None = None, geometric_law: str | None = None,
+) -> None:  # fmt: skip
+    """The aggressiveness sweep and the sensitivity run, their figures and report blocks.
+    ``laws`` (``--law``): fly these beside the two fixed laws instead of every rule."""
+    from sim.reproduce import sweep
+    from sim.reproduce.campaign import dask_client
+    from sim.reproduce.report import refresh
+
+    preset = presets[0] if presets else "paper"
+    configs = sweep.CONFIGS
+    if laws:
+        configs = tuple(dict.fromkeys([(p, 0.0) for p in sweep.PURE] + [(x, 0.0) for x in laws]))
+    specs = sweep.sweep_specs(seeds, preset, estimator, families or sweep.FAMILIES,
+                              levels or sweep.LEVELS, configs)  # fmt: skip
+    specs = [_with_sides(s, euler_law, geometric_law) for s in specs]
+    with dask_client(scheduler, workers) as client:
+        _run_table("sweep", specs, client, out, commit, quiet)
+        if not no_sensitivity:
+            sens = [_with_sides(s, euler_law, geometric_law)
+                    for s in sweep.sensitivity_specs(seeds, preset, estimator)]  # fmt: skip
+            _run_table("sensitivity", sens, client, out, commit, quiet)
+    for path in sweep.draw_sweep(out):
+        click.echo(f"figure {path}")
+    if report_path.is_file():
+        names = ("sweep",) if no_sensitivity else ("sweep", "sensitivity")
+        changed = refresh(report_path, out, names)
+        click.echo(f"report {report_path}: {changed} generated block(s) refreshed")
+
+
+def _law_options(
+    tables: list[str], laws: tuple[str, ...], euler_law: str | None, geometric_law: str | None
+) -> dict[str, Any]:
+    """Check ``--law``/``--euler-law``/``--geometric-law`` (importing the classes) before
+    anything flies; the keyword arguments of the campaigns that take laws."""
+    from autopilot.lawcli import law_choice
+    from sim.reproduce.tables import LAW_CAMPAIGNS
+
+    if laws and not set(tables) & set(LAW_CAMPAIGNS):
+        raise click.UsageError(f"--law chooses the laws of {', '.join(LAW_CAMPAIGNS)} only")
+    for law in laws or ("switched",):
+        law_choice(law, None, None)
+    law_choice("switched", euler_law, geometric_law)
+    return {"laws": tuple(laws)} if laws else {}
+
+
+def _with_sides(spec: FlightSpec, euler_law: str | None, geometric_law: str | None) -> FlightSpec:
+    """``spec`` with the user's sides on a switching rule (a fixed or custom law unchanged)."""
+    import dataclasses
+
+    if spec.law not in ("switched", "proactive", "attitude") or not (euler_law or geometric_law):
+        return spec
+    return dataclasses.replace(spec, euler_law=euler_law, geometric_law=geometric_law)
 
 
 def _run_table(

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["TABLE6", "TABLE8", "TABLE9_CLAIMS"]
+__all__ = ["FIGURE6_PSI", "TABLE6", "TABLE7", "TABLE8", "TABLE8_IMPROVEMENT", "TABLE9_CLAIMS"]
 
 #: Table 8: metric -> trajectory -> (Euler, geometric, proposed), each (mean, std)
 TABLE8: dict[str, dict[str, tuple[tuple[float, float], ...]]] = {
@@ -25,6 +25,23 @@ TABLE8: dict[str, dict[str, tuple[tuple[float, float], ...]]] = {
         "T4": ((275, 15), (1305, 48), (950, 35)),
     },
 }
+
+#: Table 8's "Improvement Rate" column [%]: the proposed method against geometric control
+TABLE8_IMPROVEMENT: dict[str, dict[str, float]] = {
+    "rmse_m": {"T1": 19.4, "T2": 18.6, "T3": 22.5, "T4": 18.5},
+    "energy_kj": {"T1": 45.9, "T2": 45.9, "T3": 46.1, "T4": 45.6},
+    "cpu_ms": {"T1": 27.7, "T2": 28.4, "T3": 28.5, "T4": 27.2},
+}
+
+#: Table 7's "core challenge" figures: (path, quantity) -> value as printed
+TABLE7: dict[tuple[str, str], float] = {
+    ("T1", "kappa_max_1_m"): 3.5,
+    ("T2", "jerk_max_m_s3"): 15.0,
+    ("T4", "kappa_avg_1_m"): 2.8,
+}
+
+#: Figure 6: Psi tier -> time [s] it is reached (the paper's text, on its T3 run)
+FIGURE6_PSI: dict[str, float] = {"psi_medium_s": 3.4, "psi_high_s": 6.2}
 
 #: Table 6: P_th -> (false switches per minute, average delay ms, score S)
 TABLE6: dict[float, tuple[float, float, float]] = {

@@ -83,6 +83,13 @@ def presets(preset: str) -> None:
     help="Sign and check every ground-station link with this key (gcs signing keygen).",
 )
 @click.option(
+    "--signing-setup-link",
+    default=None,
+    metavar="URL",
+    help="The one --gcs link SETUP_SIGNING (gcs signing setup) is taken from; "
+    "from any other it is refused (default: from none).",
+)
+@click.option(
     "--fly",
     "trajectory",
     default="T2",
@@ -119,7 +126,7 @@ def presets(preset: str) -> None:
 )
 def serve(
     sim_url: str, gcs_urls: tuple[str, ...], no_gcs: bool, state_dir: Path | None,
-    signing_key: Path | None, trajectory: str, law: str,
+    signing_key: Path | None, signing_setup_link: str | None, trajectory: str, law: str,
     preset: str, noise: str, speed: float, home: tuple[float, float, float] | None,
     log_path: Path | None,
 ) -> None:  # fmt: skip
@@ -136,6 +143,9 @@ def serve(
             parse_url(url)
         except ValueError as exc:
             raise click.BadParameter(str(exc), param_hint=hint) from None
+    if signing_setup_link is not None and (no_gcs or signing_setup_link not in gcs_urls):
+        raise click.BadParameter(f"{signing_setup_link} is not one of the --gcs links",
+                                 param_hint="--signing-setup-link")  # fmt: skip
     from autopilot.link.vehicle_signing import SigningError, VehicleSigning
 
     try:  # the key file, or one kept in the state directory: readable before anything starts
@@ -148,6 +158,7 @@ def serve(
         sim=sim_url, gcs=[] if no_gcs else list(gcs_urls),
         home=Home(*home) if home else Home(), noise=noise,
         speed=speed, log_path=log_path, state_dir=state_dir, signing_key=signing_key,
+        signing_setup_link=signing_setup_link,
     )  # fmt: skip
     raise SystemExit(serve_autopilot(opts, install_signal_stop()))
 

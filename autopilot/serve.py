@@ -84,6 +84,7 @@ class AutopilotOptions:
     log_path: Path | None = None
     state_dir: Path | None = None
     signing_key: Path | None = None  # MAVLink 2 signing on the GCS links (link/vehicle_signing)
+    signing_setup_link: str | None = None  # the only GCS link SETUP_SIGNING is taken from
 
 
 class FlightLog:
@@ -264,7 +265,7 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
         _say(warning)
     applied = -1  # apply the stored values (and MIS_TAKEOFF_ALT) on the first pass
     mission_version = -1
-    signing = VehicleSigning(opts.signing_key, opts.state_dir, _say)
+    signing = VehicleSigning(opts.signing_key, opts.state_dir, _say, opts.signing_setup_link)
     mission_path = opts.state_dir / "mission.json" if opts.state_dir else None
     gcs = GcsLink(opts.gcs, store, opts.home, SYSTEM_ID, COMPONENT_ID, signing, mission_path)
     _say(signing.describe())

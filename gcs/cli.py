@@ -18,11 +18,10 @@ import click
 
 from gcs.commands import MODES as MODE_NAMES
 from gcs.link import LinkError, clear_mission, download_mission, target, upload_mission
-from gcs.link import connect as connect_vehicle
 from gcs.missionfile import FileItem, MissionFile, MissionFileError, make_mission, read, write
 from gcs.params import ParamFileError, UnknownParam
 from gcs.replay import NotInLogError, ReplayError, WhatIfError
-from gcs.signing import signing
+from gcs.signing import SIGNING_KEY, connect_vehicle, signing, signing_key, signing_key_file
 from mavcontract import __version__
 from mavcontract.presets import NOISE_PRESETS, PRESETS
 from mavcontract.process import SPEED, HomeType, run_cli
@@ -189,6 +188,7 @@ def sitl(
     show_default=True,
     help="Seconds the vehicle may stay silent.",
 )
+@SIGNING_KEY
 def fly(
     target: str, connect: str | None, speed: float, seed: int, scenario: str | None, law: str,
     tlog: Path | None, as_json: bool, timeout: float,
@@ -230,13 +230,16 @@ def fly(
         cfg = SitlConfig(fly="none", law=law, scenario=scen, seed=seed,
                          speed="max" if math.isinf(speed) else repr(speed),
                          gcs=[f"udpout:127.0.0.1:{port}"])  # fmt: skip
+        if signing_key_file() is not None:  # the SITL signs with the key we sign with
+            cfg.autopilot_args += ["--signing-key", str(signing_key_file())]
         sitl_run = Sitl(cfg)
         sitl_run.start()
         url = f"udpin:127.0.0.1:{port}"
         say(f"SITL up (scenario {scen}, seed {seed}); flying {name}")
     try:
         summary = fly_mission(url, plan, tlog, timeout, say,
-                              STARTUP_S if sitl_run is not None else 0.0)  # fmt: skip
+                              STARTUP_S if sitl_run is not None else 0.0,
+                              signing_key())  # fmt: skip
     finally:
         if sitl_run is not None:
             sitl_run.stop()
@@ -355,6 +358,7 @@ def mission_show(file: Path) -> None:
 @click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def mission_upload(file: Path, connect: str, timeout: float) -> None:
     """Upload a mission FILE to the vehicle (the file is checked before anything is sent)."""
     m = read(file)
@@ -372,6 +376,7 @@ def mission_upload(file: Path, connect: str, timeout: float) -> None:
 @click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def mission_download(file: Path, connect: str, timeout: float) -> None:
     """Download the vehicle's mission into FILE."""
     conn = connect_vehicle(connect, timeout)
@@ -388,6 +393,7 @@ def mission_download(file: Path, connect: str, timeout: float) -> None:
 @mission.command("clear")
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def mission_clear(connect: str, timeout: float) -> None:
     """Clear the vehicle's mission."""
     conn = connect_vehicle(connect, timeout)
@@ -412,6 +418,7 @@ def _param_count(done: int, count: int) -> None:
 @param.command("list")
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def param_list(connect: str, timeout: float) -> None:
     """Print every parameter: NAME VALUE TYPE (the whole list, each index once).
 
@@ -434,6 +441,7 @@ def param_list(connect: str, timeout: float) -> None:
 @click.argument("name")
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def param_get(name: str, connect: str, timeout: float) -> None:
     """Print the value of parameter NAME.
 
@@ -456,6 +464,7 @@ def param_get(name: str, connect: str, timeout: float) -> None:
 @click.argument("value")
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def param_set(name: str, value: str, connect: str, timeout: float) -> None:
     """Set parameter NAME to VALUE; exit 1 if the vehicle refuses it (out of range).
 
@@ -483,6 +492,7 @@ def param_set(name: str, value: str, connect: str, timeout: float) -> None:
 @click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def param_save(file: Path, connect: str, timeout: float) -> None:
     """Save every parameter to FILE (QGroundControl .params format).
 
@@ -506,6 +516,7 @@ def param_save(file: Path, connect: str, timeout: float) -> None:
 @click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def param_load(file: Path, connect: str, timeout: float) -> None:
     """Set the parameters in FILE (QGC .params, or MAVProxy NAME VALUE lines).
 
@@ -554,6 +565,7 @@ def _vehicle_command(connect: str, timeout: float, what: str, run: Any) -> None:
 @cli.command()
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def arm(connect: str, timeout: float) -> None:
     """Arm the vehicle (it refuses until its estimator is aligned).
 
@@ -570,6 +582,7 @@ def arm(connect: str, timeout: float) -> None:
 @click.option("--force", is_flag=True, help="Disarm even in flight (the vehicle falls).")
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def disarm(force: bool, connect: str, timeout: float) -> None:
     """Disarm the vehicle (on the ground; --force anywhere).
 
@@ -586,6 +599,7 @@ def disarm(force: bool, connect: str, timeout: float) -> None:
 @click.argument("alt", type=click.FloatRange(min=0.0, min_open=True), required=False)
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def takeoff(alt: float | None, connect: str, timeout: float) -> None:
     """Take off to ALT metres above home (default: the vehicle's MIS_TAKEOFF_ALT).
 
@@ -610,6 +624,7 @@ def takeoff(alt: float | None, connect: str, timeout: float) -> None:
 @cli.command()
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def land(connect: str, timeout: float) -> None:
     """Land where the vehicle is.
 
@@ -625,6 +640,7 @@ def land(connect: str, timeout: float) -> None:
 @cli.command()
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def rtl(connect: str, timeout: float) -> None:
     """Return to launch (and land there).
 
@@ -648,6 +664,7 @@ def rtl(connect: str, timeout: float) -> None:
 @click.argument("name", metavar="NAME", type=click.Choice(list(MODE_NAMES), case_sensitive=False))
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def mode(name: str, connect: str, timeout: float) -> None:
     from gcs import commands
 
@@ -662,6 +679,7 @@ def mode(name: str, connect: str, timeout: float) -> None:
               help="Plain lines, a status line a second (automatic off a terminal).")  # fmt: skip
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def watch(duration: float | None, plain: bool, connect: str, timeout: float) -> None:
     """Live telemetry (mode, armed, position, altitude, law, P, Psi, tier) and every
     STATUSTEXT (switch events included) of any vehicle, until Ctrl-C.
@@ -694,6 +712,7 @@ def log() -> None:
               help="Stop after this many seconds (default: until Ctrl-C).")  # fmt: skip
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def log_record(file: Path, duration: float | None, connect: str, timeout: float) -> None:
     """Record a tlog FILE of every message the link carries (mavlogdump.py reads it).
 

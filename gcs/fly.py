@@ -77,14 +77,15 @@ def _command(conn: Any, cmd: int, *p: float) -> int:
 
 def fly_mission(
     url: str, mission: MissionFile, tlog: Path | None, timeout_s: float,
-    say: Callable[[str], None], startup_s: float = 0.0,
+    say: Callable[[str], None], startup_s: float = 0.0, signing_key: bytes | None = None,
 ) -> FlightSummary:  # fmt: skip
     """Fly ``mission`` on the vehicle at ``url``; ``say`` gets every line to show.
     ``startup_s``: how long a vehicle just started may take to send its first
-    heartbeat (a first run compiles its kernels), if longer than ``timeout_s``."""
+    heartbeat (a first run compiles its kernels), if longer than ``timeout_s``;
+    ``signing_key``: sign with it (``gcs.link.connect``)."""
     conn = connect(url, max(timeout_s, startup_s),
                    lambda: say("waiting for the vehicle's heartbeat (a first start "
-                               "compiles its kernels: about a minute)"))  # fmt: skip
+                               "compiles its kernels: about a minute)"), signing_key)  # fmt: skip
     with contextlib.suppress(AttributeError, OSError):  # room for a burst at --speed max
         conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
     nav = [i for i, it in enumerate(mission.items) if it.command != 178]

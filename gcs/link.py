@@ -1,7 +1,11 @@
 """The ground station's side of MAVLink: connect, and the mission protocol as a client.
 
 Connections are pymavlink's (``udpin:0.0.0.0:14550`` waits for the vehicle's
-heartbeats, as QGroundControl does). Every wait has a timeout. An upload
+heartbeats, as QGroundControl does). Every wait has a timeout. With a signing
+key, the vehicle's first heartbeat must be signed with it, then everything
+sent is signed (link id from our process id, so two ``gcs`` commands at once
+are two streams) and pymavlink drops what is not signed with it; without a
+key, a vehicle that signs is a clear error rather than silence. An upload
 answers every item request until the vehicle acks, and starts again after
 ``RESTART_S`` of silence (a lost count, request or ack); a download asks again.
 """
@@ -9,6 +13,7 @@ answers every item request until the vehicle acks, and starts again after
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable
 from typing import Any
@@ -16,6 +21,7 @@ from typing import Any
 from pymavlink import mavutil
 
 from gcs.missionfile import FileItem
+from mavcontract.signing import fingerprint, signature_ok
 
 __all__ = ["LinkError", "connect", "download_mission", "target", "upload_mission"]
 
@@ -28,9 +34,14 @@ class LinkError(RuntimeError):
     """The vehicle did not answer, or refused."""
 
 
-def connect(url: str, timeout_s: float, on_wait: Callable[[], None] | None = None) -> Any:
+def connect(
+    url: str, timeout_s: float, on_wait: Callable[[], None] | None = None,
+    key: bytes | None = None,
+) -> Any:  # fmt: skip
     """A pymavlink connection that has heard the autopilot's heartbeat within
-    ``timeout_s``; ``on_wait()`` is called once if none came in the first 5 s."""
+    ``timeout_s``; ``on_wait()`` is called once if none came in the first 5 s.
+    With ``key`` (MAVLink 2 signing) the heartbeat must be signed with it, and the
+    connection signs what it sends; without, the heartbeat must not be signed."""
     try:
         conn = mavutil.mavlink_connection(url, source_system=255, source_component=190)
     except (OSError, ValueError) as exc:
@@ -43,6 +54,20 @@ def connect(url: str, timeout_s: float, on_wait: Callable[[], None] | None = Non
     if hb is None:
         conn.close()
         raise LinkError(f"no vehicle heartbeat on {url} within {timeout_s:g} s")
+    frame = bytes(hb.get_msgbuf())
+    signed = len(frame) > 2 and frame[0] == 0xFD and bool(frame[2] & 0x01)
+    problem = None
+    if key is None and signed:
+        problem = "signs its messages (MAVLink 2 signing): give --signing-key FILE"
+    elif key is not None and not signed:
+        problem = "does not sign: --signing-key needs a vehicle with that key"
+    elif key is not None and not signature_ok(frame, key):
+        problem = f"signs with another key than {fingerprint(key)} (--signing-key)"
+    if problem is not None:
+        conn.close()
+        raise LinkError(f"the vehicle on {url} {problem}")
+    if key is not None:
+        conn.setup_signing(key, sign_outgoing=True, link_id=1 + os.getpid() % 255)
     return conn
 
 

@@ -5,7 +5,12 @@ only. ``setup FILE`` sends SETUP_SIGNING with that key and the time stamp of
 now, then checks the vehicle answers a request signed with it. A vehicle that
 already signs accepts a new key only from a SETUP_SIGNING signed with its
 current key (``--current-key``). The key is never printed: only its
-fingerprint.
+fingerprint. The vehicle takes SETUP_SIGNING only on the link it was told
+(``autopilot serve --signing-setup-link``).
+
+:data:`SIGNING_KEY` is the ``--signing-key FILE`` option of every ``gcs``
+command that talks to a vehicle; such a command connects with
+:func:`connect_vehicle`, which signs with that key.
 """
 
 from __future__ import annotations
@@ -17,11 +22,10 @@ from typing import Any
 import click
 from pymavlink import mavutil
 
-from gcs.link import LinkError
-from gcs.link import connect as connect_vehicle
+from gcs.link import LinkError, connect
 from mavcontract.signing import SigningError, fingerprint, now_timestamp, read_key, write_key
 
-__all__ = ["signing"]
+__all__ = ["SIGNING_KEY", "connect_vehicle", "signing", "signing_key", "signing_key_file"]
 
 M = mavutil.mavlink
 TRIES = 3
@@ -33,6 +37,48 @@ def _key(path: Path) -> bytes:
         return read_key(path)
     except SigningError as exc:
         raise click.UsageError(str(exc)) from None
+
+
+_META = "gcs.signing_key"  # click context: (file, key) of --signing-key
+
+
+def _store_key(ctx: click.Context, _param: click.Parameter, value: Path | None) -> None:
+    if value is not None:
+        try:
+            ctx.meta[_META] = (value, read_key(value))
+        except SigningError as exc:
+            raise click.BadParameter(str(exc), param_hint="--signing-key") from None
+
+
+#: ``--signing-key FILE`` for a command that talks to a vehicle (read by connect_vehicle)
+SIGNING_KEY = click.option(
+    "--signing-key", type=click.Path(dir_okay=False, exists=True, path_type=Path),
+    default=None, expose_value=False, callback=_store_key,
+    help="MAVLink 2 signing: sign with this key (gcs signing keygen); the vehicle must sign "
+    "with it too.",
+)  # fmt: skip
+
+
+def _given() -> tuple[Path, bytes] | None:
+    ctx = click.get_current_context(silent=True)
+    return None if ctx is None else ctx.meta.get(_META)
+
+
+def signing_key_file() -> Path | None:
+    """The ``--signing-key`` FILE of the command being run (None: not given)."""
+    given = _given()
+    return None if given is None else given[0]
+
+
+def signing_key() -> bytes | None:
+    """The key in the ``--signing-key`` FILE of the command being run (None: not given)."""
+    given = _given()
+    return None if given is None else given[1]
+
+
+def connect_vehicle(url: str, timeout_s: float, on_wait: Any = None) -> Any:
+    """:func:`gcs.link.connect` with the ``--signing-key`` of the command being run."""
+    return connect(url, timeout_s, on_wait, signing_key())
 
 
 @click.group()
@@ -71,13 +117,14 @@ def _answers_signed(conn: Any, timeout_s: float) -> bool:
 
 @signing.command("setup")
 @click.argument("file", type=KEY_FILE)
-@click.option("--connect", default="udpin:0.0.0.0:14550", show_default=True,
-              help="pymavlink connection string of the vehicle link.")  # fmt: skip
+@click.option("--connect", "url", default="udpin:0.0.0.0:14550", show_default=True,
+              help="pymavlink connection string of the vehicle link (its signing setup "
+              "link).")  # fmt: skip
 @click.option("--current-key", type=KEY_FILE, default=None,
               help="The key the vehicle signs with now (to change it).")  # fmt: skip
 @click.option("--timeout", type=float, default=10.0, show_default=True,
               help="Seconds to wait for the vehicle.")  # fmt: skip
-def setup(file: Path, connect: str, current_key: Path | None, timeout: float) -> None:
+def setup(file: Path, url: str, current_key: Path | None, timeout: float) -> None:
     """Install the signing key in FILE on the vehicle (SETUP_SIGNING), then check it.
 
     \b
@@ -87,7 +134,7 @@ def setup(file: Path, connect: str, current_key: Path | None, timeout: float) ->
     """
     key = _key(file)
     old = _key(current_key) if current_key is not None else None
-    conn = connect_vehicle(connect, timeout)
+    conn = connect(url, timeout, key=old)
     try:
         for _ in range(TRIES):
             if old is not None:
@@ -101,6 +148,7 @@ def setup(file: Path, connect: str, current_key: Path | None, timeout: float) ->
                            f"{fingerprint(key)}")  # fmt: skip
                 return
         raise LinkError("the vehicle does not answer signed requests: key not installed "
-                        "(does it sign already? give --current-key)")  # fmt: skip
+                        "(is this its --signing-setup-link? does it sign already? give "
+                        "--current-key)")  # fmt: skip
     finally:
         conn.close()

@@ -20,6 +20,12 @@ refused, and counted, if it is:
   (link id, system, component);
 - ``stale``: a new stream whose time stamp is more than a minute behind ours.
 
+A stream is the sender's (link id, system, component), whichever of our
+links it arrives on: one :class:`SigningState` holds the last time stamp of
+every stream, our time stamp and the counts for all the links of a vehicle,
+so a frame taken on one link and replayed onto another is refused as well.
+Each link signs what it sends with its own link id (:class:`LinkSigning`).
+
 Our time stamp is the wall clock or the last one seen, whichever is later
 (``autopilot.link.vehicle_signing`` keeps it across restarts). The key is
 never printed, logged or exposed as a parameter: only its fingerprint.
@@ -39,9 +45,11 @@ __all__ = [
     "KEY_BYTES",
     "LinkSigning",
     "SigningError",
+    "SigningState",
     "fingerprint",
     "now_timestamp",
     "read_key",
+    "signature_ok",
     "write_key",
 ]
 
@@ -94,8 +102,8 @@ def write_key(path: Path, key: bytes | None = None) -> bytes:
     return key
 
 
-class LinkSigning:
-    """Signing state of one link: key, our time stamp, the streams seen, refusal counts.
+class SigningState:
+    """The signing memory of one vehicle, shared by all its links.
 
     Parameters
     ----------
@@ -103,49 +111,56 @@ class LinkSigning:
         The 32-byte secret key.
     timestamp : int
         Our time stamp to start from (10 us since 2015); the wall clock if later.
-    link_id : int
-        Our link id in the frames we sign (0-255).
     say : callable
         Gets a line for the log at the 1st, 2nd, 4th, 8th... refusal of each reason.
+
+    Attributes
+    ----------
+    streams : dict
+        Last accepted time stamp of each (link id, system, component) stream.
+    refused : dict
+        Frames refused so far, by reason (``REASONS``), over all links.
+    accepted : int
+        Frames accepted so far, over all links.
     """
 
     def __init__(
-        self, key: bytes, timestamp: int = 0, link_id: int = 0,
-        say: Callable[[str], None] = lambda _text: None,
+        self, key: bytes, timestamp: int = 0, say: Callable[[str], None] = lambda _text: None,
     ) -> None:  # fmt: skip
         if len(key) != KEY_BYTES:
             raise SigningError(f"a signing key has {KEY_BYTES} bytes, not {len(key)}")
         self.key = key
-        self.link_id = link_id & 0xFF
         self.say = say
         self.streams: dict[tuple[int, int, int], int] = {}
         self.refused = dict.fromkeys(REASONS, 0)
         self.accepted = 0
         self.timestamp = max(now_timestamp(), timestamp)
-        self._mav: Any = None
+        self._mavs: list[Any] = []
 
-    # -- outgoing: pymavlink signs --------------------------------------------------
-    def attach(self, mav: Any) -> None:
-        """Have pymavlink sign everything ``mav`` sends, from our time stamp on."""
+    def link(self, mav: Any, link_id: int) -> LinkSigning:
+        """Have pymavlink sign everything ``mav`` sends (link id ``link_id``, from our time
+        stamp on); the link's check of what comes in, against this shared state."""
         mav.signing.secret_key = self.key
-        mav.signing.link_id = self.link_id
+        mav.signing.link_id = link_id & 0xFF
         mav.signing.timestamp = self.timestamp
         mav.signing.sign_outgoing = True
-        self._mav = mav
+        self._mavs.append(mav)
+        return LinkSigning(self, link_id & 0xFF)
 
     def sync(self) -> int:
-        """Our time stamp now (pymavlink advances it by one per frame it signs)."""
-        if self._mav is not None:  # pymavlink advanced it by one per frame sent
-            self.timestamp = max(self.timestamp, int(self._mav.signing.timestamp))
-            self._mav.signing.timestamp = self.timestamp
+        """Our time stamp now: the latest of ours, any link's (pymavlink advances each by
+        one per frame it signs) and the last seen; every link goes on from there."""
+        for mav in self._mavs:
+            self.timestamp = max(self.timestamp, int(mav.signing.timestamp))
+        for mav in self._mavs:
+            mav.signing.timestamp = self.timestamp
         return self.timestamp
 
-    # -- incoming -----------------------------------------------------------------
     def accept(self, msg: Any) -> bool:
         """True if ``msg`` (a parsed message, its raw frame in ``get_msgbuf()``) may be
         handled; else counted by its reason and False."""
         frame = bytes(msg.get_msgbuf())
-        reason = self._check(frame, msg.get_srcSystem(), msg.get_srcComponent())
+        reason = self.check(frame, msg.get_srcSystem(), msg.get_srcComponent())
         if reason is None:
             self.accepted += 1
             return True
@@ -155,15 +170,16 @@ class LinkSigning:
             self.say(f"signing: refused {n} {reason} frame(s), last from {src} ({msg.get_type()})")
         return False
 
-    def _check(self, frame: bytes, system: int, component: int) -> str | None:
+    def check(self, frame: bytes, system: int, component: int) -> str | None:
+        """Why the raw ``frame`` from ``system``/``component`` is refused (a ``REASONS``
+        entry), or None: accepted, and its stream's time stamp recorded."""
         if not frame or frame[0] != 0xFD:
             return "mavlink1"
         if not frame[2] & SIGNED_FLAG or len(frame) < 12 + SIGNATURE_BLOCK:
             return "unsigned"
         link_id = frame[-SIGNATURE_BLOCK]
         stamp = int.from_bytes(frame[-12:-6], "little")
-        digest = hashlib.sha256(self.key + frame[:-6]).digest()[:6]
-        if not secrets.compare_digest(digest, frame[-6:]):
+        if not signature_ok(frame, self.key):
             return "bad_signature"
         self.sync()
         stream = (link_id, system, component)
@@ -173,7 +189,28 @@ class LinkSigning:
         if last is None and stamp + STALE_TICKS < self.timestamp:
             return "stale"
         self.streams[stream] = stamp
-        self.timestamp = max(self.timestamp, stamp)
-        if self._mav is not None:
-            self._mav.signing.timestamp = self.timestamp
+        if stamp > self.timestamp:
+            self.timestamp = stamp
+            self.sync()
         return None
+
+
+def signature_ok(frame: bytes, key: bytes) -> bool:
+    """True if ``frame`` (a whole signed MAVLink 2 frame) carries the signature of ``key``."""
+    if len(frame) < 12 + SIGNATURE_BLOCK or frame[0] != 0xFD or not frame[2] & SIGNED_FLAG:
+        return False
+    digest = hashlib.sha256(key + frame[:-6]).digest()[:6]
+    return secrets.compare_digest(digest, frame[-6:])
+
+
+class LinkSigning:
+    """The signing of one link: its link id, and the check of what it receives
+    against the vehicle's shared :class:`SigningState` (made by ``SigningState.link``)."""
+
+    def __init__(self, state: SigningState, link_id: int) -> None:
+        self.state = state
+        self.link_id = link_id
+
+    def accept(self, msg: Any) -> bool:
+        """``SigningState.accept``: may ``msg``, which came in on this link, be handled?"""
+        return self.state.accept(msg)

@@ -61,8 +61,9 @@ def test_signing_setup_then_only_signed_fresh_frames_are_answered(
     made = CliRunner().invoke(gcs_cli, ["signing", "keygen", str(key_file)])
     assert made.exit_code == 0, made.output
     key = read_key(key_file)
-    cfg = SitlConfig(fly="none", speed="1", gcs=[f"udpout:127.0.0.1:{udp_port}"],
-                     autopilot_args=["--state-dir", str(state)])  # fmt: skip
+    link = f"udpout:127.0.0.1:{udp_port}"
+    args = ["--state-dir", str(state), "--signing-setup-link", link]
+    cfg = SitlConfig(fly="none", speed="1", gcs=[link], autopilot_args=args)
     raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     raw.bind(("127.0.0.1", 0))
     raw.settimeout(0.2)
@@ -145,7 +146,7 @@ def test_signing_key_file_then_turned_off_by_a_signed_zero_key(tmp_path: Path) -
     from mavcontract.signing import write_key
 
     key = write_key(tmp_path / "k.key")
-    signing = VehicleSigning(tmp_path / "k.key", None)
+    signing = VehicleSigning(tmp_path / "k.key", None, setup_link="udpin:127.0.0.1:0")
     link = GcsLink(["udpin:127.0.0.1:0"], ParameterStore(get_preset("paper"), Variant.DUAL),
                    Home(), signing=signing)  # fmt: skip
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -20,9 +20,11 @@ complete and valid: a failed, cancelled or timed-out upload leaves the old
 mission exactly as it was. A second uploader during an upload gets DENIED.
 Download: MISSION_REQUEST_LIST -> MISSION_COUNT -> MISSION_ITEM_INT per request.
 :class:`MissionServer` returns the messages to send; its only I/O is the
-optional mission file (JSON in the state directory, written to a temporary
-file and renamed, so a crash never leaves half a mission; a corrupt or
-invalid file is reported in ``warnings`` and ignored).
+optional mission file (JSON in the state directory, written whole or not at
+all by ``autopilot.statefile``; a file that is not JSON, nested too deep, has
+a field of the wrong type or out of its MAVLink range (:func:`mission_from_json`),
+or fails :func:`validate`, is set aside as ``mission.json.corrupt`` with one
+line in ``notes``, and the vehicle starts with no mission).
 
 Checks before a mission is accepted (:func:`validate`, first failure wins):
 
@@ -44,10 +46,7 @@ home to first item <= MIS_DIST_1WP, legs <= MIS_DIST_WPS INVALID_PARAM5_X
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import math
-import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,7 +54,9 @@ from typing import Any
 
 import pymap3d
 
-__all__ = ["MissionItem", "MissionServer", "validate"]
+from autopilot.statefile import read_json, reject, write_json
+
+__all__ = ["MissionItem", "MissionServer", "mission_from_json", "mission_to_json", "validate"]
 
 NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RTL, NAV_LAND, NAV_TAKEOFF = 16, 19, 20, 21, 22
 DO_CHANGE_SPEED = 178
@@ -185,6 +186,62 @@ def validate(
     return ACCEPTED, "ok"
 
 
+#: the fields of a stored item with the MAVLink range of each (MISSION_ITEM_INT's types)
+INT_FIELDS = {"seq": (0, 65535), "frame": (0, 255), "command": (0, 65535),
+              "current": (0, 255), "autocontinue": (0, 255),
+              "x": (-(2**31), 2**31 - 1), "y": (-(2**31), 2**31 - 1)}  # fmt: skip
+ITEM_KEYS = {*INT_FIELDS, "params", "z"}
+
+
+def mission_to_json(items: list[MissionItem], current: int) -> dict[str, Any]:
+    """The mission as stored: ``{"current": seq, "items": [...]}``; a parameter that is
+    not finite (NaN: "unchanged", as PX4 reads a yaw; no item has a use for an infinity)
+    is stored as null, read back as NaN."""
+    rows = [{"seq": it.seq, "frame": it.frame, "command": it.command, "current": it.current,
+             "autocontinue": it.autocontinue,
+             "params": [p if math.isfinite(p) else None for p in it.params],
+             "x": it.x, "y": it.y, "z": it.z} for it in items]  # fmt: skip
+    return {"current": current, "items": rows}
+
+
+def _number(value: Any, what: str) -> float:
+    if type(value) not in (int, float) or not math.isfinite(value) or abs(value) > 3.5e38:
+        raise ValueError(f"{what} is not a finite float32 number")
+    return float(value)
+
+
+def mission_from_json(value: Any) -> tuple[list[MissionItem], int]:
+    """Items and current seq of a stored mission (as :func:`mission_to_json` writes);
+    ValueError naming the first field of the wrong type or out of its range."""
+    if not isinstance(value, dict) or set(value) != {"current", "items"}:
+        raise ValueError('not an object with exactly "current" and "items"')
+    rows = value["items"]
+    if not isinstance(rows, list) or len(rows) > MAX_ITEMS:
+        raise ValueError(f'"items" is not a list of at most {MAX_ITEMS}')
+    items = []
+    for i, row in enumerate(rows):
+        where = f"item {i}"
+        if not isinstance(row, dict) or set(row) != ITEM_KEYS:
+            raise ValueError(f"{where} is not an object with {', '.join(sorted(ITEM_KEYS))}")
+        for name, (low, high) in INT_FIELDS.items():
+            v = row[name]
+            if type(v) is not int or not low <= v <= high:
+                raise ValueError(f"{where}: {name} is not an integer {low}..{high}")
+        params = row["params"]
+        if not isinstance(params, list) or len(params) != 4:
+            raise ValueError(f"{where}: params is not a list of 4")
+        p = tuple(math.nan if v is None else _number(v, f"{where}: a param") for v in params)
+        if row["seq"] != i:
+            raise ValueError(f"{where}: seq {row['seq']} (items out of sequence)")
+        items.append(MissionItem(i, row["frame"], row["command"], row["current"],
+                                 row["autocontinue"], p, row["x"], row["y"],  # type: ignore[arg-type]
+                                 _number(row["z"], f"{where}: z")))  # fmt: skip
+    current = value["current"]
+    if type(current) is not int or not 0 <= current < max(1, len(items)):
+        raise ValueError(f'"current" is not an item seq 0..{max(0, len(items) - 1)}')
+    return items, current
+
+
 @dataclass
 class _Upload:
     peer: tuple[int, int]
@@ -218,7 +275,7 @@ class MissionServer:
         self.last_result = ""
         self.home, self.limits, self.path = home, limits, path
         self.notes: list[str] = []  # what loading the file found (for STATUSTEXT and the log)
-        if path is not None and path.exists():
+        if path is not None:
             self._load(path)
 
     def check(self, items: list[MissionItem] | None = None) -> tuple[int, str]:
@@ -232,36 +289,25 @@ class MissionServer:
 
     # -- persistence -------------------------------------------------------------
     def save(self) -> None:
-        if self.path is None:
-            return
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        rows = [dataclasses.asdict(it) for it in self.items]
-        tmp.write_text(json.dumps({"current": self.current, "items": rows}, indent=1))
-        os.replace(tmp, self.path)
+        if self.path is not None:
+            write_json(self.path, mission_to_json(self.items, self.current))
 
     def _load(self, path: Path) -> None:
+        value, note = read_json(path)
+        if value is None:
+            if note is not None:
+                self.notes.append(f"mission file {note}")
+            return
         try:
-            data = json.loads(path.read_text())
-            rows = data["items"]
-            items = [MissionItem(int(r["seq"]), int(r["frame"]), int(r["command"]),
-                                 int(r["current"]), int(r["autocontinue"]),
-                                 tuple(float(p) for p in r["params"]),  # type: ignore[arg-type]
-                                 int(r["x"]), int(r["y"]), float(r["z"]))
-                     for r in rows]  # fmt: skip
-            if [it.seq for it in items] != list(range(len(items))):
-                raise ValueError("items out of sequence")
-            if any(len(it.params) != 4 for it in items):
-                raise ValueError("an item without 4 parameters")
-            current = int(data.get("current", 0))
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            self.notes.append(f"mission file {path.name} ignored: {exc}")
+            items, current = mission_from_json(value)
+        except ValueError as exc:
+            self.notes.append(f"mission file {reject(path, str(exc))}")
             return
         code, reason = self.check(items)
         if code != ACCEPTED:
-            self.notes.append(f"mission file {path.name} ignored: {reason}")
+            self.notes.append(f"mission file {reject(path, reason)}")
             return
-        self.items, self.current = items, current if 0 <= current < len(items) else 0
+        self.items, self.current = items, current
         self.version += 1
         self.notes.append(f"mission of {len(items)} items restored")
 

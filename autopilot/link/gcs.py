@@ -407,7 +407,7 @@ class GcsLink:
             ep.mav.timesync_send(time.monotonic_ns(), m.ts1)
         elif kind == "SETUP_SIGNING" and self.signing is not None:
             if m.target_system == self.system_id:
-                self.say(self.signing.on_setup_signing(m, self.endpoints))
+                self.say(self.signing.on_setup_signing(m, self.endpoints, ep))
         elif kind == "PING" and m.target_system == 0:
             ep.mav.ping_send(m.time_usec, m.seq, m.get_srcSystem(), m.get_srcComponent())
 

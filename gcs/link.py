@@ -36,12 +36,13 @@ class LinkError(RuntimeError):
 
 def connect(
     url: str, timeout_s: float, on_wait: Callable[[], None] | None = None,
-    key: bytes | None = None,
+    key: bytes | None = None, key_hint: str = "--signing-key FILE",
 ) -> Any:  # fmt: skip
     """A pymavlink connection that has heard the autopilot's heartbeat within
     ``timeout_s``; ``on_wait()`` is called once if none came in the first 5 s.
     With ``key`` (MAVLink 2 signing) the heartbeat must be signed with it, and the
-    connection signs what it sends; without, the heartbeat must not be signed."""
+    connection signs what it sends; without, the heartbeat must not be signed (else the
+    error names ``key_hint``, the option that gives the key)."""
     try:
         conn = mavutil.mavlink_connection(url, source_system=255, source_component=190)
     except (OSError, ValueError) as exc:
@@ -58,11 +59,11 @@ def connect(
     signed = len(frame) > 2 and frame[0] == 0xFD and bool(frame[2] & 0x01)
     problem = None
     if key is None and signed:
-        problem = "signs its messages (MAVLink 2 signing): give --signing-key FILE"
+        problem = f"signs its messages (MAVLink 2 signing): give {key_hint}"
     elif key is not None and not signed:
-        problem = "does not sign: --signing-key needs a vehicle with that key"
+        problem = f"does not sign: {key_hint.split()[0]} needs a vehicle with that key"
     elif key is not None and not signature_ok(frame, key):
-        problem = f"signs with another key than {fingerprint(key)} (--signing-key)"
+        problem = f"signs with another key than {fingerprint(key)} ({key_hint.split()[0]})"
     if problem is not None:
         conn.close()
         raise LinkError(f"the vehicle on {url} {problem}")

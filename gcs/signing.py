@@ -134,7 +134,7 @@ def setup(file: Path, url: str, current_key: Path | None, timeout: float) -> Non
     """
     key = _key(file)
     old = _key(current_key) if current_key is not None else None
-    conn = connect(url, timeout, key=old)
+    conn = connect(url, timeout, key=old, key_hint="--current-key FILE")
     try:
         for _ in range(TRIES):
             if old is not None:

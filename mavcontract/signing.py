@@ -148,8 +148,11 @@ class SigningState:
         return LinkSigning(self, link_id & 0xFF)
 
     def sync(self) -> int:
-        """Our time stamp now: the latest of ours, any link's (pymavlink advances each by
-        one per frame it signs) and the last seen; every link goes on from there."""
+        """Our time stamp now: the latest of the wall clock, ours, any link's (pymavlink
+        advances each by one per frame it signs) and the last seen; every link goes on
+        from there. (With the clock in it, a new stream is judged stale against the time
+        of day, not against when we started.)"""
+        self.timestamp = max(self.timestamp, now_timestamp())
         for mav in self._mavs:
             self.timestamp = max(self.timestamp, int(mav.signing.timestamp))
         for mav in self._mavs:

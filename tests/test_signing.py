@@ -13,13 +13,25 @@ os.environ.setdefault("MAVLINK20", "1")
 
 import pytest  # noqa: E402
 from click.testing import CliRunner  # noqa: E402
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 from autopilot.cli import main as autopilot_main  # noqa: E402
-from autopilot.link.vehicle_signing import VehicleSigning  # noqa: E402
+from autopilot.link.vehicle_signing import (  # noqa: E402
+    MAX_TIMESTAMP,
+    VehicleSigning,
+    read_timestamp,
+)
 from gcs.cli import cli as gcs_cli  # noqa: E402
 from gcs.sitl import Sitl, SitlConfig  # noqa: E402
-from mavcontract.signing import TICKS_PER_S, SigningError, now_timestamp, read_key  # noqa: E402
+from mavcontract.signing import (  # noqa: E402
+    TICKS_PER_S,
+    SigningError,
+    now_timestamp,
+    read_key,
+    write_key,
+)
 
 M = mavutil.mavlink
 
@@ -143,7 +155,6 @@ def test_signing_key_file_then_turned_off_by_a_signed_zero_key(tmp_path: Path) -
     from autopilot.parameters import ParameterStore
     from autopilot.supervisor import Variant
     from mavcontract.presets import Home, get_preset
-    from mavcontract.signing import write_key
 
     key = write_key(tmp_path / "k.key")
     signing = VehicleSigning(tmp_path / "k.key", None, setup_link="udpin:127.0.0.1:0")
@@ -181,3 +192,34 @@ def test_signing_key_file_then_turned_off_by_a_signed_zero_key(tmp_path: Path) -
         sock.close()
     stamp_file = tmp_path / "k.key.timestamp"  # no state dir: beside the key file
     assert int(stamp_file.read_text()) > now_timestamp() - 60 * TICKS_PER_S
+
+
+@settings(max_examples=150, deadline=None)
+@given(raw=st.binary(max_size=64) | st.sampled_from([b"1e400", b"-5", b"true", b"1.5", b"[1]",
+                                                     b"281474976710656", b'"12"']))  # fmt: skip
+def test_any_time_stamp_file_gives_a_time_stamp_or_zero_with_one_line(
+    tmp_path_factory: pytest.TempPathFactory, raw: bytes
+) -> None:
+    path = tmp_path_factory.mktemp("state") / "signing_timestamp"
+    path.write_bytes(raw)
+    stamp, note = read_timestamp(path)
+    assert 0 <= stamp <= MAX_TIMESTAMP
+    if note is None:  # taken: exactly the integer written there
+        assert stamp == int(raw.decode()) and path.read_bytes() == raw
+    else:  # set aside, kept as it was
+        assert stamp == 0 and "\n" not in note and "signing_timestamp" in note
+        assert path.with_name("signing_timestamp.corrupt").read_bytes() == raw
+
+
+def test_the_time_stamp_file_written_is_read_back(tmp_path: Path) -> None:
+    """What the vehicle saves is what it starts from (the later of it and the clock)."""
+    state = tmp_path / "state"
+    ahead = now_timestamp() + 3600 * TICKS_PER_S  # an hour ahead of the clock
+    write_key(tmp_path / "k.key")
+    (state).mkdir()
+    (state / "signing_timestamp").write_text(f"{ahead}\n")
+    first = VehicleSigning(tmp_path / "k.key", state)
+    first.apply([])
+    assert first.state is not None and first.state.timestamp >= ahead
+    first.save(force=True)
+    assert read_timestamp(state / "signing_timestamp") == (first.state.timestamp, None)

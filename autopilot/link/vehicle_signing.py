@@ -119,8 +119,8 @@ class VehicleSigning:
         sender = f"{m.get_srcSystem()}/{m.get_srcComponent()}"
         if via.url != self.setup_link:
             named = f"only {self.setup_link}" if self.setup_link else "no link named"
-            text = (f"SETUP_SIGNING from {sender} on {via.url} refused: not the signing setup "
-                    f"link ({named}; autopilot serve --signing-setup-link)")  # fmt: skip
+            text = (f"SETUP_SIGNING refused: {via.url} is not the setup link ({named}; "
+                    f"autopilot serve --signing-setup-link); from {sender}")  # fmt: skip
             self.say(text)
             return text
         self.save(force=True)  # the time stamp so far: it must not go back if signing returns

@@ -1,0 +1,97 @@
+"""gcs commands against a vehicle that signs (MAVLink 2): with --signing-key they fly and
+set parameters; without it, or with another key, they stop at once and say why."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import click
+import pytest
+
+from gcs.cli import cli
+from gcs.sitl import Sitl, SitlConfig
+from mavcontract.signing import write_key
+
+GCS = [sys.executable, "-m", "gcs.cli"]
+#: every gcs command that talks to a vehicle
+VEHICLE_COMMANDS = ["fly", "mission upload", "mission download", "mission clear", "param list",
+                    "param get", "param set", "param save", "param load", "arm", "disarm",
+                    "takeoff", "land", "rtl", "mode", "watch", "log record"]  # fmt: skip
+
+
+def _gcs(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*GCS, *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_every_vehicle_command_takes_a_signing_key() -> None:
+    for name in VEHICLE_COMMANDS:
+        cmd: click.Command = cli
+        for word in name.split():
+            cmd = cmd.commands[word]  # type: ignore[attr-defined]
+        assert "--signing-key" in [o for p in cmd.params for o in p.opts], name
+
+
+@pytest.fixture(scope="module")
+def signing_sitl(
+    tmp_path_factory: pytest.TempPathFactory, free_udp_port: Callable[[], int]
+) -> Iterator[dict[str, object]]:
+    """A SITL whose autopilot signs with a key of its own (--signing-key), on the ground."""
+    keys = tmp_path_factory.mktemp("keys")
+    write_key(keys / "vehicle.key")
+    write_key(keys / "other.key", os.urandom(32))
+    ports = {"fly": free_udp_port(), "cmd": free_udp_port()}
+    cfg = SitlConfig(fly="none", speed="4",
+                     gcs=[f"udpout:127.0.0.1:{p}" for p in ports.values()],
+                     autopilot_args=["--signing-key", str(keys / "vehicle.key")])  # fmt: skip
+    with Sitl(cfg) as sitl:
+        yield {"ports": ports, "keys": keys, "sitl": sitl}
+
+
+def _link(port: object) -> list[str]:
+    return ["--connect", f"udpin:127.0.0.1:{port}", "--timeout", "60"]
+
+
+def test_param_set_with_the_key_and_a_clear_error_without(
+    signing_sitl: dict[str, object],
+) -> None:
+    link = _link(signing_sitl["ports"]["cmd"])  # type: ignore[index]
+    keys: Path = signing_sitl["keys"]  # type: ignore[assignment]
+    key = ["--signing-key", str(keys / "vehicle.key")]
+    out = _gcs("param", "set", "SW_P_TH", "0.6", *link, *key)
+    assert out.returncode == 0, out.stdout + out.stderr
+    got = _gcs("param", "get", "SW_P_TH", *link, *key)
+    assert got.returncode == 0 and got.stdout.split() == ["SW_P_TH", "0.6"], got.stderr
+
+    plain = _gcs("param", "set", "SW_P_TH", "0.5", *link)
+    assert plain.returncode == 1 and "signs its messages" in plain.stderr, plain.stderr
+    assert "--signing-key" in plain.stderr and "Traceback" not in plain.stderr
+    other = _gcs("arm", *link, "--signing-key", str(keys / "other.key"))
+    assert other.returncode == 1 and "signs with another key" in other.stderr, other.stderr
+    assert "Traceback" not in other.stderr
+    again = _gcs("param", "get", "SW_P_TH", *link, *key)  # neither changed anything
+    assert again.returncode == 0 and again.stdout.split() == ["SW_P_TH", "0.6"]
+    bad = keys / "bad.key"
+    bad.write_text("not a key\n")
+    usage = _gcs("param", "get", "SW_P_TH", *link, "--signing-key", str(bad))
+    assert usage.returncode == 2 and "not a signing key" in usage.stderr
+
+
+def test_gcs_fly_a_signing_vehicle(signing_sitl: dict[str, object], tmp_path: Path) -> None:
+    link = _link(signing_sitl["ports"]["fly"])  # type: ignore[index]
+    keys: Path = signing_sitl["keys"]  # type: ignore[assignment]
+    plain = _gcs("fly", "T1F", *link, "--tlog", str(tmp_path / "plain.tlog"))
+    assert plain.returncode == 1 and "signs its messages" in plain.stderr, plain.stderr
+    assert "mission" not in plain.stdout  # stopped before anything was sent
+
+    out = _gcs("fly", "T1F", *link, "--signing-key", str(keys / "vehicle.key"), "--json",
+               "--tlog", str(tmp_path / "signed.tlog"), timeout=400)  # fmt: skip
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["completed"] and isinstance(summary["reached"], int) and summary["reached"] > 0
+    sitl: Sitl = signing_sitl["sitl"]  # type: ignore[assignment]
+    assert "signing on" in sitl.text("autopilot")

@@ -48,8 +48,8 @@ def signing_sitl(
     cfg = SitlConfig(fly="none", speed="4",
                      gcs=[f"udpout:127.0.0.1:{p}" for p in ports.values()],
                      autopilot_args=["--signing-key", str(keys / "vehicle.key")])  # fmt: skip
-    with Sitl(cfg) as sitl:
-        yield {"ports": ports, "keys": keys, "sitl": sitl}
+    with Sitl(cfg):
+        yield {"ports": ports, "keys": keys}
 
 
 def _link(port: object) -> list[str]:
@@ -93,5 +93,13 @@ def test_gcs_fly_a_signing_vehicle(signing_sitl: dict[str, object], tmp_path: Pa
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     assert summary["completed"] and isinstance(summary["reached"], int) and summary["reached"] > 0
-    sitl: Sitl = signing_sitl["sitl"]  # type: ignore[assignment]
-    assert "signing on" in sitl.text("autopilot")
+
+
+def test_gcs_fly_starts_a_signing_sitl_with_its_key(tmp_path: Path) -> None:
+    """Without --connect, the SITL `gcs fly` starts signs with the key it was given (else
+    the key's check of the first heartbeat stops the flight: 'does not sign')."""
+    write_key(tmp_path / "vehicle.key")
+    out = _gcs("fly", "T1F", "--signing-key", str(tmp_path / "vehicle.key"), "--json",
+               "--tlog", str(tmp_path / "t1f.tlog"), timeout=600)  # fmt: skip
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    assert json.loads(out.stdout.strip().splitlines()[-1])["completed"]

@@ -99,7 +99,7 @@ def test_gcs_fly_starts_a_signing_sitl_with_its_key(tmp_path: Path) -> None:
     """Without --connect, the SITL `gcs fly` starts signs with the key it was given (else
     the key's check of the first heartbeat stops the flight: 'does not sign')."""
     write_key(tmp_path / "vehicle.key")
-    out = _gcs("fly", "T1F", "--signing-key", str(tmp_path / "vehicle.key"), "--json",
-               "--tlog", str(tmp_path / "t1f.tlog"), timeout=600)  # fmt: skip
+    out = _gcs("fly", "T1F", "--speed", "4", "--signing-key", str(tmp_path / "vehicle.key"),
+               "--json", "--tlog", str(tmp_path / "t1f.tlog"), timeout=600)  # fmt: skip
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     assert json.loads(out.stdout.strip().splitlines()[-1])["completed"]

@@ -21,9 +21,9 @@ from typing import Any
 from pymavlink import mavutil
 
 from gcs.missionfile import FileItem
-from mavcontract.signing import fingerprint, signature_ok
+from mavcontract.signing import SigningState, fingerprint, signature_ok
 
-__all__ = ["LinkError", "connect", "download_mission", "target", "upload_mission"]
+__all__ = ["LinkError", "connect", "download_mission", "sign", "target", "upload_mission"]
 
 M = mavutil.mavlink
 RESTART_S = 1.5  # silence after which a transfer step is sent again (QGC's ack timeout)
@@ -68,8 +68,20 @@ def connect(
         conn.close()
         raise LinkError(f"the vehicle on {url} {problem}")
     if key is not None:
-        conn.setup_signing(key, sign_outgoing=True, link_id=1 + os.getpid() % 255)
+        sign(conn, key)
     return conn
+
+
+def sign(conn: Any, key: bytes) -> None:
+    """Sign what ``conn`` sends with ``key`` (from its time stamp so far on) and check what
+    it receives by the vehicle's own rules (:class:`mavcontract.signing.SigningState`):
+    pymavlink's check records a stream's time stamp before the signature is verified, so
+    one forged frame stamped far ahead would hide the vehicle from us; ours verifies first.
+    ``conn.disable_signing()`` turns both off."""
+    state = SigningState(key, int(conn.mav.signing.timestamp))
+    state.link(conn.mav, 1 + os.getpid() % 255)  # two gcs commands at once: two streams
+    conn.mav.check_signature = lambda buf, system, component: (
+        state.check(bytes(buf), system, component) is None)  # fmt: skip
 
 
 def target(conn: Any) -> tuple[int, int]:

@@ -22,7 +22,7 @@ from typing import Any
 import click
 from pymavlink import mavutil
 
-from gcs.link import LinkError, connect
+from gcs.link import LinkError, connect, sign
 from mavcontract.signing import SigningError, fingerprint, now_timestamp, read_key, write_key
 
 __all__ = ["SIGNING_KEY", "connect_vehicle", "signing", "signing_key", "signing_key_file"]
@@ -138,11 +138,11 @@ def setup(file: Path, url: str, current_key: Path | None, timeout: float) -> Non
     try:
         for _ in range(TRIES):
             if old is not None:
-                conn.setup_signing(old, sign_outgoing=True)
+                sign(conn, old)
             else:
                 conn.disable_signing()
             conn.mav.setup_signing_send(conn.target_system, 1, list(key), now_timestamp())
-            conn.setup_signing(key, sign_outgoing=True)
+            sign(conn, key)
             if _answers_signed(conn, 2.0):
                 click.echo(f"signing on: the vehicle answers requests signed with key "
                            f"{fingerprint(key)}")  # fmt: skip

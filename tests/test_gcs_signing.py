@@ -5,17 +5,25 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import subprocess
 import sys
+import threading
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import click
 import pytest
+from pymavlink import mavutil
 
 from gcs.cli import cli
+from gcs.link import connect
 from gcs.sitl import Sitl, SitlConfig
-from mavcontract.signing import write_key
+from mavcontract.signing import now_timestamp, write_key
+
+M = mavutil.mavlink
 
 GCS = [sys.executable, "-m", "gcs.cli"]
 #: every gcs command that talks to a vehicle
@@ -103,3 +111,43 @@ def test_gcs_fly_starts_a_signing_sitl_with_its_key(tmp_path: Path) -> None:
                "--json", "--tlog", str(tmp_path / "t1f.tlog"), timeout=600)  # fmt: skip
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     assert json.loads(out.stdout.strip().splitlines()[-1])["completed"]
+
+
+def test_a_forged_frame_stamped_far_ahead_does_not_hide_the_vehicle(udp_port: int) -> None:
+    """pymavlink alone records a stream's time stamp before checking the signature: one
+    forged frame stamped 2^48-1 would make it drop every real frame after it."""
+    key = os.urandom(32)
+    vehicle = M.MAVLink(None, srcSystem=1, srcComponent=1)
+    vehicle.signing.secret_key, vehicle.signing.sign_outgoing = key, True
+    vehicle.signing.timestamp = now_timestamp()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    to = ("127.0.0.1", udp_port)
+    beating = threading.Event()
+
+    def beat() -> None:
+        while not beating.wait(0.05):
+            sock.sendto(_heartbeat(vehicle), to)
+
+    thread = threading.Thread(target=beat, daemon=True)
+    thread.start()
+    conn = None
+    try:
+        conn = connect(f"udpin:127.0.0.1:{udp_port}", 10.0, key=key)
+        forged = bytearray(_heartbeat(vehicle))
+        forged[-12:-6] = (2**48 - 1).to_bytes(6, "little")  # far ahead; signature now wrong
+        sock.sendto(bytes(forged), to)
+        time.sleep(0.2)
+        conn.recv_match(blocking=False)  # the forged frame is read (and refused)
+        hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0)
+        assert hb is not None and hb.get_signed()  # the vehicle is still heard
+    finally:
+        beating.set()
+        thread.join(timeout=2)
+        sock.close()
+        if conn is not None:
+            conn.close()
+
+
+def _heartbeat(mav: Any) -> bytes:
+    msg = M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, 0, 0, 3, 3)
+    return bytes(msg.pack(mav))

@@ -212,9 +212,17 @@ def test_setup_signing_only_from_the_named_link(
                                capture_output=True, text=True, timeout=120)  # fmt: skip
         assert named.returncode == 0, named.stdout + named.stderr
         assert read_key(state / "signing_key") == read_key(tmp_path / "mine.key")
+        # a key holder changes it there (SETUP_SIGNING signed with the current key)
+        write_key(tmp_path / "new.key")
+        change = subprocess.run([*GCS, "signing", "setup", str(tmp_path / "new.key"),
+                                 "--current-key", str(tmp_path / "mine.key"), *link,
+                                 f"udpin:127.0.0.1:{ports['setup']}"],
+                                capture_output=True, text=True, timeout=120)  # fmt: skip
+        assert change.returncode == 0, change.stdout + change.stderr
+        assert read_key(state / "signing_key") == read_key(tmp_path / "new.key")
     finally:
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=30)
     assert proc.returncode == 0 and "Traceback" not in out + err, out + err
-    # the attacker's and each of gcs's tries on the other link refused; then installed once
-    assert out.count("SETUP_SIGNING refused") >= 2 and out.count("signing on: key") == 1, out
+    # the attacker's and each of gcs's tries on the other link refused; installed, changed
+    assert out.count("SETUP_SIGNING refused") >= 2 and out.count("signing on: key") == 2, out

@@ -159,11 +159,14 @@ class VehicleSigning:
     def save(self, force: bool = False) -> None:
         """Write our latest time stamp (write, then rename) if ``SAVE_S`` passed, or ``force``."""
         now = time.monotonic()
-        path = self.timestamp_path
-        if path is None or self.state is None or (not force and now - self._saved_at < SAVE_S):
+        if self.state is None or (not force and now - self._saved_at < SAVE_S):
             return
         self._saved_at = now
+        stamp = self.state.sync()  # also when not kept: what we send follows the clock
+        path = self.timestamp_path
+        if path is None:
+            return
         try:
-            write_json(path, self.state.sync())
+            write_json(path, stamp)
         except OSError as exc:
             self.say(f"signing: cannot save the time stamp to {path}: {exc}")

@@ -5,10 +5,11 @@ from __future__ import annotations
 import math
 import signal
 from collections.abc import Callable
+from typing import Any
 
 import click
 
-__all__ = ["SEED", "SPEED", "HomeType", "install_signal_stop", "run_cli"]
+__all__ = ["SEED", "SPEED", "HomeType", "install_signal_stop", "law_options", "run_cli"]
 
 
 def run_cli(
@@ -101,3 +102,44 @@ class HomeType(click.ParamType):
 SPEED = _Speed()
 #: a random seed: numpy takes any whole number >= 0 (a negative one is a usage error)
 SEED = click.IntRange(min=0)
+
+
+def _law_form(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+    """A law name checked for its form only (``mavcontract.lawspec``): nothing is
+    imported here; the process that flies it imports it and says if that fails."""
+    from mavcontract import lawspec
+
+    if value is None:
+        return None
+    why = lawspec.form_error(value, variant_allowed=param.name == "law")
+    if why:
+        raise click.BadParameter(why)
+    return value.lower() if value.lower() in lawspec.VARIANTS else value
+
+
+def law_options(default: str = "switched") -> Callable[[Any], Any]:
+    """``--law``, ``--euler-law`` and ``--geometric-law`` for every command that flies
+    (or starts something that flies): a variant or a law of one's own."""
+    from mavcontract import lawspec
+
+    def decorate(f: Any) -> Any:
+        for side in ("geometric", "euler"):
+            f = click.option(
+                f"--{side}-law",
+                default=None,
+                callback=_law_form,
+                metavar="MODULE:CLASS",
+                help=f"Fly the {side} side of the switched pair with this law.",
+            )(f)
+        return click.option(
+            "--law",
+            default=default,
+            show_default=True,
+            callback=_law_form,
+            metavar="|".join(lawspec.VARIANTS) + "|MODULE:CLASS",
+            help="euler | geometric (fixed laws), switched (dual threshold), proactive | "
+            "attitude (single threshold, Sec. 4.3), or a law of your own flown alone: "
+            f"package.module:Class or an installed {lawspec.ENTRY_POINT_GROUP} entry point.",
+        )(f)
+
+    return decorate

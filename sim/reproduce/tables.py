@@ -22,7 +22,7 @@ import pandas as pd
 
 from sim.reproduce.campaign import FlightSpec, expand
 
-__all__ = ["CAMPAIGNS", "P_TH_SWEEP", "summarise"]
+__all__ = ["CAMPAIGNS", "LAW_CAMPAIGNS", "P_TH_SWEEP", "summarise"]
 
 P_TH_SWEEP = tuple(round(0.40 + 0.05 * i, 2) for i in range(9))
 TABLE8_TRAJECTORIES = ("T1", "T2", "T3", "T4", "T1F", "T3F")
@@ -41,9 +41,14 @@ def table6(seeds: int, preset: str, estimator: str) -> list[FlightSpec]:
 
 
 def table8(
-    seeds: int, preset: str, estimator: str, trajectories: tuple[str, ...] = TABLE8_TRAJECTORIES
+    seeds: int,
+    preset: str,
+    estimator: str,
+    trajectories: tuple[str, ...] = TABLE8_TRAJECTORIES,
+    laws: tuple[str, ...] = TABLE8_LAWS,
 ) -> list[FlightSpec]:
-    return expand("table8", trajectories, TABLE8_LAWS, seeds, preset=preset, estimator=estimator)
+    """Every path by every law; ``laws`` may name a user's law (``module:Class``)."""
+    return expand("table8", trajectories, laws, seeds, preset=preset, estimator=estimator)
 
 
 def table9(seeds: int, preset: str, estimator: str) -> list[FlightSpec]:
@@ -58,11 +63,28 @@ def table9(seeds: int, preset: str, estimator: str) -> list[FlightSpec]:
     )
 
 
-CAMPAIGNS: dict[str, Callable[[int, str, str], list[FlightSpec]]] = {
+ATREST_TRAJECTORIES = ("T2", "T4")
+
+
+def atrest(
+    seeds: int, preset: str, estimator: str, laws: tuple[str, ...] = TABLE8_LAWS
+) -> list[FlightSpec]:
+    """T2 and T4 by the three laws, started at rest at the path's first point (the paper
+    does not say how its flights start; ours otherwise start on the path at its speed)."""
+    return expand("atrest", ATREST_TRAJECTORIES, laws, seeds, preset=preset,
+                  estimator=estimator, at_rest=True)  # fmt: skip
+
+
+CAMPAIGNS: dict[str, Callable[..., list[FlightSpec]]] = {
     "table6": table6,
     "table8": table8,
     "table9": table9,
+    "atrest": atrest,
 }
+
+
+#: the campaigns whose laws ``--law`` may choose (the others compare switching rules)
+LAW_CAMPAIGNS = ("table8", "atrest", "sweep")
 
 
 def _mean_std(g: pd.core.groupby.DataFrameGroupBy, column: str) -> pd.DataFrame:
@@ -71,7 +93,13 @@ def _mean_std(g: pd.core.groupby.DataFrameGroupBy, column: str) -> pd.DataFrame:
 
 def summarise(table: str, rows: pd.DataFrame) -> pd.DataFrame:
     """The summary of one table's rows (one line per group)."""
-    if table == "table8":
+    if table in ("sweep", "sensitivity"):
+        from sim.reproduce import sweep
+
+        return (
+            sweep.summarise_sweep(rows) if table == "sweep" else sweep.summarise_sensitivity(rows)
+        )
+    if table in ("table8", "atrest"):
         g = rows.groupby(["preset", "trajectory", "law"], sort=False)
         parts = [_mean_std(g, c) for c in ("rmse_m", "energy_kj", "cpu_ms", "switches")]
         out = pd.concat([*parts, g["hover_floor_kj"].mean(), g.size().rename("flights")], axis=1)
@@ -84,6 +112,7 @@ def summarise(table: str, rows: pd.DataFrame) -> pd.DataFrame:
             {
                 "false_per_min": g["false_switches"].sum() / (g["duration_s"].sum() / 60.0),
                 "delay_ms": g["delay_ms"].mean(),
+                "delay_ms_std": g["delay_ms"].std(),
                 "missed": g["missed"].sum(),
                 "switches_up": g["switches_up"].mean(),
                 "flights": g.size(),
@@ -103,10 +132,15 @@ def summarise(table: str, rows: pd.DataFrame) -> pd.DataFrame:
                 "switches_mean": g["switches"].mean(),
                 "switches_std": g["switches"].std(),
                 "delay_ms": g["delay_ms"].mean(),
+                "delay_ms_std": g["delay_ms"].std(),
                 "lead_warning_to_switch_ms": g["lead_warning_to_switch_ms"].mean(),
+                "lead_warning_to_switch_ms_std": g["lead_warning_to_switch_ms"].std(),
                 "lead_warning_to_critical_ms": g["lead_warning_to_critical_ms"].mean(),
+                "lead_warning_to_critical_ms_std": g["lead_warning_to_critical_ms"].std(),
                 "max_height_error_m": g["max_height_error_m"].mean(),
+                "max_height_error_m_std": g["max_height_error_m"].std(),
                 "rmse_m": g["rmse_m"].mean(),
+                "rmse_m_std": g["rmse_m"].std(),
                 "missed": g["missed"].sum(),
                 "flights": g.size(),
             }

@@ -114,6 +114,7 @@ class AutopilotOptions:
     log_path: Path | None = None
     state_dir: Path | None = None
     signing_key: Path | None = None  # MAVLink 2 signing on the GCS links (link/vehicle_signing)
+    signing_setup_link: str | None = None  # the only GCS link SETUP_SIGNING is taken from
     system_id: int = SYSTEM_ID  # MAV_SYS_ID: SITL instance N flies as N + 1
     custom: dict[Law, str] = field(default_factory=dict)  # sides flown by a user's law
 

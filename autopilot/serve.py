@@ -104,9 +104,11 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
     warm_up(opts.preset)
     node = AutopilotNode(opts, echo, record=opts.log_path is not None)
     ports = Ports(opts.sim, opts.gcs, opts.system_id)
-    signing = VehicleSigning(opts.signing_key, opts.state_dir, echo)
+    signing = VehicleSigning(opts.signing_key, opts.state_dir, echo, opts.signing_setup_link)
     signing.apply(ports.gcs)
-    node.gcs.setup_signing = lambda m, _peer: signing.on_setup_signing(m, ports.gcs)
+    node.gcs.setup_signing = lambda m, peer: signing.on_setup_signing(
+        m, ports.gcs, ports.gcs[peer[0]]
+    )
     echo(signing.describe())
     what = f"flying {opts.trajectory}" if opts.trajectory else (
         "waiting for a ground station (missions, modes)")  # fmt: skip

@@ -18,7 +18,6 @@ import click
 
 from gcs.commands import MODES as MODE_NAMES
 from gcs.link import LinkError, clear_mission, download_mission, target, upload_mission
-from gcs.link import connect as connect_vehicle
 from gcs.missionfile import (
     FileItem,
     MissionFile,
@@ -30,7 +29,7 @@ from gcs.missionfile import (
 )
 from gcs.params import ParamFileError, UnknownParam
 from gcs.replay import NotInLogError, ReplayError, WhatIfError
-from gcs.signing import signing
+from gcs.signing import SIGNING_KEY, connect_vehicle, signing, signing_key, signing_key_file
 from gcs.web import WebError, web_options
 from mavcontract import __version__
 from mavcontract.presets import NOISE_PRESETS, PRESETS
@@ -205,6 +204,7 @@ def sitl(
     help="Seconds the vehicle may stay silent.",
 )
 @web_options
+@SIGNING_KEY
 def fly(
     target: str, connect: str | None, speed: float, seed: int, scenario: str | None, law: str,
     euler_law: str | None, geometric_law: str | None, tlog: Path | None, as_json: bool,
@@ -253,6 +253,8 @@ def fly(
                          speed="max" if math.isinf(speed) else repr(speed),
                          gcs=[f"udpout:127.0.0.1:{port}"],
                          autopilot_args=_side_laws(euler_law, geometric_law))  # fmt: skip
+        if signing_key_file() is not None:  # the SITL signs with the key we sign with
+            cfg.autopilot_args += ["--signing-key", str(signing_key_file())]
         sitl_run = Sitl(cfg)
         sitl_run.start()
         url = f"udpin:127.0.0.1:{port}"
@@ -260,7 +262,8 @@ def fly(
     try:
         summary = fly_mission(url, plan, tlog, timeout, say,
                               STARTUP_S if sitl_run is not None else 0.0,
-                              [view.feed] if view is not None else [])  # fmt: skip
+                              [view.feed] if view is not None else [],
+                              signing_key())  # fmt: skip
     except BaseException:
         if view is not None:
             view.stop()
@@ -402,6 +405,7 @@ def mission_show(file: Path) -> None:
 @click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def mission_upload(file: Path, connect: str, timeout: float) -> None:
     """Upload a mission FILE to the vehicle (the file is checked before anything is sent)."""
     m = read(file)
@@ -420,6 +424,7 @@ def mission_upload(file: Path, connect: str, timeout: float) -> None:
 @click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def mission_download(file: Path, connect: str, timeout: float) -> None:
     """Download the vehicle's mission into FILE."""
     conn = connect_vehicle(connect, timeout)
@@ -436,6 +441,7 @@ def mission_download(file: Path, connect: str, timeout: float) -> None:
 @mission.command("clear")
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def mission_clear(connect: str, timeout: float) -> None:
     """Clear the vehicle's mission."""
     conn = connect_vehicle(connect, timeout)
@@ -460,6 +466,7 @@ def _param_count(done: int, count: int) -> None:
 @param.command("list")
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def param_list(connect: str, timeout: float) -> None:
     """Print every parameter: NAME VALUE TYPE (the whole list, each index once).
 
@@ -482,6 +489,7 @@ def param_list(connect: str, timeout: float) -> None:
 @click.argument("name")
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def param_get(name: str, connect: str, timeout: float) -> None:
     """Print the value of parameter NAME.
 
@@ -504,6 +512,7 @@ def param_get(name: str, connect: str, timeout: float) -> None:
 @click.argument("value")
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def param_set(name: str, value: str, connect: str, timeout: float) -> None:
     """Set parameter NAME to VALUE; exit 1 if the vehicle refuses it (out of range).
 
@@ -531,6 +540,7 @@ def param_set(name: str, value: str, connect: str, timeout: float) -> None:
 @click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def param_save(file: Path, connect: str, timeout: float) -> None:
     """Save every parameter to FILE (QGroundControl .params format).
 
@@ -554,6 +564,7 @@ def param_save(file: Path, connect: str, timeout: float) -> None:
 @click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def param_load(file: Path, connect: str, timeout: float) -> None:
     """Set the parameters in FILE (QGC .params, or MAVProxy NAME VALUE lines).
 
@@ -602,6 +613,7 @@ def _vehicle_command(connect: str, timeout: float, what: str, run: Any) -> None:
 @cli.command()
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def arm(connect: str, timeout: float) -> None:
     """Arm the vehicle (it refuses until its estimator is aligned).
 
@@ -618,6 +630,7 @@ def arm(connect: str, timeout: float) -> None:
 @click.option("--force", is_flag=True, help="Disarm even in flight (the vehicle falls).")
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def disarm(force: bool, connect: str, timeout: float) -> None:
     """Disarm the vehicle (on the ground; --force anywhere).
 
@@ -634,6 +647,7 @@ def disarm(force: bool, connect: str, timeout: float) -> None:
 @click.argument("alt", type=click.FloatRange(min=0.0, min_open=True), required=False)
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def takeoff(alt: float | None, connect: str, timeout: float) -> None:
     """Take off to ALT metres above home (default: the vehicle's MIS_TAKEOFF_ALT).
 
@@ -658,6 +672,7 @@ def takeoff(alt: float | None, connect: str, timeout: float) -> None:
 @cli.command()
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def land(connect: str, timeout: float) -> None:
     """Land where the vehicle is.
 
@@ -673,6 +688,7 @@ def land(connect: str, timeout: float) -> None:
 @cli.command()
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def rtl(connect: str, timeout: float) -> None:
     """Return to launch (and land there).
 
@@ -696,6 +712,7 @@ def rtl(connect: str, timeout: float) -> None:
 @click.argument("name", metavar="NAME", type=click.Choice(list(MODE_NAMES), case_sensitive=False))
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def mode(name: str, connect: str, timeout: float) -> None:
     from gcs import commands
 
@@ -710,6 +727,7 @@ def mode(name: str, connect: str, timeout: float) -> None:
               help="Plain lines, a status line a second (automatic off a terminal).")  # fmt: skip
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 @web_options
 def watch(
     duration: float | None, plain: bool, connect: str, timeout: float, web: bool, web_port: int
@@ -753,6 +771,7 @@ def log() -> None:
               help="Stop after this many seconds (default: until Ctrl-C).")  # fmt: skip
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def log_record(file: Path, duration: float | None, connect: str, timeout: float) -> None:
     """Record a tlog FILE of every message the link carries (mavlogdump.py reads it).
 

@@ -13,13 +13,25 @@ os.environ.setdefault("MAVLINK20", "1")
 
 import pytest  # noqa: E402
 from click.testing import CliRunner  # noqa: E402
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 from autopilot.cli import main as autopilot_main  # noqa: E402
-from autopilot.link.vehicle_signing import VehicleSigning  # noqa: E402
+from autopilot.link.vehicle_signing import (  # noqa: E402
+    MAX_TIMESTAMP,
+    VehicleSigning,
+    read_timestamp,
+)
 from gcs.cli import cli as gcs_cli  # noqa: E402
 from gcs.sitl import Sitl, SitlConfig  # noqa: E402
-from mavcontract.signing import TICKS_PER_S, SigningError, now_timestamp, read_key  # noqa: E402
+from mavcontract.signing import (  # noqa: E402
+    TICKS_PER_S,
+    SigningError,
+    now_timestamp,
+    read_key,
+    write_key,
+)
 
 M = mavutil.mavlink
 
@@ -61,8 +73,9 @@ def test_signing_setup_then_only_signed_fresh_frames_are_answered(
     made = CliRunner().invoke(gcs_cli, ["signing", "keygen", str(key_file)])
     assert made.exit_code == 0, made.output
     key = read_key(key_file)
-    cfg = SitlConfig(fly="none", speed="1", gcs=[f"udpout:127.0.0.1:{udp_port}"],
-                     autopilot_args=["--state-dir", str(state)])  # fmt: skip
+    link = f"udpout:127.0.0.1:{udp_port}"
+    args = ["--state-dir", str(state), "--signing-setup-link", link]
+    cfg = SitlConfig(fly="none", speed="1", gcs=[link], autopilot_args=args)
     raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     raw.bind(("127.0.0.1", 0))
     raw.settimeout(0.2)
@@ -137,26 +150,36 @@ def test_a_bad_key_file_is_a_usage_error(tmp_path: Path, capsys: pytest.CaptureF
 
 
 def test_signing_key_file_then_turned_off_by_a_signed_zero_key(tmp_path: Path) -> None:
-    """In process (a real GcsLink on UDP): --signing-key's path, and SETUP_SIGNING off."""
-    from autopilot.link.gcs import GcsLink
-    from autopilot.parameters import ParameterStore
+    """In process (the node and ports of autopilot serve, on UDP): --signing-key's path,
+    and SETUP_SIGNING off."""
+    from autopilot.node import AutopilotNode, AutopilotOptions
+    from autopilot.serve import Ports
     from autopilot.supervisor import Variant
-    from mavcontract.presets import Home, get_preset
-    from mavcontract.signing import write_key
+    from mavcontract.presets import get_preset
 
     key = write_key(tmp_path / "k.key")
-    signing = VehicleSigning(tmp_path / "k.key", None)
-    link = GcsLink(["udpin:127.0.0.1:0"], ParameterStore(get_preset("paper"), Variant.DUAL),
-                   Home(), signing=signing)  # fmt: skip
+    signing = VehicleSigning(tmp_path / "k.key", None, setup_link="udpin:127.0.0.1:0")
+    opts = AutopilotOptions(get_preset("paper"), Variant.DUAL, None, gcs=["udpin:127.0.0.1:0"])
+    node = AutopilotNode(opts, echo=lambda _text: None)
+    ports = Ports(None, opts.gcs)
+    signing.apply(ports.gcs)
+    node.gcs.setup_signing = lambda m, peer: signing.on_setup_signing(
+        m, ports.gcs, ports.gcs[peer[0]]
+    )
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.settimeout(0.05)
-    to = link.endpoints[0].local_address
+    to = ports.gcs[0].local_address
+
+    def poll() -> None:  # one pass of the serve loop
+        for link, sender, msgs in ports.wait(0.05):
+            for m in msgs:
+                ports.send(node.on_gcs(m, (link, sender), time.monotonic()), (link, sender))
 
     def answered(frame: bytes, index: int) -> bool:
         sock.sendto(frame, to)
         for _ in range(10):
-            link.poll()
+            poll()
             try:
                 data = sock.recvfrom(65535)[0]
             except TimeoutError:
@@ -173,10 +196,41 @@ def test_signing_key_file_then_turned_off_by_a_signed_zero_key(tmp_path: Path) -
         assert not answered(_param_request(plain, 1), 1)
         off = M.MAVLink_setup_signing_message(1, 1, [0] * 32, 0)
         sock.sendto(bytes(off.pack(signer)), to)
-        link.poll()
+        poll()
         assert signing.key is None and answered(_param_request(plain, 2), 2)
     finally:
-        link.close()
+        ports.close()
         sock.close()
     stamp_file = tmp_path / "k.key.timestamp"  # no state dir: beside the key file
     assert int(stamp_file.read_text()) > now_timestamp() - 60 * TICKS_PER_S
+
+
+@settings(max_examples=150, deadline=None)
+@given(raw=st.binary(max_size=64) | st.sampled_from([b"1e400", b"-5", b"true", b"1.5", b"[1]",
+                                                     b"281474976710656", b'"12"']))  # fmt: skip
+def test_any_time_stamp_file_gives_a_time_stamp_or_zero_with_one_line(
+    tmp_path_factory: pytest.TempPathFactory, raw: bytes
+) -> None:
+    path = tmp_path_factory.mktemp("state") / "signing_timestamp"
+    path.write_bytes(raw)
+    stamp, note = read_timestamp(path)
+    assert 0 <= stamp <= MAX_TIMESTAMP
+    if note is None:  # taken: exactly the integer written there
+        assert stamp == int(raw.decode()) and path.read_bytes() == raw
+    else:  # set aside, kept as it was
+        assert stamp == 0 and "\n" not in note and "signing_timestamp" in note
+        assert path.with_name("signing_timestamp.corrupt").read_bytes() == raw
+
+
+def test_the_time_stamp_file_written_is_read_back(tmp_path: Path) -> None:
+    """What the vehicle saves is what it starts from (the later of it and the clock)."""
+    state = tmp_path / "state"
+    ahead = now_timestamp() + 3600 * TICKS_PER_S  # an hour ahead of the clock
+    write_key(tmp_path / "k.key")
+    (state).mkdir()
+    (state / "signing_timestamp").write_text(f"{ahead}\n")
+    first = VehicleSigning(tmp_path / "k.key", state)
+    first.apply([])
+    assert first.state is not None and first.state.timestamp >= ahead
+    first.save(force=True)
+    assert read_timestamp(state / "signing_timestamp") == (first.state.timestamp, None)

@@ -237,10 +237,6 @@ def _battery_phase(g: Ground, state: Path, sent: list[Any]) -> None:
         assert [[getattr(m, k) for k in keys] for m in back] == [
             [getattr(m, k) for k in keys] for m in sent
         ]
-        # its 5 m items would be outside the 3 m fence set below, which the pre-arm
-        # mission check refuses (items inside the geofence): clear it first
-        g.conn.mav.mission_clear_all_send(1, 1)
-        assert download_mission(g.conn) == []
         g.until(g.prearm_ok, 30, "pre-arm checks to pass")
         battery = g.conn.recv_match(type="BATTERY_STATUS", blocking=True, timeout=5)
         assert battery is not None and 90 <= battery.battery_remaining <= 100

@@ -14,8 +14,16 @@ from pathlib import Path
 import click
 
 from mavcontract import __version__
+from mavcontract.instances import GCS_PORT, api_port, sim_port, system_id
 from mavcontract.presets import NOISE_PRESETS, PRESETS, Home, get_preset, spec_of
-from mavcontract.process import SPEED, HomeType, install_signal_stop, run_cli
+from mavcontract.process import (
+    INSTANCE,
+    SPEED,
+    HomeType,
+    install_signal_stop,
+    run_cli,
+    say_if_compiling,
+)
 from mavcontract.streams import Variant
 from mavcontract.trajectory import TRAJECTORIES
 from mavcontract.udp import parse_url
@@ -55,19 +63,26 @@ def presets(preset: str) -> None:
 
 @cli.command()
 @click.option(
+    "--instance",
+    type=INSTANCE,
+    default=0,
+    show_default=True,
+    help="SITL instance N (PX4's numbering): MAV_SYS_ID N+1, vehicle on UDP 4560+N, "
+    "ground links to 14550 and 14540+N.",
+)
+@click.option(
     "--sim",
     "sim_url",
-    default="udpout:127.0.0.1:4560",
-    show_default=True,
-    help="Link to the simulated vehicle.",
+    default=None,
+    help="Link to the simulated vehicle [default: udpout:127.0.0.1:4560+N].",
 )
 @click.option(
     "--gcs",
     "gcs_urls",
     multiple=True,
-    default=["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540"],
-    show_default=True,
-    help="Ground-station links (repeat for several).",
+    default=None,
+    help="Ground-station links (repeat for several) [default: udpout:127.0.0.1:14550 "
+    "and udpout:127.0.0.1:14540+N].",
 )
 @click.option("--no-gcs", is_flag=True, help="No ground-station links (tests).")
 @click.option(
@@ -118,8 +133,8 @@ def presets(preset: str) -> None:
     help="Write the flight log (.npz) at exit.",
 )
 def serve(
-    sim_url: str, gcs_urls: tuple[str, ...], no_gcs: bool, state_dir: Path | None,
-    signing_key: Path | None, trajectory: str, law: str,
+    instance: int, sim_url: str | None, gcs_urls: tuple[str, ...], no_gcs: bool,
+    state_dir: Path | None, signing_key: Path | None, trajectory: str, law: str,
     preset: str, noise: str, speed: float, home: tuple[float, float, float] | None,
     log_path: Path | None,
 ) -> None:  # fmt: skip
@@ -128,7 +143,11 @@ def serve(
     \b
     Example:
       autopilot serve --fly T2 --law switched
+      autopilot serve --instance 1    # a second vehicle: system id 2, UDP 4561, 14541
     """
+    sim_url = sim_url or f"udpout:127.0.0.1:{sim_port(instance)}"
+    gcs_urls = gcs_urls or (f"udpout:127.0.0.1:{GCS_PORT}",
+                            f"udpout:127.0.0.1:{api_port(instance)}")  # fmt: skip
     from autopilot.serve import AutopilotOptions, serve_autopilot
 
     for url, hint in [(sim_url, "--sim")] + [(u, "--gcs") for u in gcs_urls]:
@@ -148,7 +167,10 @@ def serve(
         sim=sim_url, gcs=[] if no_gcs else list(gcs_urls),
         home=Home(*home) if home else Home(), noise=noise,
         speed=speed, log_path=log_path, state_dir=state_dir, signing_key=signing_key,
+        system_id=system_id(instance),
     )  # fmt: skip
+    say_if_compiling(lambda text: click.echo(f"autopilot: {text}", err=False),
+                     Path(__file__).resolve().parent)  # fmt: skip
     raise SystemExit(serve_autopilot(opts, install_signal_stop()))
 
 

@@ -84,6 +84,7 @@ class AutopilotOptions:
     log_path: Path | None = None
     state_dir: Path | None = None
     signing_key: Path | None = None  # MAVLink 2 signing on the GCS links (link/vehicle_signing)
+    system_id: int = SYSTEM_ID  # MAV_SYS_ID: SITL instance N flies as N + 1
 
 
 class FlightLog:
@@ -256,7 +257,7 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
     traj = make_trajectory(opts.trajectory) if opts.trajectory else None
     warm_up(preset)
     ap = Autopilot(preset, opts.variant, traj, NOISE_PRESETS[opts.noise], auto_arm=traj is not None)
-    sim = Endpoint(opts.sim, SYSTEM_ID, COMPONENT_ID)
+    sim = Endpoint(opts.sim, opts.system_id, COMPONENT_ID)
     answer = HilAnswerer(ap, opts.home, sim.mav)
     params_path = opts.state_dir / "params.json" if opts.state_dir else None
     store = ParameterStore(preset, opts.variant, params_path)
@@ -266,7 +267,8 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
     mission_version = -1
     signing = VehicleSigning(opts.signing_key, opts.state_dir, _say)
     mission_path = opts.state_dir / "mission.json" if opts.state_dir else None
-    gcs = GcsLink(opts.gcs, store, opts.home, SYSTEM_ID, COMPONENT_ID, signing, mission_path)
+    gcs = GcsLink(opts.gcs, store, opts.home, opts.system_id, COMPONENT_ID, signing,
+                  mission_path)  # fmt: skip
     _say(signing.describe())
     log = FlightLog()
     guard = SafetyGuard(store)

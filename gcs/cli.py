@@ -9,29 +9,100 @@ and ``log record`` drive and follow any vehicle.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import click
 
-from gcs.commands import MODES as MODE_NAMES
-from gcs.link import LinkError, clear_mission, download_mission, target, upload_mission
-from gcs.link import connect as connect_vehicle
-from gcs.missionfile import FileItem, MissionFile, MissionFileError, make_mission, read, write
-from gcs.params import ParamFileError, UnknownParam
-from gcs.replay import NotInLogError, ReplayError, WhatIfError
-from gcs.signing import signing
-from mavcontract import __version__
-from mavcontract.presets import NOISE_PRESETS, PRESETS
-from mavcontract.process import SPEED, HomeType, run_cli
+from mavcontract.modes import MODES as PX4_MODES
+from mavcontract.process import INSTANCE, SPEED, HomeType, LazyChoice, lazy, run_cli
 from mavcontract.streams import Variant
-from mavcontract.trajectory import TRAJECTORIES, make_trajectory
+
+# What a command needs is imported when it runs: `gcs --help` loads neither
+# pymavlink nor numpy (a start-up of about 0.1 s instead of 1.5 s).
+clear_mission = lazy("gcs.link", "clear_mission")
+connect_vehicle = lazy("gcs.link", "connect")
+download_mission = lazy("gcs.link", "download_mission")
+target = lazy("gcs.link", "target")
+upload_mission = lazy("gcs.link", "upload_mission")
+FileItem = lazy("gcs.missionfile", "FileItem")
+MissionFile = lazy("gcs.missionfile", "MissionFile")
+make_mission = lazy("gcs.missionfile", "make_mission")
+read = lazy("gcs.missionfile", "read")
+write = lazy("gcs.missionfile", "write")
+make_trajectory = lazy("mavcontract.trajectory", "make_trajectory")
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(__version__, prog_name="gcs")
+def _trajectories() -> list[str]:
+    from mavcontract.trajectory import TRAJECTORIES
+
+    return list(TRAJECTORIES)
+
+
+def _presets() -> list[str]:
+    from mavcontract.presets import PRESETS
+
+    return list(PRESETS)
+
+
+def _noise_presets() -> list[str]:
+    from mavcontract.presets import NOISE_PRESETS
+
+    return list(NOISE_PRESETS)
+
+
+def _link_error(text: str) -> Exception:
+    from gcs.link import LinkError
+
+    return LinkError(text)
+
+
+TRAJECTORY_OR_NONE = LazyChoice(lambda: [*_trajectories(), "none"], case_sensitive=False)
+SCENARIO = LazyChoice(lambda: ["calm", *_trajectories()], case_sensitive=False)
+PRESET = LazyChoice(_presets)
+NOISE = LazyChoice(_noise_presets)
+#: the AUTO modes ``gcs mode`` switches to (gcs.commands.MODES: PX4's, HOLD for LOITER)
+MODE_NAMES = [*(n for n in PX4_MODES if n != "READY"), "HOLD"]
+
+
+class _Group(click.Group):
+    """The ``gcs`` group; ``signing`` is imported when used (gcs.signing loads pymavlink),
+    and listed in ``gcs --help`` by its one-line help."""
+
+    LAZY: dict[str, tuple[str, str]] = {
+        "signing": ("gcs.signing", "MAVLink 2 signing keys: make one, install it on the vehicle.")
+    }
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted({*super().list_commands(ctx), *self.LAZY})
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name in self.LAZY and name not in self.commands:
+            import importlib
+
+            self.add_command(getattr(importlib.import_module(self.LAZY[name][0]), name))
+        return super().get_command(ctx, name)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        names = self.list_commands(ctx)
+        limit = formatter.width - 6 - max(len(n) for n in names)
+        rows = []
+        for name in names:
+            if name in self.LAZY and name not in self.commands:
+                text = self.LAZY[name][1]
+                rows.append((name, text if len(text) <= limit else text[: limit - 3] + "..."))
+            elif (cmd := self.get_command(ctx, name)) is not None and not cmd.hidden:
+                rows.append((name, cmd.get_short_help_str(limit)))
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="dualswitch-autopilot", prog_name="gcs")
 def cli() -> None:
     """Ground station for the virtual autopilot."""
 
@@ -39,7 +110,7 @@ def cli() -> None:
 @cli.command()
 def trajectories() -> None:
     """List the paper's trajectories and our variants, with durations."""
-    for name in TRAJECTORIES:
+    for name in _trajectories():
         tr = make_trajectory(name)
         click.echo(f"{name:<6} {tr.duration_s:6.2f} s  {tr.description}")
 
@@ -47,7 +118,7 @@ def trajectories() -> None:
 @cli.command()
 @click.option(
     "--fly",
-    type=click.Choice([*TRAJECTORIES, "none"], case_sensitive=False),
+    type=TRAJECTORY_OR_NONE,
     default="T2",
     show_default=True,
     help="Reference the autopilot flies once aligned; 'none': the vehicle waits on the "
@@ -56,10 +127,10 @@ def trajectories() -> None:
 @click.option(
     "--law", type=click.Choice([v.value for v in Variant]), default="switched", show_default=True
 )
-@click.option("--preset", type=click.Choice(list(PRESETS)), default="paper", show_default=True)
+@click.option("--preset", type=PRESET, default="paper", show_default=True)
 @click.option(
     "--scenario",
-    type=click.Choice(["calm", *TRAJECTORIES], case_sensitive=False),
+    type=SCENARIO,
     default=None,
     help="Disturbances (default: the reference's own; T3 adds the gust).",
 )
@@ -67,14 +138,16 @@ def trajectories() -> None:
 @click.option(
     "--speed", type=SPEED, default="1", show_default=True, help="N times real time, or 'max'."
 )
-@click.option("--noise", type=click.Choice(list(NOISE_PRESETS)), default="mems", show_default=True)
+@click.option("--noise", type=NOISE, default="mems", show_default=True)
 @click.option("--home", type=HomeType(), default=None, help="Home LAT,LON,ALT (default PX4's).")
+@click.option("--instance", type=INSTANCE, default=0, show_default=True,
+              help="SITL instance N (PX4's numbering): system id N+1, vehicle on UDP "
+              "4560+N, ground links to 14550 and 14540+N.")  # fmt: skip
 @click.option(
     "--sim-port",
     type=click.IntRange(0, 65535),
-    default=4560,
-    show_default=True,
-    help="UDP port of the vehicle (PX4's simulator port; 0 = any free one).",
+    default=None,
+    help="UDP port of the vehicle [default: 4560+N, PX4's simulator port; 0 = a free one].",
 )
 @click.option(
     "--duration",
@@ -88,61 +161,64 @@ def trajectories() -> None:
 @click.option("--no-tlog", is_flag=True, help="Record no tlog.")
 def sitl(
     fly: str, law: str, preset: str, scenario: str | None, seed: int, speed: float, noise: str,
-    home: tuple[float, float, float] | None, sim_port: int, duration: float | None,
-    tlog: Path | None, no_tlog: bool,
+    home: tuple[float, float, float] | None, instance: int, sim_port: int | None,
+    duration: float | None, tlog: Path | None, no_tlog: bool,
 ) -> None:  # fmt: skip
     """Start the SITL: the vehicle and the autopilot, lockstep over UDP MAVLink.
 
     Streams both processes' status lines (switch events included) and stops
-    both on Ctrl-C or when either exits. Records what the autopilot sends to
-    ground stations as a tlog (a third GCS endpoint of its own), unless --no-tlog.
+    both on Ctrl-C or when either exits; if one dies (or the autopilot ends
+    first) it says which, with its exit code, and exits 1. Records what the
+    autopilot sends to ground stations as a tlog (a third GCS endpoint of its
+    own), unless --no-tlog.
 
     \b
     Examples:
       gcs sitl                        # T2, real time: connect a ground station
       gcs sitl --fly T3 --speed max   # the gust scenario, as fast as it goes
+      gcs sitl --instance 1           # a second vehicle beside the first (QGC shows both)
     """
     import datetime
 
-    from gcs.sitl import Sitl, SitlConfig
+    from gcs.sitl import ROLES, Sitl, SitlConfig
     from gcs.tlog import TlogRecorder
+    from mavcontract.instances import GCS_PORT, api_port
+    from mavcontract.instances import sim_port as instance_port
+    from mavcontract.udp import check_free
 
     cfg = SitlConfig(
         fly=fly if fly.lower() == "none" else fly.upper(), law=law, preset=preset,
         scenario=scenario.upper() if scenario else None,
         seed=seed, speed="max" if math.isinf(speed) else repr(speed), noise=noise,
-        sim_port=sim_port, duration_s=duration, home=",".join(map(repr, home)) if home else None,
+        instance=instance, sim_port=instance_port(instance) if sim_port is None else sim_port,
+        duration_s=duration, home=",".join(map(repr, home)) if home else None,
     )  # fmt: skip
+    if cfg.sim_port:
+        check_free(cfg.sim_port)  # PortInUse: one line, exit 2, before anything starts
     recorder = None
     if not no_tlog:
         stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
         recorder = TlogRecorder(tlog or Path("logs") / f"{stamp}-sitl-{cfg.fly}.tlog").start()
-        cfg.gcs = [*cfg.gcs, f"udpout:127.0.0.1:{recorder.port}"]
+        cfg.gcs = [*cfg.gcs_links, f"udpout:127.0.0.1:{recorder.port}"]
         click.echo(f"gcs: recording the telemetry to {recorder.path}")
     sitl_run = Sitl(cfg)
-    try:
-        sitl_run.start()
-    except (RuntimeError, TimeoutError) as exc:
-        sitl_run.stop()
-        if recorder is not None:
-            recorder.stop()
-        click.echo(f"gcs: error: {exc}", err=True)
-        click.echo(sitl_run.text("sim"), err=True)
-        raise SystemExit(1) from None
-    click.echo(f"gcs: SITL up: vehicle on udp 127.0.0.1:{sitl_run.sim_port}")
-    click.echo("gcs: QGroundControl: the autopilot sends to UDP 127.0.0.1:14550 (QGC's default)")
-    click.echo("gcs: MAVSDK: connect with udpin://0.0.0.0:14540")
     code = 0
     try:
-        while not sitl_run.dead():
-            for _name, line in sitl_run.lines(timeout_s=0.5):
-                click.echo(line)
-        for _name, line in sitl_run.lines(timeout_s=0.2):  # what is left in the pipes
+        sitl_run.start()
+        click.echo(f"gcs: SITL instance {instance} (system id {sitl_run.system_id}): vehicle on "
+                   f"udp 127.0.0.1:{sitl_run.sim_port}")  # fmt: skip
+        click.echo(f"gcs: QGroundControl: the autopilot sends to UDP 127.0.0.1:{GCS_PORT} "
+                   "(QGC's default)")  # fmt: skip
+        click.echo(f"gcs: MAVSDK: connect with udpin://0.0.0.0:{api_port(instance)}")
+        for _name, line in sitl_run.lines(timeout_s=math.inf):  # until one exits
             click.echo(line)
-        for name, exit_code in sitl_run.exit_codes().items():
-            if exit_code not in (0, None):
-                click.echo(f"gcs: the {name} process died (exit code {exit_code})", err=True)
-                code = 1
+        first = sitl_run.ended[0]
+        exit_code = sitl_run.procs[first].poll()
+        if first != "sim" or exit_code != 0:  # the vehicle ending its --duration is the end
+            other = "autopilot" if first == "sim" else "sim"
+            click.echo(f"gcs: {ROLES[first]} exited with code {exit_code}; stopping "
+                       f"{ROLES[other]}", err=True)  # fmt: skip
+            code = 1
     except KeyboardInterrupt:
         click.echo("gcs: stopping the SITL")
     finally:
@@ -168,7 +244,7 @@ def sitl(
 @click.option("--seed", type=int, default=0, show_default=True, help="SITL sensor-noise seed.")
 @click.option(
     "--scenario",
-    type=click.Choice(["calm", *TRAJECTORIES], case_sensitive=False),
+    type=SCENARIO,
     default=None,
     help="SITL disturbances (default: the trajectory's, e.g. T3's gust).",
 )
@@ -189,31 +265,40 @@ def sitl(
     show_default=True,
     help="Seconds the vehicle may stay silent.",
 )
+@click.option("--instance", type=INSTANCE, default=None,
+              help="Start the SITL as instance N (PX4's numbering): system id N+1, vehicle on "
+              "UDP 4560+N, gcs fly on 14540+N [default: free ports, system id 1].")  # fmt: skip
+@click.option("--sim-port", type=click.IntRange(0, 65535), default=None,
+              help="UDP port of the SITL's vehicle [default: 4560+N, or a free one].")  # fmt: skip
+@click.option("--api-port", type=click.IntRange(0, 65535), default=None,
+              help="UDP port gcs fly listens on [default: 14540+N, or a free one].")  # fmt: skip
 def fly(
     target: str, connect: str | None, speed: float, seed: int, scenario: str | None, law: str,
-    tlog: Path | None, as_json: bool, timeout: float,
+    tlog: Path | None, as_json: bool, timeout: float, instance: int | None,
+    sim_port: int | None, api_port: int | None,
 ) -> None:  # fmt: skip
     """Fly TARGET (T1-T4, BRAKE, T1F... or a mission file): upload, arm, fly, land, disarm.
 
     Streams the mission progress and every switch event (on stderr with
     --json); records a tlog; ends with a summary (duration, items, switches,
     max altitude, RMSE against the reference, rotor energy); exits 0 only if
-    the whole mission was flown.
+    the whole mission was flown. If a SITL process it started dies, it says
+    which (with its exit code), stops the other and exits 1.
 
     \b
     Examples:
       gcs fly T3                       # SITL at max speed, T3's gust on
       gcs fly mission_files/T4.waypoints --speed 1
       gcs fly T2 --connect udpin:0.0.0.0:14550
+      gcs fly T1 --instance 1          # beside another SITL (instance 0)
     """
     import datetime
     import json
 
     from gcs.fly import fly_mission
-    from gcs.sitl import Sitl, SitlConfig
 
     name = target.upper()
-    if name in TRAJECTORIES:
+    if name in _trajectories():
         plan = make_mission(name)
     else:
         plan = read(Path(target))  # MissionFileError -> exit 2 before anything starts
@@ -222,24 +307,14 @@ def fly(
     tlog = tlog or Path("logs") / f"{stamp}-{name}.tlog"
     # with --json the JSON is all of stdout; the live lines go to stderr
     say = (lambda text: click.echo(text, err=True)) if as_json else click.echo
-    sitl_run = None
-    url = connect
-    if url is None:
-        port = _free_udp_port()
-        scen = scenario.upper() if scenario else (name if name in TRAJECTORIES else "calm")
-        cfg = SitlConfig(fly="none", law=law, scenario=scen, seed=seed,
-                         speed="max" if math.isinf(speed) else repr(speed),
-                         gcs=[f"udpout:127.0.0.1:{port}"])  # fmt: skip
-        sitl_run = Sitl(cfg)
-        sitl_run.start()
-        url = f"udpin:127.0.0.1:{port}"
-        say(f"SITL up (scenario {scen}, seed {seed}); flying {name}")
-    try:
-        summary = fly_mission(url, plan, tlog, timeout, say,
-                              STARTUP_S if sitl_run is not None else 0.0)  # fmt: skip
-    finally:
-        if sitl_run is not None:
-            sitl_run.stop()
+    if connect is not None:
+        summary = fly_mission(connect, plan, tlog, timeout, say)
+    else:
+        scen = scenario.upper() if scenario else (name if name in _trajectories() else "calm")
+        own = _OwnSitl(instance, sim_port, api_port, fly="none", law=law, scenario=scen,
+                       seed=seed, speed="max" if math.isinf(speed) else repr(speed))  # fmt: skip
+        with own.running(say, f"scenario {scen}, seed {seed}; flying {name}"):
+            summary = fly_mission(own.url, plan, tlog, timeout, say, STARTUP_S)
     if as_json:
         click.echo(json.dumps(summary.as_dict()))
     else:
@@ -280,6 +355,8 @@ def replay(file: Path, plot: Path | None, as_json: bool, what_if: str | None) ->
 
     changes = parse_what_if(what_if) if what_if else None  # WhatIfError -> exit 2 first
     if plot is not None and not plot.resolve().parent.is_dir():
+        from gcs.replay import ReplayError
+
         raise ReplayError(f"cannot write --plot {plot}: no directory {plot.parent}")
     record = read_tlog(file)
     out, lines = replay_report(record, file, plot, changes)
@@ -295,12 +372,53 @@ def replay(file: Path, plot: Path | None, as_json: bool, what_if: str | None) ->
 STARTUP_S = 300.0
 
 
-def _free_udp_port() -> int:
-    import socket
+class _OwnSitl:
+    """The SITL a ``gcs`` command starts for itself, on ports no other one uses:
+    instance N's (4560+N, 14540+N) when given, else free ones; supervised, so
+    the death of either child ends the command at once (exit 1, naming it)."""
 
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
+    def __init__(self, instance: int | None, sim_port: int | None, api_port: int | None,
+                 **cfg: Any) -> None:  # fmt: skip
+        from gcs.sitl import SitlConfig
+        from mavcontract import instances
+        from mavcontract.udp import check_free, free_port
+
+        n = instance or 0
+        if sim_port is None:
+            sim_port = instances.sim_port(n) if instance is not None else 0
+        if api_port is None:
+            api_port = instances.api_port(n) if instance is not None else 0
+        for port in (sim_port, api_port):
+            if port:
+                check_free(port)  # PortInUse: one line, exit 2, before anything starts
+        api_port = api_port or free_port()
+        self.url = f"udpin:127.0.0.1:{api_port}"
+        self.cfg = SitlConfig(instance=n, sim_port=sim_port, gcs=[f"udpout:127.0.0.1:{api_port}"],
+                              **cfg)  # fmt: skip
+
+    @contextlib.contextmanager
+    def running(self, say: Any, what: str) -> Iterator[None]:
+        from gcs.sitl import ROLES, ChildExited, Sitl
+
+        def echo(name: str, line: str) -> None:  # a cold start compiling its kernels
+            if "compiling" in line:
+                say(line)
+
+        sitl_run = Sitl(self.cfg, echo)
+        try:
+            with sitl_run.supervise():
+                sitl_run.start()
+                say(f"SITL up (instance {self.cfg.instance}, system id {sitl_run.system_id}, "
+                    f"vehicle on udp {sitl_run.sim_port}, {what})")  # fmt: skip
+                yield
+        except ChildExited as exc:
+            other = "autopilot" if exc.name == "sim" else "sim"
+            click.echo(f"gcs: {exc}; stopping {ROLES[other]}", err=True)
+            for line in sitl_run.last_lines(exc.name):
+                click.echo(f"gcs:   {line}", err=True)
+            raise SystemExit(1) from None
+        finally:
+            sitl_run.stop()
 
 
 CONNECT = click.option(
@@ -317,7 +435,7 @@ def mission() -> None:
 
 
 @mission.command("make")
-@click.argument("name", type=click.Choice(list(TRAJECTORIES), case_sensitive=False))
+@click.argument("name", type=LazyChoice(_trajectories, case_sensitive=False))
 @click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
 @click.option(
     "--step",
@@ -528,7 +646,9 @@ def param_load(file: Path, connect: str, timeout: float) -> None:
                 set_param(conn, p, value, timeout)
                 click.echo(f"[{i}/{len(changes)}] {p.name} {format_value(p.value, p.type)} -> "
                            f"{format_value(value, p.type)}")  # fmt: skip
-            except LinkError as exc:
+            except Exception as exc:  # noqa: BLE001 - a LinkError (gcs.link): a refusal
+                if type(exc).__name__ != "LinkError":
+                    raise
                 refused.append(p.name)
                 click.echo(f"[{i}/{len(changes)}] {exc}", err=True)
     finally:
@@ -536,7 +656,7 @@ def param_load(file: Path, connect: str, timeout: float) -> None:
     click.echo(f"loaded {file}: {len(changes) - len(refused)} set, "
                f"{len(entries) - len(changes)} unchanged, {len(refused)} refused")  # fmt: skip
     if refused:
-        raise LinkError(f"the vehicle refused {', '.join(refused)}")
+        raise _link_error(f"the vehicle refused {', '.join(refused)}")
 
 
 def _vehicle_command(connect: str, timeout: float, what: str, run: Any) -> None:
@@ -547,7 +667,7 @@ def _vehicle_command(connect: str, timeout: float, what: str, run: Any) -> None:
     finally:
         conn.close()
     if not outcome.ok:
-        raise LinkError(f"{what}: {outcome.detail}")
+        raise _link_error(f"{what}: {outcome.detail}")
     click.echo(f"{what}: {outcome.ack}; {outcome.detail}")
 
 
@@ -718,7 +838,7 @@ def log_record(file: Path, duration: float | None, connect: str, timeout: float)
             if m is not None:
                 last_heard = now
             elif now - last_heard > timeout:
-                raise LinkError(f"the vehicle went silent for {timeout:g} s ({file} kept)")
+                raise _link_error(f"the vehicle went silent for {timeout:g} s ({file} kept)")
             if now >= next_report:
                 next_report = now + 5.0
                 click.echo(f"  {hook.frames} messages, {hook.bytes / 1024:.0f} KiB", err=True)
@@ -730,17 +850,21 @@ def log_record(file: Path, duration: float | None, connect: str, timeout: float)
     click.echo(f"recorded {hook.frames} messages ({hook.bytes} bytes) to {file}")
 
 
-cli.add_command(signing)
-
-
 def main(argv: list[str] | None = None) -> int:
     """Entry point: one line and exit code 2 for usage or a bad file, 1 for no vehicle."""
     return run_cli(
         cli,
         "gcs",
         argv,
-        usage_errors=(MissionFileError, ParamFileError, UnknownParam, ReplayError, WhatIfError),
-        runtime_errors=(LinkError, NotInLogError),
+        usage_errors=(
+            "gcs.missionfile:MissionFileError",
+            "gcs.params:ParamFileError",
+            "gcs.params:UnknownParam",
+            "gcs.replay:ReplayError",
+            "gcs.replay:WhatIfError",
+            "mavcontract.udp:PortInUse",
+        ),  # fmt: skip
+        runtime_errors=("gcs.link:LinkError", "gcs.replay:NotInLogError"),
     )
 
 

@@ -15,6 +15,7 @@ position and reference at ``TRACK_HZ``) and reads the switching thresholds
 from __future__ import annotations
 
 import contextlib
+import select
 import socket
 import time
 from collections.abc import Callable
@@ -139,62 +140,86 @@ def _wait_armable(conn: Any, timeout_s: float) -> None:
     raise LinkError("the vehicle never became ready to arm (estimator not aligned)")
 
 
-def _watch(conn: Any, s: FlightSummary, timeout_s: float, say: Callable[[str], None]) -> None:
-    values: dict[str, float] = {}
-    start_ms: int | None = None
-    last_ms = 0
-    next_status = 0.0
-    end = time.monotonic() + 3600.0
-    last_heard = time.monotonic()
-    kinds = ["MISSION_ITEM_REACHED", "STATUSTEXT", "NAMED_VALUE_FLOAT", "HEARTBEAT",
-             "GLOBAL_POSITION_INT", "MISSION_CURRENT"]  # fmt: skip
-    mission_complete = False  # MISSION_CURRENT said COMPLETE (a lost ITEM_REACHED is no failure)
-    while time.monotonic() < end:
-        m = conn.recv_match(type=kinds, blocking=True, timeout=1)
-        if m is None:
-            if time.monotonic() - last_heard > timeout_s:
-                raise LinkError(f"the vehicle went silent for {timeout_s:g} s")
-            continue
-        last_heard = time.monotonic()
-        kind = m.get_type()
+class _Watch:
+    """What the flight has shown so far; :meth:`on` takes each message, says what is
+    worth saying, and sets ``done`` at the landing and disarm after the mission."""
+
+    def __init__(self, s: FlightSummary, say: Callable[[str], None]) -> None:
+        self.s, self.say = s, say
+        self.values: dict[str, float] = {}
+        self.start_ms: int | None = None
+        self.last_ms = 0
+        self.next_status = 0.0
+        self.mission_complete = False  # MISSION_CURRENT said COMPLETE (a lost ITEM_REACHED is ok)
+        self.armed_seen = False
+        self.done = False
+
+    def on(self, m: Any) -> None:
+        kind, s = m.get_type(), self.s
         if kind == "GLOBAL_POSITION_INT":
-            last_ms = m.time_boot_ms
-            start_ms = start_ms if start_ms is not None else m.time_boot_ms
-            alt = m.relative_alt / 1000.0
-            s.max_alt_m = max(s.max_alt_m, alt)
-            if time.monotonic() >= next_status:
-                next_status = time.monotonic() + 1.0
-                law = law_name(values.get("law", 0.0))
-                tier = tier_name(values.get("tier", 0.0))
-                say(f"  item {len(s.reached)}/{s.nav_items}  at {m.lat * 1e-7:.6f},"
-                    f"{m.lon * 1e-7:.6f}  alt {alt:5.1f} m  law {law:<9} "
-                    f"P {values.get('P', 0.0):6.3f}  Psi {values.get('Psi', 0.0):5.2f}  "
-                    f"tier {tier}")  # fmt: skip
+            self._position(m)
         elif kind == "MISSION_CURRENT":
-            mission_complete |= m.mission_state == M.MISSION_STATE_COMPLETE
+            self.mission_complete |= m.mission_state == M.MISSION_STATE_COMPLETE
         elif kind == "NAMED_VALUE_FLOAT":
-            values[m.name] = m.value
+            self.values[m.name] = m.value
         elif kind == "MISSION_ITEM_REACHED":
             if m.seq not in s.reached:
                 s.reached.append(m.seq)
         elif kind == "STATUSTEXT":
-            text = m.text
-            if is_switch_event(text):
-                s.events.append(text)
-                s.switches += text.startswith("switch")
-                say(event_line(text))
-            elif text.startswith(("mode", "mission", "item", "speed")) or "refused" in text:
-                say(f"vehicle: {text}")
-                if "refused" in text:
-                    raise LinkError(f"the vehicle refused: {text}")
-        elif (
-            kind == "HEARTBEAT"
-            and m.get_srcComponent() == 1
-            and (s.reached or mission_complete)
-            and not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
-        ):
-            s.completed = s.last_nav in s.reached or mission_complete
+            self._text(m.text)
+        elif kind == "HEARTBEAT" and m.get_srcComponent() == 1:
+            self._heartbeat(m)
+
+    def _heartbeat(self, m: Any) -> None:
+        """Done at the disarm after the flight: the mission's end, or a failsafe's
+        landing (then not completed)."""
+        s = self.s
+        if m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED:
+            self.armed_seen = True
+        elif self.armed_seen or s.reached or self.mission_complete:
+            s.completed = s.last_nav in s.reached or self.mission_complete
             flown = s.record.duration_s()  # the reference's span, as gcs replay gives it
-            s.duration_s = flown if flown is not None else (last_ms - (start_ms or last_ms)) / 1e3
-            say("landed and disarmed")
+            span_ms = self.last_ms - (self.start_ms or self.last_ms)
+            s.duration_s = flown if flown is not None else span_ms / 1e3
+            self.say("landed and disarmed")
+            self.done = True
+
+    def _position(self, m: Any) -> None:
+        self.last_ms = m.time_boot_ms
+        self.start_ms = self.start_ms if self.start_ms is not None else m.time_boot_ms
+        alt = m.relative_alt / 1000.0
+        self.s.max_alt_m = max(self.s.max_alt_m, alt)
+        if time.monotonic() >= self.next_status:
+            self.next_status = time.monotonic() + 1.0
+            v = self.values
+            self.say(f"  item {len(self.s.reached)}/{self.s.nav_items}  at {m.lat * 1e-7:.6f},"
+                     f"{m.lon * 1e-7:.6f}  alt {alt:5.1f} m  law {law_name(v.get('law', 0.0)):<9} "
+                     f"P {v.get('P', 0.0):6.3f}  Psi {v.get('Psi', 0.0):5.2f}  "
+                     f"tier {tier_name(v.get('tier', 0.0))}")  # fmt: skip
+
+    def _text(self, text: str) -> None:
+        """Switch events into the summary; every other text (modes, items, failsafes,
+        refusals) is the vehicle speaking, shown as it comes."""
+        if is_switch_event(text):
+            self.s.events.append(text)
+            self.s.switches += text.startswith("switch")
+            self.say(event_line(text))
             return
+        self.say(f"vehicle: {text}")
+        if "refused" in text:
+            raise LinkError(f"the vehicle refused: {text}")
+
+
+def _watch(conn: Any, s: FlightSummary, timeout_s: float, say: Callable[[str], None]) -> None:
+    """Wait on the link's socket (select) and hand every message to a :class:`_Watch`
+    until the vehicle has landed and disarmed; LinkError after ``timeout_s`` of silence."""
+    watch = _Watch(s, say)
+    last_heard = time.monotonic()
+    while not watch.done:
+        select.select([conn.port], [], [], 1.0)
+        now = time.monotonic()
+        while (m := conn.recv_msg()) is not None and not watch.done:
+            last_heard = now
+            watch.on(m)
+        if now - last_heard > timeout_s:
+            raise LinkError(f"the vehicle went silent for {timeout_s:g} s")

@@ -32,9 +32,15 @@ values on both sides are numpy vectors), plus click in ``process`` (the
 shared command-line options); never ``autopilot``, ``sim`` or ``gcs``.
 """
 
-from importlib.metadata import PackageNotFoundError, version
 
-try:
-    __version__ = version("dualswitch-autopilot")
-except PackageNotFoundError:  # pragma: no cover - run from a source tree without install
-    __version__ = "0.0.0"
+def __getattr__(name: str) -> str:
+    """``__version__``, read from the installed metadata when asked (importlib.metadata
+    costs more than a whole ``gcs --help`` should)."""
+    if name != "__version__":
+        raise AttributeError(f"module 'mavcontract' has no attribute {name!r}")
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("dualswitch-autopilot")
+    except PackageNotFoundError:  # pragma: no cover - run from a source tree without install
+        return "0.0.0"

@@ -2,31 +2,60 @@
 
 from __future__ import annotations
 
+import importlib
 import math
+import os
 import signal
-from collections.abc import Callable
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
 
 import click
 
-__all__ = ["SPEED", "HomeType", "install_signal_stop", "run_cli"]
+from mavcontract.instances import MAX_INSTANCE
+
+__all__ = ["INSTANCE", "SPEED", "HomeType", "LazyChoice", "install_signal_stop", "kernels_cold",
+           "lazy", "run_cli", "say_if_compiling"]  # fmt: skip
+
+#: an exception class as ``"module:Name"``: matched only if that module was imported
+#: (it cannot have raised otherwise), so naming it imports nothing
+Errors = tuple[type[Exception] | str, ...]
+
+#: ``--instance N``: PX4's SITL instance numbering (:mod:`mavcontract.instances`)
+INSTANCE = click.IntRange(0, MAX_INSTANCE)
+COMPILING = "compiling the flight kernels (first run only, about 30 s)"
+
+
+def _classes(errors: Errors) -> tuple[type[Exception], ...]:
+    out: list[type[Exception]] = []
+    for e in errors:
+        if isinstance(e, str):
+            module, _, name = e.partition(":")
+            if module in sys.modules:
+                out.append(getattr(sys.modules[module], name))
+        else:
+            out.append(e)
+    return tuple(out)
 
 
 def run_cli(
     cli: click.Group,
     prog: str,
     argv: list[str] | None,
-    usage_errors: tuple[type[Exception], ...] = (),
-    runtime_errors: tuple[type[Exception], ...] = (),
+    usage_errors: Errors = (),
+    runtime_errors: Errors = (),
 ) -> int:
     """Run a click CLI the way every command of ours ends: one line on stderr, never
     a traceback; exit code 2 for a usage error (or ``usage_errors``: a bad file),
     1 for a runtime failure (``runtime_errors``, OSError), 130 on Ctrl-C."""
+    usage, runtime = (lambda: _classes(usage_errors)), (lambda: _classes(runtime_errors))
     try:
         cli.main(args=argv, prog_name=prog, standalone_mode=False)
     except click.UsageError as exc:
         click.echo(f"{prog}: error: {exc.format_message()}", err=True)
         return 2
-    except usage_errors as exc:
+    except usage() as exc:
         click.echo(f"{prog}: error: {exc}", err=True)
         return 2
     except click.ClickException as exc:  # a runtime failure a command explained
@@ -35,7 +64,7 @@ def run_cli(
     except (click.Abort, KeyboardInterrupt):
         click.echo(f"{prog}: aborted", err=True)
         return 130
-    except (OSError, *runtime_errors) as exc:  # type: ignore[misc]
+    except (OSError, *runtime()) as exc:  # type: ignore[misc]
         click.echo(f"{prog}: error: {exc}", err=True)
         return 1
     except SystemExit as exc:
@@ -99,3 +128,61 @@ class HomeType(click.ParamType):
 
 
 SPEED = _Speed()
+
+
+def kernels_cold(*packages: Path) -> bool:
+    """True if a numba kernel (``@njit(cache=True)``) in these package directories has
+    no cache index newer than its source, so its first call compiles it.
+
+    Read from the files only (numba's ``__pycache__/<module>.<kernel>-<line>.py*.nbi``,
+    or under ``NUMBA_CACHE_DIR``): no numba import.
+    """
+    cache_dir = os.environ.get("NUMBA_CACHE_DIR")
+    for pkg in packages:
+        for src in pkg.rglob("*.py"):
+            if "cache=True" not in src.read_text(encoding="utf-8", errors="replace"):
+                continue
+            where = [src.parent / "__pycache__"]
+            if cache_dir:
+                where = list(Path(cache_dir).rglob("__pycache__")) + [Path(cache_dir)]
+            stamp = src.stat().st_mtime
+            if not any(f.stat().st_mtime >= stamp for d in where
+                       for f in d.glob(f"{src.stem}.*.nbi")):  # fmt: skip
+                return True
+    return False
+
+
+def say_if_compiling(say: Callable[[str], None], *packages: Path) -> None:
+    """Say :data:`COMPILING` (one line) before a command compiles kernels on a cold cache."""
+    if kernels_cold(*packages):
+        say(COMPILING)
+
+
+class LazyChoice(click.Choice):
+    """A ``click.Choice`` whose choices are computed when first needed (a command's
+    own help or parsing), so declaring it imports nothing heavy."""
+
+    def __init__(self, load: Callable[[], Sequence[str]], case_sensitive: bool = True) -> None:
+        self._load = load
+        self._loaded: Sequence[str] | None = None
+        super().__init__([], case_sensitive)
+
+    @property  # type: ignore[override]
+    def choices(self) -> Sequence[str]:
+        if self._loaded is None:
+            self._loaded = tuple(self._load())
+        return self._loaded
+
+    @choices.setter
+    def choices(self, value: Sequence[str]) -> None:  # click.Choice.__init__ sets it
+        pass
+
+
+def lazy(module: str, name: str) -> Callable[..., Any]:
+    """A stand-in for the callable ``module.name`` that imports the module at its first call."""
+
+    def call(*args: Any, **kwargs: Any) -> Any:
+        return getattr(importlib.import_module(module), name)(*args, **kwargs)
+
+    call.__name__ = name
+    return call

@@ -12,6 +12,10 @@ or corrupt datagram costs only itself: pymavlink's stream parser would
 otherwise wait for bytes that never come and swallow the next good frames.
 Bad frames are counted, never raised. Every socket has a timeout.
 
+A bound (``udpin``) port is ours alone: no SO_REUSEADDR, so a second
+process on the same port fails at once with :class:`PortInUse` (one line
+naming the port and the fix) instead of sharing the datagrams with the first.
+
 This module is the MAVLink transport shared by the autopilot, the simulated
 vehicle and the ground tools; it holds no flight logic.
 """
@@ -19,6 +23,7 @@ vehicle and the ground tools; it holds no flight logic.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import select
 import socket
@@ -30,9 +35,45 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-__all__ = ["Endpoint", "mavlink", "parse_url"]
+__all__ = ["Endpoint", "PortInUse", "check_free", "free_port", "mavlink", "parse_url"]
 
 MAX_DATAGRAM = 65535
+
+
+class PortInUse(OSError):
+    """A UDP port another process has bound (another SITL instance, a ground station)."""
+
+    def __init__(self, host: str, port: int) -> None:
+        super().__init__(errno.EADDRINUSE, f"UDP port {port} ({host}) is in use by another "
+                         "process: start this one as another instance (--instance N) or "
+                         "stop the other")  # fmt: skip
+        self.port = port
+
+    def __str__(self) -> str:
+        return str(self.strerror)
+
+
+def _bind(sock: socket.socket, host: str, port: int) -> None:
+    try:
+        sock.bind((host, port))
+    except OSError as exc:
+        if exc.errno == errno.EADDRINUSE:
+            sock.close()
+            raise PortInUse(host, port) from None
+        raise
+
+
+def check_free(port: int, host: str = "127.0.0.1") -> None:
+    """Raise :class:`PortInUse` if ``port`` cannot be bound now (it is released again)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        _bind(sock, host, port)
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A UDP port that was free a moment ago (for a process about to bind it)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind((host, 0))
+        return int(sock.getsockname()[1])
 
 
 def parse_url(url: str) -> tuple[str, str, int]:
@@ -68,8 +109,7 @@ class Endpoint:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.settimeout(1.0)
         if kind == "udpin":
-            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            self.sock.bind((host, port))
+            _bind(self.sock, host, port)
             self.peer: tuple[str, int] | None = None
         else:
             self.sock.bind(("127.0.0.1" if host.startswith("127.") else "0.0.0.0", 0))
@@ -136,6 +176,31 @@ class Endpoint:
             self.peer = addr
         self.last_sender = addr
         return self.parse(data)
+
+    def fileno(self) -> int:
+        """The socket's descriptor, for ``select``."""
+        return self.sock.fileno()
+
+    def drain(self) -> list[Any]:
+        """Messages of every datagram waiting now, without waiting for more."""
+        out: list[Any] = []
+        self.sock.setblocking(False)
+        try:
+            while True:
+                try:
+                    data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+                except BlockingIOError:
+                    break
+                except ConnectionRefusedError:  # an ICMP error of an earlier send, now cleared
+                    continue
+                self.datagrams_in += 1
+                if self.kind == "udpin":
+                    self.peer = addr
+                self.last_sender = addr
+                out += self.parse(data)
+        finally:
+            self.sock.settimeout(1.0)
+        return out
 
     @contextlib.contextmanager
     def answering(self, addr: tuple[str, int] | None) -> Iterator[None]:

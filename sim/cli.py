@@ -16,11 +16,19 @@ from typing import TYPE_CHECKING
 import click
 import numpy as np
 
+from mavcontract.instances import sim_port
 from mavcontract.presets import NOISE_PRESETS, PRESETS, BatteryParams, Home, get_preset
-from mavcontract.process import SPEED, HomeType, install_signal_stop, run_cli
+from mavcontract.process import (
+    INSTANCE,
+    SPEED,
+    HomeType,
+    install_signal_stop,
+    run_cli,
+    say_if_compiling,
+)
 from mavcontract.streams import Variant
 from mavcontract.trajectory import TRAJECTORIES
-from mavcontract.udp import parse_url
+from mavcontract.udp import PortInUse, parse_url
 
 if TYPE_CHECKING:
     from sim.run import FlightResult
@@ -92,9 +100,16 @@ def _table8(preset_name: str, seed: int, estimator: str, noise: str) -> str:
     return "\n".join(out)
 
 
+ROOT = Path(__file__).resolve().parent.parent
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
-def cli() -> None:
-    """The simulated vehicle: in-process flights (run); later the SITL vehicle (serve)."""
+@click.pass_context
+def cli(ctx: click.Context) -> None:
+    """The simulated vehicle: in-process flights (run, reproduce) and the SITL vehicle (serve)."""
+    if ctx.invoked_subcommand in ("run", "reproduce") and not {"-h", "--help"} & set(ctx.args):
+        say_if_compiling(lambda text: click.echo(f"sim: {text}", err=True),
+                         ROOT / "sim", ROOT / "autopilot")  # fmt: skip
 
 
 @cli.command()
@@ -243,10 +258,17 @@ def _start_on(name: str, seed: int) -> tuple[np.ndarray, float]:
 
 @cli.command()
 @click.option(
-    "--connect",
-    default="udpin:127.0.0.1:4560",
+    "--instance",
+    type=INSTANCE,
+    default=0,
     show_default=True,
-    help="Autopilot link: udpin:HOST:PORT (wait for it) or udpout:HOST:PORT.",
+    help="SITL instance N (PX4's numbering): listen on UDP 4560+N.",
+)
+@click.option(
+    "--connect",
+    default=None,
+    help="Autopilot link: udpin:HOST:PORT (wait for it) or udpout:HOST:PORT "
+    "[default: udpin:127.0.0.1:4560+N].",
 )
 @click.option(
     "--speed",
@@ -290,10 +312,11 @@ def _start_on(name: str, seed: int) -> tuple[np.ndarray, float]:
 @click.option("--duration", type=float, default=math.inf, help="Stop after this much sim time [s].")
 @click.option(
     "--give-up",
-    type=float,
+    type=click.FloatRange(min=0.1),
     default=10.0,
     show_default=True,
-    help="Exit (code 3) after this long without the autopilot [sim s].",
+    help="Exit (code 3) after this long without a datagram from the autopilot [wall s]; "
+    "a slow autopilot is waited for.",
 )
 @click.option(
     "--log",
@@ -302,7 +325,8 @@ def _start_on(name: str, seed: int) -> tuple[np.ndarray, float]:
     default=None,
     help="Write the truth log (.npz) at exit.",
 )
-@click.option("--no-lockstep", is_flag=True, help="Step on the clock, not on actuator replies.")
+@click.option("--no-lockstep", is_flag=True,
+              help="Step on the clock (a finite --speed), not on actuator replies.")  # fmt: skip
 @click.option(
     "--battery-wh",
     type=click.FloatRange(min=0.01, max=2000.0),
@@ -312,7 +336,7 @@ def _start_on(name: str, seed: int) -> tuple[np.ndarray, float]:
 )
 @click.pass_context
 def serve(
-    ctx: click.Context, connect: str, speed: float, seed: int, scenario: str,
+    ctx: click.Context, instance: int, connect: str | None, speed: float, seed: int, scenario: str,
     home: tuple[float, float, float] | None, start_text: str | None, start_on: str | None,
     run_in: float | None, noise: str, duration: float, give_up: float, log_path: Path | None,
     no_lockstep: bool, battery_wh: float | None,
@@ -324,10 +348,14 @@ def serve(
       sim serve                                   # wait for an autopilot on 127.0.0.1:4560
       sim serve --scenario T3 --speed max --duration 30
       sim serve --battery-wh 1.5                  # a pack that empties in ~15 s of hover
+      sim serve --instance 1                      # a second vehicle, on UDP 4561
     """
     from sim.hil import ServeOptions
-    from sim.hil import serve as serve_vehicle
+    from sim.serve import serve as serve_vehicle
 
+    connect = connect or f"udpin:127.0.0.1:{sim_port(instance)}"
+    if no_lockstep and math.isinf(speed):
+        raise click.UsageError("--no-lockstep steps on the clock: give a finite --speed")
     try:
         parse_url(connect)
     except ValueError as exc:
@@ -346,6 +374,7 @@ def serve(
         noise=noise, duration_s=duration, give_up_s=give_up, log_path=log_path,
         lockstep=not no_lockstep, battery_wh=battery_wh,
     )  # fmt: skip
+    say_if_compiling(lambda text: click.echo(f"sim: {text}"), ROOT / "sim")
     code = serve_vehicle(opts, install_signal_stop())
     if code:
         raise SystemExit(code)
@@ -478,7 +507,7 @@ _register_reproduce()
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: usage errors give one line and exit code 2, never a traceback."""
-    return run_cli(cli, "sim", argv)
+    return run_cli(cli, "sim", argv, usage_errors=(PortInUse,))
 
 
 if __name__ == "__main__":

@@ -1,36 +1,47 @@
-"""``sim serve``: the simulated vehicle as a process that speaks PX4's HIL messages.
+"""The simulated vehicle's side of PX4's HIL lockstep, without sockets or clocks.
 
-Lockstep (the default): the vehicle sends one step of sensor data (HIL_GPS
-when due, HIL_SENSOR, HIL_STATE_QUATERNION at 10 Hz; one datagram) stamped
-with simulation time,
+:class:`VehicleCore` is the whole per-step work of ``sim serve``: it takes
+what the autopilot sends (:meth:`~VehicleCore.receive`) and the wall time
+(:meth:`~VehicleCore.tick`), and returns the messages to send now; the
+runner (:mod:`sim.serve`) only moves datagrams and waits on its socket
+until :attr:`~VehicleCore.wake_at`. So its timing is tested with a fake
+clock and no sockets.
+
+Lockstep (the default), as PX4's simulators do it: the vehicle sends one
+step of sensor data (HIL_GPS when due, HIL_SENSOR, HIL_STATE_QUATERNION at
+10 Hz, BATTERY_STATUS at 1 Hz; one datagram) stamped with simulation time,
 then waits for the HIL_ACTUATOR_CONTROLS of that ``time_usec`` before it
-steps the physics. ``--speed N`` paces simulation time at N x real time
-(``max``: as fast as the autopilot answers). All timeouts are simulation
-seconds, turned into wall time by the speed (``max`` counts as 20x for them):
+steps the physics. A slow autopilot is waited for, however slow:
 
-- no reply after ``RESEND_S`` (at least 25 ms of wall time) -> the step's
-  messages are sent again (logged);
-- no reply for ``HOLD_S`` = 1 s (at least 0.25 s of wall time) -> the
-  vehicle holds the last command and
-  flies on without lockstep, paced at the speed (1x for ``max``), and says
-  so; a reply resumes lockstep;
-- no reply for ``--give-up`` s -> the process exits with code 3.
+- no reply after ``RESEND_S`` of sim time (at least ``MIN_RESEND_WALL_S``
+  of wall time) -> the step's messages are sent again (UDP is lossy; the
+  autopilot answers a repeated step with the same reply);
+- no reply for ``STALL_SAY_S`` of wall time -> it says it is waiting, and
+  says so again when the autopilot is back;
+- no datagram at all from the autopilot for ``give_up_s`` of wall time
+  (``--give-up``, default 10 s) -> the autopilot is gone: exit code 3.
 
-The battery (``sim.battery``) drains by the rotor power of every step and is
-sent as BATTERY_STATUS every ``BATTERY_PERIOD_US``; each whole percent under
-``BATTERY_SAY_BELOW`` is printed with its time (reaction-time figures).
+There is no "fly on without the autopilot": in lockstep no simulated time
+passes while the vehicle waits, so a paused autopilot loses nothing.
+``--no-lockstep`` steps on the clock at ``--speed`` instead, with the last
+command received (a finite speed only).
+
+``--speed N`` paces simulation time at N x real time (``max``: as fast as
+the autopilot answers); a vehicle that fell behind (waiting) does not race
+to catch up by more than ``MAX_BEHIND_WALL_S``.
+
+The battery (``sim.battery``) drains by the rotor power of every step; each
+whole percent under ``BATTERY_SAY_BELOW`` is said with its time
+(reaction-time figures).
 
 It imports nothing from the autopilot: only the MAVLink contract
-(:mod:`mavcontract`: transport, HIL messages, presets), as a vehicle knows
-its autopilot only through MAVLink.
+(:mod:`mavcontract`: HIL messages, presets), as a vehicle knows its
+autopilot only through MAVLink.
 """
 
 from __future__ import annotations
 
 import math
-import sys
-import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -50,27 +61,20 @@ from mavcontract.hil import (
     rotor_thrusts_from_controls,
 )
 from mavcontract.presets import NOISE_PRESETS, Home, get_preset
-from mavcontract.process import install_signal_stop
-from mavcontract.udp import Endpoint
 from sim.battery import Battery
 from sim.sensors import Reading
 from sim.vehicle import Vehicle, hover_state
 from sim.wind import wind_for
 from sim.world import SimulatedVehicle
 
-__all__ = ["ServeOptions", "sensor_messages", "serve"]
+__all__ = ["COMPONENT_ID", "ServeOptions", "TruthLog", "VehicleCore", "sensor_messages"]
 
-RESEND_S = 0.05
-HOLD_S = 1.0
-MAX_SPEED_FOR_TIMEOUTS = 20.0
-# Wall-clock floors: a busy machine may pause a process for a few ms; resending
-# or holding for that would only add noise.
-MIN_RESEND_WALL_S = 0.025
-MIN_HOLD_WALL_S = 0.25
-SPIN_S = 0.002  # at --speed max, poll this long for the reply before sleeping
+RESEND_S = 0.05  # sim seconds without the reply before the step is sent again
+MIN_RESEND_WALL_S = 0.025  # ... but never more often than this (wall seconds)
+STALL_SAY_S = 1.0  # wall seconds without the reply before saying the vehicle waits
+MAX_BEHIND_WALL_S = 0.1  # pacing: how far behind the clock a vehicle may catch up
 BATTERY_SAY_BELOW = 20  # percent
-SYSTEM_ID = 1
-COMPONENT_ID = 51  # MAV_COMP_ID_SIM? no such id: a free one, not the autopilot's 1
+COMPONENT_ID = 51  # a free component id, not the autopilot's 1
 
 
 @dataclass
@@ -86,14 +90,14 @@ class ServeOptions:
     run_in_s: float = 0.0
     noise: str = "mems"
     duration_s: float = math.inf
-    give_up_s: float = 10.0
+    give_up_s: float = 10.0  # wall seconds without any datagram from the autopilot
     log_path: Path | None = None
     lockstep: bool = True
     battery_wh: float | None = None  # None: the preset's capacity
 
 
-class _Log:
-    """Per-step truth log: t, state(13), rotor thrusts(4), armed; written as .npz at exit."""
+class TruthLog:
+    """Per-step truth log: t, state(13), rotor thrusts(4), armed; written as .npz."""
 
     def __init__(self) -> None:
         self.rows: list[np.ndarray] = []
@@ -106,10 +110,6 @@ class _Log:
         tmp = path.with_name(path.name + ".tmp.npz")
         np.savez(tmp, log=data)
         tmp.replace(path)
-
-
-def _say(text: str) -> None:
-    print(f"sim: {text}", flush=True)
 
 
 def sensor_messages(
@@ -140,131 +140,160 @@ def sensor_messages(
     return out
 
 
-def _warm_up(airframe: Any) -> None:
+def warm_up(airframe: Any) -> None:
     """Compile (or load) the vehicle's kernels before the first step waits on them."""
     v = Vehicle(airframe, hover_state(np.array([0.0, 0.0, -5.0])))
     v.step(np.full(4, 5.0), 0.01, np.zeros(3))
     v.specific_force(np.zeros(3))
 
 
-def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
-    """Run the vehicle until ``duration_s`` of simulation time, loss, or a signal.
+class VehicleCore:
+    """Physics, sensors, battery and the lockstep timing of one simulated vehicle.
 
-    Returns the process exit code: 0 done, 3 autopilot lost for ``give_up_s``.
+    Parameters
+    ----------
+    opts : ServeOptions
+    mav : pymavlink ``MAVLink``
+        Only to build messages (``*_encode``); the runner packs and sends them.
+
+    After each call, :attr:`lines` holds what to say (taken by the runner),
+    :attr:`exit_code` is set once the vehicle is done (0: ``duration_s``
+    flown; 3: the autopilot is gone), and :attr:`wake_at` is the wall time
+    [s, same clock as ``now``] at which :meth:`tick` has something to do.
     """
-    preset = get_preset("paper")  # the airframe (Table 5) and the step
-    ts = preset.sim.ts_s
-    start = opts.start if opts.start is not None else hover_state()
-    world = SimulatedVehicle(
-        preset.vehicle, start, NOISE_PRESETS[opts.noise],
-        np.random.default_rng([opts.seed, 1]), opts.run_in_s, wind_for(opts.scenario),
-    )  # fmt: skip
-    f_max = preset.vehicle.rotor_max_thrust_n
-    battery = Battery(preset.battery, opts.battery_wh)
-    said_pct = BATTERY_SAY_BELOW
-    _warm_up(preset.vehicle)
-    link = Endpoint(opts.connect, SYSTEM_ID, COMPONENT_ID)
-    log = _Log()
-    timeout_speed = opts.speed if math.isfinite(opts.speed) else MAX_SPEED_FOR_TIMEOUTS
-    resend_wall = max(RESEND_S / timeout_speed, MIN_RESEND_WALL_S)
-    hold_wall = max(HOLD_S / timeout_speed, MIN_HOLD_WALL_S)
-    give_up_wall = max(opts.give_up_s / timeout_speed, hold_wall + MIN_HOLD_WALL_S)
-    hold_pace = opts.speed if math.isfinite(opts.speed) else 1.0
-    spin = SPIN_S if not math.isfinite(opts.speed) else 0.0
-    speed_text = "max" if not math.isfinite(opts.speed) else f"{opts.speed:g}"
-    host, port = link.local_address
-    _say(f"vehicle on {link.kind}:{host}:{port}, scenario {opts.scenario}, seed {opts.seed}, "
-         f"speed {speed_text}; waiting for the autopilot")  # fmt: skip
 
-    # The autopilot talks first (heartbeat), so a udpin vehicle learns where to send.
-    while link.peer is None:
-        if stop():
-            return 0
-        link.recv(0.5)
+    def __init__(self, opts: ServeOptions, mav: Any) -> None:
+        preset = get_preset("paper")  # the airframe (Table 5) and the step
+        self.opts, self.mav = opts, mav
+        self.ts = preset.sim.ts_s
+        self.step_us = int(round(self.ts * 1e6))
+        self.substeps = preset.sim.substeps
+        self.cells = preset.battery.cells
+        self.f_max = preset.vehicle.rotor_max_thrust_n
+        start = opts.start if opts.start is not None else hover_state()
+        self.world = SimulatedVehicle(
+            preset.vehicle, start, NOISE_PRESETS[opts.noise],
+            np.random.default_rng([opts.seed, 1]), opts.run_in_s, wind_for(opts.scenario),
+        )  # fmt: skip
+        self.battery = Battery(preset.battery, opts.battery_wh)
+        warm_up(preset.vehicle)
+        self.log = TruthLog()
+        self.lines: list[str] = []
+        self.exit_code: int | None = None
+        self.step = 0
+        self.rotors = np.zeros(4)
+        self.armed = False
+        self._said_pct = BATTERY_SAY_BELOW
+        self._pace_s = self.ts / opts.speed if math.isfinite(opts.speed) else 0.0
+        speed = opts.speed if math.isfinite(opts.speed) else math.inf
+        self._resend_s = max(RESEND_S / speed, MIN_RESEND_WALL_S)
+        self._started_at: float | None = None  # wall time of the first step
+        self._due = math.inf  # wall time the next step is due (not waiting)
+        self._waiting = False  # a step was sent, its reply is not in (lockstep)
+        self._stalled = False  # said that it waits
+        self._msgs: list[Any] = []  # the step's messages, for a resend
+        self._truth = np.zeros(13)
+        self._sent_at = self._resend_at = self._heard = 0.0
 
-    rotors = np.zeros(4)
-    armed = False
-    holding = False
-    code = 0
-    step = 0
-    wall0 = time.monotonic()
-    last_reply = wall0
-    paced_at, step0 = opts.speed, 0
-    loop_start = time.monotonic()
-    try:
-        while step * ts < opts.duration_s and not stop():
-            t = step * ts
-            t_us = step * int(round(ts * 1e6))
-            truth = world.truth(t).copy()
-            msgs = sensor_messages(link.mav, world.sense(t), truth, t_us, opts.home)
-            if t_us % BATTERY_PERIOD_US == 0:
-                msgs.append(battery_message(link.mav, battery.remaining, battery.voltage_v,
-                                            battery.current_a, preset.battery.cells,
-                                            battery.used_j))  # fmt: skip
-            link.send_many(msgs)
-            got = False
-            if not holding:
-                # In lockstep no simulation time passes between replies except
-                # while we wait for this one: our own work (a JIT compile, a
-                # busy machine) must not count as the autopilot's silence.
-                last_reply = max(last_reply, time.monotonic())
-            deadline = time.monotonic() + (resend_wall if opts.lockstep and not holding else 0.0)
-            while True:
-                now = time.monotonic()
-                for m in link.recv(max(0.0, deadline - now), spin):
-                    if m.get_type() != "HIL_ACTUATOR_CONTROLS":
-                        continue
-                    if m.time_usec == t_us or holding:
-                        rotors = rotor_thrusts_from_controls(m.controls, f_max)
-                        armed = bool(m.mode & 128)
-                        got = True
-                        last_reply = time.monotonic()
-                if got or not opts.lockstep:
-                    break
-                now = time.monotonic()
-                if holding:
-                    break
-                if now - last_reply > give_up_wall:
-                    _say(f"autopilot lost for {opts.give_up_s:g} s (sim time): giving up")
-                    return 3
-                if now - last_reply > hold_wall:
-                    holding = True
-                    _say(f"no actuator reply for {HOLD_S:g} s at t={t:.2f} s: holding the "
-                         "last command, flying on without lockstep")  # fmt: skip
-                    break
-                if now >= deadline:
-                    _say(f"no actuator reply for t={t:.2f} s: sending the step again")
-                    link.send_many(msgs)
-                    deadline = now + resend_wall
-            if holding and got:
-                holding = False
-                _say(f"autopilot back at t={t:.2f} s: lockstep resumed")
-            if holding and time.monotonic() - last_reply > give_up_wall:
-                _say(f"autopilot lost for {opts.give_up_s:g} s (sim time): giving up")
-                return 3
-            log.add(t, truth, world.vehicle.rotor_thrusts.copy(), armed)
-            world.actuate(t, armed, rotors, ts, preset.sim.substeps)
-            battery.drain(world.vehicle.rotor_thrusts, ts, armed)
-            pct = int(math.floor(battery.remaining * 100.0))
-            if pct < said_pct:
-                said_pct = pct
-                _say(f"battery {pct} % at t={t + ts:.2f} s")
-            step += 1
-            pace = hold_pace if holding else opts.speed
-            if pace != paced_at:  # the pace changed: measure it from here
-                paced_at, wall0, step0 = pace, time.monotonic(), step
-            if math.isfinite(pace):
-                ahead = wall0 + (step - step0) * ts / pace - time.monotonic()
-                if ahead > 0:
-                    time.sleep(ahead)
-    finally:
-        if opts.log_path is not None:
-            log.save(opts.log_path)
-        link.close()
-    wall = time.monotonic() - loop_start
-    _say(f"done at t={step * ts:.2f} s ({step * ts / wall:.1f}x real time over {wall:.2f} s)")
-    return code
+    @property
+    def t_s(self) -> float:
+        """Simulation time [s] of the current step."""
+        return self.step * self.ts
 
+    @property
+    def started(self) -> bool:
+        return self._started_at is not None
 
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(serve(ServeOptions(), install_signal_stop()))
+    @property
+    def wake_at(self) -> float:
+        if self.exit_code is not None:
+            return -math.inf
+        if not self.started:
+            return math.inf  # the autopilot talks first
+        gone = max(self._heard, self._sent_at) + self.opts.give_up_s
+        if self._waiting:
+            stall = math.inf if self._stalled else self._sent_at + STALL_SAY_S
+            return min(self._resend_at, stall, gone)
+        return self._due if self.opts.lockstep else min(self._due, gone)
+
+    # -- events ----------------------------------------------------------------------------
+    def receive(self, msg: Any, now: float) -> list[Any]:
+        """A message from the autopilot at wall time ``now``; the messages to send."""
+        self._heard = now
+        if not self.started:  # its first word: the runner now knows where to send
+            self._started_at = self._due = now
+            return self.tick(now)
+        if msg.get_type() != "HIL_ACTUATOR_CONTROLS" or self.exit_code is not None:
+            return []
+        if self.opts.lockstep and not (self._waiting and msg.time_usec == self.step * self.step_us):
+            return []  # a stale or repeated reply
+        self.rotors = rotor_thrusts_from_controls(msg.controls, self.f_max)
+        self.armed = bool(msg.mode & 128)
+        if not self.opts.lockstep:
+            return []
+        self._waiting = False
+        if self._stalled:
+            self._stalled = False
+            self.lines.append(f"autopilot back at t={self.t_s:.2f} s: lockstep resumed")
+        self._advance(now)
+        return self.tick(now)
+
+    def tick(self, now: float) -> list[Any]:
+        """Wall time ``now`` has come; the messages to send (a step due, a resend)."""
+        if self.exit_code is not None or not self.started:
+            return []
+        if now - max(self._heard, self._sent_at) > self.opts.give_up_s:
+            self.lines.append(f"no word from the autopilot for {self.opts.give_up_s:g} s (wall "
+                              f"time) at t={self.t_s:.2f} s: it is gone, giving up")  # fmt: skip
+            self.exit_code = 3
+            return []
+        if self._waiting:
+            if not self._stalled and now - self._sent_at >= STALL_SAY_S:
+                self._stalled = True
+                t = self.t_s
+                self.lines.append(f"no actuator reply for {STALL_SAY_S:g} s at t={t:.2f} s: "
+                                  "lockstep waits for the autopilot, resending")  # fmt: skip
+            if now < self._resend_at:
+                return []
+            self._resend_at = now + self._resend_s
+            return self._msgs
+        if now < self._due:
+            return []
+        if self.t_s >= self.opts.duration_s:
+            wall = max(now - (self._started_at or now), 1e-9)
+            self.lines.append(f"done at t={self.t_s:.2f} s ({self.t_s / wall:.1f}x real time "
+                              f"over {wall:.2f} s)")  # fmt: skip
+            self.exit_code = 0
+            return []
+        self._msgs = self._sensors()
+        self._sent_at = now
+        if self.opts.lockstep:
+            self._waiting = True
+            self._resend_at = now + self._resend_s
+        else:
+            self._advance(now)
+        return self._msgs
+
+    # -- the step ----------------------------------------------------------------------------
+    def _sensors(self) -> list[Any]:
+        t, t_us = self.t_s, self.step * self.step_us
+        self._truth = self.world.truth(t).copy()
+        msgs = sensor_messages(self.mav, self.world.sense(t), self._truth, t_us, self.opts.home)
+        if t_us % BATTERY_PERIOD_US == 0:
+            b = self.battery
+            msgs.append(battery_message(self.mav, b.remaining, b.voltage_v, b.current_a,
+                                        self.cells, b.used_j))  # fmt: skip
+        return msgs
+
+    def _advance(self, now: float) -> None:
+        """Step the physics by one step with the last command; schedule the next step."""
+        t, world = self.t_s, self.world
+        self.log.add(t, self._truth, world.vehicle.rotor_thrusts.copy(), self.armed)
+        world.actuate(t, self.armed, self.rotors, self.ts, self.substeps)
+        self.battery.drain(world.vehicle.rotor_thrusts, self.ts, self.armed)
+        pct = int(math.floor(self.battery.remaining * 100.0))
+        if pct < self._said_pct:
+            self._said_pct = pct
+            self.lines.append(f"battery {pct} % at t={t + self.ts:.2f} s")
+        self.step += 1
+        self._due = max(self._due + self._pace_s, now - MAX_BEHIND_WALL_S)

@@ -40,7 +40,7 @@ def _package_modules(package: str) -> list[str]:
     )
 
 
-VEHICLE_PROCESS = ["sim.cli", "sim.hil", "sim.start", "sim.battery", "sim.faultproxy"]
+VEHICLE_PROCESS = ["sim.cli", "sim.hil", "sim.serve", "sim.start", "sim.battery", "sim.faultproxy"]
 GROUND_TOOLS = [m for m in _package_modules("gcs") if m != "gcs.__main__"]
 
 

@@ -120,7 +120,7 @@ def test_t2_mission_upload_and_a_reply_blackout_through_lossy_links(
     sim_proxy = FaultProxy(LOCAL, ("127.0.0.1", udp_port), SIM_LINK, seed=1).start()
     gcs_proxy = FaultProxy(LOCAL, gcs.port.getsockname(), GCS_LINK, seed=2).start()
     cfg = SitlConfig(fly="T2", speed="max", sim_port=udp_port, sim_log=tmp_path / "sim.npz",
-                     give_up_s=60.0,  # 3 s of wall time at max speed: beyond the blackout
+                     give_up_s=60.0,  # wall seconds: far beyond the blackout
                      autopilot_sim=f"udpout:127.0.0.1:{sim_proxy.listen_address[1]}",
                      gcs=[f"udpout:127.0.0.1:{gcs_proxy.listen_address[1]}"])  # fmt: skip
     plan = make_mission("T2", 2.0)
@@ -129,9 +129,10 @@ def test_t2_mission_upload_and_a_reply_blackout_through_lossy_links(
             assert gcs.wait_heartbeat(timeout=30) is not None, sitl.text("autopilot")
             upload_mission(gcs, plan.items, timeout_s=20.0)
             back = download_mission(gcs, timeout_s=20.0)
-            # then no actuator reply at all until the vehicle holds the last command
+            # then no actuator reply at all until the vehicle says it waits (lockstep:
+            # no simulated time passes), resending the step
             sim_proxy.faults[0].loss = 1.0
-            assert sitl.wait_for("sim", "holding the last command", timeout_s=30.0)
+            assert sitl.wait_for("sim", "no actuator reply for", timeout_s=30.0)
             time.sleep(0.3)
             sim_proxy.faults[0].loss = SIM_LINK.loss
             # and a stretch with the 50 ms each way on the sim link too (lockstep

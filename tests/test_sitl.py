@@ -82,7 +82,9 @@ def test_two_runs_same_seed_byte_identical(t2_flights: tuple[Path, list[Sitl]]) 
         assert a.shape == b.shape and a.tobytes() == b.tobytes(), name
 
 
-def test_killed_autopilot_sim_holds_then_gives_up(tmp_path: Path) -> None:
+def test_killed_autopilot_vehicle_waits_then_gives_up(tmp_path: Path) -> None:
+    # lockstep waits for a silent autopilot (no simulated time passes), resending the
+    # step, and gives up only after --give-up wall seconds without any datagram
     cfg = _config(tmp_path, "kill_ap", give_up_s=3.0, duration_s=60.0)
     with Sitl(cfg) as sitl:
         assert sitl.wait_for("autopilot", "flying", timeout_s=30.0)
@@ -91,8 +93,8 @@ def test_killed_autopilot_sim_holds_then_gives_up(tmp_path: Path) -> None:
         sitl.kill("autopilot")
         code = sitl.wait("sim", timeout_s=60)
         out = sitl.text("sim")
-    assert "holding the last command" in out
-    assert "giving up" in out
+    assert "no actuator reply for 1 s" in out and "lockstep waits for the autopilot" in out
+    assert "no word from the autopilot for 3 s" in out and "giving up" in out
     assert code == 3
 
 

@@ -205,23 +205,23 @@ class Sitl:
         return item
 
     def stop(self, name: str | None = None, timeout_s: float = 5.0) -> None:
-        """Stop one process (or both): SIGCONT (a paused one), SIGINT, SIGTERM, SIGKILL."""
+        """Stop one process (or both, together): SIGCONT (a paused one), SIGINT, then
+        SIGTERM, then SIGKILL, each waited for ``timeout_s``."""
         if name is None:
             self._supervising = False
-        for key in [name] if name else list(self.procs):
-            proc = self.procs.get(key)
-            if proc is None or proc.poll() is not None:
-                continue
-            with contextlib.suppress(OSError):
-                proc.send_signal(signal.SIGCONT)
-            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+        procs = [p for k, p in self.procs.items() if name in (None, k) and p.poll() is None]
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            for proc in procs:
                 with contextlib.suppress(OSError):
+                    proc.send_signal(signal.SIGCONT)
                     proc.send_signal(sig)
-                try:
-                    proc.wait(timeout=timeout_s)
-                    break
-                except subprocess.TimeoutExpired:
-                    continue
+            deadline = time.monotonic() + timeout_s
+            for proc in procs:
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            procs = [p for p in procs if p.poll() is None]
+            if not procs:
+                return
 
     def kill(self, name: str) -> None:
         """Kill a process outright (tests: a crash)."""

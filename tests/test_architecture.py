@@ -98,3 +98,14 @@ def test_help_loads_no_heavy_library(command: list[str]) -> None:
     loaded = _loaded(code)
     heavy = [m for m in loaded if any(m == h or m.startswith(h + ".") for h in HEAVY)]
     assert heavy == [], f"{' '.join(command)} loads {sorted({m.split('.')[0] for m in heavy})}"
+
+
+def test_gcs_help_loads_neither_pymavlink_nor_numpy() -> None:
+    # `gcs --help` lists the commands from their docstrings: what a command needs is
+    # imported when it runs (the start-up is then click's alone)
+    code = ("import contextlib, io\nimport gcs.cli as m\n"
+            "with contextlib.redirect_stdout(io.StringIO()) as out:\n"
+            "    assert m.main(['--help']) == 0\n"
+            "assert 'signing' in out.getvalue() and 'sitl' in out.getvalue()\n")  # fmt: skip
+    loaded = _loaded(code)
+    assert [m for m in loaded if m.split(".")[0] in ("pymavlink", "numpy", "pymap3d")] == []

@@ -106,7 +106,7 @@ ROOT = Path(__file__).resolve().parent.parent
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.pass_context
 def cli(ctx: click.Context) -> None:
-    """The simulated vehicle: in-process flights (run, reproduce) and the SITL vehicle (serve)."""
+    """The simulated vehicle: in-process flights (run), the SITL vehicle (serve), campaigns."""
     if ctx.invoked_subcommand in ("run", "reproduce") and not {"-h", "--help"} & set(ctx.args):
         say_if_compiling(lambda text: click.echo(f"sim: {text}", err=True),
                          ROOT / "sim", ROOT / "autopilot")  # fmt: skip

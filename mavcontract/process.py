@@ -140,14 +140,13 @@ def kernels_cold(*packages: Path) -> bool:
     cache_dir = os.environ.get("NUMBA_CACHE_DIR")
     for pkg in packages:
         for src in pkg.rglob("*.py"):
-            if "cache=True" not in src.read_text(encoding="utf-8", errors="replace"):
+            if "@njit(cache=True)" not in src.read_text(encoding="utf-8", errors="replace"):
                 continue
-            where = [src.parent / "__pycache__"]
-            if cache_dir:
-                where = list(Path(cache_dir).rglob("__pycache__")) + [Path(cache_dir)]
+            pattern = f"{src.stem}.*.nbi"
+            index = (Path(cache_dir).rglob(pattern) if cache_dir
+                     else (src.parent / "__pycache__").glob(pattern))  # fmt: skip
             stamp = src.stat().st_mtime
-            if not any(f.stat().st_mtime >= stamp for d in where
-                       for f in d.glob(f"{src.stem}.*.nbi")):  # fmt: skip
+            if not any(f.stat().st_mtime >= stamp for f in index):
                 return True
     return False
 

@@ -1,0 +1,61 @@
+"""``kernels_cold``: a command knows, from the files alone, that its first call will compile."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from mavcontract.process import COMPILING, kernels_cold, say_if_compiling
+
+KERNEL = "from numba import njit\n\n\n@njit(cache=True)\ndef f(x):\n    return x\n"
+
+
+def _package(tmp: Path) -> Path:
+    pkg = tmp / "pkg"
+    pkg.mkdir()
+    (pkg / "plain.py").write_text("X = 1\n")  # no kernel: never cold
+    (pkg / "kern.py").write_text(KERNEL)
+    return pkg
+
+
+def test_cold_until_the_index_is_newer_than_the_source(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    pkg = _package(tmp_path)
+    assert kernels_cold(pkg)
+    index = pkg / "__pycache__" / "kern.f-4.py311.nbi"
+    index.parent.mkdir()
+    index.write_bytes(b"")
+    src_time = (pkg / "kern.py").stat().st_mtime
+    os.utime(index, (src_time + 1, src_time + 1))
+    assert not kernels_cold(pkg)
+    os.utime(pkg / "kern.py", (src_time + 2, src_time + 2))  # the source changed since
+    assert kernels_cold(pkg)
+
+
+def test_numba_cache_dir_is_where_the_index_is_looked_for(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    pkg = _package(tmp_path)
+    cache = tmp_path / "cache" / "deep" / "pkg"
+    cache.mkdir(parents=True)
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
+    assert kernels_cold(pkg)
+    (cache / "kern.f-4.py311.nbi").write_bytes(b"")
+    assert not kernels_cold(pkg)
+
+
+def test_it_is_said_once_and_only_when_cold(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    pkg = _package(tmp_path)
+    said: list[str] = []
+    say_if_compiling(said.append, pkg)
+    assert said == [COMPILING]
+    (pkg / "kern.py").write_text("X = 2\n")  # no kernel left
+    say_if_compiling(said.append, pkg)
+    assert said == [COMPILING]

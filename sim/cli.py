@@ -374,7 +374,6 @@ def serve(
         noise=noise, duration_s=duration, give_up_s=give_up, log_path=log_path,
         lockstep=not no_lockstep, battery_wh=battery_wh,
     )  # fmt: skip
-    say_if_compiling(lambda text: click.echo(f"sim: {text}"), ROOT / "sim")
     code = serve_vehicle(opts, install_signal_stop())
     if code:
         raise SystemExit(code)

@@ -14,8 +14,9 @@ import select
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
-from mavcontract.process import install_signal_stop
+from mavcontract.process import install_signal_stop, say_if_compiling
 from mavcontract.udp import Endpoint
 from sim.hil import COMPONENT_ID, ServeOptions, VehicleCore
 
@@ -38,7 +39,8 @@ def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
     link = Endpoint(opts.connect, SYSTEM_ID, COMPONENT_ID)
     core = None
     try:
-        core = VehicleCore(opts, link.mav)
+        say_if_compiling(_say, Path(__file__).resolve().parent)
+        core = VehicleCore(opts, link.mav)  # loads (or compiles) the kernels
         host, port = link.local_address
         speed = f"{opts.speed:g}".replace("inf", "max")
         _say(f"vehicle on {link.kind}:{host}:{port}, scenario {opts.scenario}, seed {opts.seed}, "

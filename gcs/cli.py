@@ -18,6 +18,7 @@ from typing import Any
 
 import click
 
+from gcs.web import web_options
 from mavcontract.modes import MODES as PX4_MODES
 from mavcontract.process import INSTANCE, SPEED, HomeType, LazyChoice, lazy, run_cli
 from mavcontract.streams import Variant
@@ -272,10 +273,11 @@ def sitl(
               help="UDP port of the SITL's vehicle [default: 4560+N, or a free one].")  # fmt: skip
 @click.option("--api-port", type=click.IntRange(0, 65535), default=None,
               help="UDP port gcs fly listens on [default: 14540+N, or a free one].")  # fmt: skip
+@web_options
 def fly(
     target: str, connect: str | None, speed: float, seed: int, scenario: str | None, law: str,
     tlog: Path | None, as_json: bool, timeout: float, instance: int | None,
-    sim_port: int | None, api_port: int | None,
+    sim_port: int | None, api_port: int | None, web: bool, web_port: int,
 ) -> None:  # fmt: skip
     """Fly TARGET (T1-T4, BRAKE, T1F... or a mission file): upload, arm, fly, land, disarm.
 
@@ -291,6 +293,7 @@ def fly(
       gcs fly mission_files/T4.waypoints --speed 1
       gcs fly T2 --connect udpin:0.0.0.0:14550
       gcs fly T1 --instance 1          # beside another SITL (instance 0)
+      gcs fly T3 --web                 # and watch it in the browser
     """
     import datetime
     import json
@@ -307,14 +310,24 @@ def fly(
     tlog = tlog or Path("logs") / f"{stamp}-{name}.tlog"
     # with --json the JSON is all of stdout; the live lines go to stderr
     say = (lambda text: click.echo(text, err=True)) if as_json else click.echo
-    if connect is not None:
-        summary = fly_mission(connect, plan, tlog, timeout, say)
-    else:
-        scen = scenario.upper() if scenario else (name if name in _trajectories() else "calm")
-        own = _OwnSitl(instance, sim_port, api_port, fly="none", law=law, scenario=scen,
-                       seed=seed, speed="max" if math.isinf(speed) else repr(speed))  # fmt: skip
-        with own.running(say, f"scenario {scen}, seed {seed}; flying {name}"):
-            summary = fly_mission(own.url, plan, tlog, timeout, say, STARTUP_S)
+    from gcs.web import hold, open_view
+
+    view = open_view(f"gcs fly {name}", web_port, say) if web else None
+    hooks = [view.feed] if view is not None else []
+    try:
+        if connect is not None:
+            summary = fly_mission(connect, plan, tlog, timeout, say, 0.0, hooks)
+        else:
+            scen = scenario.upper() if scenario else (name if name in _trajectories() else "calm")
+            pace = "max" if math.isinf(speed) else repr(speed)
+            own = _OwnSitl(instance, sim_port, api_port, fly="none", law=law, scenario=scen,
+                           seed=seed, speed=pace)  # fmt: skip
+            with own.running(say, f"scenario {scen}, seed {seed}; flying {name}"):
+                summary = fly_mission(own.url, plan, tlog, timeout, say, STARTUP_S, hooks)
+    except BaseException:
+        if view is not None:
+            view.stop()
+        raise
     if as_json:
         click.echo(json.dumps(summary.as_dict()))
     else:
@@ -326,6 +339,8 @@ def fly(
                    f"{summary.duration_s:.1f} s, max altitude {summary.max_alt_m:.1f} m, "
                    f"RMSE {shown(d['rmse_m'], 'm')}, energy {shown(d['energy_kj'], 'kJ')}; "
                    f"tlog {summary.tlog}")  # fmt: skip
+    if view is not None:
+        hold(view, say)
     raise SystemExit(0 if summary.completed else 1)
 
 
@@ -337,7 +352,10 @@ def fly(
 @click.option("--what-if", "what_if", default=None, metavar="NAME=VALUE,...",
               help="Re-decide the logged supervisor indices with other thresholds (p_th, "
               "hysteresis, psi_medium, psi_high, warning_rearm_s, or SW_* names).")  # fmt: skip
-def replay(file: Path, plot: Path | None, as_json: bool, what_if: str | None) -> None:
+@web_options
+def replay(
+    file: Path, plot: Path | None, as_json: bool, what_if: str | None, web: bool, web_port: int
+) -> None:
     """Replay a tlog FILE: switch timeline, flight summary, plot, what-if.
 
     Reads tlogs of ``gcs fly`` and of MAVProxy or QGroundControl (any vehicle:
@@ -348,6 +366,7 @@ def replay(file: Path, plot: Path | None, as_json: bool, what_if: str | None) ->
       gcs replay logs/20261213-080000-T3.tlog
       gcs replay flight.tlog --plot flight.png --json
       gcs replay flight.tlog --what-if P_th=0.5,psi_high=0.7
+      gcs replay flight.tlog --web --what-if P_th=0.5   # in the browser, a time slider
     """
     import json
 
@@ -358,13 +377,26 @@ def replay(file: Path, plot: Path | None, as_json: bool, what_if: str | None) ->
         from gcs.replay import ReplayError
 
         raise ReplayError(f"cannot write --plot {plot}: no directory {plot.parent}")
-    record = read_tlog(file)
-    out, lines = replay_report(record, file, plot, changes)
+    from gcs.web import hold, open_view
+
+    view = open_view(f"gcs replay {file.name}", web_port, click.echo, True) if web else None
+    try:
+        record = read_tlog(file, view.feed.add if view is not None else None)
+        out, lines = replay_report(record, file, plot, changes)
+    except BaseException:
+        if view is not None:
+            view.stop()
+        raise
     if as_json:
         click.echo(json.dumps(out))
     else:
         for line in lines:
             click.echo(line)
+    if view is not None:
+        view.feed.finish()
+        if changes is not None:
+            view.feed.set_what_if(out["what_if"]["now"], what_if or "")
+        hold(view, click.echo)
 
 
 #: how long a SITL that `gcs fly` started may take to send its first heartbeat: its
@@ -782,7 +814,10 @@ def mode(name: str, connect: str, timeout: float) -> None:
               help="Plain lines, a status line a second (automatic off a terminal).")  # fmt: skip
 @CONNECT
 @TIMEOUT
-def watch(duration: float | None, plain: bool, connect: str, timeout: float) -> None:
+@web_options
+def watch(
+    duration: float | None, plain: bool, connect: str, timeout: float, web: bool, web_port: int
+) -> None:
     """Live telemetry (mode, armed, position, altitude, law, P, Psi, tier) and every
     STATUSTEXT (switch events included) of any vehicle, until Ctrl-C.
 
@@ -790,17 +825,25 @@ def watch(duration: float | None, plain: bool, connect: str, timeout: float) -> 
     Examples:
       gcs watch
       gcs watch --plain --duration 30 > flight.txt
+      gcs watch --web                  # and in the browser
     """
     from gcs.watch import watch as follow
+    from gcs.web import ask_for_track, open_view
 
     plain = plain or not sys.stdout.isatty()
+    view = open_view(f"gcs watch {connect}", web_port, click.echo) if web else None  # port first
     conn = connect_vehicle(connect, timeout)
+    if view is not None:
+        conn.message_hooks.append(view.feed)
+        ask_for_track(conn)
     try:
         follow(conn, duration, timeout, plain, click.echo)
     except KeyboardInterrupt:
         pass
     finally:
         conn.close()
+        if view is not None:
+            view.stop()
 
 
 @cli.group()
@@ -862,6 +905,7 @@ def main(argv: list[str] | None = None) -> int:
             "gcs.params:UnknownParam",
             "gcs.replay:ReplayError",
             "gcs.replay:WhatIfError",
+            "gcs.web:WebError",
             "mavcontract.udp:PortInUse",
         ),  # fmt: skip
         runtime_errors=("gcs.link:LinkError", "gcs.replay:NotInLogError"),

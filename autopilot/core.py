@@ -16,6 +16,7 @@ manoeuvre to switch on).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import NamedTuple
 
 import numpy as np
@@ -61,6 +62,12 @@ class Autopilot:
         NED position errors [m] added, step by step, to the reference the
         supervisor measures (not the one the laws track): the trajectory
         measurement noise of the paper's Table 9 scenario.
+    custom : mapping Law -> str, optional
+        Sides flown by a user's law (see :class:`FlightController`).
+    lookahead_s : float
+        The supervisor measures the named reference this far ahead [s] (a
+        look-ahead variant of the proactive layer: P of where the path will be;
+        Psi still of the present state). 0: the paper's rule.
     """
 
     def __init__(
@@ -72,10 +79,13 @@ class Autopilot:
         auto_arm: bool = True,
         duration_s: float | None = None,
         supervisor_offsets: np.ndarray | None = None,
+        custom: Mapping[Law, str] | None = None,
+        lookahead_s: float = 0.0,
     ) -> None:
         self.preset = preset
         self.supervisor_offsets = supervisor_offsets
         self.ts = preset.sim.ts_s
+        self.lookahead_steps = int(round(lookahead_s / self.ts))
         self.trajectory = trajectory
         #: with no named reference, flight modes (takeoff, mission, land...) decide what to fly
         self.manager: FlightManager | None = None
@@ -86,7 +96,12 @@ class Autopilot:
             lateral = math.sqrt(
                 max(veh.max_total_thrust_n**2 / veh.mass_kg**2 - veh.gravity_m_s2**2, 1.0)
             )
-            self.manager = FlightManager(TAKEOFF_ALT_M, MISSION_SPEED_M_S, 0.5 * lateral)
+            # a mission's reference asks at most half the lateral acceleration the
+            # thrust allows, and at most twice the jerk j_lim (Table 5) that P's jerk
+            # term is scaled by: where legs join P then stays well under P_th (T2 and
+            # T4 missions: P <= 0.5), while the printed T1/T3 turn still crosses it
+            self.manager = FlightManager(TAKEOFF_ALT_M, MISSION_SPEED_M_S, 0.5 * lateral,
+                                         2.0 * preset.supervisor.jerk_limit_m_s3)  # fmt: skip
         else:
             self._ref_duration = trajectory.duration_s
             seconds = trajectory.duration_s if duration_s is None else duration_s
@@ -97,7 +112,7 @@ class Autopilot:
         #: the reference of the last controller step (logs), whichever mode made it
         self.last_reference: Reference | None = None
         self.estimator = Estimator(sensors, preset.estimator, preset.vehicle.gravity_m_s2)
-        self.controller = FlightController(preset, variant)
+        self.controller = FlightController(preset, variant, custom)
         self.auto_arm = auto_arm
         self.armed = False
         self.t_arm: float | None = None
@@ -188,6 +203,10 @@ class Autopilot:
     def _measured(self, k: int, ref: Reference) -> Reference | None:
         """The reference as the supervisor measures it at step ``k`` (None: exact)."""
         offsets = self.supervisor_offsets
+        if self.lookahead_steps:
+            ref = self.reference(k + self.lookahead_steps)
+            if offsets is None or k >= len(offsets):
+                return ref
         if offsets is None or k >= len(offsets):
             return None
         vector = ref.vector.copy()

@@ -20,8 +20,16 @@ import click
 
 from gcs.web import web_options
 from mavcontract.modes import MODES as PX4_MODES
-from mavcontract.process import INSTANCE, SPEED, HomeType, LazyChoice, lazy, run_cli
-from mavcontract.streams import Variant
+from mavcontract.process import (
+    INSTANCE,
+    SEED,
+    SPEED,
+    HomeType,
+    LazyChoice,
+    law_options,
+    lazy,
+    run_cli,
+)
 
 # What a command needs is imported when it runs: `gcs --help` loads neither
 # pymavlink nor numpy (a start-up of about 0.1 s instead of 1.5 s).
@@ -31,6 +39,7 @@ download_mission = lazy("gcs.link", "download_mission")
 target = lazy("gcs.link", "target")
 upload_mission = lazy("gcs.link", "upload_mission")
 FileItem = lazy("gcs.missionfile", "FileItem")
+check_flyable = lazy("gcs.missionfile", "check_flyable")
 MissionFile = lazy("gcs.missionfile", "MissionFile")
 make_mission = lazy("gcs.missionfile", "make_mission")
 read = lazy("gcs.missionfile", "read")
@@ -116,6 +125,15 @@ def trajectories() -> None:
         click.echo(f"{name:<6} {tr.duration_s:6.2f} s  {tr.description}")
 
 
+def _side_laws(euler_law: str | None, geometric_law: str | None) -> list[str]:
+    """The autopilot options that replace a side of the switched pair."""
+    out = []
+    for flag, spec in (("--euler-law", euler_law), ("--geometric-law", geometric_law)):
+        if spec:
+            out += [flag, spec]
+    return out
+
+
 @cli.command()
 @click.option(
     "--fly",
@@ -125,9 +143,7 @@ def trajectories() -> None:
     help="Reference the autopilot flies once aligned; 'none': the vehicle waits on the "
     "ground for a ground station (arm, takeoff, mission, land).",
 )
-@click.option(
-    "--law", type=click.Choice([v.value for v in Variant]), default="switched", show_default=True
-)
+@law_options()
 @click.option("--preset", type=PRESET, default="paper", show_default=True)
 @click.option(
     "--scenario",
@@ -135,7 +151,7 @@ def trajectories() -> None:
     default=None,
     help="Disturbances (default: the reference's own; T3 adds the gust).",
 )
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.option(
     "--speed", type=SPEED, default="1", show_default=True, help="N times real time, or 'max'."
 )
@@ -161,7 +177,8 @@ def trajectories() -> None:
               "(default logs/<date>-sitl-<fly>.tlog).")  # fmt: skip
 @click.option("--no-tlog", is_flag=True, help="Record no tlog.")
 def sitl(
-    fly: str, law: str, preset: str, scenario: str | None, seed: int, speed: float, noise: str,
+    fly: str, law: str, euler_law: str | None, geometric_law: str | None, preset: str,
+    scenario: str | None, seed: int, speed: float, noise: str,
     home: tuple[float, float, float] | None, instance: int, sim_port: int | None,
     duration: float | None, tlog: Path | None, no_tlog: bool,
 ) -> None:  # fmt: skip
@@ -193,6 +210,7 @@ def sitl(
         seed=seed, speed="max" if math.isinf(speed) else repr(speed), noise=noise,
         instance=instance, sim_port=instance_port(instance) if sim_port is None else sim_port,
         duration_s=duration, home=",".join(map(repr, home)) if home else None,
+        autopilot_args=_side_laws(euler_law, geometric_law),
     )  # fmt: skip
     if cfg.sim_port:
         check_free(cfg.sim_port)  # PortInUse: one line, exit 2, before anything starts
@@ -242,16 +260,14 @@ def sitl(
     show_default=True,
     help="SITL speed-up (N times real time, or 'max').",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="SITL sensor-noise seed.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="SITL sensor-noise seed.")
 @click.option(
     "--scenario",
     type=SCENARIO,
     default=None,
     help="SITL disturbances (default: the trajectory's, e.g. T3's gust).",
 )
-@click.option(
-    "--law", type=click.Choice([v.value for v in Variant]), default="switched", show_default=True
-)
+@law_options()
 @click.option(
     "--tlog",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -276,8 +292,9 @@ def sitl(
 @web_options
 def fly(
     target: str, connect: str | None, speed: float, seed: int, scenario: str | None, law: str,
-    tlog: Path | None, as_json: bool, timeout: float, instance: int | None,
-    sim_port: int | None, api_port: int | None, web: bool, web_port: int,
+    euler_law: str | None, geometric_law: str | None, tlog: Path | None, as_json: bool,
+    timeout: float, instance: int | None, sim_port: int | None, api_port: int | None,
+    web: bool, web_port: int,
 ) -> None:  # fmt: skip
     """Fly TARGET (T1-T4, BRAKE, T1F... or a mission file): upload, arm, fly, land, disarm.
 
@@ -305,6 +322,7 @@ def fly(
         plan = make_mission(name)
     else:
         plan = read(Path(target))  # MissionFileError -> exit 2 before anything starts
+        check_flyable(plan, target)
         name = Path(target).stem
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     tlog = tlog or Path("logs") / f"{stamp}-{name}.tlog"
@@ -321,7 +339,8 @@ def fly(
             scen = scenario.upper() if scenario else (name if name in _trajectories() else "calm")
             pace = "max" if math.isinf(speed) else repr(speed)
             own = _OwnSitl(instance, sim_port, api_port, fly="none", law=law, scenario=scen,
-                           seed=seed, speed=pace)  # fmt: skip
+                           seed=seed, speed=pace,
+                           autopilot_args=_side_laws(euler_law, geometric_law))  # fmt: skip
             with own.running(say, f"scenario {scen}, seed {seed}; flying {name}"):
                 summary = fly_mission(own.url, plan, tlog, timeout, say, STARTUP_S, hooks)
     except BaseException:
@@ -508,6 +527,7 @@ def mission_show(file: Path) -> None:
 def mission_upload(file: Path, connect: str, timeout: float) -> None:
     """Upload a mission FILE to the vehicle (the file is checked before anything is sent)."""
     m = read(file)
+    check_flyable(m, file)  # to clear the vehicle's mission: gcs mission clear
     for note in m.notes:
         click.echo(f"note: {note}")
     conn = connect_vehicle(connect, timeout)

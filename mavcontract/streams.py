@@ -43,6 +43,7 @@ __all__ = [
     "Tier",
     "Variant",
     "event_text",
+    "law_fault_text",
     "law_name",
     "tier_name",
     "parse_event",
@@ -104,6 +105,12 @@ def tier_name(code: float) -> str:
 def event_text(kind: str, t: float, p: float, psi: float, law: Law) -> str:
     """The STATUSTEXT of a supervisor event (50 characters at most)."""
     return f"{kind} t={t:.2f}s P={p:.3g} Psi={psi:.2f} {law.value}"[:50]
+
+
+def law_fault_text(t: float, reason: str) -> str:
+    """The STATUSTEXT (severity CRITICAL) of a user's law failing at flight time ``t`` [s]:
+    the built-in Euler law flies on. Over 50 characters it goes as MAVLink 2 chunks."""
+    return f"law fault t={t:.2f}s, Euler law flies: {reason}"
 
 
 class EventText(NamedTuple):

@@ -20,9 +20,11 @@ from mavcontract.instances import sim_port
 from mavcontract.presets import NOISE_PRESETS, PRESETS, BatteryParams, Home, get_preset
 from mavcontract.process import (
     INSTANCE,
+    SEED,
     SPEED,
     HomeType,
     install_signal_stop,
+    law_options,
     run_cli,
     say_if_compiling,
 )
@@ -53,6 +55,11 @@ def _format_summary(r: FlightResult) -> str:
         f"  real time     {r.realtime_factor:8.0f} x    (flight loop, {r.wall_s:.3f} s wall)",
         f"  switches      {r.switches:8d}",
     ]
+    if r.law_fault is not None:
+        f = r.law_fault
+        lines.append(
+            f"  LAW FAULT     t={f.t:.2f} s: {f.reason}; the built-in Euler law flew on from there"
+        )
     if r.estimator == "ekf":
         rej = ", ".join(f"{k} {v}" for k, v in r.rejected.items())
         lines += [
@@ -116,14 +123,7 @@ def cli(ctx: click.Context) -> None:
 @click.argument(
     "trajectory", required=False, type=click.Choice(list(TRAJECTORIES), case_sensitive=False)
 )
-@click.option(
-    "--law",
-    type=click.Choice(LAW_CHOICES, case_sensitive=False),
-    default=Variant.DUAL.value,
-    show_default=True,
-    help="euler | geometric (fixed laws), switched (dual threshold), proactive | attitude "
-    "(single threshold, Sec. 4.3).",
-)
+@law_options(Variant.DUAL.value)
 @click.option(
     "--preset",
     type=click.Choice(list(PRESETS), case_sensitive=False),
@@ -146,7 +146,11 @@ def cli(ctx: click.Context) -> None:
     help="Sensor noise (with --estimator ekf): realistic MEMS, or the paper's Sec. 3.1 figures.",
 )
 @click.option(
-    "--seed", type=int, default=0, show_default=True, help="Seed of start offsets and sensor noise."
+    "--seed",
+    type=SEED,
+    default=0,
+    show_default=True,
+    help="Seed of start offsets and sensor noise.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead.")
 @click.option(
@@ -169,6 +173,8 @@ def cli(ctx: click.Context) -> None:
 def run(
     trajectory: str | None,
     law: str,
+    euler_law: str | None,
+    geometric_law: str | None,
     preset: str,
     estimator: str,
     noise: str,
@@ -185,10 +191,15 @@ def run(
     Examples:
       sim run T2 --law switched --preset paper
       sim run T4 --law geometric --json
+      sim run T2 --law examples.my_law:MyLaw          # a law of your own
+      sim run T2 --geometric-law examples.my_law:MyLaw  # ... as one side of the pair
       sim run T1F --plot t1f.png
       sim run T2 --plot-estimate ekf.png --noise paper
       sim run --all --preset tuned
     """
+    from autopilot.lawcli import law_choice
+
+    chosen = law_choice(law, euler_law, geometric_law, get_preset(preset.lower()))
     if all_:
         click.echo(_table8(preset.lower(), seed, estimator.lower(), noise.lower()))
         return
@@ -203,7 +214,7 @@ def run(
     from sim.run import fly
 
     result = fly(
-        trajectory.upper(), Variant(law.lower()), get_preset(preset.lower()), seed,
+        trajectory.upper(), chosen, get_preset(preset.lower()), seed,
         estimator=estimator.lower(), noise=noise.lower(), wire_codec=wire,
     )  # fmt: skip
     if as_json:
@@ -277,7 +288,7 @@ def _start_on(name: str, seed: int) -> tuple[np.ndarray, float]:
     show_default=True,
     help="N times real time, or 'max' (as fast as the autopilot answers).",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Sensor noise seed.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Sensor noise seed.")
 @click.option(
     "--scenario",
     default="calm",
@@ -447,7 +458,7 @@ PROBABILITY = click.FloatRange(0.0, 1.0)
     show_default=True,
     help="Probability one byte of a datagram is changed.",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the fault draws.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the fault draws.")
 @click.option(
     "--report-s",
     type=click.FloatRange(0.1),

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from autopilot.control.custom import LawChoice
 from autopilot.control.types import State
 from autopilot.core import Actuation, Autopilot, warm_up
 from autopilot.estimation.estimator import Estimator, Kind, Measurement
@@ -101,6 +102,11 @@ class FlightResult:
         return sum(e.kind in ("switch", "switch_back") for e in self.events)
 
     @property
+    def law_fault(self) -> Event | None:
+        """The custom law's fault (the built-in Euler law flew on from there), if any."""
+        return next((e for e in self.events if e.kind == "law_fault"), None)
+
+    @property
     def realtime_factor(self) -> float:
         """Simulated seconds per wall-clock second of the flight loop."""
         return self.duration_s / self.wall_s if self.wall_s > 0 else math.inf
@@ -123,6 +129,7 @@ class FlightResult:
             "cpu_us_per_step": self.cpu_us_per_step,
             "est_cpu_ms": self.est_cpu_ms,
             "switches": self.switches,
+            "law_fault": None if self.law_fault is None else self.law_fault.as_dict(),
             "events": [e.as_dict() for e in self.events],
             "max_thrust_n": self.max_thrust_n,
             "wall_s": self.wall_s,
@@ -138,9 +145,15 @@ class FlightResult:
         return out
 
 
-def initial_state(traj: Trajectory, preset: Preset, rng: np.random.Generator) -> np.ndarray:
-    """On the reference at t = 0 with its velocity, level, plus the preset's seeded offsets."""
-    return release_state(traj, preset.offsets, rng)
+def initial_state(
+    traj: Trajectory, preset: Preset, rng: np.random.Generator, at_rest: bool = False
+) -> np.ndarray:
+    """On the reference at t = 0 with its velocity (``at_rest``: at rest there, hovering),
+    level, plus the preset's seeded offsets."""
+    s = release_state(traj, preset.offsets, rng)
+    if at_rest:
+        s[3:6] = 0.0
+    return s
 
 
 class _Wire:
@@ -193,7 +206,7 @@ def to_measurement(r: Reading) -> Measurement:
 
 def fly(
     trajectory: str | Trajectory,
-    variant: Variant,
+    variant: Variant | LawChoice,
     preset: Preset,
     seed: int = 0,
     wind: Gust | None = None,
@@ -205,8 +218,13 @@ def fly(
     wire_codec: bool = False,
     sensors_hook: Callable[[float, list[Reading]], list[Reading]] | None = None,
     supervisor_offsets: np.ndarray | None = None,
+    at_rest: bool = False,
+    lookahead_s: float = 0.0,
 ) -> FlightResult:
     """Fly ``trajectory`` with the law ``variant`` under ``preset``.
+
+    ``variant`` may be a :class:`LawChoice` (a user's law alone, or as a side of
+    the switched pair); the result's ``law`` is then its label.
 
     ``wind`` defaults to the scenario's own (T3: the lateral gust); the flight
     lasts the trajectory's duration unless ``duration_s`` is given, and ends
@@ -221,11 +239,17 @@ def fly(
     SITL's MAVLink messages (packed and decoded in process, no sockets): the
     same float32/degE7/cm quantisation and code path as ``sim serve`` +
     ``autopilot serve``, so a lockstep SITL flight reproduces it exactly.
+    ``at_rest`` starts the vehicle hovering at the reference's first point
+    instead of flying through it with the reference's velocity (the EKF then
+    aligns at rest too). ``lookahead_s`` [s] makes the supervisor measure the
+    reference that far ahead (the look-ahead variant; see :class:`Autopilot`).
     """
     if wire_codec and estimator != "ekf":
         raise ValueError("wire_codec needs estimator='ekf' (the SITL always flies on the EKF)")
     if estimator not in ("truth", "ekf"):
         raise ValueError(f"estimator must be 'truth' or 'ekf', not {estimator!r}")
+    choice = variant if isinstance(variant, LawChoice) else LawChoice(variant)
+    variant = choice.variant
     traj = make_trajectory(trajectory) if isinstance(trajectory, str) else trajectory
     if wind is None:
         wind = wind_for(traj.name)
@@ -234,7 +258,7 @@ def fly(
     rng = np.random.default_rng(seed)
 
     warm_up(preset)
-    start = initial_state(traj, preset, rng)
+    start = initial_state(traj, preset, rng, at_rest)
     sens_prm = NOISE_PRESETS[noise] if estimator == "ekf" else None
     world = SimulatedVehicle(
         preset.vehicle, start, sens_prm, np.random.default_rng([seed, 1]),
@@ -243,7 +267,7 @@ def fly(
     assumed = filter_noise or sens_prm or NOISE_PRESETS[noise]
     ap = Autopilot(
         preset, variant, traj, assumed, auto_arm=True, duration_s=n * ts,
-        supervisor_offsets=supervisor_offsets,
+        supervisor_offsets=supervisor_offsets, custom=choice.custom, lookahead_s=lookahead_s,
     )  # fmt: skip
     est = ap.estimator if sens_prm is not None else None
     if est is None:
@@ -334,7 +358,7 @@ def fly(
     hover = hover_power_w(veh.hover_thrust_n, veh.yaw_coeff_m, veh.k_f)
     result = FlightResult(
         trajectory=traj.name,
-        law=variant.value,
+        law=choice.label,
         preset=preset.name,
         seed=seed,
         estimator=estimator,

@@ -65,7 +65,7 @@ from mavcontract.geodesy import ned_to_geodetic
 from mavcontract.hil import BatteryReading
 from mavcontract.modes import decode_custom_mode, encode_custom_mode
 from mavcontract.presets import Home
-from mavcontract.streams import LAW_CODES, SUPERVISOR_VECT, event_text
+from mavcontract.streams import LAW_CODES, SUPERVISOR_VECT, event_text, law_fault_text
 from mavcontract.udp import Endpoint, mavlink
 
 __all__ = ["GcsLink", "Snapshot"]
@@ -166,8 +166,7 @@ class GcsLink:
         self._next_heartbeat = 0.0
         self._t0_wall = time.monotonic()
         home_e7 = (int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)))
-        self.missions = MissionServer(home_e7, lambda: Limits(params.get("MIS_DIST_1WP"),
-                                                              params.get("MIS_DIST_WPS")),
+        self.missions = MissionServer(home_e7, lambda: Limits.from_params(params.get),
                                       mission_path)  # fmt: skip
         #: why arming is refused now (None: it is not); set by the autopilot
         self.arm_check: Callable[[], str | None] = lambda: None
@@ -337,8 +336,11 @@ class GcsLink:
 
     def event(self, e: Event) -> None:
         """A STATUSTEXT (severity NOTICE) for a supervisor event."""
-        text = event_text(e.kind, e.t, e.p, e.psi, e.law)
-        sev = M.MAV_SEVERITY_WARNING if e.kind == "warning" else M.MAV_SEVERITY_NOTICE
+        if e.kind == "law_fault":
+            text, sev = law_fault_text(e.t, e.reason), M.MAV_SEVERITY_CRITICAL
+        else:
+            text = event_text(e.kind, e.t, e.p, e.psi, e.law)
+            sev = M.MAV_SEVERITY_WARNING if e.kind == "warning" else M.MAV_SEVERITY_NOTICE
         self.say(text, sev)
 
     def say(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:

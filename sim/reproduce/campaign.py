@@ -29,9 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from autopilot.supervisor import Variant
+from autopilot.control.custom import LawChoice
+from autopilot.control.rotation import quat_to_euler
 from mavcontract.presets import get_preset
-from mavcontract.trajectory import make_trajectory
 from sim.reproduce.definitions import critical_intervals, judge
 from sim.reproduce.noise import TABLE9_NOISE
 
@@ -46,6 +46,8 @@ __all__ = [
 ]
 
 TIMING_COLUMNS = ("cpu_ms", "cpu_us_per_step", "wall_s")
+#: the true state at the first switch to geometric (what Psi saw then)
+SWITCH_STATE_COLUMNS = ("switch_p_rad_s", "switch_q_rad_s", "switch_r_rad_s", "switch_tilt_deg")
 
 
 @dataclass(frozen=True)
@@ -54,13 +56,26 @@ class FlightSpec:
 
     table: str
     trajectory: str
-    law: str  # a Variant value: euler | geometric | switched | proactive | attitude
+    law: str  # a Variant value (euler | geometric | switched | proactive | attitude) or a
+    # user's law flown alone, package.module:Class (autopilot.control.custom)
     preset: str = "paper"
     estimator: str = "ekf"
     seed: int = 0
     p_th: float | None = None  # None: the preset's
     measurement_noise: bool = False  # Table 9's noise on what the supervisor measures
     keep_trace: bool = False  # return the histories too (figures)
+    euler_law: str | None = None  # a user's law on the Euler side of a switching rule
+    geometric_law: str | None = None  # ... on the geometric side
+    at_rest: bool = False  # start hovering at the path's first point, not on it at speed
+    speed_scale: float = 1.0  # fly the path this many times as fast (sim.reproduce.scaled)
+    lookahead_s: float = 0.0  # the supervisor measures the reference this far ahead [s]
+    hysteresis: float | None = None  # switch back under this fraction of P_th (None: preset's)
+    burst_scale: float = 1.0  # Table 9's noise burst sigma times this (with measurement_noise)
+
+    @property
+    def choice(self) -> LawChoice:
+        """The law(s) this flight flies."""
+        return LawChoice.parse(self.law, self.euler_law, self.geometric_law)
 
 
 def gust_phase(seed: int) -> float:
@@ -70,42 +85,58 @@ def gust_phase(seed: int) -> float:
 
 def run_flight(spec: FlightSpec) -> dict[str, Any]:
     """Fly ``spec``; return its row (and, with ``keep_trace``, a ``"trace"`` dict)."""
+    from sim.reproduce.scaled import demanded_thrust_ratio, scaled
     from sim.run import fly
     from sim.wind import wind_for
 
     preset = get_preset(spec.preset)
+    sup = preset.supervisor
     if spec.p_th is not None:
-        preset = dataclasses.replace(
-            preset, supervisor=dataclasses.replace(preset.supervisor, p_th=spec.p_th)
-        )
-    traj = make_trajectory(spec.trajectory)
+        sup = dataclasses.replace(sup, p_th=spec.p_th)
+    if spec.hysteresis is not None:
+        sup = dataclasses.replace(sup, hysteresis=spec.hysteresis)
+    preset = dataclasses.replace(preset, supervisor=sup)
+    traj = scaled(spec.trajectory, spec.speed_scale)
     ts = preset.sim.ts_s
     phase = gust_phase(spec.seed)
     wind = wind_for(traj.name, phase)
     offsets = None
     if spec.measurement_noise:
         n = int(round(traj.duration_s / ts))
-        offsets = TABLE9_NOISE.position_offsets(n, ts, np.random.default_rng([spec.seed, 9]))
+        noise = dataclasses.replace(
+            TABLE9_NOISE, burst_sigma_m_s2=TABLE9_NOISE.burst_sigma_m_s2 * spec.burst_scale
+        )
+        offsets = noise.position_offsets(n, ts, np.random.default_rng([spec.seed, 9]))
+    choice = spec.choice
     res = fly(
         traj,
-        Variant(spec.law),
+        choice,
         preset,
         seed=spec.seed,
         wind=wind,
         estimator=spec.estimator,
         supervisor_offsets=offsets,
+        at_rest=spec.at_rest,
+        lookahead_s=spec.lookahead_s,
     )
     intervals = critical_intervals(traj, ts, preset.vehicle.gravity_m_s2)
     verdict = judge([(e.t, e.kind, e.reason) for e in res.events], intervals)
     row: dict[str, Any] = {
         "table": spec.table,
         "trajectory": traj.name,
-        "law": spec.law,
+        "base_trajectory": spec.trajectory,
+        "demand_ratio": demanded_thrust_ratio(traj, preset.vehicle),
+        "law": choice.label,
         "preset": spec.preset,
         "estimator": spec.estimator,
         "seed": spec.seed,
         "p_th": preset.supervisor.p_th,
         "measurement_noise": spec.measurement_noise,
+        "at_rest": spec.at_rest,
+        "speed_scale": spec.speed_scale,
+        "lookahead_s": spec.lookahead_s,
+        "hysteresis": preset.supervisor.hysteresis,
+        "burst_scale": spec.burst_scale,
         "gust_phase_rad": phase if wind is not None else math.nan,
         "exit_status": res.exit_status.name.lower(),
         "duration_s": res.duration_s,
@@ -126,7 +157,11 @@ def run_flight(spec: FlightSpec) -> dict[str, Any]:
         "events": len(res.events),
         "warnings": sum(e.kind == "warning" for e in res.events),
         "first_switch_s": next((e.t for e in res.events if e.kind == "switch"), math.nan),
+        **_at_first_switch(res),
+        "psi_medium_s": _first_at_or_over(res.log.t, res.log.psi, preset.supervisor.psi_medium),
+        "psi_high_s": _first_at_or_over(res.log.t, res.log.psi, preset.supervisor.psi_high),
         "est_pos_rmse_m": res.est_pos_rmse_m,
+        "law_fault": "" if res.law_fault is None else res.law_fault.reason,
         "cpu_ms": res.cpu_ms,
         "cpu_us_per_step": res.cpu_us_per_step,
         "wall_s": res.wall_s,
@@ -146,6 +181,25 @@ def run_flight(spec: FlightSpec) -> dict[str, Any]:
             "events": [(e.t, e.kind, e.p, e.psi, e.reason) for e in res.events],
         }
     return row
+
+
+def _at_first_switch(res: Any) -> dict[str, float]:
+    """Body rates p, q, r [rad/s] and tilt [deg] (truth) at the first switch to geometric."""
+    t = next((e.t for e in res.events if e.kind == "switch"), None)
+    log = res.log
+    if t is None or not len(log.t):
+        return dict.fromkeys(SWITCH_STATE_COLUMNS, math.nan)
+    k = min(int(round(t / (log.t[1] - log.t[0]))) if len(log.t) > 1 else 0, len(log.t) - 1)
+    roll, pitch, _ = quat_to_euler(log.state[k, 6:10])
+    tilt = math.degrees(math.acos(max(-1.0, min(1.0, math.cos(roll) * math.cos(pitch)))))
+    p, q, r = (float(x) for x in log.state[k, 10:13])
+    return dict(zip(SWITCH_STATE_COLUMNS, (p, q, r, tilt), strict=True))
+
+
+def _first_at_or_over(t: np.ndarray, values: np.ndarray, level: float) -> float:
+    """First time [s] ``values`` reach ``level`` (NaN if never): Figure 6's Psi timings."""
+    hit = values >= level
+    return float(t[np.argmax(hit)]) if hit.any() else math.nan
 
 
 def _mean_ms(values_s: Sequence[float]) -> float:

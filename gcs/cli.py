@@ -18,6 +18,7 @@ from typing import Any
 
 import click
 
+from gcs.signing import SIGNING_KEY, signing_key, signing_key_file
 from gcs.web import web_options
 from mavcontract.modes import MODES as PX4_MODES
 from mavcontract.process import (
@@ -34,7 +35,7 @@ from mavcontract.process import (
 # What a command needs is imported when it runs: `gcs --help` loads neither
 # pymavlink nor numpy (a start-up of about 0.1 s instead of 1.5 s).
 clear_mission = lazy("gcs.link", "clear_mission")
-connect_vehicle = lazy("gcs.link", "connect")
+connect_vehicle = lazy("gcs.signing", "connect_vehicle")  # with --signing-key
 download_mission = lazy("gcs.link", "download_mission")
 target = lazy("gcs.link", "target")
 upload_mission = lazy("gcs.link", "upload_mission")
@@ -290,6 +291,7 @@ def sitl(
 @click.option("--api-port", type=click.IntRange(0, 65535), default=None,
               help="UDP port gcs fly listens on [default: 14540+N, or a free one].")  # fmt: skip
 @web_options
+@SIGNING_KEY
 def fly(
     target: str, connect: str | None, speed: float, seed: int, scenario: str | None, law: str,
     euler_law: str | None, geometric_law: str | None, tlog: Path | None, as_json: bool,
@@ -334,15 +336,18 @@ def fly(
     hooks = [view.feed] if view is not None else []
     try:
         if connect is not None:
-            summary = fly_mission(connect, plan, tlog, timeout, say, 0.0, hooks)
+            summary = fly_mission(connect, plan, tlog, timeout, say, 0.0, hooks, signing_key())
         else:
             scen = scenario.upper() if scenario else (name if name in _trajectories() else "calm")
             pace = "max" if math.isinf(speed) else repr(speed)
             own = _OwnSitl(instance, sim_port, api_port, fly="none", law=law, scenario=scen,
                            seed=seed, speed=pace,
                            autopilot_args=_side_laws(euler_law, geometric_law))  # fmt: skip
+            if signing_key_file() is not None:  # the SITL signs with the key we sign with
+                own.cfg.autopilot_args += ["--signing-key", str(signing_key_file())]
             with own.running(say, f"scenario {scen}, seed {seed}; flying {name}"):
-                summary = fly_mission(own.url, plan, tlog, timeout, say, STARTUP_S, hooks)
+                summary = fly_mission(own.url, plan, tlog, timeout, say, STARTUP_S, hooks,
+                                      signing_key())  # fmt: skip
     except BaseException:
         if view is not None:
             view.stop()
@@ -524,6 +529,7 @@ def mission_show(file: Path) -> None:
 @click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def mission_upload(file: Path, connect: str, timeout: float) -> None:
     """Upload a mission FILE to the vehicle (the file is checked before anything is sent)."""
     m = read(file)
@@ -542,6 +548,7 @@ def mission_upload(file: Path, connect: str, timeout: float) -> None:
 @click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def mission_download(file: Path, connect: str, timeout: float) -> None:
     """Download the vehicle's mission into FILE."""
     conn = connect_vehicle(connect, timeout)
@@ -558,6 +565,7 @@ def mission_download(file: Path, connect: str, timeout: float) -> None:
 @mission.command("clear")
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def mission_clear(connect: str, timeout: float) -> None:
     """Clear the vehicle's mission."""
     conn = connect_vehicle(connect, timeout)
@@ -582,6 +590,7 @@ def _param_count(done: int, count: int) -> None:
 @param.command("list")
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def param_list(connect: str, timeout: float) -> None:
     """Print every parameter: NAME VALUE TYPE (the whole list, each index once).
 
@@ -604,6 +613,7 @@ def param_list(connect: str, timeout: float) -> None:
 @click.argument("name")
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def param_get(name: str, connect: str, timeout: float) -> None:
     """Print the value of parameter NAME.
 
@@ -626,6 +636,7 @@ def param_get(name: str, connect: str, timeout: float) -> None:
 @click.argument("value")
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def param_set(name: str, value: str, connect: str, timeout: float) -> None:
     """Set parameter NAME to VALUE; exit 1 if the vehicle refuses it (out of range).
 
@@ -653,6 +664,7 @@ def param_set(name: str, value: str, connect: str, timeout: float) -> None:
 @click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def param_save(file: Path, connect: str, timeout: float) -> None:
     """Save every parameter to FILE (QGroundControl .params format).
 
@@ -676,6 +688,7 @@ def param_save(file: Path, connect: str, timeout: float) -> None:
 @click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def param_load(file: Path, connect: str, timeout: float) -> None:
     """Set the parameters in FILE (QGC .params, or MAVProxy NAME VALUE lines).
 
@@ -726,6 +739,7 @@ def _vehicle_command(connect: str, timeout: float, what: str, run: Any) -> None:
 @cli.command()
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def arm(connect: str, timeout: float) -> None:
     """Arm the vehicle (it refuses until its estimator is aligned).
 
@@ -742,6 +756,7 @@ def arm(connect: str, timeout: float) -> None:
 @click.option("--force", is_flag=True, help="Disarm even in flight (the vehicle falls).")
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def disarm(force: bool, connect: str, timeout: float) -> None:
     """Disarm the vehicle (on the ground; --force anywhere).
 
@@ -758,6 +773,7 @@ def disarm(force: bool, connect: str, timeout: float) -> None:
 @click.argument("alt", type=click.FloatRange(min=0.0, min_open=True), required=False)
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def takeoff(alt: float | None, connect: str, timeout: float) -> None:
     """Take off to ALT metres above home (default: the vehicle's MIS_TAKEOFF_ALT).
 
@@ -782,6 +798,7 @@ def takeoff(alt: float | None, connect: str, timeout: float) -> None:
 @cli.command()
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def land(connect: str, timeout: float) -> None:
     """Land where the vehicle is.
 
@@ -797,6 +814,7 @@ def land(connect: str, timeout: float) -> None:
 @cli.command()
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def rtl(connect: str, timeout: float) -> None:
     """Return to launch (and land there).
 
@@ -820,6 +838,7 @@ def rtl(connect: str, timeout: float) -> None:
 @click.argument("name", metavar="NAME", type=click.Choice(list(MODE_NAMES), case_sensitive=False))
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def mode(name: str, connect: str, timeout: float) -> None:
     from gcs import commands
 
@@ -834,6 +853,7 @@ def mode(name: str, connect: str, timeout: float) -> None:
               help="Plain lines, a status line a second (automatic off a terminal).")  # fmt: skip
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 @web_options
 def watch(
     duration: float | None, plain: bool, connect: str, timeout: float, web: bool, web_port: int
@@ -877,6 +897,7 @@ def log() -> None:
               help="Stop after this many seconds (default: until Ctrl-C).")  # fmt: skip
 @CONNECT
 @TIMEOUT
+@SIGNING_KEY
 def log_record(file: Path, duration: float | None, connect: str, timeout: float) -> None:
     """Record a tlog FILE of every message the link carries (mavlogdump.py reads it).
 

@@ -48,9 +48,6 @@ def test_gcs_sitl_names_a_killed_child_and_stops_the_other(victim: str) -> None:
     assert gone(other), "the other SITL process was left running"
 
 
-@pytest.mark.xfail(strict=False, reason="needs the autopilot side (branch apcore): its "
-                   "sensor-loss clock counts the autopilot's own pause as sensor silence "
-                   "(1.5 s x 20 at --speed max = 30 s: LAND)")  # fmt: skip
 def test_gcs_fly_at_max_speed_waits_for_a_paused_autopilot(tmp_path: object) -> None:
     run = Command([*GCS, "fly", "T1", "--tlog", f"{tmp_path}/t1.tlog"])
     try:

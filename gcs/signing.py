@@ -20,14 +20,11 @@ from pathlib import Path
 from typing import Any
 
 import click
-from pymavlink import mavutil
 
-from gcs.link import LinkError, connect, sign
 from mavcontract.signing import SigningError, fingerprint, now_timestamp, read_key, write_key
 
 __all__ = ["SIGNING_KEY", "connect_vehicle", "signing", "signing_key", "signing_key_file"]
 
-M = mavutil.mavlink
 TRIES = 3
 KEY_FILE = click.Path(dir_okay=False, path_type=Path)
 
@@ -78,6 +75,8 @@ def signing_key() -> bytes | None:
 
 def connect_vehicle(url: str, timeout_s: float, on_wait: Any = None) -> Any:
     """:func:`gcs.link.connect` with the ``--signing-key`` of the command being run."""
+    from gcs.link import connect  # pymavlink: only for a command that talks (gcs --help is fast)
+
     return connect(url, timeout_s, on_wait, signing_key())
 
 
@@ -104,6 +103,8 @@ def keygen(file: Path, force: bool) -> None:
 
 def _answers_signed(conn: Any, timeout_s: float) -> bool:
     """A signed request gets a signed COMMAND_ACK (pymavlink checks its signature)."""
+    from pymavlink.mavutil import mavlink as M  # noqa: N812
+
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         version = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION
@@ -132,6 +133,8 @@ def setup(file: Path, url: str, current_key: Path | None, timeout: float) -> Non
       gcs signing setup vehicle.key --connect udpin:0.0.0.0:14550
       gcs signing setup new.key --current-key vehicle.key
     """
+    from gcs.link import LinkError, connect, sign
+
     key = _key(file)
     old = _key(current_key) if current_key is not None else None
     conn = connect(url, timeout, key=old, key_hint="--current-key FILE")

@@ -585,13 +585,6 @@ class GcsLink:
                     del self._param_streams[peer]
         self._next_param_wall = wall + PARAM_BURST_S
 
-    def _known(self, name: str) -> bool:
-        try:
-            self.params.index(name)
-        except KeyError:
-            return False
-        return True
-
     def _param_read(self, m: Any, peer: Any, out: Out) -> None:
         if m.param_index >= 0:
             if m.param_index < self.params.count:

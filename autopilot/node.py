@@ -381,9 +381,7 @@ class AutopilotNode:
         """Apply changed parameters and a new mission before they are needed."""
         ap, store, gcs = self.ap, self.store, self.gcs
         if store.version != self._applied:
-            ap.apply(store.preset, store.variant)
-            if ap.manager is not None:
-                ap.manager.takeoff_alt_m = store.get("MIS_TAKEOFF_ALT")
+            ap.apply(store.preset, store.variant)  # the takeoff altitude too
             self._applied = store.version
         if gcs.missions.version != self._mission_version and ap.manager is not None:
             self._mission_version = gcs.missions.version

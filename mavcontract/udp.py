@@ -27,7 +27,6 @@ import errno
 import os
 import select
 import socket
-import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -148,32 +147,20 @@ class Endpoint:
         one wake-up for the receiver instead of one per message."""
         self.write(b"".join(m.pack(self.mav) for m in msgs))
 
-    def recv(self, timeout_s: float, spin_s: float = 0.0) -> list[Any]:
-        """Messages of the next datagram (waiting at most ``timeout_s``); [] on timeout.
+    def recv(self, timeout_s: float) -> list[Any]:
+        """Messages of the next datagram (waiting at most ``timeout_s`` in ``select``);
+        [] on timeout."""
+        ready, _, _ = select.select([self.sock], [], [], max(0.0, timeout_s))
+        if not ready:
+            return []
+        try:
+            data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+        except (BlockingIOError, TimeoutError, ConnectionRefusedError):
+            return []
+        return self._received(data, addr)
 
-        With ``spin_s`` > 0 it first polls without sleeping for that long: in a
-        lockstep ping-pong the reply usually comes within microseconds, and a
-        sleeping process takes far longer to be woken than to poll. Past
-        ``spin_s`` it sleeps in ``select`` (no busy loop when the peer is gone).
-        """
-        data = addr = None
-        if spin_s > 0.0:
-            end = time.perf_counter() + min(spin_s, timeout_s)
-            self.sock.setblocking(False)
-            try:
-                while data is None and time.perf_counter() < end:
-                    with contextlib.suppress(BlockingIOError, ConnectionRefusedError):
-                        data, addr = self.sock.recvfrom(MAX_DATAGRAM)
-            finally:
-                self.sock.settimeout(1.0)
-        if data is None:
-            ready, _, _ = select.select([self.sock], [], [], max(0.0, timeout_s))
-            if not ready:
-                return []
-            try:
-                data, addr = self.sock.recvfrom(MAX_DATAGRAM)
-            except (BlockingIOError, TimeoutError, ConnectionRefusedError):
-                return []
+    def _received(self, data: bytes, addr: tuple[str, int]) -> list[Any]:
+        """Count a datagram, learn its sender (the peer of a ``udpin`` end), parse it."""
         self.datagrams_in += 1
         if self.kind == "udpin":
             self.peer = addr
@@ -196,11 +183,7 @@ class Endpoint:
                     break
                 except ConnectionRefusedError:  # an ICMP error of an earlier send, now cleared
                     continue
-                self.datagrams_in += 1
-                if self.kind == "udpin":
-                    self.peer = addr
-                self.last_sender = addr
-                out += self.parse(data)
+                out += self._received(data, addr)
         finally:
             self.sock.settimeout(1.0)
         return out

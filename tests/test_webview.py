@@ -162,9 +162,9 @@ def switched(state: dict[str, Any]) -> bool:
 
 
 def patient_sitl(port: int, **kw: Any) -> Any:
-    """The SITL ``gcs fly`` starts (T3's gust), sending to ``port``, but with room for a
-    loaded machine: at --speed max the vehicle gives up after give_up_s / 20 of wall time
-    without the autopilot (0.5 s by default); 200 s of sim time is 10 s of wall."""
+    """The SITL ``gcs fly`` starts (T3's gust), sending to ``port``, with room for a loaded
+    machine: the vehicle gives up after ``give_up_s`` wall seconds without a datagram from
+    the autopilot (default 10); 200 s here, so the page test is never ended by it first."""
     from gcs.sitl import Sitl, SitlConfig
 
     cfg = {"fly": "none", "scenario": "T3", "speed": "max", "give_up_s": 200.0} | kw

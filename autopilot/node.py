@@ -68,8 +68,8 @@ from mavcontract.geodesy import geodetic_to_ned
 from mavcontract.hil import (
     ARMED_FLAG,
     CUSTOM_MODE_FLAG,
-    LOCKSTEP_FLAG,
     BatteryReading,
+    actuator_controls,
     battery_reading,
     decode_truth,
 )
@@ -177,9 +177,8 @@ class HilAnswerer:
         self.pending = []
         act = self.ap.on_sensors(t, measurements)
         f_max = self.f_max
-        controls = [f / f_max for f in act.rotor_thrusts_n.tolist()] + [0.0] * 12
-        mode = CUSTOM_MODE_FLAG | (ARMED_FLAG if act.armed else 0)
-        reply = _ENC.hil_actuator_controls_encode(msg.time_usec, controls, mode, LOCKSTEP_FLAG)
+        reply = actuator_controls(msg.time_usec, [f / f_max for f in act.rotor_thrusts_n.tolist()],
+                                  act.armed)  # fmt: skip
         return reply, act
 
 

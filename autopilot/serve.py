@@ -70,7 +70,7 @@ class Ports:
                     batches.setdefault(target, []).append(msg)
         for (i, addr), msgs in batches.items():
             ep = self.gcs[i]
-            frames = [bytes(m.pack(ep.mav)) for m in msgs]
+            frames = [ep.pack(m) for m in msgs]
             start = size = 0
             for k, frame in enumerate(frames + [b""]):
                 if k == len(frames) or (size + len(frame) > DATAGRAM_BYTES and k > start):

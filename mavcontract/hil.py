@@ -41,6 +41,14 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from mavcontract.frames import (
+    BatteryStatus,
+    Frame,
+    HilActuatorControls,
+    HilGps,
+    HilSensor,
+    HilStateQuaternion,
+)
 from mavcontract.geodesy import Home, geodetic_to_ned, ned_to_geodetic, pressure_hpa
 
 __all__ = [
@@ -55,6 +63,7 @@ __all__ = [
     "MAG_BITS",
     "SensorSample",
     "TRUTH_PERIOD_US",
+    "actuator_controls",
     "battery_message",
     "battery_reading",
     "decode_gps",
@@ -88,15 +97,15 @@ class BatteryReading(NamedTuple):
     energy_j: float
 
 
-def battery_message(mav: Any, remaining: float, voltage_v: float, current_a: float,
-                    cells: int, energy_j: float) -> Any:  # fmt: skip
+def battery_message(remaining: float, voltage_v: float, current_a: float, cells: int,
+                    energy_j: float) -> Frame:  # fmt: skip
     """BATTERY_STATUS (id 0, LiPo) for a pack of ``cells`` cells."""
     cell_mv = int(round(1000.0 * voltage_v / cells))
     voltages = [min(cell_mv, _NO_CELL - 1)] * min(cells, 10) + [_NO_CELL] * max(0, 10 - cells)
     consumed_mah = energy_j / max(voltage_v, 1e-3) / 3.6
-    return mav.battery_status_encode(
+    return BatteryStatus(
         0, 1, 1, 32767, voltages, int(round(current_a * 100.0)), int(round(consumed_mah)),
-        int(round(energy_j / 100.0)), int(math.floor(remaining * 100.0)),
+        int(round(energy_j / 100.0)), int(math.floor(remaining * 100.0)), 0, 0, [0] * 4, 0, 0,
     )  # fmt: skip
 
 
@@ -141,10 +150,10 @@ class GpsFix(NamedTuple):
     satellites: int
 
 
-def encode_sensor(mav: Any, t_us: int, acc: np.ndarray, gyro: np.ndarray, mag: np.ndarray,
-                  alt_amsl_m: float, bits: int) -> Any:  # fmt: skip
+def encode_sensor(t_us: int, acc: np.ndarray, gyro: np.ndarray, mag: np.ndarray,
+                  alt_amsl_m: float, bits: int) -> Frame:  # fmt: skip
     """HIL_SENSOR of one step (units as the module docstring says)."""
-    return mav.hil_sensor_encode(
+    return HilSensor(
         t_us, *acc, *gyro, *mag, pressure_hpa(alt_amsl_m), 0.0, alt_amsl_m, 20.0, bits, 0
     )
 
@@ -162,15 +171,15 @@ def decode_sensor(msg: Any) -> SensorSample:
     return SensorSample(msg.time_usec * 1e-6, imu, mag, baro)
 
 
-def encode_gps(mav: Any, t_us: int, fix_type: int, ned: np.ndarray, vel: np.ndarray,
-               satellites: int, home: Home) -> Any:  # fmt: skip
+def encode_gps(t_us: int, fix_type: int, ned: np.ndarray, vel: np.ndarray, satellites: int,
+               home: Home) -> Frame:  # fmt: skip
     """HIL_GPS of a fix at NED ``ned`` [m] about home, moving at NED ``vel`` [m/s]."""
     lat, lon, alt = ned_to_geodetic(ned, home)
     vn, ve, vd = (int(round(v * 100.0)) for v in vel)
     speed = int(round(math.hypot(vel[0], vel[1]) * 100.0))
-    return mav.hil_gps_encode(
+    return HilGps(
         t_us, fix_type, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0)),
-        30, 50, min(speed, 65534), vn, ve, vd, 65535, satellites,
+        30, 50, min(speed, 65534), vn, ve, vd, 65535, satellites, 0, 0,
     )  # fmt: skip
 
 
@@ -182,15 +191,23 @@ def decode_gps(msg: Any, home: Home) -> GpsFix:
     return GpsFix(msg.time_usec * 1e-6, z, int(msg.fix_type), int(msg.satellites_visible))
 
 
-def encode_truth(mav: Any, t_us: int, state: np.ndarray, home: Home) -> Any:
+def encode_truth(t_us: int, state: np.ndarray, home: Home) -> Frame:
     """HIL_STATE_QUATERNION of a state 13-vector (x NED, v NED, q [x, y, z, w], w FRD)."""
     lat, lon, alt = ned_to_geodetic(state[0:3], home)
     q = state[6:10]
-    return mav.hil_state_quaternion_encode(
+    return HilStateQuaternion(
         t_us, [q[3], q[0], q[1], q[2]], *state[10:13],
         int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0)),
         *(int(round(v * 100.0)) for v in state[3:6]), 0, 0, 0, 0, 0,
     )  # fmt: skip
+
+
+def actuator_controls(t_us: int, thrust_fractions: list[float],
+                      armed: bool) -> Frame:  # fmt: skip
+    """HIL_ACTUATOR_CONTROLS answering the step ``t_us``: rotor thrust fractions (4,)
+    in controls[0..3], the other 12 zero; mode and flags as the module docstring says."""
+    mode = CUSTOM_MODE_FLAG | (ARMED_FLAG if armed else 0)
+    return HilActuatorControls(t_us, thrust_fractions + [0.0] * 12, mode, LOCKSTEP_FLAG)
 
 
 def decode_truth(msg: Any, home: Home) -> np.ndarray:

@@ -11,6 +11,10 @@ Each datagram is parsed on its own, frame by frame, so a truncated or corrupt
 datagram costs only itself: pymavlink's stream parser would otherwise wait
 for bytes that never come and swallow the next good frames.
 Bad frames are counted, never raised. Every socket has a timeout.
+The lockstep's HIL messages go through :mod:`mavcontract.frames` (one
+``struct`` call a frame) unless the link is signed; all others through
+pymavlink. Every frame sent carries the next sequence number of its link
+(pymavlink's ``pack`` alone does not advance it; its ``send`` does).
 
 A bound (``udpin``) port is ours alone: no SO_REUSEADDR, so a second
 process on the same port fails at once with :class:`PortInUse` (one line
@@ -33,6 +37,8 @@ from typing import Any
 os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+from mavcontract import frames  # noqa: E402
 
 __all__ = ["Endpoint", "PortInUse", "check_free", "free_port", "mavlink", "parse_url"]
 
@@ -138,14 +144,23 @@ class Endpoint:
         with contextlib.suppress(OSError):  # peer gone: UDP is lossy, the protocols retry
             self.sock.sendto(buf, self.peer)
 
+    def pack(self, msg: Any) -> bytes:
+        """The frame of ``msg`` (a :class:`mavcontract.frames.Frame` or a message built
+        with ``self.mav.<name>_encode(...)``), signed if the link signs, with the link's
+        next sequence number."""
+        mav = self.mav
+        buf = bytes(msg.pack(mav))
+        mav.seq = (mav.seq + 1) % 256
+        return buf
+
     def send(self, msg: Any) -> None:
-        """Send a message built with ``self.mav.<name>_encode(...)``."""
-        self.write(msg.pack(self.mav))
+        """Send one message (see :meth:`pack`)."""
+        self.write(self.pack(msg))
 
     def send_many(self, msgs: list[Any]) -> None:
         """Send several messages in one datagram (MAVLink frames back to back):
         one wake-up for the receiver instead of one per message."""
-        self.write(b"".join(m.pack(self.mav) for m in msgs))
+        self.write(b"".join([self.pack(m) for m in msgs]))
 
     def recv(self, timeout_s: float) -> list[Any]:
         """Messages of the next datagram (waiting at most ``timeout_s`` in ``select``);
@@ -222,10 +237,15 @@ class Endpoint:
                     self.bad_frames += 1  # a header cut short
                 i += 1
                 continue
-            try:
-                m = decode(bytearray(data[i : i + size])) if i + size <= n else None
-            except Exception:  # noqa: BLE001 - any codec failure is one bad frame
-                m = None
+            m: Any = None
+            if i + size <= n:
+                frame = data[i : i + size]
+                m = frames.unpack(frame) if start == _V2 and self.signing is None else None
+                if m is None:
+                    try:
+                        m = decode(bytearray(frame))
+                    except Exception:  # noqa: BLE001 - any codec failure is one bad frame
+                        m = None
             if m is None or isinstance(m, mavlink.MAVLink_unknown):  # unknown: no CRC to check
                 self.bad_frames += 1
                 i += 1

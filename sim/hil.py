@@ -112,9 +112,7 @@ class TruthLog:
         tmp.replace(path)
 
 
-def sensor_messages(
-    mav: Any, readings: list[Reading], truth: np.ndarray, t_us: int, home: Home
-) -> list[Any]:
+def sensor_messages(readings: list[Reading], truth: np.ndarray, t_us: int, home: Home) -> list[Any]:
     """HIL_GPS (if any), HIL_SENSOR, and every ``TRUTH_PERIOD_US`` HIL_STATE_QUATERNION
     (truth for logs only: its geodesy costs ~0.2 ms)."""
     out = []
@@ -132,11 +130,11 @@ def sensor_messages(
             alt_agl = float(r.z[0])
             bits |= BARO_BITS
         elif r.kind == "gps":
-            out.append(encode_gps(mav, int(round(r.t * 1e6)), r.fix_type, r.z[0:3], r.z[3:6],
+            out.append(encode_gps(int(round(r.t * 1e6)), r.fix_type, r.z[0:3], r.z[3:6],
                                   r.satellites, home))  # fmt: skip
-    out.append(encode_sensor(mav, t_us, acc, gyro, mag, home.alt_m + alt_agl, bits))
+    out.append(encode_sensor(t_us, acc, gyro, mag, home.alt_m + alt_agl, bits))
     if t_us % TRUTH_PERIOD_US == 0:
-        out.append(encode_truth(mav, t_us, truth, home))
+        out.append(encode_truth(t_us, truth, home))
     return out
 
 
@@ -153,8 +151,9 @@ class VehicleCore:
     Parameters
     ----------
     opts : ServeOptions
-    mav : pymavlink ``MAVLink``
-        Only to build messages (``*_encode``); the runner packs and sends them.
+
+    The messages it returns are :mod:`mavcontract.frames` messages; the runner
+    packs and sends them.
 
     After each call, :attr:`lines` holds what to say (taken by the runner),
     :attr:`exit_code` is set once the vehicle is done (0: ``duration_s``
@@ -162,9 +161,9 @@ class VehicleCore:
     [s, same clock as ``now``] at which :meth:`tick` has something to do.
     """
 
-    def __init__(self, opts: ServeOptions, mav: Any) -> None:
+    def __init__(self, opts: ServeOptions) -> None:
         preset = get_preset("paper")  # the airframe (Table 5) and the step
-        self.opts, self.mav = opts, mav
+        self.opts = opts
         self.ts = preset.sim.ts_s
         self.step_us = int(round(self.ts * 1e6))
         self.substeps = preset.sim.substeps
@@ -278,10 +277,10 @@ class VehicleCore:
     def _sensors(self) -> list[Any]:
         t, t_us = self.t_s, self.step * self.step_us
         self._truth = self.world.truth(t).copy()
-        msgs = sensor_messages(self.mav, self.world.sense(t), self._truth, t_us, self.opts.home)
+        msgs = sensor_messages(self.world.sense(t), self._truth, t_us, self.opts.home)
         if t_us % BATTERY_PERIOD_US == 0:
             b = self.battery
-            msgs.append(battery_message(self.mav, b.remaining, b.voltage_v, b.current_a,
+            msgs.append(battery_message(b.remaining, b.voltage_v, b.current_a,
                                         self.cells, b.used_j))  # fmt: skip
         return msgs
 

@@ -191,7 +191,7 @@ class _Wire:
         t_us = j * self.step_us
         reply = None
         node = self.node
-        for m in sensor_messages(self.sim_mav, self.world.sense(t), truth, t_us, self.home):
+        for m in sensor_messages(self.world.sense(t), truth, t_us, self.home):
             for dest, out in node.on_sim(self._over_the_wire(m, self.sim_mav), t):
                 if dest == "sim" and out.get_type() == "HIL_ACTUATOR_CONTROLS":
                     reply = out

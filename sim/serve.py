@@ -40,7 +40,7 @@ def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
     core = None
     try:
         say_if_compiling(_say, Path(__file__).resolve().parent)
-        core = VehicleCore(opts, link.mav)  # loads (or compiles) the kernels
+        core = VehicleCore(opts)  # loads (or compiles) the kernels
         host, port = link.local_address
         speed = f"{opts.speed:g}".replace("inf", "max")
         _say(f"vehicle on {link.kind}:{host}:{port}, scenario {opts.scenario}, seed {opts.seed}, "

@@ -75,7 +75,7 @@ def _imported_tops(path: Path) -> set[str]:
 
 def test_the_contract_imports_only_its_declared_dependencies() -> None:
     stdlib = set(sys.stdlib_module_names)
-    allowed = stdlib | {"mavcontract", "pymavlink", "pymap3d", "numpy"}
+    allowed = stdlib | {"mavcontract", "pymavlink", "fastcrc", "pymap3d", "numpy"}
     for path in sorted((ROOT / "mavcontract").rglob("*.py")):
         extra = _imported_tops(path) - allowed
         if path.name == "process.py":
@@ -108,4 +108,5 @@ def test_gcs_help_loads_neither_pymavlink_nor_numpy() -> None:
             "    assert m.main(['--help']) == 0\n"
             "assert 'signing' in out.getvalue() and 'sitl' in out.getvalue()\n")  # fmt: skip
     loaded = _loaded(code)
-    assert [m for m in loaded if m.split(".")[0] in ("pymavlink", "numpy", "pymap3d")] == []
+    codec = ("pymavlink", "fastcrc", "numpy", "pymap3d")
+    assert [m for m in loaded if m.split(".")[0] in codec] == []

@@ -77,9 +77,9 @@ class Bench:
     def sensor_msgs(self) -> list[Any]:
         t = self.j * PAPER.sim.ts_s
         truth = self.world.truth(t).copy()
-        msgs = sensor_messages(self.sim_mav, self.world.sense(t), truth, self.j * TS_US, Home())
+        msgs = sensor_messages(self.world.sense(t), truth, self.j * TS_US, Home())
         if self.j * TS_US % BATTERY_PERIOD_US == 0:  # a full pack, as sim serve reports it
-            msgs.append(battery_message(self.sim_mav, 1.0, 16.8, 10.0, PAPER.battery.cells, 0.0))
+            msgs.append(battery_message(1.0, 16.8, 10.0, PAPER.battery.cells, 0.0))
         return [self.wire(m, self.sim_mav) for m in msgs]
 
     def step(self, n: int = 1, wall_dt: float = 0.001) -> None:

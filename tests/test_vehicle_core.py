@@ -40,7 +40,7 @@ def _heartbeat() -> Any:
 
 def _core(**kw: Any) -> VehicleCore:
     opts = ServeOptions(speed=math.inf, **kw)
-    return VehicleCore(opts, mavlink.MAVLink(None, srcSystem=1, srcComponent=51))
+    return VehicleCore(opts)
 
 
 def _sensor_time(msgs: list[Any]) -> int:
@@ -92,7 +92,7 @@ def test_a_slow_autopilot_is_waited_for_and_a_gone_one_given_up() -> None:
 
 
 def test_pacing_at_speed_2_sends_each_step_when_due() -> None:
-    core = VehicleCore(ServeOptions(speed=2.0), mavlink.MAVLink(None, 1, 51))
+    core = VehicleCore(ServeOptions(speed=2.0))
     core.receive(_heartbeat(), 100.0)
     assert core.receive(_reply(0), 100.001) == []  # step 1 is due at 100 + 0.01 / 2
     assert core.wake_at == pytest.approx(100.005)
@@ -109,7 +109,7 @@ def test_done_after_the_duration() -> None:
 
 
 def test_without_lockstep_it_steps_on_the_clock_with_the_last_command() -> None:
-    core = VehicleCore(ServeOptions(speed=1.0, lockstep=False), mavlink.MAVLink(None, 1, 51))
+    core = VehicleCore(ServeOptions(speed=1.0, lockstep=False))
     core.receive(_heartbeat(), 0.0)
     assert core.step == 1  # the first step flown at once, with no command
     core.receive(_reply(0, thrust=0.25, armed=True), 0.001)

@@ -40,9 +40,10 @@ class Battery:
         self.power_w = 0.0
 
     def rotor_power_w(self, rotor_thrusts_n: np.ndarray) -> float:
-        """Electrical power [W] the rotors draw at these thrusts [N] (4,)."""
-        f = np.clip(np.asarray(rotor_thrusts_n, dtype=float), 0.0, None)
-        return float(self._k * np.sum(f**1.5))
+        """Electrical power [W] the rotors draw at these thrusts [N] (4,); plain floats,
+        as numpy's per-call cost would dominate a step of the vehicle process."""
+        thrusts = np.asarray(rotor_thrusts_n, dtype=float).tolist()
+        return self._k * sum(f**1.5 for f in thrusts if f > 0.0)
 
     def drain(self, rotor_thrusts_n: np.ndarray, dt: float, armed: bool) -> None:
         """Spend ``dt`` [s] at these rotor thrusts (rotors draw nothing disarmed)."""

@@ -100,10 +100,10 @@ class TruthLog:
     """Per-step truth log: t, state(13), rotor thrusts(4), armed; written as .npz."""
 
     def __init__(self) -> None:
-        self.rows: list[np.ndarray] = []
+        self.rows: list[list[float]] = []
 
     def add(self, t: float, state: np.ndarray, rotors: np.ndarray, armed: bool) -> None:
-        self.rows.append(np.concatenate([[t], state, rotors, [1.0 if armed else 0.0]]))
+        self.rows.append([t, *state.tolist(), *rotors.tolist(), 1.0 if armed else 0.0])
 
     def save(self, path: Path) -> None:
         data = np.array(self.rows) if self.rows else np.zeros((0, 19))

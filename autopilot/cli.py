@@ -21,6 +21,7 @@ from mavcontract.process import (
     INSTANCE,
     SPEED,
     HomeType,
+    exit_now,
     install_signal_stop,
     law_options,
     run_cli,
@@ -210,7 +211,7 @@ def serve(
     )  # fmt: skip
     say_if_compiling(lambda text: click.echo(f"autopilot: {text}", err=False),
                      Path(__file__).resolve().parent)  # fmt: skip
-    raise SystemExit(serve_autopilot(opts, install_signal_stop()))
+    exit_now(serve_autopilot(opts, install_signal_stop()))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -254,6 +254,7 @@ class AutopilotNode:
         self._next_sim_heartbeat = -math.inf
         self.energy_j = 0.0  # rotor energy [J] since the arming at _energy_arm [s]
         self._energy_arm: float | None = None
+        self._shown: tuple[bool, Mode] | None = None  # (armed, mode) the last step showed
         self._after: Actuation | None = None  # a step whose follow-up work is still to do
         self._snap: Snapshot | None = None  # cache, cleared whenever the state changes
 
@@ -422,6 +423,10 @@ class AutopilotNode:
         hb = gcs_silence(t, gcs.gcs_heartbeat_t, wall - gcs.gcs_heartbeat_wall)
         notices = self.guard.step(ap, self.guard.inputs(ap, t, hb, 0.0, self.hil.charge))
         out = self._announce(notices, mode_before) if notices else []
+        shown = (ap.armed, ap.mode)
+        if shown != self._shown:  # armed or disarmed, a new mode: the heartbeat says it now
+            self._shown = shown
+            gcs.next_heartbeat_now()
         if self.telemetry_on:
             out += gcs.telemetry(t)
         if ap.report is not None:

@@ -3,9 +3,9 @@
 Sim link (default ``udpout:127.0.0.1:4560``, PX4's simulator port) and the
 ground-station links (``--gcs``, each ``udpout:`` or ``udpin:``). One loop:
 one ``select`` over every socket, with the timeout the node asks for (its
-next heartbeat, sensor-loss deadline or timer; at most ``STOP_POLL_S``, so a
-signal is seen), then what arrived goes to the node and what it returns is
-sent. No spinning, no sleeps: a lockstep step costs one wake-up.
+next heartbeat, sensor-loss deadline or timer; a SIGINT/SIGTERM ends it at
+once through the stop's wake-up descriptor), then what arrived goes to the
+node and what it returns is sent. No spinning, no sleeps: a lockstep step costs one wake-up.
 A ground-station socket is read at most ``GCS_BATCH`` datagrams per pass, so
 a flood cannot starve the vehicle link.
 
@@ -27,11 +27,12 @@ from autopilot.link.gcs import GCS, Out
 from autopilot.link.vehicle_signing import VehicleSigning
 from autopilot.node import COMPONENT_ID, SIM, SYSTEM_ID, AutopilotNode, AutopilotOptions, _print
 from autopilot.supervisor import Law
+from mavcontract.process import wakers
 from mavcontract.udp import Endpoint
 
 __all__ = ["AutopilotOptions", "Ports", "serve_autopilot"]
 
-STOP_POLL_S = 0.25  # the longest select wait: how soon a stop signal is noticed [s]
+STOP_POLL_S = 0.25  # the longest select wait: how soon a stop() that is only a flag is seen [s]
 GCS_BATCH = 50  # datagrams read from one ground-station socket per pass
 DATAGRAM_BYTES = 1400  # the most we put in one datagram (under a 1500-byte Ethernet MTU)
 
@@ -79,9 +80,12 @@ class Ports:
                     start, size = k, 0
                 size += len(frame)
 
-    def wait(self, timeout_s: float) -> Iterator[tuple[int, Any, list[Any]]]:
-        """After one select: (link, sender, messages) per datagram; link -1 is the vehicle."""
-        ready = set(select.select(self._socks, [], [], timeout_s)[0])
+    def wait(
+        self, timeout_s: float, wake: tuple[Any, ...] = ()
+    ) -> Iterator[tuple[int, Any, list[Any]]]:
+        """After one select (that ``wake``'s descriptors also end): (link, sender,
+        messages) per datagram; link -1 is the vehicle."""
+        ready = set(select.select([*self._socks, *wake], [], [], timeout_s)[0])
         links = [(-1, self.sim)] if self.sim else []
         for i, ep in links + list(enumerate(self.gcs)):
             if ep.sock not in ready:
@@ -115,13 +119,14 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
     label = LawChoice(opts.variant, opts.custom.get(Law.EULER), opts.custom.get(Law.GEOMETRIC))
     echo(f"{what} with law {label.label}, preset {opts.preset.name}; sim link {opts.sim}")
     clock = time.monotonic
+    stop_fds = tuple(wakers(stop))  # a signal ends the select at once
     try:
         ports.send(node.start())
         while not stop():
             ports.send(node.tick(clock()))
             signing.save()  # the time stamp, every SAVE_S
             timeout = min(max(0.0, node.next_wake() - clock()), STOP_POLL_S)
-            for link, sender, msgs in ports.wait(timeout):
+            for link, sender, msgs in ports.wait(timeout, stop_fds):
                 now = clock()
                 for m in msgs:
                     if link < 0:

@@ -15,8 +15,9 @@ import click
 
 from mavcontract.instances import MAX_INSTANCE
 
-__all__ = ["INSTANCE", "SEED", "SPEED", "HomeType", "LazyChoice", "install_signal_stop",
-           "kernels_cold", "law_options", "lazy", "run_cli", "say_if_compiling"]  # fmt: skip
+__all__ = ["INSTANCE", "SEED", "SPEED", "HomeType", "LazyChoice", "SignalStop",
+           "exit_now", "install_signal_stop", "kernels_cold", "law_options", "lazy", "run_cli",
+           "say_if_compiling", "wakers"]  # fmt: skip
 
 #: an exception class as ``"module:Name"``: matched only if that module was imported
 #: (it cannot have raised otherwise), so naming it imports nothing
@@ -72,16 +73,51 @@ def run_cli(
     return 0
 
 
-def install_signal_stop() -> Callable[[], bool]:
-    """SIGINT/SIGTERM set a flag the main loop checks, so it ends cleanly (logs saved)."""
-    flag = {"stop": False}
+class SignalStop:
+    """SIGINT/SIGTERM set a flag the main loop checks (calling this object), so it ends
+    cleanly (logs saved); and a byte arrives on :meth:`fileno` at once
+    (``signal.set_wakeup_fd``), so a loop waiting in ``select`` on it wakes up
+    instead of sleeping out its timeout."""
 
-    def handler(signum: int, frame: object) -> None:
-        flag["stop"] = True
+    def __init__(self) -> None:
+        self.stopped = False
+        self._read, write = os.pipe()
+        os.set_blocking(self._read, False)
+        os.set_blocking(write, False)
+        signal.set_wakeup_fd(write)
+        signal.signal(signal.SIGINT, self._handler)
+        signal.signal(signal.SIGTERM, self._handler)
 
-    signal.signal(signal.SIGINT, handler)
-    signal.signal(signal.SIGTERM, handler)
-    return lambda: flag["stop"]
+    def _handler(self, signum: int, frame: object) -> None:
+        self.stopped = True
+
+    def __call__(self) -> bool:
+        return self.stopped
+
+    def fileno(self) -> int:
+        """Readable once a signal came (for ``select``)."""
+        return self._read
+
+
+def exit_now(code: int) -> None:
+    """End a long-running process (``sim serve``, ``autopilot serve``) once its work is
+    saved: output flushed, then ``os._exit``. The interpreter's own teardown of numba,
+    llvmlite and scipy costs 0.4-2 s of CPU here and saves nothing of ours (logs and
+    state files are written and closed before), and every ``gcs`` command that stops
+    a SITL waits for it."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+def install_signal_stop() -> SignalStop:
+    """SIGINT/SIGTERM end the main loop cleanly; see :class:`SignalStop`."""
+    return SignalStop()
+
+
+def wakers(stop: Callable[[], bool]) -> list[Any]:
+    """What a runner adds to its ``select``: the stop's descriptor, if it has one."""
+    return [stop] if isinstance(stop, SignalStop) else []
 
 
 class _Speed(click.ParamType):

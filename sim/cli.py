@@ -23,6 +23,7 @@ from mavcontract.process import (
     SEED,
     SPEED,
     HomeType,
+    exit_now,
     install_signal_stop,
     law_options,
     run_cli,
@@ -385,9 +386,7 @@ def serve(
         noise=noise, duration_s=duration, give_up_s=give_up, log_path=log_path,
         lockstep=not no_lockstep, battery_wh=battery_wh,
     )  # fmt: skip
-    code = serve_vehicle(opts, install_signal_stop())
-    if code:
-        raise SystemExit(code)
+    exit_now(serve_vehicle(opts, install_signal_stop()))
 
 
 def _address(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, int]:

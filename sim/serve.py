@@ -16,14 +16,14 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from mavcontract.process import install_signal_stop, say_if_compiling
+from mavcontract.process import install_signal_stop, say_if_compiling, wakers
 from mavcontract.udp import Endpoint
 from sim.hil import COMPONENT_ID, ServeOptions, VehicleCore
 
 __all__ = ["serve"]
 
 SYSTEM_ID = 1
-MAX_WAIT_S = 0.5  # the longest select: how soon a stop request (signal) is seen
+MAX_WAIT_S = 0.5  # the longest select: how soon a stop() that is only a flag is seen
 
 
 def _say(text: str) -> None:
@@ -45,10 +45,11 @@ def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
         speed = f"{opts.speed:g}".replace("inf", "max")
         _say(f"vehicle on {link.kind}:{host}:{port}, scenario {opts.scenario}, seed {opts.seed}, "
              f"speed {speed}; waiting for the autopilot")  # fmt: skip
+        watched = [link.sock, *wakers(stop)]  # a signal wakes the select at once
         while core.exit_code is None and not stop():
             wait = min(MAX_WAIT_S, max(0.0, core.wake_at - time.monotonic()))
             out = []
-            if select.select([link.sock], [], [], wait)[0]:
+            if link.sock in select.select(watched, [], [], wait)[0]:
                 for msg in link.drain():  # all that came, before the core looks at the clock
                     out += core.receive(msg, time.monotonic())
             out += core.tick(time.monotonic())

@@ -24,7 +24,8 @@ pymavlink (:class:`mavcontract.udp.Endpoint` chooses).
 from __future__ import annotations
 
 import struct
-from typing import Any, ClassVar
+from collections import namedtuple
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from fastcrc import crc16
 from pymavlink.dialects.v20 import common as mavlink
@@ -45,13 +46,15 @@ _CRC = struct.Struct("<H")
 _MAGIC = mavlink.PROTOCOL_MARKER_V2
 _HEADER_LEN = 10
 _mcrf4xx = crc16.mcrf4xx
+_RECEIVED = ("mavlink_src_system", "mavlink_src_component", "mavlink_seq")
 
 
 class Frame:
-    """One message of a fast layout: its fields (pymavlink's names, declaration
-    order, arrays as lists) and, once received, the sender's ids and sequence."""
+    """One message of a fast layout: a named tuple of its fields (pymavlink's names,
+    declaration order, arrays as lists), then the sender's system and component ids
+    and the frame's sequence number (0 until received)."""
 
-    __slots__ = ("_src", "_seq")
+    __slots__ = ()
     pymavlink: ClassVar[Any]  # the generated pymavlink class this mirrors
     fieldnames: ClassVar[list[str]]
     _id: ClassVar[int]
@@ -59,10 +62,13 @@ class Frame:
     _struct: ClassVar[struct.Struct]
     _wire: ClassVar[list[tuple[int, int]]]  # (field index, array length or 0), wire order
 
-    def __init__(self, *values: Any) -> None:
-        for name, value in zip(self.fieldnames, values, strict=True):
-            setattr(self, name, value)
-        self._src, self._seq = (0, 0), 0
+    if TYPE_CHECKING:  # the named tuple of each layout (_layout) makes these
+        mavlink_src_system: int
+        mavlink_src_component: int
+        mavlink_seq: int
+
+        def __init__(self, *values: Any) -> None: ...
+        def __getattr__(self, name: str) -> Any: ...
 
     def get_type(self) -> str:
         return str(self.pymavlink.msgname)
@@ -71,13 +77,13 @@ class Frame:
         return self._id
 
     def get_srcSystem(self) -> int:  # noqa: N802
-        return self._src[0]
+        return self.mavlink_src_system
 
     def get_srcComponent(self) -> int:  # noqa: N802
-        return self._src[1]
+        return self.mavlink_src_component
 
     def get_seq(self) -> int:
-        return self._seq
+        return self.mavlink_seq
 
     def values(self) -> list[Any]:
         return [getattr(self, n) for n in self.fieldnames]
@@ -103,12 +109,16 @@ class Frame:
 
 
 def _layout(pym: Any) -> type[Frame]:
-    """A Frame subclass mirroring pymavlink's generated class ``pym``."""
+    """A Frame subclass mirroring pymavlink's generated class ``pym`` (a named tuple:
+    built in one call, as a step builds several)."""
     names = list(pym.fieldnames)
+    fields = namedtuple(  # type: ignore[misc]  # noqa: PYI024 - the names come from pymavlink
+        pym.msgname, [*names, *_RECEIVED], defaults=(0, 0, 0)
+    )
     lengths = pym.array_lengths  # per field in wire order
     wire = [(names.index(n), lengths[k]) for k, n in enumerate(pym.ordered_fieldnames)]
     attrs = {
-        "__slots__": tuple(names),
+        "__slots__": (),
         "pymavlink": pym,
         "fieldnames": names,
         "_id": pym.id,
@@ -117,7 +127,7 @@ def _layout(pym: Any) -> type[Frame]:
         "_wire": wire,
         "__doc__": f"{pym.msgname} ({pym.id}), fields as pymavlink's {pym.__name__}.",
     }
-    return type(pym.msgname.title().replace("_", ""), (Frame,), attrs)
+    return type(pym.msgname.title().replace("_", ""), (fields, Frame), attrs)
 
 
 HilSensor = _layout(mavlink.MAVLink_hil_sensor_message)
@@ -174,6 +184,4 @@ def unpack(frame: bytes | memoryview) -> Frame | None:
         else:
             values[index] = flat[i]
             i += 1
-    msg = cls(*values)
-    msg._src, msg._seq = (frame[5], frame[6]), frame[4]
-    return msg
+    return cls(*values, frame[5], frame[6], frame[4])

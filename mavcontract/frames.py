@@ -23,6 +23,7 @@ pymavlink (:class:`mavcontract.udp.Endpoint` chooses).
 
 from __future__ import annotations
 
+import operator
 import struct
 from collections import namedtuple
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -61,6 +62,8 @@ class Frame:
     _crc_extra: ClassVar[bytes]
     _struct: ClassVar[struct.Struct]
     _wire: ClassVar[list[tuple[int, int]]]  # (field index, array length or 0), wire order
+    _to_wire: ClassVar[Any]  # fields in wire order, from the message (an itemgetter)
+    _from_wire: ClassVar[Any]  # fields in declaration order, from the wire's (no arrays)
 
     if TYPE_CHECKING:  # the named tuple of each layout (_layout) makes these
         mavlink_src_system: int
@@ -117,6 +120,8 @@ def _layout(pym: Any) -> type[Frame]:
     )
     lengths = pym.array_lengths  # per field in wire order
     wire = [(names.index(n), lengths[k]) for k, n in enumerate(pym.ordered_fieldnames)]
+    order = [i for i, _ in wire]
+    flat = not any(n for _, n in wire)
     attrs = {
         "__slots__": (),
         "pymavlink": pym,
@@ -125,6 +130,10 @@ def _layout(pym: Any) -> type[Frame]:
         "_crc_extra": bytes([pym.crc_extra]),
         "_struct": struct.Struct(pym.unpacker.format),
         "_wire": wire,
+        "_to_wire": operator.itemgetter(*order),
+        "_from_wire": operator.itemgetter(*[order.index(i) for i in range(len(names))])
+        if flat
+        else None,
         "__doc__": f"{pym.msgname} ({pym.id}), fields as pymavlink's {pym.__name__}.",
     }
     return type(pym.msgname.title().replace("_", ""), (fields, Frame), attrs)
@@ -142,14 +151,16 @@ _BY_ID: dict[int, type[Frame]] = {
 
 def pack(msg: Frame, seq: int, system_id: int, component_id: int) -> bytes:
     """The unsigned MAVLink 2 frame of ``msg`` (bytes equal to pymavlink's)."""
-    flat: list[Any] = []
-    for index, length in msg._wire:
-        value = getattr(msg, msg.fieldnames[index])
-        if length:
-            flat.extend(value)
-        else:
-            flat.append(value)
-    payload = msg._struct.pack(*flat).rstrip(b"\0") or b"\0"
+    values = msg._to_wire(msg)
+    if msg._from_wire is None:  # arrays: spread them out
+        flat: list[Any] = []
+        for value, (_, length) in zip(values, msg._wire, strict=True):
+            if length:
+                flat.extend(value)
+            else:
+                flat.append(value)
+        values = flat
+    payload = msg._struct.pack(*values).rstrip(b"\0") or b"\0"
     mid = msg._id
     body = _HEADER.pack(_MAGIC, len(payload), 0, 0, seq & 0xFF, system_id, component_id,
                         mid & 0xFFFF, mid >> 16) + payload  # fmt: skip
@@ -175,6 +186,8 @@ def unpack(frame: bytes | memoryview) -> Frame | None:
     if size > full:
         return None
     flat = cls._struct.unpack(payload + b"\0" * (full - size))
+    if cls._from_wire is not None:
+        return cls(*cls._from_wire(flat), frame[5], frame[6], frame[4])
     values: list[Any] = [None] * len(cls.fieldnames)
     i = 0
     for index, length in cls._wire:

@@ -58,8 +58,10 @@ from autopilot.core import Actuation, Autopilot
 from autopilot.estimation.estimator import Measurement
 from autopilot.flight.manager import MissionStep
 from autopilot.flight.modes import Mode, Request
-from autopilot.link.gcs import GcsLink, Out, Snapshot
+from autopilot.flightlogs import LOG_DIR, FlightLogs
+from autopilot.link.gcs import GCS, GcsLink, Out, Snapshot
 from autopilot.link.hil import gps_measurement, sensor_measurements
+from autopilot.link.logs import LogServer, param_values
 from autopilot.parameters import ParameterStore
 from autopilot.safety.guard import Notice, SafetyGuard, gcs_silence
 from autopilot.supervisor import Law, Variant
@@ -241,6 +243,10 @@ class AutopilotNode:
             self.ap, self._sensors_up(), self.hil.last_fix, self.gcs.missions, self.hil.charge
         )
         self.log = FlightLog()
+        # one tlog per arming in the state dir, served over LOG_REQUEST_* (autopilot.flightlogs)
+        self.flightlogs = FlightLogs(state / LOG_DIR if state else None, opts.system_id)
+        self.gcs.logs = LogServer(self.flightlogs, opts.system_id)
+        self._log_armed = False
         self.telemetry_on = bool(opts.gcs)  # no ground-station link: no streams to build
         self.speed = opts.speed
         self._applied = -1  # parameters applied (store version); -1: apply on the first step
@@ -340,7 +346,7 @@ class AutopilotNode:
     def on_gcs(self, m: Any, peer: Any, wall: float) -> Out:
         """A message from a ground station (``peer``: its sender); the replies."""
         out = self._follow_up(wall) if self._after is not None else []
-        return out + self.gcs.handle(m, peer, wall)
+        return out + self._logged(self.gcs.handle(m, peer, wall))
 
     def tick(self, wall: float) -> Out:
         """Whatever is due at ``wall``: a step's follow-up, heartbeats, sensor loss, timers."""
@@ -357,9 +363,10 @@ class AutopilotNode:
         # the vehicle's silence: look at the sockets again before calling it a loss
         stalled = wall - self._tick_wall > 0.5 * SENS_LOSS_WALL_FLOOR_S
         self._tick_wall = wall
-        if not self.sensors_lost and not stalled and wall > self._loss_deadline():
-            out += self._sensor_loss(wall)
-        return out + self.gcs.tick(wall)
+        lost = not self.sensors_lost and not stalled and wall > self._loss_deadline()
+        later = self._sensor_loss(wall) if lost else []
+        self.flightlogs.flush_due(wall)
+        return out + self._logged(later + self.gcs.tick(wall))
 
     def next_wake(self) -> float:
         """Wall time [s] :meth:`tick` next has something to do."""
@@ -449,7 +456,33 @@ class AutopilotNode:
                 self.log.events.append(e.as_dict())
                 self.echo(f"t={e.t:.2f} s {e.kind} P={e.p:.3g} Psi={e.psi:.3f} "
                           f"law={e.law.value} ({e.reason})")  # fmt: skip
+        return self._logged(out)
+
+    def _logged(self, out: Out) -> Out:
+        """Put what goes to every ground station in the flight log, open while armed:
+        opened at the arming (the parameters first), closed at the disarm."""
+        logs, armed = self.flightlogs, self.ap.armed
+        if armed and not self._log_armed:
+            self._log_armed = True
+            keep = int(self.store.get("LOG_MAX_FILES"))
+            logs.start(self.sim_time(), keep, param_values(self.store))
+        if out and logs.recording:
+            logs.write([m for dest, m in out if dest is GCS], self.sim_time())
+        if self._log_armed and not armed:
+            self._log_armed = False
+            logs.stop()
+        if logs.notes:
+            for note in logs.notes:
+                self.echo(note)
+                out += self.gcs.say(note, M.MAV_SEVERITY_WARNING)
+            logs.notes.clear()
         return out
+
+    def close(self) -> None:
+        """Close the flight log being written and any log transfer (the autopilot stops)."""
+        self.flightlogs.stop()
+        if self.gcs.logs is not None:
+            self.gcs.logs.close()
 
     def _sensor_loss(self, wall: float) -> Out:
         """No HIL_SENSOR for the wall limit: say so once and run the failsafes."""

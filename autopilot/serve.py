@@ -130,6 +130,7 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
                         peer = (link, sender)
                         ports.send(node.on_gcs(m, peer, now), peer)
     finally:
+        node.close()  # the flight log of an armed vehicle, flushed and closed
         if opts.log_path is not None:
             node.log.save(opts.log_path)
         signing.save(force=True)

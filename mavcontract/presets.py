@@ -333,7 +333,8 @@ _ACT = ", ".join(f"{a.value} {a.label}" for a in FailsafeAction)
 
 @dataclass(frozen=True)
 class SystemParams:
-    """Which preset's gains and which switching rule fly, and what QGC reads of the airframe."""
+    """Which preset's gains and which switching rule fly, what QGC reads of the airframe,
+    and how many flight logs the autopilot keeps (``autopilot.flightlogs``)."""
 
     # fmt: off
     preset: int = _spec(0, "-", 0, len(PRESET_NAMES) - 1, "ours", "SYS_PRESET",
@@ -344,6 +345,8 @@ class SystemParams:
                          "rule: " + ", ".join(f"{i} {v.value}" for i, v in enumerate(VARIANTS)))
     autostart: int = _spec(0, "-", 0, 0, "PX4 name: the airframe id ground stations read",
                            "SYS_AUTOSTART", "PX4 airframe id QGC reads; fixed 0 (SITL quadrotor)")
+    logs_kept: int = _spec(20, "-", 1, 500, "ArduPilot name; ours: 20 (ArduPilot: 500)",
+                           "LOG_MAX_FILES", "flight logs kept in the state dir; oldest removed")
     # fmt: on
 
     @property

@@ -72,6 +72,7 @@ from autopilot.control.rotation import quat_to_euler
 from autopilot.flight.manager import MAX_SPEED_M_S
 from autopilot.flight.mission import REQUEST_RETRY_S, Limits, MissionServer
 from autopilot.flight.modes import PX4_MODES, REQUEST_OF_PX4, Mode, Request
+from autopilot.link.logs import LOG_REQUESTS, LogServer
 from autopilot.parameters import ParameterStore
 from autopilot.supervisor import Event, Law
 from mavcontract import __version__
@@ -235,6 +236,8 @@ class GcsLink:
         self.arm_check: Callable[[], str | None] = lambda: None
         #: SETUP_SIGNING handler (the runner's: signing lives with the links); what it did
         self.setup_signing: Callable[[Any, Any], str] | None = None
+        #: log download (LOG_REQUEST_*: autopilot.link.logs); set by the autopilot
+        self.logs: LogServer | None = None
         self.gcs_heartbeat_t: float | None = None  # sim time of the last GCS HEARTBEAT
         self.gcs_heartbeat_wall = 0.0  # and its wall time [s]
         self._mission_peer: Any = None  # where the upload in progress came from
@@ -279,6 +282,8 @@ class GcsLink:
             self._param_burst(out, wall)
         if self._mission_lists:
             self._mission_list_due(out, wall)
+        if self.logs is not None and self.logs.busy:
+            out += self.logs.tick(wall)
         return out
 
     def next_heartbeat_now(self) -> None:
@@ -296,6 +301,8 @@ class GcsLink:
         for last, pending in self._mission_lists.values():
             if pending is not None:
                 wake = min(wake, last + MISSION_LIST_MIN_S)
+        if self.logs is not None:
+            wake = min(wake, self.logs.next_wake())
         return wake
 
     def telemetry(self, t: float) -> Out:
@@ -484,6 +491,8 @@ class GcsLink:
         elif kind == "SETUP_SIGNING" and self.setup_signing is not None:
             if m.target_system == self.system_id:
                 out += self.say(self.setup_signing(m, peer))
+        elif kind in LOG_REQUESTS and self.logs is not None:
+            out += self.logs.handle(m, peer, wall)
         elif kind == "PING" and m.target_system == 0:
             out.append((peer, _ENC.ping_encode(m.time_usec, m.seq, m.get_srcSystem(),
                                                m.get_srcComponent())))  # fmt: skip

@@ -177,11 +177,14 @@ def _side_laws(euler_law: str | None, geometric_law: str | None) -> list[str]:
               help="Where to record the autopilot's telemetry as a tlog "
               "(default logs/<date>-sitl-<fly>.tlog).")  # fmt: skip
 @click.option("--no-tlog", is_flag=True, help="Record no tlog.")
+@click.option("--state-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="The autopilot's state directory: parameters, mission and its flight "
+              "logs (gcs log list) kept there (default: none, nothing kept).")  # fmt: skip
 def sitl(
     fly: str, law: str, euler_law: str | None, geometric_law: str | None, preset: str,
     scenario: str | None, seed: int, speed: float, noise: str,
     home: tuple[float, float, float] | None, instance: int, sim_port: int | None,
-    duration: float | None, tlog: Path | None, no_tlog: bool,
+    duration: float | None, tlog: Path | None, no_tlog: bool, state_dir: Path | None,
 ) -> None:  # fmt: skip
     """Start the SITL: the vehicle and the autopilot, lockstep over UDP MAVLink.
 
@@ -211,7 +214,7 @@ def sitl(
         seed=seed, speed="max" if math.isinf(speed) else repr(speed), noise=noise,
         instance=instance, sim_port=instance_port(instance) if sim_port is None else sim_port,
         duration_s=duration, home=",".join(map(repr, home)) if home else None,
-        autopilot_args=_side_laws(euler_law, geometric_law),
+        autopilot_args=_side_laws(euler_law, geometric_law), state_dir=state_dir,
     )  # fmt: skip
     if cfg.sim_port:
         check_free(cfg.sim_port)  # PortInUse: one line, exit 2, before anything starts
@@ -888,7 +891,7 @@ def watch(
 
 @cli.group()
 def log() -> None:
-    """tlogs: record what the link carries."""
+    """Logs: record what the link carries; list and download the vehicle's flight logs."""
 
 
 @log.command("record")
@@ -932,6 +935,81 @@ def log_record(file: Path, duration: float | None, connect: str, timeout: float)
         stop()
         conn.close()
     click.echo(f"recorded {hook.frames} messages ({hook.bytes} bytes) to {file}")
+
+
+@log.command("list")
+@CONNECT
+@TIMEOUT
+@SIGNING_KEY
+def log_list(connect: str, timeout: float) -> None:
+    """List the vehicle's flight logs: ID, size, start (UTC); one per arming.
+
+    \b
+    Example:
+      gcs log list
+    """
+    from gcs.logs import list_logs
+
+    conn = connect_vehicle(connect, timeout)
+    try:
+        entries = list_logs(conn, timeout)
+    finally:
+        conn.close()
+    if not entries:
+        click.echo("no logs")
+    for e in entries:
+        click.echo(f"{e.id:4d} {e.size:>10d} bytes  {e.when}")
+
+
+@log.command("download")
+@click.argument("log_id", metavar="[ID]", type=click.IntRange(0, 0xFFFF), required=False)
+@click.option("--all", "every", is_flag=True, help="Download every log.")
+@click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("."), show_default=True,
+              help="Directory to write the logs to.")  # fmt: skip
+@CONNECT
+@TIMEOUT
+@SIGNING_KEY
+def log_download(
+    log_id: int | None, every: bool, out_dir: Path, connect: str, timeout: float
+) -> None:
+    """Download flight log ID (default: the latest) or --all into DIR, as
+    log_<ID>_<UTC start>.tlog; gcs replay reads them. An existing file is never replaced.
+
+    \b
+    Examples:
+      gcs log download              # the latest
+      gcs log download 3 -o logs/
+      gcs log download --all -o logs/
+    """
+    if every and log_id is not None:
+        raise click.UsageError("give an ID or --all, not both")
+    from tqdm import tqdm
+
+    from gcs.logs import download_log, list_logs, log_file_name
+
+    conn = connect_vehicle(connect, timeout)
+    try:
+        entries = list_logs(conn, timeout)
+        if not entries:
+            raise _link_error("the vehicle has no logs")
+        ids = [e.id for e in entries]
+        if log_id is not None and log_id not in ids:
+            raise click.BadParameter(f"no log {log_id}; the vehicle has {ids[0]}-{ids[-1]}",
+                                     param_hint="ID")  # fmt: skip
+        chosen = entries if every else [entries[ids.index(log_id)] if log_id is not None
+                                        else entries[-1]]  # fmt: skip
+        paths = [out_dir / log_file_name(e) for e in chosen]
+        taken = [p for p in paths if p.exists()]
+        if taken:
+            raise click.UsageError(f"{taken[0]} exists (remove it or choose -o DIR)")
+        for e, path in zip(chosen, paths, strict=True):
+            with tqdm(total=e.size, unit="B", unit_scale=True, desc=f"log {e.id}",
+                      file=sys.stderr, disable=None, leave=False) as bar:  # fmt: skip
+                download_log(conn, e, path, timeout, bar.update)
+            click.echo(f"log {e.id}: {e.size} bytes to {path}")
+    finally:
+        conn.close()
 
 
 def main(argv: list[str] | None = None) -> int:

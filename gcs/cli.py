@@ -4,7 +4,8 @@
 mission files, ``gcs trajectories`` lists the references missions are made
 from, ``gcs fly`` flies a mission, ``gcs replay`` reads its tlog back;
 ``gcs param``, ``arm``/``disarm``/``takeoff``/``land``/``rtl``/``mode``, ``watch``
-and ``log record`` drive and follow any vehicle.
+and ``log record`` drive and follow any vehicle; ``gcs log list``/``download``
+fetch its flight logs.
 """
 
 from __future__ import annotations

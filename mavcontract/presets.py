@@ -48,6 +48,7 @@ __all__ = [
     "GeometricGains",
     "Home",
     "InitialOffsets",
+    "LogParams",
     "MissionParams",
     "ParamSpec",
     "Preset",
@@ -333,8 +334,7 @@ _ACT = ", ".join(f"{a.value} {a.label}" for a in FailsafeAction)
 
 @dataclass(frozen=True)
 class SystemParams:
-    """Which preset's gains and which switching rule fly, what QGC reads of the airframe,
-    and how many flight logs the autopilot keeps (``autopilot.flightlogs``)."""
+    """Which preset's gains and which switching rule fly, and what QGC reads of the airframe."""
 
     # fmt: off
     preset: int = _spec(0, "-", 0, len(PRESET_NAMES) - 1, "ours", "SYS_PRESET",
@@ -345,8 +345,6 @@ class SystemParams:
                          "rule: " + ", ".join(f"{i} {v.value}" for i, v in enumerate(VARIANTS)))
     autostart: int = _spec(0, "-", 0, 0, "PX4 name: the airframe id ground stations read",
                            "SYS_AUTOSTART", "PX4 airframe id QGC reads; fixed 0 (SITL quadrotor)")
-    logs_kept: int = _spec(20, "-", 1, 500, "ArduPilot name; ours: 20 (ArduPilot: 500)",
-                           "LOG_MAX_FILES", "flight logs kept in the state dir; oldest removed")
     # fmt: on
 
     @property
@@ -418,6 +416,17 @@ class SafetyParams:
 
 
 @dataclass(frozen=True)
+class LogParams:
+    """The autopilot's own flight logs (``autopilot.flightlogs``): one per arming, kept in
+    the state directory, the oldest removed beyond ``logs_kept`` so the disk never fills."""
+
+    # fmt: off
+    logs_kept: int = _spec(20, "-", 1, 500, "ArduPilot name; ours: 20 (ArduPilot: 500)",
+                           "LOG_MAX_FILES", "flight logs kept in the state dir; oldest removed")
+    # fmt: on
+
+
+@dataclass(frozen=True)
 class Home:
     """Geodetic origin of the local NED frame (the SITL's home)."""
 
@@ -430,7 +439,7 @@ class Home:
 class Preset:
     """Everything a flight needs, under one name.
 
-    ``system``, ``mission`` and ``safety`` are the vehicle's settings rather than
+    ``system``, ``mission``, ``safety`` and ``logs`` are the vehicle's settings rather than
     the preset's: setting SYS_PRESET (:meth:`switched_to`) reloads every other
     group and keeps them.
     """
@@ -448,13 +457,14 @@ class Preset:
     mission: MissionParams
     safety: SafetyParams
     battery: BatteryParams = BatteryParams()
+    logs: LogParams = LogParams()
 
     def switched_to(self, other: Preset) -> Preset:
-        """``other``'s gains, thresholds and models with this preset's rule, mission and
-        safety settings: what setting SYS_PRESET to ``other`` does."""
+        """``other``'s gains, thresholds and models with this preset's rule, mission,
+        safety and log settings: what setting SYS_PRESET to ``other`` does."""
         system = dataclasses.replace(self.system, preset=other.system.preset)
         return dataclasses.replace(other, system=system, mission=self.mission,
-                                   safety=self.safety)  # fmt: skip
+                                   safety=self.safety, logs=self.logs)  # fmt: skip
 
 
 _PAPER = Preset(

@@ -50,6 +50,9 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   up; DEBUG_VECT ``SUP`` = (P, Psi, flight time [s]) on every step the
   supervisor ran, off by default (a ground station asks for it with
   SET_MESSAGE_INTERVAL; ``gcs fly`` asks for every step).
+- Log download: LOG_REQUEST_LIST / DATA / END and LOG_ERASE go to
+  :class:`autopilot.link.logs.LogServer` (the autopilot's flight logs, paced
+  bursts from :meth:`GcsLink.tick`).
 
 No sockets and no clock here (sans-I/O, as h11): :class:`GcsLink` takes a
 message, its sender (an opaque token) and the wall time, and returns

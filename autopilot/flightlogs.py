@@ -154,8 +154,9 @@ class FlightLogs:
         if self.directory is None:
             return None
         self.stop()
-        numbered = self._numbered()
-        for _seq, path in numbered[: max(0, len(numbered) - max(keep, 1) + 1)]:
+        numbered = self._numbered()  # every name taken, a log or not
+        logs = [path for _seq, path in numbered if path.is_file()]
+        for path in logs[: max(0, len(logs) - max(keep, 1) + 1)]:
             with contextlib.suppress(OSError):
                 path.unlink()
         seq = numbered[-1][0] + 1 if numbered else 1

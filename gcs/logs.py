@@ -112,11 +112,14 @@ def download_log(
                 conn.mav.log_request_data_send(sysid, comp, entry.id, first * CHUNK, count)
             continue
         last = now
-        block, count = divmod(int(m.ofs), CHUNK)
-        if count or m.count == 0 or block >= len(have) or have[block]:
-            continue  # not on a block (not ours), the end marker, or a repeat
-        n = min(int(m.count), size - m.ofs)
-        data[m.ofs : m.ofs + n] = bytes(m.data[:n])
+        block, rest = divmod(int(m.ofs), CHUNK)
+        if rest or block >= len(have) or have[block]:
+            continue  # not on a block (another client's request), past the end, a repeat
+        n = min(CHUNK, size - m.ofs)  # a block is whole: 90 bytes, or the rest of the log
+        chunk = bytes(m.data[:n])
+        if m.count != n or len(chunk) != n:
+            continue  # the end marker, or not one whole block
+        data[m.ofs : m.ofs + n] = chunk
         have[block] = 1
         got += n
         if progress is not None:

@@ -223,3 +223,130 @@ def _check(m: Any, files: dict[int, bytes]) -> None:
         data = files[m.id]
         assert m.ofs + m.count <= len(data) or m.count == 0
         assert bytes(m.data[: m.count]) == data[m.ofs : m.ofs + m.count]
+
+
+# -- the log directory, with anything in it -----------------------------------------
+NAMES = st.sampled_from(["000001.tlog", "000002.tlog", "000010.tlog", "1234567.tlog",
+                         "00001.tlog", "000003.tlog.part", "notes.txt", "x.tlog",
+                         "000004.TLOG"])  # fmt: skip
+
+
+@settings(max_examples=80, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])  # fmt: skip
+@given(st.dictionaries(NAMES, st.binary(max_size=40) | st.none(), max_size=6))
+def test_the_log_list_reads_any_directory(tmp_path: Path, files: dict[str, bytes | None]) -> None:
+    root = tmp_path / "log"
+    if root.exists():
+        for old in root.iterdir():
+            old.rmdir() if old.is_dir() else old.unlink()
+    root.mkdir(exist_ok=True)
+    for name, content in files.items():
+        if content is None:
+            (root / name).mkdir()  # a directory with a log's name is not a log
+        else:
+            (root / name).write_bytes(content)
+    logs = FlightLogs(root)
+    entries = logs.entries()
+    ours = sorted((int(n.split(".")[0]), n) for n, c in files.items()
+                  if c is not None and n.endswith(".tlog") and n[:-5].isdigit()
+                  and len(n) >= 11)  # fmt: skip
+    assert [(e.seq, e.path.name) for e in entries] == ours
+    for e in entries:
+        assert e.size == len(files[e.path.name] or b"")
+        assert 0 <= e.time_utc <= 0xFFFFFFFF
+    # a new log never reuses a number: one above the highest name there (a log or not)
+    taken = [int(n[:-5]) for n in files if n.endswith(".tlog") and n[:-5].isdigit()
+             and len(n) >= 11]  # fmt: skip
+    logs.start(0.0, keep=1)
+    assert logs.current is not None
+    assert int(logs.current.stem) == max(taken, default=0) + 1
+    logs.stop()
+    assert [e.path for e in logs.entries()] == [logs.directory / logs_name(taken)]  # keep=1
+
+
+def logs_name(taken: list[int]) -> str:
+    return f"{max(taken, default=0) + 1:06d}.tlog"
+
+
+# -- the ground's client against the log server, through a lossy, noisy link --------
+class _Link:
+    """A pymavlink-like connection whose vehicle is a LogServer in process: what the
+    client sends is handled, what the server sends comes back through ``recv_match``;
+    the first messages may be dropped, and junk LOG_* messages mixed in."""
+
+    target_system, target_component = 1, 1
+
+    def __init__(self, server: LogServer, drops: list[bool], junk: list[Any]) -> None:
+        self.server, self.drops, self.junk = server, list(drops), list(junk)
+        self.wall = 0.0
+        self.queue: list[Any] = []
+        self.mav = self
+        self.sent = 0
+
+    def _in(self, msg: Any) -> None:
+        self.queue += [m for _, m in self.server.handle(_wire(msg), "peer", self.wall)]
+
+    def log_request_list_send(self, *a: int) -> None:
+        self._in(M.MAVLink_log_request_list_message(*a))
+
+    def log_request_data_send(self, *a: int) -> None:
+        self._in(M.MAVLink_log_request_data_message(*a))
+
+    def log_request_end_send(self, *a: int) -> None:
+        self._in(M.MAVLink_log_request_end_message(*a))
+
+    def recv_match(self, type: Any, blocking: bool, timeout: float) -> Any:  # noqa: A002
+        while True:
+            if not self.queue:
+                self.wall += 0.01
+                self.queue += [m for _, m in self.server.tick(self.wall)]
+            if self.junk and (not self.queue or self.sent % 3 == 0):
+                self.queue.insert(0, self.junk.pop())
+            if not self.queue:
+                return None  # silence: the client asks again
+            m = _wire(self.queue.pop(0))
+            self.sent += 1
+            if self.drops and self.drops.pop(0):
+                continue
+            if m.get_type() == type:
+                return m
+
+
+JUNK = st.one_of(
+    st.builds(M.MAVLink_log_data_message, st.integers(0, 3), st.integers(0, 2000),
+              st.integers(0, 255), st.lists(st.integers(0, 255), min_size=90, max_size=90)),
+    st.builds(M.MAVLink_log_entry_message, st.integers(0, 5), st.integers(0, 5),
+              st.integers(0, 5), st.integers(0, 2**32 - 1), st.integers(0, 5000)),
+)  # fmt: skip
+
+
+@settings(max_examples=60, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])  # fmt: skip
+@given(st.lists(st.integers(0, 1000), min_size=1, max_size=3),
+       st.lists(st.booleans(), max_size=60), st.lists(JUNK, max_size=4))  # fmt: skip
+def test_the_ground_client_gets_every_byte_through_losses_and_junk(
+    tmp_path: Path, sizes: list[int], drops: list[bool], junk: list[Any]
+) -> None:
+    from gcs.link import LinkError
+    from gcs.logs import download_log, list_logs
+
+    store = _store(tmp_path / "log", sizes)
+    link = _Link(LogServer(store, system_id=1), drops, junk)
+    try:
+        entries = list_logs(link, timeout_s=2.0)
+    except LinkError:  # junk claiming more logs than there are: no whole list, said so
+        assert junk
+        return
+    if [e.size for e in entries] != sizes:
+        assert junk  # a junk LOG_ENTRY taken for a real one; never without junk
+        return
+    for e in entries:
+        out = tmp_path / f"dl{e.id}.tlog"
+        out.unlink(missing_ok=True)
+        try:
+            download_log(link, e, out, timeout_s=2.0)
+        except LinkError:
+            raise AssertionError("the download never finished") from None
+        got = out.read_bytes()
+        want = store.entries()[e.id].path.read_bytes()
+        assert got == want or junk, "bytes differ without junk on the link"

@@ -113,7 +113,8 @@ def presets(preset: str, gcs_only: bool) -> None:
     "--state-dir",
     type=click.Path(file_okay=False, path_type=Path),
     default=None,
-    help="Directory where set parameters and the mission persist (default: none, not kept).",
+    help="Directory where set parameters, the mission and the flight logs (one per arming) "
+    "persist (default: none, not kept).",
 )
 @click.option(
     "--signing-key",

@@ -25,6 +25,11 @@ Bounded: at each arming the oldest logs are removed until LOG_MAX_FILES
 (``mavcontract.presets.SystemParams.logs_kept``) remain with the new one, so
 the directory holds at most that many logs.
 
+Cheap: a message is queued as it is returned and written at the next flush
+as the frame the runner packed for its links (sequence number and signature
+as sent; packed here only if no link took it), so a frame is packed once, and
+the step pays a list append (``benchmarks/flightlog_cost.py``).
+
 Never lost: records go through a buffered file (no flush or fsync per
 message: the step's cost stays small), flushed to the operating system every
 ``FLUSH_S`` of wall time; at the disarm and when the autopilot stops (SIGINT,

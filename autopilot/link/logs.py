@@ -20,7 +20,8 @@ What a client sends and gets (MAVLink common messages 117-122):
   chunk). An id not in the list is ignored (PX4 does the same; the client's
   list is stale). A new request replaces the one under way (clients ask again
   for what they lost).
-- LOG_REQUEST_END: the transfer and the listing stop.
+- LOG_REQUEST_END: the transfer and the listing stop (a new LOG_REQUEST_LIST
+  stops a transfer too).
 - LOG_ERASE: every finished log is removed (the one being written stays); the
   next list says none.
 
@@ -146,6 +147,7 @@ class LogServer:
 
     def _request_list(self, start: int, end: int, peer: Any) -> None:
         self._close_file()
+        self._transfer = None  # a transfer under way stops (as in PX4): the ids may move
         self._snapshot = None  # a new list: the logs as they are now (the ids may move)
         n = len(self._entries())
         if n == 0:

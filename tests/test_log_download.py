@@ -23,6 +23,7 @@ import pytest
 from test_mavproxy import MAVPROXY, _Console
 
 from gcs import commands
+from gcs.cli import main as gcs_main
 from gcs.link import connect
 from gcs.replay import read_tlog
 from gcs.sitl import Sitl, SitlConfig
@@ -73,7 +74,9 @@ def _gcs(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str
                           text=True, timeout=120, cwd=cwd)  # fmt: skip
 
 
-def test_gcs_log_list_and_download_and_replay(vehicle: Vehicle, tmp_path: Path) -> None:
+def test_gcs_log_list_and_download_and_replay(
+    vehicle: Vehicle, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     link = ["--connect", f"udpin:127.0.0.1:{vehicle.ports['gcs']}"]
     listed = _gcs("log", "list", *link)
     assert listed.returncode == 0, listed.stderr
@@ -93,13 +96,15 @@ def test_gcs_log_list_and_download_and_replay(vehicle: Vehicle, tmp_path: Path) 
     assert replay.returncode == 0, replay.stderr
     report = json.loads(replay.stdout)
     assert report["messages"] > 20
-    # user mistakes: one line, exit 2, nothing overwritten
+    # user mistakes: one line, exit 2, nothing overwritten (in process: no start-up to wait)
+    capsys.readouterr()
     for args, says in [(["7"], "no log 7"), (["1", "--all"], "not both"),
                        (["-o", str(tmp_path / "dl")], "exists")]:  # fmt: skip
-        bad = _gcs("log", "download", *args, *link)
-        assert bad.returncode == 2, (args, bad.stdout, bad.stderr)
-        assert says in bad.stderr and "Traceback" not in bad.stderr
-        assert len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+        code = gcs_main(["log", "download", *args, *link])
+        err = capsys.readouterr().err
+        assert code == 2, (args, err)
+        assert says in err and "Traceback" not in err
+        assert len(err.strip().splitlines()) == 1, err
     assert [f.read_bytes() for f in files] == [p.read_bytes() for p in on_disk]
 
 

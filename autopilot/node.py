@@ -464,7 +464,7 @@ class AutopilotNode:
         logs, armed = self.flightlogs, self.ap.armed
         if armed and not self._log_armed:
             self._log_armed = True
-            keep = int(self.store.get("LOG_MAX_FILES"))
+            keep = self.store.preset.logs.logs_kept  # LOG_MAX_FILES
             logs.start(self.sim_time(), keep, param_values(self.store))
         if out and logs.recording:
             logs.write([m for dest, m in out if dest is GCS], self.sim_time())

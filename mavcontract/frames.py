@@ -106,6 +106,10 @@ class Frame:
             return bytes(self.to_pymavlink().pack(mav))
         return pack(self, mav.seq, mav.srcSystem, mav.srcComponent)
 
+    def get_msgbuf(self) -> None:
+        """No frame is kept (pymavlink keeps the last one packed): pack it again."""
+        return None
+
     def __repr__(self) -> str:
         fields = ", ".join(f"{n}={getattr(self, n)!r}" for n in self.fieldnames)
         return f"{self.get_type()} {{{fields}}}"

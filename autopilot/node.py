@@ -59,7 +59,7 @@ from autopilot.estimation.estimator import Measurement
 from autopilot.flight.manager import MissionStep
 from autopilot.flight.modes import Mode, Request
 from autopilot.flightlogs import LOG_DIR, FlightLogs
-from autopilot.link.gcs import GCS, GcsLink, Out, Snapshot
+from autopilot.link.gcs import GCS, Checks, GcsLink, Out, Snapshot
 from autopilot.link.hil import gps_measurement, sensor_measurements
 from autopilot.link.logs import LogServer, param_values
 from autopilot.parameters import ParameterStore
@@ -534,14 +534,22 @@ class AutopilotNode:
         return Snapshot(
             t=t, armed=ap.armed, flying=ap.armed,
             done=ap.flight_done, state=None if ap.estimate is None else ap.estimate.vector,
-            aligned=est.aligned, healthy=est.healthy if est.aligned else False,
+            aligned=est.aligned,
             p=sup.p if sup else 0.0, psi=sup.psi if sup else 0.0,
             law=sup.law if sup else ap.controller.supervisor.law,
             tier=int(sup.tier) if sup else 0, gps_fix=hil.last_fix, satellites=hil.satellites,
-            innovation={k: v.test_ratio for k, v in est.ekf.stats.items()}, mode=ap.mode,
+            mode=ap.mode,
             reference=None if ref is None else ref.vector, t_flight=t_flight,
             energy_j=self.energy_j,
-            prearm_ok=self.guard.prearm_ok(t, ap, self._sensors_up(), hil.last_fix,
-                                           self.gcs.missions, hil.charge),
-            battery=hil.battery,
+            battery=hil.battery, checks_of=lambda: self._checks(t),
+        )  # fmt: skip
+
+    def _checks(self, t: float) -> Checks:
+        """Estimator health, innovation ratios and pre-arm verdict at step time ``t`` [s]."""
+        ap, est, hil = self.ap, self.ap.estimator, self.hil
+        return Checks(
+            est.healthy if est.aligned else False,
+            {k: v.test_ratio for k, v in est.ekf.stats.items()},
+            self.guard.prearm_ok(t, ap, self._sensors_up(), hil.last_fix, self.gcs.missions,
+                                 hil.charge),
         )  # fmt: skip

@@ -20,7 +20,7 @@ os.environ.setdefault("MAVLINK20", "1")
 import numpy as np  # noqa: E402
 
 from autopilot.flight.modes import Mode  # noqa: E402
-from autopilot.link.gcs import Snapshot  # noqa: E402
+from autopilot.link.gcs import Checks, Snapshot  # noqa: E402
 from autopilot.node import AutopilotNode, AutopilotOptions  # noqa: E402
 from autopilot.serve import Ports  # noqa: E402
 from autopilot.supervisor import Law, Variant  # noqa: E402
@@ -43,8 +43,9 @@ NAV_COMMANDS = {16, 19, 21, 22}
 _STATE = np.zeros(13)
 _STATE[2], _STATE[9] = -5.0, 1.0  # 5 m up, level (quaternion x, y, z, w)
 _SNAPSHOT = Snapshot(t=1.0, armed=False, flying=False, done=False, state=_STATE, aligned=True,
-                     healthy=True, p=0.0, psi=0.0, law=Law.EULER, tier=0, gps_fix=3,
-                     satellites=10, innovation={"gps": 0.1}, mode=Mode.STANDBY)  # fmt: skip
+                     p=0.0, psi=0.0, law=Law.EULER, tier=0, gps_fix=3, satellites=10,
+                     mode=Mode.STANDBY,
+                     checks_of=lambda: Checks(True, {"gps": 0.1}, False))  # fmt: skip
 
 
 class _Node(AutopilotNode):

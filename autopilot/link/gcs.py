@@ -63,11 +63,12 @@ clients, as PX4 SITL), answering each request on the address that sent it.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -148,9 +149,23 @@ def flight_sw_version() -> int:
     return major << 24 | minor << 16 | patch << 8 | 255
 
 
+class Checks(NamedTuple):
+    """The slow part of a snapshot: estimator health, its innovation test ratios by
+    sensor, and the pre-arm verdict."""
+
+    healthy: bool
+    innovation: dict[str, float]
+    prearm_ok: bool
+
+
+_NO_CHECKS = Checks(False, {}, False)
+
+
 @dataclass
 class Snapshot:
-    """What telemetry reports at one control step (sim time ``t`` [s])."""
+    """What telemetry reports at one control step (sim time ``t`` [s]). The checks
+    (:class:`Checks`) are computed only if a stream due reads them: most steps
+    send only the supervisor's vector and need none."""
 
     t: float
     armed: bool
@@ -158,20 +173,34 @@ class Snapshot:
     done: bool
     state: np.ndarray | None  # estimate (13,), NED / FRD
     aligned: bool
-    healthy: bool
     p: float
     psi: float
     law: Law
     tier: int
     gps_fix: int
     satellites: int
-    innovation: dict[str, float]
     mode: Mode = Mode.STANDBY
     reference: np.ndarray | None = None  # Reference vector (14,) flown this step, NED
     t_flight: float | None = None  # supervisor time [s] of this step (None: it did not run)
     energy_j: float = 0.0  # rotor energy since arming [J]
-    prearm_ok: bool = False
     battery: BatteryReading | None = None
+    checks_of: Callable[[], Checks] = lambda: _NO_CHECKS
+
+    @functools.cached_property
+    def checks(self) -> Checks:
+        return self.checks_of()
+
+    @property
+    def healthy(self) -> bool:
+        return self.checks.healthy
+
+    @property
+    def innovation(self) -> dict[str, float]:
+        return self.checks.innovation
+
+    @property
+    def prearm_ok(self) -> bool:
+        return self.checks.prearm_ok
 
 
 class Vehicle(Protocol):

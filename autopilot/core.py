@@ -116,6 +116,8 @@ class Autopilot:
         self.auto_arm = auto_arm
         self.armed = False
         self.t_arm: float | None = None
+        #: NAV_TAKEOFF asked on the ground before arming: flown on the arm (as PX4 does)
+        self.takeoff_on_arm = False
         self.estimate: State | None = None
         self._zero = np.zeros(4)
         self._last_k = -1
@@ -130,10 +132,14 @@ class Autopilot:
         self.controller.reset(0.0)
         if self.manager is not None:
             self.manager.mode = Mode.STANDBY
+            if self.takeoff_on_arm:
+                self.takeoff_on_arm = False
+                self.request(Request.TAKEOFF, t)
         return True
 
     def disarm(self) -> None:
         self.armed = False
+        self.takeoff_on_arm = False
         if self.manager is not None:
             self.manager.mode = Mode.STANDBY
 
@@ -141,13 +147,19 @@ class Autopilot:
     def mode(self) -> Mode:
         """The flight mode (a named reference flies as REFERENCE)."""
         if self.manager is not None:
-            return self.manager.mode
+            return Mode.TAKEOFF if self.takeoff_on_arm else self.manager.mode
         return Mode.REFERENCE if self.armed else Mode.STANDBY
 
     def request(self, req: Request, t: float) -> str | None:
         """A mode change asked by a ground station; None if done, else why not."""
         if self.manager is None:
             return "flying a named reference (started with --fly)"
+        if not self.armed and req is Request.TAKEOFF:
+            # PX4: the takeoff mode may be chosen on the ground; it flies once armed
+            if self.estimate is None:
+                return "no state estimate yet"
+            self.takeoff_on_arm = True
+            return None
         if not self.armed:
             return "not armed"
         if self.manager.mode is MODE_OF_REQUEST.get(req):

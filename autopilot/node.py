@@ -58,17 +58,21 @@ from autopilot.core import Actuation, Autopilot
 from autopilot.estimation.estimator import Measurement
 from autopilot.flight.manager import MissionStep
 from autopilot.flight.modes import Mode, Request
+from autopilot.link.failure import FailureRelay
 from autopilot.link.gcs import GcsLink, Out, Snapshot
 from autopilot.link.hil import gps_measurement, sensor_measurements
 from autopilot.parameters import ParameterStore
 from autopilot.safety.guard import Notice, SafetyGuard, gcs_silence
+from autopilot.safety.sensor_data import SensorData
 from autopilot.supervisor import Law, Variant
 from mavcontract.energy import step_power_w
 from mavcontract.geodesy import geodetic_to_ned
 from mavcontract.hil import (
     ARMED_FLAG,
+    BARO_BITS,
     CUSTOM_MODE_FLAG,
     LOCKSTEP_FLAG,
+    MAG_BITS,
     BatteryReading,
     battery_reading,
     decode_truth,
@@ -156,6 +160,8 @@ class HilAnswerer:
         self.satellites = 0
         self.battery: BatteryReading | None = None
         self.last_gps_us = -1
+        self.data = SensorData()  # when GPS, baro and mag last reported
+        self.gps_msg: Any = None  # the last HIL_GPS
 
     @property
     def charge(self) -> float | None:
@@ -167,12 +173,19 @@ class HilAnswerer:
         if msg.time_usec <= self.last_gps_us:
             return
         self.last_gps_us = int(msg.time_usec)
+        self.gps_msg = msg
+        self.data.seen("gps", msg.time_usec * 1e-6)
         self.pending.append(gps_measurement(msg, self.home))
         self.last_fix, self.satellites = int(msg.fix_type), int(msg.satellites_visible)
 
     def sensor(self, msg: Any) -> tuple[Any, Actuation]:
         """The reply to a (new) HIL_SENSOR, and what the autopilot did."""
         t = msg.time_usec * 1e-6
+        bits = msg.fields_updated
+        if bits & BARO_BITS == BARO_BITS:
+            self.data.seen("baro", t)
+        if bits & MAG_BITS == MAG_BITS:
+            self.data.seen("mag", t)
         measurements = self.pending + sensor_measurements(msg, self.home)
         self.pending = []
         act = self.ap.on_sensors(t, measurements)
@@ -236,10 +249,13 @@ class AutopilotNode:
                                     state / "params.json" if state else None)  # fmt: skip
         self.guard = SafetyGuard(self.store)
         self.gcs = GcsLink(self.store, opts.home, self, opts.system_id,
-                           state / "mission.json" if state else None)  # fmt: skip
+                           state / "mission.json" if state else None,
+                           NOISE_PRESETS[opts.noise])  # fmt: skip
+        self.gcs.failures = FailureRelay(SIM, opts.system_id)
         self.gcs.arm_check = lambda: self.guard.prearm(
-            self.ap, self._sensors_up(), self.hil.last_fix, self.gcs.missions, self.hil.charge
-        )
+            self.ap, self._sensors_up(), self._gps_fix(), self.gcs.missions, self.hil.charge,
+            self.hil.data.missing(),
+        )  # fmt: skip
         self.log = FlightLog()
         self.telemetry_on = bool(opts.gcs)  # no ground-station link: no streams to build
         self.speed = opts.speed
@@ -276,7 +292,11 @@ class AutopilotNode:
             if ap.armed:
                 return M.MAV_RESULT_ACCEPTED, []
             if ap.arm(t):
-                return M.MAV_RESULT_ACCEPTED, [("armed", M.MAV_SEVERITY_INFO)]
+                texts = [("armed", M.MAV_SEVERITY_INFO)]
+                if ap.mode is not Mode.STANDBY:  # a takeoff asked before the arm flies now
+                    self.echo(f"t={t:.2f} s mode {ap.mode.value}")
+                    texts.append((f"mode {ap.mode.value}", M.MAV_SEVERITY_INFO))
+                return M.MAV_RESULT_ACCEPTED, texts
             return M.MAV_RESULT_DENIED, [("arming refused: estimator not aligned",
                                           M.MAV_SEVERITY_WARNING)]  # fmt: skip
         if not ap.armed:
@@ -331,10 +351,15 @@ class AutopilotNode:
             return self._step(m, wall)
         if kind == "HIL_GPS":
             self.hil.gps(m)
-        elif kind == "HIL_STATE_QUATERNION" and self.record:  # truth only goes to the log
-            self.truth = decode_truth(m, self.home)
+            self.gcs.gps.latest = self.hil.gps_msg
+        elif kind == "HIL_STATE_QUATERNION":  # truth: for the log and the ground-truth stream
+            self.gcs.truth.latest = m
+            if self.record:
+                self.truth = decode_truth(m, self.home)
         elif kind == "BATTERY_STATUS":
             self.hil.battery = battery_reading(m)
+        elif kind == "COMMAND_ACK" and self.gcs.failures is not None:
+            return self.gcs.failures.on_vehicle_ack(m)  # a relayed failure injection
         return []
 
     def on_gcs(self, m: Any, peer: Any, wall: float) -> Out:
@@ -371,6 +396,10 @@ class AutopilotNode:
     # -- the step ---------------------------------------------------------------------
     def _sensors_up(self) -> bool:
         return self.last_us >= 0 and not self.sensors_lost
+
+    def _gps_fix(self) -> int:
+        """The receiver's fix type now: 0 (no GPS) once its fixes stopped."""
+        return 0 if "gps" in self.hil.data.lost else self.hil.last_fix
 
     def _loss_deadline(self) -> float:
         if self.last_us < 0:
@@ -420,9 +449,12 @@ class AutopilotNode:
             power = step_power_w(act.rotor_thrusts_n.tolist(), veh.yaw_coeff_m, veh.k_f)
             self.energy_j += power * ap.ts
         mode_before = ap.mode
+        data = self.hil.data
+        out = self._sensor_data(t)
         hb = gcs_silence(t, gcs.gcs_heartbeat_t, wall - gcs.gcs_heartbeat_wall)
-        notices = self.guard.step(ap, self.guard.inputs(ap, t, hb, 0.0, self.hil.charge))
-        out = self._announce(notices, mode_before) if notices else []
+        inputs = self.guard.inputs(ap, t, hb, 0.0, self.hil.charge, data.silent_s("gps", t))
+        notices = self.guard.step(ap, inputs)
+        out += self._announce(notices, mode_before) if notices else []
         if self.telemetry_on:
             out += gcs.telemetry(t)
         if ap.report is not None:
@@ -449,6 +481,17 @@ class AutopilotNode:
                 self.log.events.append(e.as_dict())
                 self.echo(f"t={e.t:.2f} s {e.kind} P={e.p:.3g} Psi={e.psi:.3f} "
                           f"law={e.law.value} ({e.reason})")  # fmt: skip
+        return out
+
+    def _sensor_data(self, t: float) -> Out:
+        """Say which of GPS, baro and mag stopped (or resumed) reporting at sim time ``t``."""
+        out: Out = []
+        for kind, lost in self.hil.data.update(t, self.store.get("FS_DATA_LOSS_T")):
+            text = SensorData.text(kind, lost)
+            out += self.gcs.say(text, M.MAV_SEVERITY_CRITICAL if lost else M.MAV_SEVERITY_INFO)
+            self.echo(f"t={t:.2f} s {text}")
+            self.log.events.append({"t": t, "kind": "sensor_data", "text": text})
+            self._snap = None
         return out
 
     def _sensor_loss(self, wall: float) -> Out:
@@ -500,11 +543,11 @@ class AutopilotNode:
             aligned=est.aligned, healthy=est.healthy if est.aligned else False,
             p=sup.p if sup else 0.0, psi=sup.psi if sup else 0.0,
             law=sup.law if sup else ap.controller.supervisor.law,
-            tier=int(sup.tier) if sup else 0, gps_fix=hil.last_fix, satellites=hil.satellites,
+            tier=int(sup.tier) if sup else 0, gps_fix=self._gps_fix(), satellites=hil.satellites,
             innovation={k: v.test_ratio for k, v in est.ekf.stats.items()}, mode=ap.mode,
             reference=None if ref is None else ref.vector, t_flight=t_flight,
             energy_j=self.energy_j,
-            prearm_ok=self.guard.prearm_ok(t, ap, self._sensors_up(), hil.last_fix,
-                                           self.gcs.missions, hil.charge),
-            battery=hil.battery,
+            prearm_ok=self.guard.prearm_ok(t, ap, self._sensors_up(), self._gps_fix(),
+                                           self.gcs.missions, hil.charge, hil.data.missing()),
+            battery=hil.battery, missing=hil.data.missing(),
         )  # fmt: skip

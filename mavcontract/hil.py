@@ -31,6 +31,26 @@ Autopilot -> vehicle:
   (rotors 1-4 of the '+' layout; NaN reads as 0), mode = 1 | 128 when armed,
   flags = 1 (lockstep).
 
+Failure injection (both ways, only when a ground station asks for one):
+
+- Autopilot -> vehicle: COMMAND_LONG (76) MAV_CMD_INJECT_FAILURE (420),
+  target_component ``VEHICLE_COMPONENT_ID``, param1 failure unit
+  (FAILURE_UNIT), param2 failure type (FAILURE_TYPE), param3 instance (0 =
+  all; a motor: rotor 1-4), as the ground station sent them, and only if
+  SYS_FAILURE_EN is 1 (else the autopilot refuses it itself, DENIED).
+- Vehicle -> autopilot: COMMAND_ACK (77) for it, in the next step's
+  datagram: ACCEPTED (in force from the next step's measurements on),
+  UNSUPPORTED (a unit or type the vehicle does not simulate) or DENIED (no
+  such instance); the autopilot passes that result on to the ground station.
+
+Why COMMAND_LONG: the request is the ground station's own command, relayed
+unchanged to the component that makes the measurements (MAVLink's component
+addressing), and COMMAND_ACK brings back MAVLink's standard result codes, so
+the contract needs no message of its own. PX4 SITL does the same inside one
+process: the simulator takes the vehicle_command and acknowledges it.
+What each failure does to HIL_SENSOR / HIL_GPS and to the motors is
+:mod:`sim.failures`.
+
 Geodesy (NED <-> geodetic about the home point) is :mod:`mavcontract.geodesy`.
 """
 
@@ -55,6 +75,7 @@ __all__ = [
     "MAG_BITS",
     "SensorSample",
     "TRUTH_PERIOD_US",
+    "VEHICLE_COMPONENT_ID",
     "battery_message",
     "battery_reading",
     "decode_gps",
@@ -74,6 +95,7 @@ ARMED_FLAG = 128
 CUSTOM_MODE_FLAG = 1
 BATTERY_PERIOD_US = 100_000
 TRUTH_PERIOD_US = 100_000
+VEHICLE_COMPONENT_ID = 51  # the vehicle's MAVLink component (a free id, not the autopilot's 1)
 _NO_CELL = 65535
 
 

@@ -344,6 +344,9 @@ class SystemParams:
                          "rule: " + ", ".join(f"{i} {v.value}" for i, v in enumerate(VARIANTS)))
     autostart: int = _spec(0, "-", 0, 0, "PX4 name: the airframe id ground stations read",
                            "SYS_AUTOSTART", "PX4 airframe id QGC reads; fixed 0 (SITL quadrotor)")
+    failure_injection: bool = _spec(False, "bool", 0, 1, "PX4 name and default",
+                                    "SYS_FAILURE_EN",
+                                    "1 allows MAV_CMD_INJECT_FAILURE (in the simulated vehicle)")
     # fmt: on
 
     @property
@@ -393,6 +396,9 @@ class SafetyParams:
                               "innovation ratio over FS_EKF_RATIO this long: failure")
     ekf_action: FailsafeAction = _spec(FailsafeAction.LAND, "-", 0, 3, "ours",
                                        "FS_EKF_ACT", f"estimator failure action: {_ACT}")
+    data_loss_s: float = _spec(
+        1.0, "s", 0.1, 60.0, "ours: PX4's estimator has its own timeouts",
+        "FS_DATA_LOSS_T", "GPS, baro or mag silent this long: lost (GPS lost in flight: land)")
     fence_hor_m: float = _spec(
         1000.0, "m", 0.0, 1e5, "PX4 name; ours: 1 km (PX4: off)",
         "GF_MAX_HOR_DIST", "geofence: horizontal distance from home; 0 off")

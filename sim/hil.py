@@ -54,6 +54,7 @@ from mavcontract.hil import (
     IMU_BITS,
     MAG_BITS,
     TRUTH_PERIOD_US,
+    VEHICLE_COMPONENT_ID,
     battery_message,
     encode_gps,
     encode_sensor,
@@ -61,7 +62,9 @@ from mavcontract.hil import (
     rotor_thrusts_from_controls,
 )
 from mavcontract.presets import NOISE_PRESETS, Home, get_preset
+from mavcontract.udp import mavlink
 from sim.battery import Battery
+from sim.failures import Failures
 from sim.sensors import Reading
 from sim.vehicle import Vehicle, hover_state
 from sim.wind import wind_for
@@ -74,7 +77,8 @@ MIN_RESEND_WALL_S = 0.025  # ... but never more often than this (wall seconds)
 STALL_SAY_S = 1.0  # wall seconds without the reply before saying the vehicle waits
 MAX_BEHIND_WALL_S = 0.1  # pacing: how far behind the clock a vehicle may catch up
 BATTERY_SAY_BELOW = 20  # percent
-COMPONENT_ID = 51  # a free component id, not the autopilot's 1
+COMPONENT_ID = VEHICLE_COMPONENT_ID  # a free component id, not the autopilot's 1
+INJECT_FAILURE = mavlink.MAV_CMD_INJECT_FAILURE  # relayed by the autopilot (sim.failures)
 
 
 @dataclass
@@ -176,6 +180,7 @@ class VehicleCore:
             np.random.default_rng([opts.seed, 1]), opts.run_in_s, wind_for(opts.scenario),
         )  # fmt: skip
         self.battery = Battery(preset.battery, opts.battery_wh)
+        self.failures = Failures()
         warm_up(preset.vehicle)
         self.log = TruthLog()
         self.lines: list[str] = []
@@ -224,10 +229,10 @@ class VehicleCore:
             self._started_at = self._due = now
             return self.tick(now)
         if msg.get_type() != "HIL_ACTUATOR_CONTROLS" or self.exit_code is not None:
-            return []
+            return self._command(msg) if msg.get_type() == "COMMAND_LONG" else []
         if self.opts.lockstep and not (self._waiting and msg.time_usec == self.step * self.step_us):
             return []  # a stale or repeated reply
-        self.rotors = rotor_thrusts_from_controls(msg.controls, self.f_max)
+        self.rotors = self.failures.rotors(rotor_thrusts_from_controls(msg.controls, self.f_max))
         self.armed = bool(msg.mode & 128)
         if not self.opts.lockstep:
             return []
@@ -278,12 +283,26 @@ class VehicleCore:
     def _sensors(self) -> list[Any]:
         t, t_us = self.t_s, self.step * self.step_us
         self._truth = self.world.truth(t).copy()
-        msgs = sensor_messages(self.mav, self.world.sense(t), self._truth, t_us, self.opts.home)
+        readings = self.world.sense(t)
+        if self.failures.active:
+            readings = self.failures.readings(readings)
+        msgs = sensor_messages(self.mav, readings, self._truth, t_us, self.opts.home)
         if t_us % BATTERY_PERIOD_US == 0:
             b = self.battery
             msgs.append(battery_message(self.mav, b.remaining, b.voltage_v, b.current_a,
                                         self.cells, b.used_j))  # fmt: skip
         return msgs
+
+    def _command(self, msg: Any) -> list[Any]:
+        """A COMMAND_LONG for the vehicle: MAV_CMD_INJECT_FAILURE (:mod:`sim.failures`)
+        is applied from the next step on and answered with COMMAND_ACK; others are ignored."""
+        if msg.command != INJECT_FAILURE or msg.target_component not in (0, COMPONENT_ID):
+            return []
+        result, text = self.failures.command(msg.param1, msg.param2, msg.param3)
+        done = "injected" if result == mavlink.MAV_RESULT_ACCEPTED else f"refused ({result})"
+        self.lines.append(f"t={self.t_s:.2f} s failure {done}: {text}")
+        return [self.mav.command_ack_encode(INJECT_FAILURE, result, 0, 0, msg.get_srcSystem(),
+                                            msg.get_srcComponent())]  # fmt: skip
 
     def _advance(self, now: float) -> None:
         """Step the physics by one step with the last command; schedule the next step."""

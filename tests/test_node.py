@@ -231,9 +231,9 @@ def test_refused_mode_changes_are_not_acked_as_accepted() -> None:
     b.until(lambda: b.node.ap.estimator.aligned and b.node.guard.prearm(
         b.node.ap, True, b.node.hil.last_fix, b.node.gcs.missions, b.node.hil.charge) is None,
         3000, "pre-arm checks")  # fmt: skip
-    # Not armed: a takeoff is not possible now
-    assert b.command(TAKEOFF) == M.MAV_RESULT_DENIED
-    assert any("takeoff refused: not armed" in t for t in b.texts())
+    # Not armed: a landing is not possible now (a takeoff is: it flies on the arm)
+    assert b.command(M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_DENIED
+    assert any("land refused: not armed" in t for t in b.texts())
     # A 3 m fence under the 2.5 m + climb: the geofence failsafe holds the vehicle
     b.send(M.MAVLink_param_set_message(1, 1, b"GF_MAX_VER_DIST", 2.0, M.MAV_PARAM_TYPE_REAL32))
     assert b.command(ARM, 1) == M.MAV_RESULT_ACCEPTED

@@ -59,6 +59,7 @@ CONTRACT = [
     ("EUL_KP_Z", REAL32, 3.0, 0.0, 100.0, 6.25),
     ("EUL_TILT_CMP", INT32, 0.0, 0.0, 1.0, 1.0),
     ("EUL_TILT_MAX", REAL32, 0.785, 0.05, 1.5),
+    ("FS_DATA_LOSS_T", REAL32, 1.0, 0.1, 60.0),
     ("FS_EKF_ACT", INT32, 3.0, 0.0, 3.0),
     ("FS_EKF_RATIO", REAL32, 1.0, 0.1, 100.0),
     ("FS_EKF_T", REAL32, 1.0, 0.1, 60.0),
@@ -88,6 +89,7 @@ CONTRACT = [
     ("SW_W_JERK", REAL32, 0.3, 0.0, 1.0),
     ("SW_W_KAPPA", REAL32, 0.7, 0.0, 1.0),
     ("SYS_AUTOSTART", INT32, 0.0, 0.0, 0.0),
+    ("SYS_FAILURE_EN", INT32, 0.0, 0.0, 1.0),
     ("SYS_PRESET", INT32, 0.0, 0.0, 1.0, 1.0),
 ]  # fmt: skip
 

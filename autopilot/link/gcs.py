@@ -72,13 +72,16 @@ from autopilot.control.rotation import quat_to_euler
 from autopilot.flight.manager import MAX_SPEED_M_S
 from autopilot.flight.mission import REQUEST_RETRY_S, Limits, MissionServer
 from autopilot.flight.modes import PX4_MODES, REQUEST_OF_PX4, Mode, Request
+from autopilot.link.failure import FailureRelay
+from autopilot.link.gps import RawGps
+from autopilot.link.truth import GroundTruth
 from autopilot.parameters import ParameterStore
 from autopilot.supervisor import Event, Law
 from mavcontract import __version__
 from mavcontract.geodesy import ned_to_geodetic
 from mavcontract.hil import BatteryReading
 from mavcontract.modes import decode_custom_mode, encode_custom_mode
-from mavcontract.presets import Home
+from mavcontract.presets import NOISE_PRESETS, Home, SensorParams
 from mavcontract.streams import LAW_CODES, SUPERVISOR_VECT, event_text, law_fault_text
 from mavcontract.udp import mavlink
 
@@ -125,10 +128,14 @@ DEFAULT_INTERVALS = {
     M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 1 / 10,
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     M.MAVLINK_MSG_ID_BATTERY_STATUS: 2.0,
+    M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: -1.0,  # ground truth, off unless asked (link/truth)
 }
 #: POSITION_TARGET_LOCAL_NED type_mask: no "ignore" bit and FORCE_SET clear, i.e. position,
 #: velocity, acceleration (not force), yaw and yaw rate are all valid
 TARGET_TYPE_MASK = 0
+#: SYS_STATUS health bit of each sensor autopilot.safety.sensor_data watches
+SENSOR_BITS = {"gps": M.MAV_SYS_STATUS_SENSOR_GPS, "mag": M.MAV_SYS_STATUS_SENSOR_3D_MAG,
+               "baro": M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE}  # fmt: skip
 SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO
     | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -168,6 +175,7 @@ class Snapshot:
     energy_j: float = 0.0  # rotor energy since arming [J]
     prearm_ok: bool = False
     battery: BatteryReading | None = None
+    missing: tuple[str, ...] = ()  # sensors that stopped reporting (safety.sensor_data)
 
 
 class Vehicle(Protocol):
@@ -218,7 +226,7 @@ class GcsLink:
 
     def __init__(
         self, params: ParameterStore, home: Home, vehicle: Vehicle, system_id: int = 1,
-        mission_path: Path | None = None,
+        mission_path: Path | None = None, noise: SensorParams = NOISE_PRESETS["mems"],
     ) -> None:  # fmt: skip
         self.system_id = system_id
         self.params = params
@@ -243,6 +251,10 @@ class GcsLink:
         self._mission_lists: dict[Any, tuple[float, Any]] = {}  # peer -> (last answer, pending)
         self._statustext_id = 0  # of the last chunked STATUSTEXT
         self.mission_complete = False
+        self.truth = GroundTruth()  # the vehicle's HIL_STATE_QUATERNION, set by the autopilot
+        self.gps = RawGps(noise)  # its last HIL_GPS, set by the autopilot
+        #: MAV_CMD_INJECT_FAILURE relay to the vehicle (None: refused as UNSUPPORTED)
+        self.failures: FailureRelay | None = None
         self.rejected = 0  # messages that could not be handled
         self.errors: dict[str, int] = {}  # their exception types, counted
 
@@ -279,6 +291,8 @@ class GcsLink:
             self._param_burst(out, wall)
         if self._mission_lists:
             self._mission_list_due(out, wall)
+        if self.failures is not None:
+            out += self.failures.tick(wall)
         return out
 
     def next_heartbeat_now(self) -> None:
@@ -296,6 +310,8 @@ class GcsLink:
         for last, pending in self._mission_lists.values():
             if pending is not None:
                 wake = min(wake, last + MISSION_LIST_MIN_S)
+        if self.failures is not None:
+            wake = min(wake, self.failures.next_wake())
         return wake
 
     def telemetry(self, t: float) -> Out:
@@ -359,6 +375,10 @@ class GcsLink:
             return [mav.position_target_local_ned_encode(
                 ms, M.MAV_FRAME_LOCAL_NED, TARGET_TYPE_MASK, *map(float, ref[0:9]),
                 float(ref[12]), float(ref[13]))]  # fmt: skip
+        if msg_id == M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
+            return self.truth.stream()
+        if msg_id == M.MAVLINK_MSG_ID_GPS_RAW_INT:
+            return self.gps.message(s.gps_fix)
         if s.state is None:
             return []
         x, v, q, w = s.state[0:3], s.state[3:6], s.state[6:10], s.state[10:13]
@@ -370,14 +390,9 @@ class GcsLink:
                                                    float(q[2]), *map(float, w))]  # fmt: skip
         if msg_id == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
             return [mav.local_position_ned_encode(ms, *map(float, x), *map(float, v))]
-        if msg_id in (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_GPS_RAW_INT):
+        if msg_id == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
             lat, lon, alt = ned_to_geodetic(x, self.home)
             hdg = int(round(math.degrees(yaw) % 360.0 * 100.0))
-            if msg_id == M.MAVLINK_MSG_ID_GPS_RAW_INT:
-                cog = int(round(math.degrees(math.atan2(v[1], v[0])) % 360.0 * 100.0))
-                return [mav.gps_raw_int_encode(
-                    int(s.t * 1e6), s.gps_fix, int(lat * 1e7), int(lon * 1e7), int(alt * 1000),
-                    30, 50, int(math.hypot(v[0], v[1]) * 100), cog, s.satellites)]  # fmt: skip
             return [mav.global_position_int_encode(
                 ms, int(lat * 1e7), int(lon * 1e7), int(alt * 1000), int(-x[2] * 1000),
                 *(int(c * 100) for c in v), hdg)]  # fmt: skip
@@ -391,6 +406,8 @@ class GcsLink:
         present = SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK | M.MAV_SYS_STATUS_SENSOR_BATTERY
         health = SENSORS if s.healthy else SENSORS & ~M.MAV_SYS_STATUS_SENSOR_GPS
         health |= M.MAV_SYS_STATUS_PREARM_CHECK if s.prearm_ok else 0
+        for kind in s.missing:
+            health &= ~SENSOR_BITS[kind]
         b = s.battery
         if b is None or not math.isfinite(b.remaining):
             volts_mv, centi_a, pct = 65535, -1, -1
@@ -463,7 +480,12 @@ class GcsLink:
     def _handle(self, m: Any, peer: Any, wall: float, out: Out) -> None:
         kind = m.get_type()
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
-            self._command(m, peer, out)
+            if m.command == M.MAV_CMD_INJECT_FAILURE and self.failures is not None:
+                enabled = self.params.get("SYS_FAILURE_EN") > 0.5
+                now, texts = self.failures.request(m, peer, enabled, wall)
+                out += self._texts(texts) + now
+            else:
+                self._command(m, peer, out)
         elif kind == "PARAM_REQUEST_LIST":
             self._param_list(peer)
         elif kind == "PARAM_REQUEST_READ":
@@ -668,6 +690,9 @@ class GcsLink:
             return M.MAV_RESULT_ACCEPTED, [version]
         if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
             return M.MAV_RESULT_ACCEPTED, [self._home_position()]
+        if msg_id == M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:  # none yet: try again later
+            truth = self.truth.request()
+            return (M.MAV_RESULT_ACCEPTED if truth else M.MAV_RESULT_TEMPORARILY_REJECTED), truth
         snap = self.vehicle.snapshot() if msg_id in self.intervals else None
         if snap is not None:
             return M.MAV_RESULT_ACCEPTED, self._stream(msg_id, snap)

@@ -37,6 +37,7 @@ class Inputs:
     distance_m: float  # horizontal, from home
     altitude_m: float  # above home
     battery: float | None  # charge fraction; None if unknown
+    gps_silent_s: float = 0.0  # since the last GPS fix (autopilot.safety.sensor_data)
 
 
 @dataclass(frozen=True)
@@ -102,6 +103,8 @@ RULES: tuple[Rule, ...] = (
     Rule("geofence", _fence, _none, lambda p: p.safety.fence_action,
          lambda i, p: f"geofence ({i.distance_m:.0f} m, up {i.altitude_m:.0f} m)", "in geofence",
          _fence_cleared),
+    Rule("gps", lambda i, p: i.gps_silent_s > p.safety.data_loss_s, _none,
+         lambda p: Action.LAND, lambda i, p: f"GPS lost ({i.gps_silent_s:.1f} s)", "GPS regained"),
     Rule("battery_low", _battery_below(lambda p: p.safety.bat_low), _none,
          lambda p: Action.WARN, lambda i, p: f"battery low {_pct(i)}", ""),
     Rule("battery_critical", _battery_below(lambda p: p.safety.bat_crit), _none,

@@ -77,14 +77,14 @@ class SafetyGuard:
         return self._mission_problem
 
     def prearm(self, ap: Autopilot, sensors_up: bool, gps_fix: int, missions: Any,
-               battery: float | None) -> str | None:  # fmt: skip
-        """Why arming is refused now, or None."""
+               battery: float | None, missing: tuple[str, ...] = ()) -> str | None:  # fmt: skip
+        """Why arming is refused now, or None (``missing``: the sensors that stopped)."""
         est, p = ap.estimator, self.store.preset
         state = ArmState(
             sensors_up=sensors_up, aligned=est.aligned, converged=est.converged,
             worst_ratio=worst_ratio(ap), ratio_limit=p.estimator.unhealthy_ratio,
             gps_fix=gps_fix, mission_problem=self.mission_problem(missions), battery=battery,
-            battery_low=p.safety.bat_low,
+            battery_low=p.safety.bat_low, missing=missing,
         )  # fmt: skip
         return first_failure(state)
 
@@ -135,9 +135,11 @@ class SafetyGuard:
         return out
 
     def inputs(self, ap: Autopilot, t: float, gcs_silent_s: float | None,
-               sensors_silent_s: float, battery: float | None) -> Inputs:  # fmt: skip
+               sensors_silent_s: float, battery: float | None,
+               gps_silent_s: float = 0.0) -> Inputs:  # fmt: skip
         """The failsafe inputs at sim time ``t`` from the autopilot's estimate."""
         x = ap.estimate.x if ap.estimate is not None else (0.0, 0.0, 0.0)
         return Inputs(t=t, gcs_silent_s=gcs_silent_s, sensors_silent_s=sensors_silent_s,
                       worst_ratio=worst_ratio(ap), distance_m=math.hypot(x[0], x[1]),
-                      altitude_m=-float(x[2]), battery=battery)  # fmt: skip
+                      altitude_m=-float(x[2]), battery=battery,
+                      gps_silent_s=gps_silent_s)  # fmt: skip

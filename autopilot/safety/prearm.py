@@ -12,6 +12,8 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from autopilot.safety.sensor_data import KINDS
+
 __all__ = ["CHECKS", "ArmState", "failures", "first_failure"]
 
 
@@ -28,6 +30,7 @@ class ArmState:
     mission_problem: str | None  # why the stored mission cannot be flown, or None
     battery: float | None  # charge fraction, None if no BATTERY_STATUS yet
     battery_low: float  # BAT_LOW_THR
+    missing: tuple[str, ...] = ()  # sensors that stopped reporting (sensor_data.KINDS keys)
 
 
 def _sim_link(s: ArmState) -> str | None:
@@ -46,6 +49,12 @@ def _innovations(s: ArmState) -> str | None:
     if math.isfinite(s.worst_ratio) and s.worst_ratio <= s.ratio_limit:
         return None
     return f"estimator unhealthy: test ratio {s.worst_ratio:.2f}"
+
+
+def _sensor_data(s: ArmState) -> str | None:
+    if not s.missing:
+        return None
+    return "no " + ", ".join(KINDS[k] for k in s.missing) + " data"
 
 
 def _gps(s: ArmState) -> str | None:
@@ -70,6 +79,7 @@ CHECKS: tuple[tuple[str, Callable[[ArmState], str | None]], ...] = (
     ("aligned", _aligned),
     ("converged", _converged),
     ("innovations", _innovations),
+    ("sensor_data", _sensor_data),
     ("gps_fix", _gps),
     ("mission", _mission),
     ("battery", _battery),

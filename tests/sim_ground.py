@@ -11,6 +11,7 @@ starved for ``STALLED_WALL_S``) fails it on the wall clock, and it says so.
 from __future__ import annotations
 
 import math
+import struct
 import threading
 import time
 from collections.abc import Callable
@@ -118,14 +119,15 @@ class Ground:
 
     def set_param(self, name: str, value: float, integer: bool) -> None:
         """PARAM_SET (integers bytewise, as PX4) and wait for the PARAM_VALUE echo."""
-        import struct
-
         raw = struct.unpack("<f", struct.pack("<i", int(value)))[0] if integer else value
         ptype = M.MAV_PARAM_TYPE_INT32 if integer else M.MAV_PARAM_TYPE_REAL32
         self.last.pop("PARAM_VALUE", None)
         self.conn.mav.param_set_send(1, 1, name.encode(), raw, ptype)
-        self.wait(lambda: (pv := self.last.get("PARAM_VALUE")) is not None
-                  and pv.param_id == name and pv.param_value == raw, 2.0, f"{name} set")  # fmt: skip
+        def echoed() -> bool:
+            pv = self.last.get("PARAM_VALUE")
+            return pv is not None and pv.param_id == name and pv.param_value == raw
+
+        self.wait(echoed, 2.0, f"{name} set")
 
     def upload(self, items: list[tuple[int, float, float, float, float]]) -> None:
         """A mission of (command, param1, lat, lon, relative alt [m]) items, frame

@@ -16,10 +16,10 @@ import math
 from collections.abc import Iterator
 
 import pytest
+from sim_ground import Ground, M
 
 from gcs.sitl import Sitl, SitlConfig
 from mavcontract.presets import Home
-from sim_ground import M, Ground
 
 HOME = Home()
 GPS, BARO, MAG, MOTOR = (M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_UNIT_SENSOR_BARO,

@@ -123,6 +123,7 @@ class Ground:
         ptype = M.MAV_PARAM_TYPE_INT32 if integer else M.MAV_PARAM_TYPE_REAL32
         self.last.pop("PARAM_VALUE", None)
         self.conn.mav.param_set_send(1, 1, name.encode(), raw, ptype)
+
         def echoed() -> bool:
             pv = self.last.get("PARAM_VALUE")
             return pv is not None and pv.param_id == name and pv.param_value == raw

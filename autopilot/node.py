@@ -293,6 +293,7 @@ class AutopilotNode:
                 return M.MAV_RESULT_ACCEPTED, []
             if ap.arm(t):
                 texts = [("armed", M.MAV_SEVERITY_INFO)]
+                self.gcs.next_heartbeat_now()
                 if ap.mode is not Mode.STANDBY:  # a takeoff asked before the arm flies now
                     self.echo(f"t={t:.2f} s mode {ap.mode.value}")
                     texts.append((f"mode {ap.mode.value}", M.MAV_SEVERITY_INFO))
@@ -323,6 +324,7 @@ class AutopilotNode:
             result = M.MAV_RESULT_TEMPORARILY_REJECTED if blocked else M.MAV_RESULT_DENIED
             return result, [(f"{req.value} refused: {reason}", M.MAV_SEVERITY_WARNING)]
         self.echo(f"t={t:.2f} s mode {ap.mode.value}")
+        self.gcs.next_heartbeat_now()  # the new mode is seen at once, at any speed-up
         return M.MAV_RESULT_ACCEPTED, [(f"mode {ap.mode.value}", M.MAV_SEVERITY_INFO)]
 
     def change_speed(self, speed_m_s: float) -> tuple[int, Texts]:
@@ -466,6 +468,7 @@ class AutopilotNode:
                 self.echo(note)
             if rep.mode_changed is not None:
                 self._snap = None
+                gcs.next_heartbeat_now()
                 out += gcs.say(f"mode {rep.mode_changed.value}")
                 self.echo(f"t={t:.2f} s mode {rep.mode_changed.value}")
         if act.step is not None:
@@ -523,6 +526,7 @@ class AutopilotNode:
                                     "mode": ap.mode.value})  # fmt: skip
         if notices and ap.mode is not mode_before:
             self._snap = None
+            self.gcs.next_heartbeat_now()
             out += self.gcs.say(f"mode {ap.mode.value}")
             self.echo(f"t={notices[0].t:.2f} s mode {ap.mode.value}")
         return out

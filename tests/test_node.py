@@ -316,3 +316,21 @@ def test_param_list_to_two_peers_shares_the_rate(aligned: Bench) -> None:
     for peer in (STATION, other):
         got = [m.param_index for d, m in b.out if d == peer and m.get_type() == "PARAM_VALUE"]
         assert sorted(got) == list(range(count)), peer  # each peer: every value, once
+
+
+def test_a_takeoff_asked_before_arming_is_flown_on_the_arm() -> None:
+    # PX4's behaviour (Commander: NAV_TAKEOFF changes the mode, armed or not)
+    b = Bench()
+    assert b.command(TAKEOFF) == M.MAV_RESULT_DENIED  # no estimate yet: it could not fly it
+    assert any("takeoff refused: no state estimate yet" in t for t in b.texts())
+    b.until(lambda: b.node.snapshot() is not None and b.node.snapshot().prearm_ok, 3000,
+            "pre-arm checks")  # fmt: skip
+    assert b.command(TAKEOFF) == M.MAV_RESULT_ACCEPTED
+    takeoff = gcs_link.encode_custom_mode(gcs_link.PX4_MODES[Mode.TAKEOFF])
+    assert b.node.gcs.custom_mode(b.node.snapshot()) == takeoff  # the HEARTBEAT says TAKEOFF
+    b.step(100)
+    assert not b.node.ap.armed and -b.world.truth(0.0)[2] < 0.01  # it waits for the arm
+    assert b.command(ARM, 1) == M.MAV_RESULT_ACCEPTED
+    assert "mode takeoff" in b.texts()
+    b.until(lambda: b.node.ap.mode is Mode.HOLD, 3000, "hold")
+    assert -b.world.truth(0.0)[2] == pytest.approx(PAPER.mission.takeoff_alt_m, abs=0.3)

@@ -10,7 +10,7 @@ receiver's noise settings (the sensor preset the vehicle and the EKF share,
 - ``h_acc`` [mm] = horizontal position sigma, ``v_acc`` [mm] = vertical one,
   ``vel_acc`` [mm/s] = velocity sigma;
 - ``hdg_acc`` [degE5]: the uncertainty of the track (cog) that velocity
-  noise gives at the fix's ground speed, atan2(vel sigma, speed): 90 deg at
+  noise gives at the fix's ground speed ``vel``, atan2(vel sigma, speed): 90 deg at
   rest, ~1 deg at 5 m/s;
 - ``alt_ellipsoid`` [mm] = alt: the simulated world has no geoid
   undulation (its altitudes are heights over the WGS84 ellipsoid, as
@@ -49,7 +49,8 @@ class RawGps:
         if m is None:
             return []
         n = self.noise
-        speed_m_s = math.hypot(m.vn, m.ve) * 0.01
+        # the ground speed the receiver reports (UINT16_MAX: unknown, from vn/ve then)
+        speed_m_s = (math.hypot(m.vn, m.ve) if m.vel == 65535 else m.vel) * 0.01
         cog = int(round(math.degrees(math.atan2(m.ve, m.vn)) % 360.0 * 100.0)) % 36000
         hdg_acc = math.degrees(math.atan2(n.gps_vel_noise_m_s, speed_m_s))
         sats = m.satellites_visible if fix_type > 0 else 0

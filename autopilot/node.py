@@ -11,8 +11,11 @@ in process; the tests feed it scripted exchanges.
   clock is the sensor time stamp). A HIL_SENSOR repeated with a time already
   answered (the vehicle re-requesting a lost reply) gets the same answer again
   without another step; an older one is ignored. HIL_STATE_QUATERNION (truth)
-  goes only to the flight log; BATTERY_STATUS feeds the low-battery failsafe
-  and the ground-station telemetry.
+  goes to the flight log and, if a ground station asked for it, on to the
+  ground (never to the controller); BATTERY_STATUS feeds the low-battery
+  failsafe and the ground-station telemetry; COMMAND_ACK answers a relayed
+  failure injection. Which of GPS, baro and mag still report is kept by sim
+  time (:mod:`autopilot.safety.sensor_data`).
 - ``on_gcs(msg, peer, wall)``: a message from a ground station
   (:class:`autopilot.link.gcs.GcsLink`); ``peer`` is the runner's token for
   its sender, used as the destination of the replies.

@@ -30,6 +30,12 @@ command received (a finite speed only).
 the autopilot answers); a vehicle that fell behind (waiting) does not race
 to catch up by more than ``MAX_BEHIND_WALL_S``.
 
+Failures a ground station injects (MAV_CMD_INJECT_FAILURE, relayed by the
+autopilot as COMMAND_LONG and answered with COMMAND_ACK) are made here, in
+the step's readings before they are packed and in the rotor commands
+(:mod:`sim.failures`): a failed GPS sends no HIL_GPS, a stuck one the same
+fix, a failed motor gives no thrust.
+
 The battery (``sim.battery``) drains by the rotor power of every step; each
 whole percent under ``BATTERY_SAY_BELOW`` is said with its time
 (reaction-time figures).

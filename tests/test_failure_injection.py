@@ -132,6 +132,13 @@ def test_gps_off_during_a_mission_lands_without_climbing(ground: Ground) -> None
         after = [m.alt * 1e-3 - HOME.alt_m for _, m in g.truth[n0:]]
     assert len(after) > 20 and max(after) <= h0 + CLIMB_MARGIN_M, (h0, max(after))
     assert after[-1] < 0.3, after[-1]  # on the ground (true height)
+    said = {text: ts for ts, text in reversed(g.texts) if ts >= t0}
+    t_fs = next(ts for text, ts in said.items() if text.startswith("Failsafe: GPS lost"))
+    print(
+        f"\nGPS off at t={t0:.2f} s, true height {h0:.2f} m: 'GPS data stopped' "
+        f"+{said['GPS data stopped'] - t0:.2f} s, land failsafe +{t_fs - t0:.2f} s; highest "
+        f"after {max(after):.2f} m; disarmed +{g.t_s - t0:.1f} s"
+    )
     # on the ground, the pre-arm checks say why it may not fly again
     t1 = g.t_s
     assert g.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_DENIED
@@ -158,6 +165,7 @@ def test_a_motor_off_brings_the_vehicle_down(ground: Ground) -> None:
     with g.lock:
         held = [m.alt * 1e-3 - HOME.alt_m for ts, m in g.truth if ts >= t0]
     assert held and max(held) - min(held) < 0.5, held
+    t1 = g.t_s
     assert g.command(INJECT, MOTOR, OFF, 1) == M.MAV_RESULT_ACCEPTED  # rotor 1 gives nothing
     with g.lock:
         n0 = len(g.truth)
@@ -167,6 +175,10 @@ def test_a_motor_off_brings_the_vehicle_down(ground: Ground) -> None:
         fell = [m for _, m in g.truth[n0:]]
     spin = max(abs(m.yawspeed) + abs(m.rollspeed) + abs(m.pitchspeed) for m in fell)
     assert spin > 1.0, spin  # [rad/s]: it tumbled or spun, it did not descend level
+    print(
+        f"\nmotor 1 off at t={t1:.2f} s in hold: on the ground +{g.t_s - t1:.2f} s, "
+        f"largest |p|+|q|+|r| {spin:.1f} rad/s"
+    )
     g.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)  # the motors off, whatever the state
 
 

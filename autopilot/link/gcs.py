@@ -9,7 +9,9 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   COMMAND_INT | PARAM_ENCODE_BYTEWISE | MAVLINK2.
 - COMMAND_LONG / COMMAND_INT: every one gets a COMMAND_ACK addressed to the
   sender; REQUEST_MESSAGE, SET/GET_MESSAGE_INTERVAL, ARM_DISARM,
-  REQUEST_AUTOPILOT_CAPABILITIES are handled, anything else is UNSUPPORTED.
+  REQUEST_AUTOPILOT_CAPABILITIES are handled, INJECT_FAILURE is relayed to
+  the vehicle (:mod:`autopilot.link.failure`: its ACK is the vehicle's),
+  anything else is UNSUPPORTED.
 - TIMESYNC answered (tc1 = our time in ns, ts1 echoed), PING echoed.
 - Parameters: PARAM_REQUEST_READ (by name or index), PARAM_SET (validated;
   the PARAM_VALUE reply is the acknowledgement and carries the old value if
@@ -23,6 +25,10 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   ATTITUDE_QUATERNION, GLOBAL_POSITION_INT, LOCAL_POSITION_NED, VFR_HUD,
   SYS_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION,
   ESTIMATOR_STATUS, BATTERY_STATUS; each rate settable with SET_MESSAGE_INTERVAL.
+  GPS_RAW_INT is the receiver's last fix with its accuracy
+  (:mod:`autopilot.link.gps`); HIL_STATE_QUATERNION, off unless asked, is
+  the vehicle's ground truth (:mod:`autopilot.link.truth`). SYS_STATUS
+  clears the health bit of a GPS, baro or mag that stopped reporting.
 - Missions: the full upload/download/clear/set-current protocol with
   re-requests and timeouts (``autopilot.flight.mission``), MISSION_CURRENT at
   1 Hz; the mission persists in the state directory if one is given.

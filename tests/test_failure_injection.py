@@ -125,8 +125,9 @@ def test_gps_off_during_a_mission_lands_without_climbing(ground: Ground) -> None
     g.wait(lambda: g.said("Failsafe: GPS lost", t0), 3.0, "the GPS failsafe")
     g.wait(lambda: g.said("mode land", t0), 3.0, "LAND mode")
     g.wait(lambda: not _health(g, M.MAV_SYS_STATUS_SENSOR_GPS)
-           and g.last["GPS_RAW_INT"].fix_type == M.GPS_FIX_TYPE_NO_GPS, 2.5,
-           "SYS_STATUS and GPS_RAW_INT telling the GPS is gone")  # fmt: skip
+           and g.last["GPS_RAW_INT"].fix_type == M.GPS_FIX_TYPE_NO_GPS
+           and not g.last["ESTIMATOR_STATUS"].flags & M.ESTIMATOR_POS_HORIZ_ABS, 3.0,
+           "SYS_STATUS, GPS_RAW_INT and ESTIMATOR_STATUS telling the GPS is gone")  # fmt: skip
     g.wait(lambda: not g.armed(), 30.0, "landed and disarmed")
     with g.lock:
         after = [m.alt * 1e-3 - HOME.alt_m for _, m in g.truth[n0:]]

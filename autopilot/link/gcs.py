@@ -366,6 +366,8 @@ class GcsLink:
         if msg_id == M.MAVLINK_MSG_ID_ESTIMATOR_STATUS:
             r = s.innovation
             flags = M.ESTIMATOR_ATTITUDE | M.ESTIMATOR_VELOCITY_HORIZ | M.ESTIMATOR_POS_HORIZ_ABS
+            if "gps" in s.missing:  # dead reckoning: no absolute position or velocity aiding
+                flags = M.ESTIMATOR_ATTITUDE
             return [mav.estimator_status_encode(
                 int(s.t * 1e6), flags if s.aligned else 0, r.get("gps", 0.0), r.get("gps", 0.0),
                 r.get("baro", 0.0), r.get("mag", 0.0), 0.0, 0.0, 0.0, 0.0)]  # fmt: skip

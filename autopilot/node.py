@@ -492,7 +492,7 @@ class AutopilotNode:
     def _sensor_data(self, t: float) -> Out:
         """Say which of GPS, baro and mag stopped (or resumed) reporting at sim time ``t``."""
         out: Out = []
-        for kind, lost in self.hil.data.update(t, self.store.get("FS_DATA_LOSS_T")):
+        for kind, lost in self.hil.data.update(t, self.store.preset.safety.data_loss_s):
             text = SensorData.text(kind, lost)
             out += self.gcs.say(text, M.MAV_SEVERITY_CRITICAL if lost else M.MAV_SEVERITY_INFO)
             self.echo(f"t={t:.2f} s {text}")

@@ -87,9 +87,10 @@ def test_ground_truth_is_the_vehicles_true_position(rig: Rig) -> None:
     g.wait(lambda: g.t_s > t0 + 4.0, 6.0, "4 s of autopilot time")
     with g.lock:
         stamps = [m.time_usec for ts, m in g.truth if ts > t0 + 0.5]
-    # at the rate asked: 5 Hz of sim time (the pymavlink link shares the stream)
-    span_s = (stamps[-1] - stamps[0]) * 1e-6
-    assert len(stamps) >= 10 and (len(stamps) - 1) / span_s == pytest.approx(5.0, rel=0.15)
+    # at the rate asked, in sim time: one sample every 0.2 s (the vehicle samples at
+    # 10 Hz; a datagram lost on a busy machine only makes one gap longer)
+    gaps = sorted(b - a for a, b in zip(stamps, stamps[1:], strict=False))
+    assert len(stamps) >= 10 and gaps[0] == gaps[len(gaps) // 2] == 200_000, gaps
     # on the ground at home: MAVSDK's ground truth is home itself (the estimate is not)
     truth = tel.ground_truth()
     assert truth.latitude_deg == pytest.approx(HOME.lat_deg, abs=2e-7)

@@ -56,6 +56,9 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   up; DEBUG_VECT ``SUP`` = (P, Psi, flight time [s]) on every step the
   supervisor ran, off by default (a ground station asks for it with
   SET_MESSAGE_INTERVAL; ``gcs fly`` asks for every step).
+- Log download: LOG_REQUEST_LIST / DATA / END and LOG_ERASE go to
+  :class:`autopilot.link.logs.LogServer` (the autopilot's flight logs, paced
+  bursts from :meth:`GcsLink.tick`).
 
 No sockets and no clock here (sans-I/O, as h11): :class:`GcsLink` takes a
 message, its sender (an opaque token) and the wall time, and returns
@@ -80,6 +83,7 @@ from autopilot.flight.mission import REQUEST_RETRY_S, Limits, MissionServer
 from autopilot.flight.modes import PX4_MODES, REQUEST_OF_PX4, Mode, Request
 from autopilot.link.failure import FailureRelay
 from autopilot.link.gps import RawGps
+from autopilot.link.logs import LOG_REQUESTS, LogServer
 from autopilot.link.truth import GroundTruth
 from autopilot.parameters import ParameterStore
 from autopilot.supervisor import Event, Law
@@ -249,6 +253,8 @@ class GcsLink:
         self.arm_check: Callable[[], str | None] = lambda: None
         #: SETUP_SIGNING handler (the runner's: signing lives with the links); what it did
         self.setup_signing: Callable[[Any, Any], str] | None = None
+        #: log download (LOG_REQUEST_*: autopilot.link.logs); set by the autopilot
+        self.logs: LogServer | None = None
         self.gcs_heartbeat_t: float | None = None  # sim time of the last GCS HEARTBEAT
         self.gcs_heartbeat_wall = 0.0  # and its wall time [s]
         self._mission_peer: Any = None  # where the upload in progress came from
@@ -299,6 +305,8 @@ class GcsLink:
             self._mission_list_due(out, wall)
         if self.failures is not None:
             out += self.failures.tick(wall)
+        if self.logs is not None and self.logs.busy:
+            out += self.logs.tick(wall)
         return out
 
     def next_heartbeat_now(self) -> None:
@@ -318,6 +326,8 @@ class GcsLink:
                 wake = min(wake, last + MISSION_LIST_MIN_S)
         if self.failures is not None:
             wake = min(wake, self.failures.next_wake())
+        if self.logs is not None:
+            wake = min(wake, self.logs.next_wake())
         return wake
 
     def telemetry(self, t: float) -> Out:
@@ -514,6 +524,8 @@ class GcsLink:
         elif kind == "SETUP_SIGNING" and self.setup_signing is not None:
             if m.target_system == self.system_id:
                 out += self.say(self.setup_signing(m, peer))
+        elif kind in LOG_REQUESTS and self.logs is not None:
+            out += self.logs.handle(m, peer, wall)
         elif kind == "PING" and m.target_system == 0:
             out.append((peer, _ENC.ping_encode(m.time_usec, m.seq, m.get_srcSystem(),
                                                m.get_srcComponent())))  # fmt: skip

@@ -187,7 +187,7 @@ def test_refused_while_sys_failure_en_is_0(rig: Rig) -> None:
     assert g.command(INJECT, GPS_U, OFF, 0) == M.MAV_RESULT_DENIED  # PX4's default: disabled
     g.wait(lambda: g.said("Failure injection disabled", t0), 1.0, "the reason")
     # nothing failed: fixes keep coming and nothing is said lost
-    g.wait(lambda: g.t_s > t0 + 2.0, 3.0, "2 s of flight time")
+    g.wait(lambda: g.t_s > t0 + 2.0, 3.0, "2 s of sim time")
     assert not g.said("data stopped", t0)
     assert g.last["GPS_RAW_INT"].fix_type == 3 and _health(g, M.MAV_SYS_STATUS_SENSOR_GPS)
 

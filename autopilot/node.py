@@ -468,9 +468,9 @@ class AutopilotNode:
         notices = self.guard.step(ap, inputs)
         out += self._announce(notices, mode_before) if notices else []
         shown = (ap.armed, ap.mode)
-        if shown != self._shown:  # armed or disarmed, a new mode: the heartbeat says it now
+        if shown != self._shown:  # armed or disarmed, a new mode: said now (heartbeat...)
             self._shown = shown
-            gcs.next_heartbeat_now()
+            gcs.state_changed()
         if self.telemetry_on:
             out += gcs.telemetry(t)
         if ap.report is not None:

@@ -338,6 +338,15 @@ class GcsLink:
             out += self.logs.tick(wall)
         return out
 
+    def state_changed(self) -> None:
+        """Armed, disarmed or a new mode: the HEARTBEAT and the landed state
+        (EXTENDED_SYS_STATE) go out now, not at their next period, so a ground station
+        never sees the vehicle disarmed yet still in the air."""
+        self.next_heartbeat_now()
+        if self.intervals.get(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 0.0) > 0:
+            self._next_send[M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE] = -math.inf
+            self.next_due = -math.inf
+
     def next_heartbeat_now(self) -> None:
         """Send the next HEARTBEAT at the next :meth:`tick` (the mode changed)."""
         self._next_heartbeat = -math.inf
@@ -373,7 +382,7 @@ class GcsLink:
             due = self._next_send.get(msg_id, 0.0)
             if t + 1e-9 < due:
                 continue
-            self._next_send[msg_id] = max(due + interval, t)
+            self._next_send[msg_id] = max(due + interval, t) if due > -math.inf else t + interval
             for msg in self._stream(msg_id, snap):
                 out.append((GCS, msg))
         self._update_due()

@@ -170,13 +170,16 @@ class FlightController:
         return SupervisorOutput(Law.EULER, out.p, out.psi, out.tier, (*out.events, fault))
 
     def step(
-        self, t: float, state: State, ref: Reference, measured: Reference | None = None
-    ) -> StepResult:
+        self, t: float, state: State, ref: Reference, measured: Reference | None = None,
+        p: float | None = None,
+    ) -> StepResult:  # fmt: skip
         """Rotor thrusts for this step at time ``t`` [s].
 
         ``measured`` is the reference as the supervisor measures it (default
         ``ref``): the paper's Table 9 corrupts what the proactive layer sees with
         trajectory measurement noise while the laws track the clean reference.
+        ``p``, if given, is this step's proactive index, estimated elsewhere (OFFBOARD:
+        from the setpoints' history), and the reference history is not advanced.
 
         Raises
         ------
@@ -186,7 +189,10 @@ class FlightController:
             history; the caller holds its last command or fails safe.
         """
         before = self.supervisor.law
-        out = self.supervisor.step(t, state, ref if measured is None else measured)
+        if p is not None:
+            out = self.supervisor.step_given_p(t, state, ref, p)
+        else:
+            out = self.supervisor.step(t, state, ref if measured is None else measured)
         self._last = out
         if out.events:
             if any(e.kind == "warning" for e in out.events):

@@ -26,6 +26,8 @@ from autopilot.controller import FlightController, StepResult
 from autopilot.estimation.estimator import Estimator, Measurement
 from autopilot.flight.manager import FlightManager, StepReport
 from autopilot.flight.modes import MODE_OF_REQUEST, Mode, Request
+from autopilot.flight.offboard import SetpointStream
+from autopilot.flight.offboard_index import SetpointIndex
 from autopilot.supervisor import Law, Variant
 from mavcontract.presets import NOISE_PRESETS, Preset, SensorParams
 from mavcontract.trajectory import Trajectory
@@ -100,8 +102,13 @@ class Autopilot:
             # term is scaled by: where legs join P then stays well under P_th (T2 and
             # T4 missions: P <= 0.5), while the printed T1/T3 turn still crosses it
             mis = preset.mission
+            stream = SetpointStream(
+                SetpointIndex(preset.supervisor, self.ts, veh.gravity_m_s2),
+                preset.safety.offboard_loss_s,
+            )
             self.manager = FlightManager(mis.takeoff_alt_m, mis.speed_m_s, 0.5 * lateral,
-                                         2.0 * preset.supervisor.jerk_limit_m_s3)  # fmt: skip
+                                         2.0 * preset.supervisor.jerk_limit_m_s3,
+                                         stream)  # fmt: skip
         else:
             self._ref_duration = trajectory.duration_s
             seconds = trajectory.duration_s if duration_s is None else duration_s
@@ -175,7 +182,10 @@ class Autopilot:
         if self.manager.mode is Mode.STANDBY:  # armed on the ground: motors idle
             return Actuation(True, self._zero, None)
         self.last_reference = ref
-        res = self.controller.step(t - self.t_arm, state, ref)
+        # OFFBOARD: P from the setpoints' own history (autopilot.flight.offboard_index)
+        index = self.manager.setpoints.index if self.manager.mode is Mode.OFFBOARD else None
+        p = index.step() if index is not None else None
+        res = self.controller.step(t - self.t_arm, state, ref, p=p)
         return Actuation(True, res.rotor_thrusts_n, res)
 
     def apply(self, preset: Preset, variant: Variant) -> None:
@@ -184,6 +194,11 @@ class Autopilot:
         self.controller.retune(preset, variant)
         if self.manager is not None:
             self.manager.takeoff_alt_m = preset.mission.takeoff_alt_m
+            self.manager.setpoints.loss_s = preset.safety.offboard_loss_s
+            index = self.manager.setpoints.index
+            if index is not None and index.prm != preset.supervisor:
+                g = preset.vehicle.gravity_m_s2
+                self.manager.setpoints.index = SetpointIndex(preset.supervisor, self.ts, g)
 
     # -- the step ------------------------------------------------------------
     def flight_step(self, t: float) -> int:

@@ -60,6 +60,7 @@ from autopilot.flight.manager import MissionStep
 from autopilot.flight.modes import Mode, Request
 from autopilot.link.gcs import GcsLink, Out, Snapshot
 from autopilot.link.hil import gps_measurement, sensor_measurements
+from autopilot.link.offboard import OffboardLink
 from autopilot.parameters import ParameterStore
 from autopilot.safety.guard import Notice, SafetyGuard, gcs_silence
 from autopilot.supervisor import Law, Variant
@@ -240,6 +241,8 @@ class AutopilotNode:
         self.gcs.arm_check = lambda: self.guard.prearm(
             self.ap, self._sensors_up(), self.hil.last_fix, self.gcs.missions, self.hil.charge
         )
+        self.offboard = OffboardLink(self.ap, opts.home, opts.system_id, self.sim_time)
+        self.gcs.setpoint, self.gcs.reposition = self.offboard.setpoint, self.reposition
         self.log = FlightLog()
         self.telemetry_on = bool(opts.gcs)  # no ground-station link: no streams to build
         self.speed = opts.speed
@@ -300,10 +303,25 @@ class AutopilotNode:
         self._snap = None
         if reason:
             self.echo(f"{req.value} refused: {reason}")
-            result = M.MAV_RESULT_TEMPORARILY_REJECTED if blocked else M.MAV_RESULT_DENIED
+            # PX4 answers a mode that cannot run now (OFFBOARD with no stream) so
+            temporary = blocked or req is Request.OFFBOARD
+            result = M.MAV_RESULT_TEMPORARILY_REJECTED if temporary else M.MAV_RESULT_DENIED
             return result, [(f"{req.value} refused: {reason}", M.MAV_SEVERITY_WARNING)]
         self.echo(f"t={t:.2f} s mode {ap.mode.value}")
         return M.MAV_RESULT_ACCEPTED, [(f"mode {ap.mode.value}", M.MAV_SEVERITY_INFO)]
+
+    def reposition(self, m: Any) -> tuple[int, Texts]:
+        """DO_REPOSITION (Go to, ``autopilot.link.offboard``): refused while a failsafe
+        holds a mode safer than HOLD."""
+        blocked = self.guard.blocks(Request.HOLD) if self.ap.armed else None
+        if blocked:
+            return M.MAV_RESULT_TEMPORARILY_REJECTED, [(f"go to refused: {blocked}"[:50],
+                                                        M.MAV_SEVERITY_WARNING)]  # fmt: skip
+        result, texts = self.offboard.reposition(m)
+        self._snap = None
+        for text, _ in texts:
+            self.echo(f"t={self.sim_time():.2f} s {text}")
+        return result, texts
 
     def change_speed(self, speed_m_s: float) -> tuple[int, Texts]:
         t = self.sim_time()

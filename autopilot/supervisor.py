@@ -386,6 +386,17 @@ class Supervisor:
         p, psi = self.indices(t, state, ref)
         return self.decide(t, p, psi)
 
+    def step_given_p(self, t: float, state: State, ref: Reference, p: float) -> SupervisorOutput:
+        """:meth:`step` with P [-] estimated elsewhere (OFFBOARD: from the setpoints'
+        history); Psi from ``state``. ValueError if the state, the reference or P is
+        not finite (nothing changes then)."""
+        s = state.vector
+        if not (np.isfinite(s).all() and np.isfinite(ref.vector).all() and math.isfinite(p)):
+            raise ValueError("non-finite state, reference or P given to the supervisor")
+        roll, pitch, _ = quat_to_euler(s[6:10])
+        psi = confirmation_index(t - self._t0, roll, pitch, s[10:13], self.prm.decay_lambda)
+        return self.decide(t, p, float(psi))
+
     def decide(self, t: float, p: float, psi: float) -> SupervisorOutput:
         """The switching half of :meth:`step`: warnings and the law, from this step's
         indices ``p`` and ``psi`` at time ``t`` [s]. The thresholds act only here, so

@@ -5,17 +5,26 @@ The vehicle identifies as MAV_AUTOPILOT_PX4 (12), so ground stations
 ``main_mode << 16 | sub_mode << 24``, with ``base_mode`` CUSTOM_MODE_ENABLED
 (1) set. Main modes: MANUAL 1, ALTCTL 2, POSCTL 3, AUTO 4, ACRO 5, OFFBOARD 6,
 STABILIZED 7; AUTO sub modes: READY 1, TAKEOFF 2, LOITER 3, MISSION 4, RTL 5,
-LAND 6. A mode change is DO_SET_MODE (176) or SET_MODE (11) with the same
-numbers (param2 main, param3 sub).
+LAND 6; OFFBOARD has no sub mode (0). A mode change is DO_SET_MODE (176) or
+SET_MODE (11) with the same numbers (param2 main, param3 sub).
 """
 
 from __future__ import annotations
 
-__all__ = ["AUTO", "MODES", "PX4Mode", "decode_custom_mode", "encode_custom_mode", "mode_name"]
+__all__ = [
+    "AUTO",
+    "MODES",
+    "OFFBOARD",
+    "PX4Mode",
+    "decode_custom_mode",
+    "encode_custom_mode",
+    "mode_name",
+]
 
 PX4Mode = tuple[int, int]  # (main mode, sub mode)
 
 AUTO = 4
+OFFBOARD = 6
 #: PX4 mode names (MAVProxy's and QGC's spelling) -> (main, sub)
 MODES: dict[str, PX4Mode] = {
     "READY": (AUTO, 1),
@@ -24,6 +33,7 @@ MODES: dict[str, PX4Mode] = {
     "MISSION": (AUTO, 4),
     "RTL": (AUTO, 5),
     "LAND": (AUTO, 6),
+    "OFFBOARD": (OFFBOARD, 0),
 }
 
 

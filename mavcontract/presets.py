@@ -329,6 +329,10 @@ class FailsafeAction(enum.IntEnum):
 
 
 _ACT = ", ".join(f"{a.value} {a.label}" for a in FailsafeAction)
+#: COM_OBL_RC_ACT codes 0-5 (PX4's): their names, and the action each takes here
+_OBL_NAMES = ("position (hold)", "altitude (hold)", "stabilized (hold)", "return", "land", "hold")
+_OBL_ACTIONS = (FailsafeAction.HOLD, FailsafeAction.HOLD, FailsafeAction.HOLD,
+                FailsafeAction.RTL, FailsafeAction.LAND, FailsafeAction.HOLD)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -372,7 +376,7 @@ class MissionParams:
 @dataclass(frozen=True)
 class SafetyParams:
     """Pre-flight auto-disarm and the failsafes (GCS link, sensor link, estimator,
-    geofence, battery). Times are sim seconds, so they scale with the lockstep
+    geofence, battery, offboard setpoints). Times are sim seconds, so they scale with the lockstep
     speed-up; actions are :class:`FailsafeAction` codes; battery levels are charge
     fractions. The estimator's own limit is ``EstimatorParams.unhealthy_ratio``."""
 
@@ -411,7 +415,21 @@ class SafetyParams:
     bat_crit_action: FailsafeAction = _spec(
         FailsafeAction.RTL, "-", 0, 3, "PX4 name; ours: return",
         "COM_LOW_BAT_ACT", f"action at BAT_CRIT_THR: {_ACT}")
+    offboard_loss_s: float = _spec(
+        1.0, "s", 0.0, 60.0, "PX4 name, default and range",
+        "COM_OF_LOSS_T", "no offboard setpoint this long in OFFBOARD: offboard loss")
+    offboard_loss_action: int = _spec(
+        0, "-", 0, 5, "PX4 name, codes and default (6 terminate, 7 disarm: not offered)",
+        "COM_OBL_RC_ACT", "offboard loss action: " + ", ".join(
+            f"{code} {name}" for code, name in enumerate(_OBL_NAMES)))
     # fmt: on
+
+    @property
+    def offboard_failsafe(self) -> FailsafeAction:
+        """What COM_OBL_RC_ACT does here. Its codes are PX4's; the manual modes it
+        names (0 position, 1 altitude, 2 stabilized) need sticks this vehicle has
+        none of, so they hold, as PX4 falls back to hold without RC."""
+        return _OBL_ACTIONS[int(self.offboard_loss_action)]
 
 
 @dataclass(frozen=True)

@@ -49,6 +49,8 @@ CONTRACT = [
     ("COM_DISARM_PRFLT", REAL32, 10.0, 0.0, 300.0),
     ("COM_DL_LOSS_T", REAL32, 10.0, 1.0, 300.0),
     ("COM_LOW_BAT_ACT", INT32, 2.0, 0.0, 3.0),
+    ("COM_OF_LOSS_T", REAL32, 1.0, 0.0, 60.0),  # PX4's default and range
+    ("COM_OBL_RC_ACT", INT32, 0.0, 0.0, 5.0),  # PX4's codes 0-5 and default
     ("EUL_KD_ATT", REAL32, 20.0, 0.0, 200.0),
     ("EUL_KD_XY", REAL32, 0.8, 0.0, 100.0, 4.0),
     ("EUL_KD_YAW", REAL32, 10.0, 0.0, 200.0),

@@ -65,7 +65,8 @@ def test_first_failure_follows_table_order() -> None:
 
 # -- failsafes -------------------------------------------------------------------
 NOMINAL = Inputs(t=0.0, gcs_silent_s=0.5, sensors_silent_s=0.0, worst_ratio=0.2,
-                 distance_m=10.0, altitude_m=5.0, battery=0.8)  # fmt: skip
+                 distance_m=10.0, altitude_m=5.0, battery=0.8, in_offboard=True,
+                 offboard_age_s=0.05)  # fmt: skip
 S = ParameterStore(get_preset("paper"), Variant.DUAL).preset  # the defaults
 
 # (message, rule, trigger inputs, delay [s], action, words, recovers)
@@ -78,6 +79,8 @@ FAILSAFES = [
      "estimator failure", True),
     ("too far from home", "geofence", {"distance_m": 1200.0}, 0.0, Action.HOLD, "geofence", True),
     ("too high", "geofence", {"altitude_m": 130.0}, 0.0, Action.HOLD, "geofence", True),
+    ("offboard setpoints stop", "offboard", {"offboard_age_s": 1.2}, 0.0, Action.HOLD,
+     "offboard lost", True),
     ("battery 14 %", "battery_low", {"battery": 0.14}, 0.0, Action.WARN, "battery low", False),
     ("battery 6 %", "battery_critical", {"battery": 0.06}, 0.0, Action.RTL, "battery critical",
      False),
@@ -119,6 +122,26 @@ def test_failsafe(msg: str, rule: str, change: dict[str, float], delay: float, a
 
 def test_every_rule_has_a_case() -> None:
     assert {r.name for r in RULES} == {row[1] for row in FAILSAFES}
+
+
+def test_offboard_loss_stays_until_the_stream_is_back() -> None:
+    """Given an offboard loss, When the failsafe has taken the vehicle out of OFFBOARD
+    (the stream still silent), Then it stays active (OFFBOARD is refused) until
+    setpoints stream again; COM_OBL_RC_ACT picks the action."""
+    fs = FailsafeMachine()
+    lost = dataclasses.replace(NOMINAL, t=1.0, offboard_age_s=1.5)
+    assert _only(fs.update(lost, S), "offboard")[0].action is Action.HOLD
+    out_of_it = dataclasses.replace(lost, t=2.0, in_offboard=False, offboard_age_s=2.5)
+    assert _only(fs.update(out_of_it, S), "offboard") == [] and "offboard" in fs.active
+    back = dataclasses.replace(out_of_it, t=3.0, offboard_age_s=0.1)
+    assert not _only(fs.update(back, S), "offboard")[0].triggered
+    # not in OFFBOARD, no stream: nothing to lose
+    quiet = dataclasses.replace(NOMINAL, in_offboard=False, offboard_age_s=math.inf)
+    assert _only(FailsafeMachine().update(quiet, S), "offboard") == []
+    for code, action in ((3, Action.RTL), (4, Action.LAND), (5, Action.HOLD), (0, Action.HOLD)):
+        prm = dataclasses.replace(S, safety=dataclasses.replace(S.safety,
+                                                                offboard_loss_action=code))
+        assert _only(FailsafeMachine().update(lost, prm), "offboard")[0].action is action
 
 
 def test_estimator_blip_shorter_than_the_delay_does_not_trigger() -> None:

@@ -14,7 +14,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from autopilot.control.types import Reference, State
+from autopilot.flight.goto import GotoPlan
 from autopilot.flight.modes import Mode, Request, next_mode
+from autopilot.flight.offboard import OffboardPlan, SetpointStream
 from autopilot.flight.planner import Hold, MissionPlan, PlanError, PointToPoint, plan_mission
 
 __all__ = ["FlightManager", "MissionStep", "StepReport"]
@@ -65,7 +67,7 @@ class FlightManager:
 
     def __init__(
         self, takeoff_alt_m: float, default_speed_m_s: float, max_accel_m_s2: float,
-        max_jerk_m_s3: float = math.inf,
+        max_jerk_m_s3: float = math.inf, setpoints: SetpointStream | None = None,
     ) -> None:  # fmt: skip
         self.takeoff_alt_m = takeoff_alt_m
         self.speed = default_speed_m_s
@@ -73,7 +75,9 @@ class FlightManager:
         self.max_jerk = max_jerk_m_s3  # what a mission's reference may ask [m/s^3]
         self.mode = Mode.STANDBY
         self.mission: list[MissionStep] = []
-        self._plan: Hold | PointToPoint | MissionPlan | None = None
+        self._plan: Hold | PointToPoint | MissionPlan | GotoPlan | OffboardPlan | None = None
+        #: the OFFBOARD setpoints (the ground-station link pushes them)
+        self.setpoints = setpoints if setpoints is not None else SetpointStream()
         self._t0 = 0.0
         self._targets: list[_Target] = []  # items still to reach, in order
         self._after_mission: Request | None = None
@@ -91,6 +95,8 @@ class FlightManager:
             return "no state estimate yet"
         if new is Mode.MISSION and not any(s.point is not None for s in self.mission):
             return "no mission"
+        if new is Mode.OFFBOARD and (why := self.setpoints.unavailable(t)) is not None:
+            return why
         try:
             self._enter(new, t, state)
         except PlanError as exc:  # a mission the planner cannot fly is refused, and says why
@@ -116,8 +122,34 @@ class FlightManager:
             self._plan = PointToPoint(x, ground, DESCENT_M_S)
         elif mode is Mode.RTL:
             self._plan = PointToPoint(x, np.array([self.home[0], self.home[1], x[2]]), self.speed)
+        elif mode is Mode.OFFBOARD:
+            self._plan = OffboardPlan(self.setpoints, x, state.euler()[2], t)
         elif mode is Mode.STANDBY:
             self._plan = None
+
+    def reposition(self, point: np.ndarray, speed_m_s: float, yaw: float | None, t: float,
+                   state: State | None) -> str | None:  # fmt: skip
+        """Go to: fly to ``point`` [m, NED] at ``speed_m_s`` (not > 0: the speed in
+        force), heading ``yaw`` [rad] (None: keep), and hold there (HOLD mode), from
+        the reference now flown. None if done, else why not."""
+        if self.mode is Mode.STANDBY or next_mode(self.mode, Request.HOLD) is None:
+            return f"go to is not possible in {self.mode.value}"
+        if state is None:
+            return "no state estimate yet"
+        now = self._plan.at(t - self._t0) if self._plan is not None and not isinstance(
+            self._plan, OffboardPlan) else Reference.of(np.array(state.x))  # fmt: skip
+        speed = speed_m_s if math.isfinite(speed_m_s) and speed_m_s > 0.0 else self.speed
+        yaw0 = state.euler()[2]
+        try:
+            yaw1 = yaw0 if yaw is None else yaw
+            plan = GotoPlan(np.array(now.x), np.array(now.x_dot), np.array(now.x_ddot), point,
+                            min(speed, MAX_SPEED_M_S), yaw0, yaw1, self.max_accel,
+                            self.max_jerk)  # fmt: skip
+        except PlanError as exc:
+            return f"go to cannot be flown: {exc}"
+        self.mode, self._t0, self._plan, self._targets = Mode.HOLD, t, plan, []
+        self._after_mission, self._landed_since = None, None
+        return None
 
     def change_speed(self, speed_m_s: float, t: float) -> str | None:
         """DO_CHANGE_SPEED as a command: the speed from now on; a mission in flight is
@@ -240,6 +272,8 @@ class FlightManager:
         plan = self._plan
         if plan is None:
             return Reference.of(np.array(state.x)), rep
+        if isinstance(plan, OffboardPlan):
+            return plan.reference(t, state), rep
         tr = t - self._t0
         self._check_targets(tr, state, rep)
         if self.mode is Mode.LAND:
@@ -263,4 +297,6 @@ class FlightManager:
                 tr = 0.0
         if plan is None:
             return Reference.of(np.array(state.x)), rep
+        if isinstance(plan, OffboardPlan):  # entered just now (no mode does that yet)
+            return plan.reference(t, state), rep
         return plan.at(tr), rep

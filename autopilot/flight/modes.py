@@ -25,6 +25,7 @@ class Mode(enum.Enum):
     RTL = "rtl"
     LAND = "land"
     REFERENCE = "reference"  # a named reference flown on its own (tests, SITL demos)
+    OFFBOARD = "offboard"  # streamed setpoints (autopilot.flight.offboard)
 
 
 class Request(enum.Enum):
@@ -33,17 +34,24 @@ class Request(enum.Enum):
     MISSION = "mission"
     RTL = "rtl"
     LAND = "land"
+    OFFBOARD = "offboard"
     DONE = "done"  # the mode's reference is complete
     LANDED = "landed"
 
 
-_AIRBORNE = (Mode.TAKEOFF, Mode.HOLD, Mode.MISSION, Mode.RTL, Mode.LAND, Mode.REFERENCE)
+_AIRBORNE = (Mode.TAKEOFF, Mode.HOLD, Mode.MISSION, Mode.RTL, Mode.LAND, Mode.REFERENCE,
+             Mode.OFFBOARD)  # fmt: skip
 
 TRANSITIONS: Mapping[tuple[Mode, Request], Mode] = {
     (Mode.STANDBY, Request.TAKEOFF): Mode.TAKEOFF,
     (Mode.STANDBY, Request.MISSION): Mode.MISSION,  # a mission starts with its takeoff
     **{(m, Request.HOLD): Mode.HOLD for m in _AIRBORNE},
-    **{(m, Request.MISSION): Mode.MISSION for m in (Mode.HOLD, Mode.TAKEOFF, Mode.RTL)},
+    **{
+        (m, Request.MISSION): Mode.MISSION
+        for m in (Mode.HOLD, Mode.TAKEOFF, Mode.RTL, Mode.OFFBOARD)
+    },  # fmt: skip
+    # PX4 takes OFFBOARD armed on the ground too (the setpoints then take off)
+    **{(m, Request.OFFBOARD): Mode.OFFBOARD for m in (Mode.STANDBY, *_AIRBORNE)},
     **{(m, Request.RTL): Mode.RTL for m in _AIRBORNE},
     **{(m, Request.LAND): Mode.LAND for m in _AIRBORNE},
     (Mode.TAKEOFF, Request.DONE): Mode.HOLD,
@@ -62,18 +70,20 @@ PX4_MODES: Mapping[Mode, PX4Mode] = {
     Mode.RTL: PX4_NAMES["RTL"],
     Mode.LAND: PX4_NAMES["LAND"],
     Mode.REFERENCE: PX4_NAMES["MISSION"],
+    Mode.OFFBOARD: PX4_NAMES["OFFBOARD"],
 }
 #: the request a ground station makes by asking for a PX4 mode
 REQUEST_OF_PX4: Mapping[PX4Mode, Request] = {
     PX4_NAMES["TAKEOFF"]: Request.TAKEOFF, PX4_NAMES["LOITER"]: Request.HOLD,
     PX4_NAMES["MISSION"]: Request.MISSION, PX4_NAMES["RTL"]: Request.RTL,
-    PX4_NAMES["LAND"]: Request.LAND,
+    PX4_NAMES["LAND"]: Request.LAND, PX4_NAMES["OFFBOARD"]: Request.OFFBOARD,
 }  # fmt: skip
 
 #: the mode a ground-station request asks for (asking for the mode flown already changes nothing)
 MODE_OF_REQUEST: Mapping[Request, Mode] = {Request.TAKEOFF: Mode.TAKEOFF, Request.HOLD: Mode.HOLD,
                                           Request.MISSION: Mode.MISSION, Request.RTL: Mode.RTL,
-                                          Request.LAND: Mode.LAND}  # fmt: skip
+                                          Request.LAND: Mode.LAND,
+                                          Request.OFFBOARD: Mode.OFFBOARD}  # fmt: skip
 
 
 def next_mode(current: Mode, request: Request) -> Mode | None:

@@ -19,6 +19,8 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   repeated request joins the answer under way (it goes on until every
   parameter has been sent once more after the latest request), so a flood of
   requests costs no more output than one.
+- OFFBOARD setpoints (SET_POSITION_TARGET_LOCAL_NED / GLOBAL_INT) and Go to
+  (DO_REPOSITION) are read by ``autopilot.link.offboard``.
 - Telemetry at PX4's default rates, on the simulation clock: ATTITUDE,
   ATTITUDE_QUATERNION, GLOBAL_POSITION_INT, LOCAL_POSITION_NED, VFR_HUD,
   SYS_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION,
@@ -29,7 +31,8 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   MISSION_REQUEST_LIST gets at most one MISSION_COUNT per peer every
   ``MISSION_LIST_MIN_S``; one asked for sooner is answered when that is over.
 - Commands that ask the autopilot for something (ARM_DISARM, NAV_TAKEOFF /
-  LAND / RETURN_TO_LAUNCH, MISSION_START, DO_SET_MODE, DO_CHANGE_SPEED) are
+  LAND / RETURN_TO_LAUNCH, MISSION_START, DO_SET_MODE, DO_CHANGE_SPEED,
+  DO_REPOSITION) are
   carried out when they arrive (:class:`Vehicle`); the COMMAND_ACK says what
   happened: ACCEPTED, DENIED (not possible now: not armed, no mission, a
   pre-arm check) or TEMPORARILY_REJECTED (a failsafe holds a safer mode), with
@@ -235,6 +238,9 @@ class GcsLink:
         self.arm_check: Callable[[], str | None] = lambda: None
         #: SETUP_SIGNING handler (the runner's: signing lives with the links); what it did
         self.setup_signing: Callable[[Any, Any], str] | None = None
+        #: SET_POSITION_TARGET_* and DO_REPOSITION handlers (autopilot.link.offboard)
+        self.setpoint: Callable[[Any], list[tuple[str, int]]] | None = None
+        self.reposition: Callable[[Any], tuple[int, list[tuple[str, int]]]] | None = None
         self.gcs_heartbeat_t: float | None = None  # sim time of the last GCS HEARTBEAT
         self.gcs_heartbeat_wall = 0.0  # and its wall time [s]
         self._mission_peer: Any = None  # where the upload in progress came from
@@ -476,6 +482,8 @@ class GcsLink:
             req = REQUEST_OF_PX4.get(decode_custom_mode(int(m.custom_mode)))
             if req is not None:
                 out += self._texts(self.vehicle.change_mode(req)[1])
+        elif kind.startswith("SET_POSITION_TARGET_") and self.setpoint is not None:
+            out += self._texts(self.setpoint(m))
         elif kind == "HEARTBEAT" and m.type == M.MAV_TYPE_GCS:
             self.gcs_heartbeat_t = self.vehicle.sim_time()
             self.gcs_heartbeat_wall = wall
@@ -635,6 +643,8 @@ class GcsLink:
                 result, texts = self.vehicle.change_mode(req)
         elif cmd == M.MAV_CMD_DO_CHANGE_SPEED:
             result, texts = self._change_speed(p[1])
+        elif cmd == M.MAV_CMD_DO_REPOSITION and self.reposition is not None:
+            result, texts = self.reposition(m)
         elif cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
             force = p[1] == 21196.0  # NaN (MAVSDK's "unset") is not a force
             snap = self.vehicle.snapshot()

@@ -9,7 +9,8 @@ no mode itself: the caller turns an action into a mode request, announces it
 and logs it.
 
 Rules latch while their condition holds; a rule with a ``recovered`` text
-reports its recovery (a GCS link regained), the battery rules stay latched
+reports its recovery (a GCS link regained, offboard setpoints streaming
+again: OFFBOARD may then be asked for anew), the battery rules stay latched
 until disarm. Actions are ranked WARN < HOLD < RTL < LAND; a failsafe never
 takes the vehicle to a less severe mode than the one it is in.
 """
@@ -37,6 +38,8 @@ class Inputs:
     distance_m: float  # horizontal, from home
     altitude_m: float  # above home
     battery: float | None  # charge fraction; None if unknown
+    in_offboard: bool = False  # flying OFFBOARD
+    offboard_age_s: float = math.inf  # since the latest offboard setpoint
 
 
 @dataclass(frozen=True)
@@ -102,6 +105,11 @@ RULES: tuple[Rule, ...] = (
     Rule("geofence", _fence, _none, lambda p: p.safety.fence_action,
          lambda i, p: f"geofence ({i.distance_m:.0f} m, up {i.altitude_m:.0f} m)", "in geofence",
          _fence_cleared),
+    Rule("offboard",
+         lambda i, p: i.in_offboard and i.offboard_age_s > p.safety.offboard_loss_s,
+         _none, lambda p: p.safety.offboard_failsafe,
+         lambda i, p: f"offboard lost ({i.offboard_age_s:.2f} s)", "offboard setpoints regained",
+         lambda i, p: i.offboard_age_s <= p.safety.offboard_loss_s),
     Rule("battery_low", _battery_below(lambda p: p.safety.bat_low), _none,
          lambda p: Action.WARN, lambda i, p: f"battery low {_pct(i)}", ""),
     Rule("battery_critical", _battery_below(lambda p: p.safety.bat_crit), _none,

@@ -138,6 +138,9 @@ class SafetyGuard:
                sensors_silent_s: float, battery: float | None) -> Inputs:  # fmt: skip
         """The failsafe inputs at sim time ``t`` from the autopilot's estimate."""
         x = ap.estimate.x if ap.estimate is not None else (0.0, 0.0, 0.0)
+        stream = ap.manager.setpoints if ap.manager is not None else None
         return Inputs(t=t, gcs_silent_s=gcs_silent_s, sensors_silent_s=sensors_silent_s,
                       worst_ratio=worst_ratio(ap), distance_m=math.hypot(x[0], x[1]),
-                      altitude_m=-float(x[2]), battery=battery)  # fmt: skip
+                      altitude_m=-float(x[2]), battery=battery,
+                      in_offboard=ap.mode is Mode.OFFBOARD,
+                      offboard_age_s=stream.age(t) if stream is not None else math.inf)  # fmt: skip

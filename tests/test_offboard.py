@@ -3,8 +3,9 @@
 One SITL for the module (lockstep at ``SPEED`` x real time), two ground links:
 MAVSDK (offboard, action) on one, pymavlink on the other, which also reads
 the autopilot's clock (``time_boot_ms``) so every wait is in autopilot time.
-The tests run in order on the one flight: take off; OFFBOARD refused with no
-stream (PX4's TEMPORARILY_REJECTED); MAVSDK ``set_position_ned``,
+The tests run in order on the one flight: armed on the ground, OFFBOARD
+refused with no stream (PX4's TEMPORARILY_REJECTED); MAVSDK ``set_position_ned``
+(taking off in OFFBOARD),
 ``set_velocity_ned``, ``set_position_velocity_ned`` each flown to what was
 asked; a figure eight streamed fast enough for the supervisor to switch
 laws (a switch event arrives); the offboard-loss failsafe when a pymavlink
@@ -41,9 +42,9 @@ from mavsdk.plugins.offboard import (  # noqa: E402
 from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
 
 M = mavutil.mavlink
-SPEED = 4.0  # lockstep speed-up: MAVSDK's 20 Hz (wall) is 5 Hz of autopilot time
+SPEED = 6.0  # lockstep speed-up: MAVSDK's 20 Hz (wall) is 3.3 Hz of autopilot time
 HOME = Home()
-MAVSDK_LOSS_S = 3.0  # COM_OF_LOSS_T [s] while MAVSDK streams (see the fixture)
+MAVSDK_LOSS_S = 6.0  # COM_OF_LOSS_T [s] while MAVSDK streams: 1 s of wall time (the fixture)
 WALL_LIMIT_S = 120.0  # a wall-clock backstop only; the waits themselves are in sim time
 
 
@@ -161,12 +162,12 @@ def rig(free_udp_port: Callable[[], int]) -> Iterator[Rig]:
     conn.close()
 
 
-def test_takeoff_then_offboard_refused_without_a_stream(rig: Rig) -> None:
+def test_offboard_refused_without_a_stream(rig: Rig) -> None:
     g = rig.ground
     g.wait(lambda: rig.telemetry.health().is_armable, 60.0, "armable")
-    rig.action.arm()
-    assert g.command(M.MAV_CMD_NAV_TAKEOFF) == M.MAV_RESULT_ACCEPTED
-    g.wait(lambda: g.mode() == MODES["LOITER"], 30.0, "takeoff done (hold)")
+    rig.action.arm()  # on the ground: OFFBOARD is taken there too, and the setpoints take off
+    g.wait(lambda: bool(g.last["HEARTBEAT"].base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED),
+           2.0 * SPEED, "armed")  # fmt: skip
     # no setpoint yet: PX4 refuses OFFBOARD (TEMPORARILY_REJECTED) and says why
     result = g.command(M.MAV_CMD_DO_SET_MODE, 1, *MODES["OFFBOARD"])
     assert result == M.MAV_RESULT_TEMPORARILY_REJECTED
@@ -179,14 +180,15 @@ def test_takeoff_then_offboard_refused_without_a_stream(rig: Rig) -> None:
     assert g.command(M.MAV_CMD_DO_SET_MODE, 1, *MODES["OFFBOARD"]) == (
         M.MAV_RESULT_TEMPORARILY_REJECTED
     )
-    assert g.mode() == MODES["LOITER"]
+    assert g.mode() == MODES["READY"]
 
 
 def test_set_position_ned(rig: Rig) -> None:
+    """From the ground, as MAVSDK's example: one setpoint, start, and it takes off."""
     g = rig.ground
     rig.offboard.set_position_ned(PositionNedYaw(north_m=4.0, east_m=3.0, down_m=-5.0, yaw_deg=0.0))
-    rig.offboard.start()  # as MAVSDK's example: one setpoint, then start
-    g.wait(lambda: g.mode() == MODES["OFFBOARD"], 5.0, "heartbeat in OFFBOARD")
+    rig.offboard.start()
+    g.wait(lambda: g.mode() == MODES["OFFBOARD"], 2.0 * SPEED, "heartbeat in OFFBOARD")  # 1 Hz
     g.hold_near((4.0, 3.0, -5.0), 0.3, 20.0, 3.0, "set_position_ned")
 
 
@@ -224,13 +226,21 @@ def test_set_position_velocity_ned(rig: Rig) -> None:
 Vec = tuple[float, float, float]
 
 
-def _figure_eight(s: float) -> tuple[Vec, Vec, Vec]:
-    """A figure eight at 5 m (NED position, velocity, acceleration at path time s [s]):
-    north 6 sin(w s), east 4 sin(2 w s), w = 0.75 rad/s: up to 9 m/s^2 sideways."""
+RAMP_S = 3.0  # the figure's pace grows from 0 to 1 over this long [s of autopilot time]
+
+
+def _figure_eight(tau: float) -> tuple[Vec, Vec, Vec]:
+    """A figure eight at 5 m: NED position, velocity, acceleration at ``tau`` [s] of
+    streaming. Path north 6 sin(w s), east 4 sin(2 w s), w = 0.75 rad/s (up to 9 m/s^2
+    sideways), at path time s(tau) spun up from rest: s' = tau / RAMP_S until RAMP_S."""
     w = 0.75
+    s, ds, dds = (tau * tau / (2 * RAMP_S), tau / RAMP_S, 1 / RAMP_S) if tau < RAMP_S else (
+        tau - RAMP_S / 2, 1.0, 0.0)  # fmt: skip
     pos = (6.0 * math.sin(w * s), 4.0 * math.sin(2 * w * s), -5.0)
-    vel = (6.0 * w * math.cos(w * s), 8.0 * w * math.cos(2 * w * s), 0.0)
-    acc = (-6.0 * w * w * math.sin(w * s), -16.0 * w * w * math.sin(2 * w * s), 0.0)
+    d1 = (6.0 * w * math.cos(w * s), 8.0 * w * math.cos(2 * w * s), 0.0)  # d pos / ds
+    d2 = (-6.0 * w * w * math.sin(w * s), -16.0 * w * w * math.sin(2 * w * s), 0.0)
+    vel = (d1[0] * ds, d1[1] * ds, 0.0)
+    acc = (d2[0] * ds * ds + d1[0] * dds, d2[1] * ds * ds + d1[1] * dds, 0.0)
     return pos, vel, acc
 
 
@@ -240,26 +250,28 @@ def test_figure_eight_makes_the_law_switch(rig: Rig) -> None:
     rig.offboard.set_position_ned(PositionNedYaw(*start, yaw_deg=0.0))
     g.hold_near(start, 0.4, 20.0, 0.5, "figure eight start")
     g.texts.clear()
-    wall0, t0 = time.monotonic(), g.t
+    wall0 = time.monotonic()
     switched: list[Any] = []
 
-    def stream_and_look() -> bool:
-        s = (time.monotonic() - wall0) * SPEED  # path time: the autopilot's, near enough
-        pos, vel, acc = _figure_eight(s)
-        rig.offboard.set_position_velocity_acceleration_ned(
-            PositionNedYaw(*pos, yaw_deg=0.0), VelocityNedYaw(*vel, yaw_deg=0.0),
-            AccelerationNed(*acc),
-        )  # fmt: skip
-        events = [e for e in map(parse_event, g.texts) if e is not None]
-        switched.extend(e for e in events if e.kind == "switch")
-        g.texts.clear()
-        return bool(switched)
+    def stream_and_look(then: Callable[[], bool]) -> Callable[[], bool]:
+        def check() -> bool:
+            tau = (time.monotonic() - wall0) * SPEED  # the autopilot's time, near enough
+            pos, vel, acc = _figure_eight(tau)
+            rig.offboard.set_position_velocity_acceleration_ned(
+                PositionNedYaw(*pos, yaw_deg=0.0), VelocityNedYaw(*vel, yaw_deg=0.0),
+                AccelerationNed(*acc),
+            )  # fmt: skip
+            events = [e for e in map(parse_event, g.texts) if e is not None]
+            switched.extend(e for e in events if e.kind == "switch")
+            g.texts.clear()
+            return then()
 
-    g.wait(stream_and_look, 25.0, "a switch event while streaming the figure eight")
-    assert switched[0].law.value == "geometric"
-    # the vehicle flew the figure: it is on it, not at its start
-    assert math.dist(g.position(), start) > 1.0
-    assert g.t - t0 > 1.0
+        return check
+
+    g.wait(stream_and_look(lambda: bool(switched)), 25.0, "a switch event on the figure eight")
+    assert switched[0].law.value == "geometric" and switched[0].p > 0.65  # P_th
+    # and the vehicle flies the figure (it is not held at its start)
+    g.wait(stream_and_look(lambda: math.dist(g.position(), start) > 3.0), 10.0, "on the figure")
     rig.offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -5.0, 0.0))
     g.hold_near((0.0, 0.0, -5.0), 0.5, 20.0, 0.5, "back to the middle")
 
@@ -267,7 +279,7 @@ def test_figure_eight_makes_the_law_switch(rig: Rig) -> None:
 def test_offboard_loss_failsafe(rig: Rig) -> None:
     g = rig.ground
     rig.offboard.stop()  # MAVSDK stops its stream and asks for HOLD
-    g.wait(lambda: g.mode() == MODES["LOITER"], 5.0, "hold after stop")
+    g.wait(lambda: g.mode() == MODES["LOITER"], 2.0 * SPEED, "hold after stop")
     g.set_param("COM_OF_LOSS_T", 1.0)  # PX4's default; this stream is paced in autopilot time
     # a pymavlink stream at 10 Hz (autopilot time), OFFBOARD, then the stream stops
     g.texts.clear()
@@ -290,7 +302,7 @@ def test_offboard_loss_failsafe(rig: Rig) -> None:
     t_first = g.t
     g.wait(streaming(lambda: g.t - t_first > 0.5), 5.0, "streaming")
     g.conn.mav.command_long_send(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, *MODES["OFFBOARD"], 0, 0, 0, 0)
-    g.wait(streaming(lambda: g.mode() == MODES["OFFBOARD"]), 5.0, "OFFBOARD")
+    g.wait(streaming(lambda: "mode offboard" in g.texts), 5.0, "OFFBOARD")
     t_stop = last  # no more setpoints after this one
     g.wait(lambda: any("offboard lost" in t for t in g.texts), 5.0, "offboard-loss failsafe")
     lost = next(t for t in g.texts if "offboard lost" in t)

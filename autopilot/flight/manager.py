@@ -136,8 +136,10 @@ class FlightManager:
             return f"go to is not possible in {self.mode.value}"
         if state is None:
             return "no state estimate yet"
-        now = self._plan.at(t - self._t0) if self._plan is not None and not isinstance(
-            self._plan, OffboardPlan) else Reference.of(np.array(state.x))  # fmt: skip
+        if self._plan is None or isinstance(self._plan, OffboardPlan):
+            now = Reference.of(np.array(state.x), np.array(state.v))  # from where it flies
+        else:
+            now = self._plan.at(t - self._t0)
         speed = speed_m_s if math.isfinite(speed_m_s) and speed_m_s > 0.0 else self.speed
         yaw0 = state.euler()[2]
         try:

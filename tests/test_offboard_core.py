@@ -303,3 +303,40 @@ def test_offboard_request_follows_the_stream() -> None:
     assert mgr.request(Request.OFFBOARD, 0.1, state) is None and mgr.mode is Mode.OFFBOARD
     ref, _ = mgr.reference(0.2, state)
     assert ref.x == pytest.approx([1.0, 1.0, -5.0])
+
+
+_AXES = st.lists(st.one_of(st.just(math.nan), st.floats(-3e38, 3e38)), min_size=3, max_size=3)
+_SETPOINTS = st.builds(
+    lambda p, v, a, yaw, rate: Setpoint(np.array(p), np.array(v), np.array(a), yaw, rate),
+    _AXES, _AXES, _AXES,
+    st.one_of(st.just(math.nan), st.floats(-10.0, 10.0)),
+    st.one_of(st.just(math.nan), st.floats(-10.0, 10.0)),
+)  # fmt: skip
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(st.lists(st.tuples(st.floats(0.0, 0.5), _SETPOINTS), min_size=1, max_size=12))
+def test_any_stream_gives_a_bounded_reference_and_a_finite_p(
+    stream_of: list[tuple[float, Setpoint]],
+) -> None:
+    """Whatever a client streams (NaN axes, float32 extremes, bursts, gaps), the laws
+    get a finite reference within the carrot of the vehicle, no faster than 20 m/s,
+    and P stays finite and >= 0."""
+    index = SetpointIndex(PRESET.supervisor, TS, G)
+    stream = SetpointStream(index, loss_s=1.0)
+    plan = OffboardPlan(stream, np.array([0.0, 0.0, -5.0]), 0.0, 0.0, 20.0, 18.0)
+    here = _state((1.0, -2.0, -5.0))
+    t = 0.0
+    for gap, sp in stream_of:
+        t += gap
+        stream.push(t, sp)
+        for _ in range(3):
+            t += TS
+            ref = plan.reference(t, here)
+            assert np.isfinite(ref.vector).all(), ref.vector
+            d = ref.x - here.x
+            assert math.hypot(d[0], d[1]) <= CARROT_XY_M + 1e-9 and abs(d[2]) <= 1.5 + 1e-9
+            assert np.linalg.norm(ref.x_dot) <= 20.0 + 1e-6
+            assert np.linalg.norm(ref.x_ddot) <= 18.0 + 1e-6
+            p = index.step()
+            assert math.isfinite(p) and p >= 0.0

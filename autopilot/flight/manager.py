@@ -123,7 +123,9 @@ class FlightManager:
         elif mode is Mode.RTL:
             self._plan = PointToPoint(x, np.array([self.home[0], self.home[1], x[2]]), self.speed)
         elif mode is Mode.OFFBOARD:
-            self._plan = OffboardPlan(self.setpoints, x, state.euler()[2], t)
+            # the fastest a DO_CHANGE_SPEED may ask; the lateral acceleration the thrust allows
+            self._plan = OffboardPlan(self.setpoints, x, state.euler()[2], t, MAX_SPEED_M_S,
+                                      2.0 * self.max_accel)  # fmt: skip
         elif mode is Mode.STANDBY:
             self._plan = None
 

@@ -60,7 +60,8 @@ __all__ = [
 #: the longest gap [s, autopilot time] between setpoints of a live stream: PX4's 2 Hz
 MAX_GAP_S = 0.5
 #: the farthest [m] the laws' position reference is from the estimate, horizontally
-#: and vertically (ours: about 6 m/s and 4 m/s of steady approach with the tuned gains)
+#: and vertically (ours; the steady approach speed is then kp d / kd: 6.3 m/s and
+#: 4.5 m/s with the paper's Euler gains, 3.1 m/s with the tuned ones)
 CARROT_XY_M = 2.0
 CARROT_Z_M = 1.5
 
@@ -130,13 +131,18 @@ class OffboardPlan:
     """The reference of OFFBOARD, from the stream's latest setpoint (module docstring).
 
     ``x0`` [m] and ``yaw0`` [rad] are where an axis given nothing holds until it
-    is given something; ``t0`` [s] is the time of entry.
+    is given something; ``t0`` [s] is the time of entry. The velocity and the
+    acceleration the laws are given are at most ``max_speed_m_s`` and
+    ``max_accel_m_s2`` in magnitude (PX4 limits them too: MPC_XY_VEL_MAX...).
     """
 
     duration_s = math.inf  # flown until another mode is asked for
 
-    def __init__(self, stream: SetpointStream, x0: np.ndarray, yaw0: float, t0: float) -> None:
+    def __init__(self, stream: SetpointStream, x0: np.ndarray, yaw0: float, t0: float,
+                 max_speed_m_s: float = math.inf,
+                 max_accel_m_s2: float = math.inf) -> None:  # fmt: skip
         self.stream = stream
+        self.max_speed, self.max_accel = max_speed_m_s, max_accel_m_s2
         self.x = np.array(x0, dtype=float)
         self.v = np.zeros(3)
         self.yaw = float(yaw0)
@@ -151,9 +157,10 @@ class OffboardPlan:
             return Reference.of(self.x, yaw=self.yaw)
         tau = min(max(t - self.stream.t_latest, 0.0), self.stream.loss_s)
         p_on, v_on, a_on = (np.isfinite(q) for q in (sp.position, sp.velocity, sp.acceleration))
-        a = np.where(a_on, sp.acceleration, 0.0)
-        v_sp = np.where(v_on, sp.velocity, 0.0)
+        a = _cap(np.where(a_on, sp.acceleration, 0.0), self.max_accel)
+        v_sp = _cap(np.where(v_on, sp.velocity, 0.0), self.max_speed)
         v = np.where(p_on | v_on, v_sp + a * tau, np.where(a_on, self.v + a * dt, 0.0))
+        v = _cap(v, self.max_speed)
         here = np.asarray(state.x, dtype=float)
         x_sp = np.where(p_on, sp.position, 0.0) + v_sp * tau + 0.5 * a * tau**2
         x = _limit(np.where(p_on, x_sp, np.where(v_on | a_on, here, self.x)), here)
@@ -164,6 +171,12 @@ class OffboardPlan:
         else:
             self.yaw = _wrap(self.yaw + rate * dt)
         return Reference.of(x, v, a, (0.0, 0.0, 0.0), self.yaw, rate)
+
+
+def _cap(vec: np.ndarray, most: float) -> np.ndarray:
+    """``vec`` scaled down to magnitude ``most`` if it is longer."""
+    norm = float(np.linalg.norm(vec))
+    return vec * (most / norm) if norm > most else vec
 
 
 def _limit(x: np.ndarray, at: np.ndarray) -> np.ndarray:

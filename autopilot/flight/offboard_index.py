@@ -36,14 +36,13 @@ gives third differences, which amplify the arrival-time jitter (at a high
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
 
 from mavcontract.presets import SupervisorParams
 
-__all__ = ["PathSample", "SetpointIndex"]
+__all__ = ["RATIO_CAP", "PathSample", "SetpointIndex"]
 
 
 class PathSample(NamedTuple):
@@ -54,6 +53,15 @@ class PathSample(NamedTuple):
     x: np.ndarray | None
     v: np.ndarray | None
     a: np.ndarray | None
+
+
+#: the largest kappa_bar or (|j| / j_lim)^2 taken [-]: a stream whose differences
+#: overflow (float32 extremes) counts as this violent, not as calm
+RATIO_CAP = 1e6
+
+
+def _capped(ratio: float) -> float:
+    return ratio if ratio <= RATIO_CAP else RATIO_CAP  # NaN (inf - inf) too
 
 
 def _whole(vec: np.ndarray) -> np.ndarray | None:
@@ -112,17 +120,19 @@ class SetpointIndex:
         if not replace:
             self._before = self._last
         self._last = PathSample(t, x_k, v_k, a_k)
-        if v_k is not None and a_k is not None:
-            speed = max(float(np.linalg.norm(v_k)), self.prm.min_speed_m_s)
-            self.kappa_bar = float(np.linalg.norm(np.cross(v_k, a_k))) / (speed * self.g)
-        if j_k is not None:
-            self.jerk_ratio2 = float(j_k @ j_k) / self.prm.jerk_limit_m_s3**2
+        with np.errstate(over="ignore", invalid="ignore"):  # float32 extremes: capped below
+            if v_k is not None and a_k is not None:
+                speed = max(float(np.linalg.norm(v_k)), self.prm.min_speed_m_s)
+                self.kappa_bar = _capped(
+                    float(np.linalg.norm(np.cross(v_k, a_k))) / (speed * self.g)
+                )
+            if j_k is not None:
+                self.jerk_ratio2 = _capped(float(j_k @ j_k) / self.prm.jerk_limit_m_s3**2)
 
     def step(self) -> float:
         """One control step: the latest jerk into the window; P of this step [-]."""
         self._window[self._slot] = self.jerk_ratio2
         self._slot = (self._slot + 1) % self._window.size
         j_bar = float(self._window.mean())
-        p = self.prm.weight_curvature * self.kappa_bar + self.prm.weight_jerk * j_bar
-        self.p = p if math.isfinite(p) else 0.0
+        self.p = self.prm.weight_curvature * self.kappa_bar + self.prm.weight_jerk * j_bar
         return self.p

@@ -136,7 +136,10 @@ class Autopilot:
         self.armed, self.t_arm = True, t
         self.controller.reset(0.0)
         if self.manager is not None:
-            self.manager.mode = Mode.STANDBY
+            # PX4 arms into OFFBOARD if it was asked for disarmed and the stream is alive
+            offboard = self.manager.mode is Mode.OFFBOARD
+            if not (offboard and self.manager.setpoints.unavailable(t) is None):
+                self.manager.mode = Mode.STANDBY
         return True
 
     def disarm(self) -> None:
@@ -155,7 +158,7 @@ class Autopilot:
         """A mode change asked by a ground station; None if done, else why not."""
         if self.manager is None:
             return "flying a named reference (started with --fly)"
-        if not self.armed:
+        if not self.armed and req is not Request.OFFBOARD:  # OFFBOARD: PX4 takes it disarmed
             return "not armed"
         if self.manager.mode is MODE_OF_REQUEST.get(req):
             return None  # already flying it: a retried or duplicated command changes nothing

@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from autopilot.control.rotation import euler_to_quat
 from autopilot.control.types import State
+from autopilot.core import Autopilot
 from autopilot.flight.goto import GotoPlan
 from autopilot.flight.manager import FlightManager
 from autopilot.flight.modes import Mode, Request
@@ -26,8 +27,9 @@ from autopilot.flight.offboard import (
 )
 from autopilot.flight.offboard_index import SetpointIndex
 from autopilot.link.offboard import decode_setpoint, reposition_target
+from autopilot.supervisor import Variant
 from mavcontract.geodesy import ned_to_geodetic
-from mavcontract.presets import Home, get_preset
+from mavcontract.presets import NOISE_PRESETS, Home, get_preset
 from mavcontract.udp import mavlink as M
 
 HOME = Home()
@@ -340,3 +342,20 @@ def test_any_stream_gives_a_bounded_reference_and_a_finite_p(
             assert np.linalg.norm(ref.x_ddot) <= 18.0 + 1e-6
             p = index.step()
             assert math.isfinite(p) and p >= 0.0
+
+
+def test_offboard_asked_disarmed_then_armed_as_px4() -> None:
+    """PX4 (and ROS 2's offboard example) takes OFFBOARD disarmed while the stream is
+    alive, and arms into it; with the stream gone by then it arms on the ground."""
+    ap = Autopilot(PRESET, Variant.DUAL, None, NOISE_PRESETS["mems"], auto_arm=False)
+    ap.estimate = _state((0.0, 0.0, 0.0))
+    assert ap.request(Request.OFFBOARD, 0.0) == "no offboard setpoints"
+    assert ap.request(Request.TAKEOFF, 0.0) == "not armed"
+    assert ap.manager is not None
+    ap.manager.setpoints.push(0.0, Setpoint(position=np.array([0.0, 0.0, -3.0])))
+    assert ap.request(Request.OFFBOARD, 0.1) is None and ap.mode is Mode.OFFBOARD
+    assert ap.arm(0.2, require_aligned=False) and ap.mode is Mode.OFFBOARD
+    ap.disarm()
+    assert ap.mode is Mode.STANDBY
+    assert ap.request(Request.OFFBOARD, 0.3) is None
+    assert ap.arm(2.0, require_aligned=False) and ap.mode is Mode.STANDBY  # stream gone

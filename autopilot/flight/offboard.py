@@ -150,7 +150,7 @@ class OffboardPlan:
 
     def reference(self, t: float, state: State) -> Reference:
         """The reference at autopilot time ``t`` [s] for the vehicle at ``state``."""
-        dt = max(t - self._t, 0.0)
+        dt = min(max(t - self._t, 0.0), self.stream.loss_s)  # (entered disarmed: a long gap)
         self._t = t
         sp = self.stream.latest
         if sp is None:

@@ -324,18 +324,19 @@ def test_goto_location_mavsdk(rig: Rig) -> None:
 
 def test_reposition_command_int(rig: Rig) -> None:
     g = rig.ground
-    target = (2.0, -2.0, -3.0)
+    target = (-1.0, 2.0, -4.0)
     lat, lon, _ = ned_to_geodetic(np.array(target), HOME)
     xy = (round(lat * 1e7), round(lon * 1e7))
     # a frame it cannot take: DENIED, the vehicle stays
     result = g.command(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.nan,
                        frame=M.MAV_FRAME_LOCAL_NED, xyz=(*xy, 3.0))  # fmt: skip
-    assert result == M.MAV_RESULT_DENIED
+    assert result == M.MAV_RESULT_DENIED and g.mode() == MODES["LOITER"]
+    assert any("frame 1 unsupported" in t for t in g.texts)
     # altitude above home, 1.5 m/s, keep the heading
     yaw0 = g.last["ATTITUDE"].yaw
     t0, start = g.t, g.position()
     result = g.command(M.MAV_CMD_DO_REPOSITION, 1.5, 1, 0, math.nan,
-                       frame=M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, xyz=(*xy, 3.0))  # fmt: skip
+                       frame=M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, xyz=(*xy, 4.0))  # fmt: skip
     assert result == M.MAV_RESULT_ACCEPTED
     g.hold_near(target, 0.3, 30.0, 1.0, "DO_REPOSITION COMMAND_INT")
     took = g.t - t0

@@ -187,7 +187,7 @@ class Autopilot:
         self.last_reference = ref
         # OFFBOARD: P from the setpoints' own history (autopilot.flight.offboard_index)
         index = self.manager.setpoints.index if self.manager.mode is Mode.OFFBOARD else None
-        p = index.step() if index is not None else None
+        p = index.step(t) if index is not None else None
         res = self.controller.step(t - self.t_arm, state, ref, p=p)
         return Actuation(True, res.rotor_thrusts_n, res)
 

@@ -25,7 +25,7 @@ from autopilot.flight.offboard import (
     Setpoint,
     SetpointStream,
 )
-from autopilot.flight.offboard_index import SetpointIndex
+from autopilot.flight.offboard_index import STATIC_AFTER_S, SetpointIndex
 from autopilot.link.offboard import decode_setpoint, reposition_target
 from autopilot.supervisor import Variant
 from mavcontract.geodesy import ned_to_geodetic
@@ -233,7 +233,7 @@ def _stream(index: SetpointIndex, arrivals: np.ndarray, path_of: Any, kinds: str
             sp = Setpoint(x, v if "v" in kinds else nan, a if "a" in kinds else nan)
             index.add(arrivals[k], sp.position, sp.velocity, sp.acceleration, sp.key())
             k += 1
-        ps.append(index.step())
+        ps.append(index.step(t))
     return float(np.mean(ps[-int(1.0 / TS) :]))
 
 
@@ -267,7 +267,7 @@ def test_index_of_a_straight_line_stays_zero_even_with_resends() -> None:
             index.add(t, x, np.full(3, np.nan), np.full(3, np.nan), x.tobytes())
         if step % 5 == 2:  # the same one again
             index.add(t, x, np.full(3, np.nan), np.full(3, np.nan), x.tobytes())
-        ps.append(index.step())
+        ps.append(index.step(t))
     assert max(ps) < 1e-9
 
 
@@ -340,7 +340,7 @@ def test_any_stream_gives_a_bounded_reference_and_a_finite_p(
             assert math.hypot(d[0], d[1]) <= CARROT_XY_M + 1e-9 and abs(d[2]) <= 1.5 + 1e-9
             assert np.linalg.norm(ref.x_dot) <= 20.0 + 1e-6
             assert np.linalg.norm(ref.x_ddot) <= 18.0 + 1e-6
-            p = index.step()
+            p = index.step(t)
             assert math.isfinite(p) and p >= 0.0
 
 
@@ -359,3 +359,31 @@ def test_offboard_asked_disarmed_then_armed_as_px4() -> None:
     assert ap.mode is Mode.STANDBY
     assert ap.request(Request.OFFBOARD, 0.3) is None
     assert ap.arm(2.0, require_aligned=False) and ap.mode is Mode.STANDBY  # stream gone
+
+
+@pytest.mark.parametrize("kind", ["position", "velocity"])
+def test_a_step_of_the_target_re_sent_is_not_held_as_jerk(kind: str) -> None:
+    """Given a target that steps (a new position 5 m on, or 0 -> 2 m/s) and is then
+    re-sent unchanged at 20 Hz (as MAVSDK does), P may rise on the step but is back
+    to 0 once the path has been static for STATIC_AFTER_S: no switch held by a
+    stale jerk."""
+    index = SetpointIndex(PRESET.supervisor, TS, G)
+    nan = np.full(3, np.nan)
+
+    def send(t: float, value: np.ndarray) -> None:
+        x, v = (value, nan) if kind == "position" else (nan, value)
+        index.add(t, x, v, nan, np.concatenate([x, v]).tobytes())
+
+    ps = []
+    for step in range(300):  # 3 s; the step at 1 s
+        t = step * TS
+        if step % 5 == 0:
+            target = np.array([0.0, 0.0, -5.0]) if kind == "position" else np.zeros(3)
+            if t >= 1.0:
+                target = target + np.array([5.0, 0.0, 0.0] if kind == "position" else [2.0, 0, 0])
+            send(t, target)
+        ps.append(index.step(t))
+    assert max(ps[:100]) == 0.0  # a static target, re-sent: nothing
+    assert max(ps[100:]) > 0.0  # the step is seen...
+    settled = 100 + int((STATIC_AFTER_S + 0.3) / TS)  # the window (0.2 s) emptied too
+    assert max(ps[settled:]) == 0.0  # ...then gone

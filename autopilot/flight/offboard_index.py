@@ -24,10 +24,15 @@ last N_w Ts (0.2 s) with the jerk held between setpoints; P = 0.7 kappa_bar
 Quantities are 0 until their differences exist (the first setpoints), as P
 is at a flight's start.
 
-Two guards keep the estimate about the path and not about the link: a
+Three guards keep the estimate about the path and not about the link: a
 setpoint repeating the previous one exactly (a client re-sending the same
-target) adds nothing, and one arriving within half a control step of the
-previous one replaces it without a difference (dt near 0). A stream that
+target: MAVSDK re-sends at 20 Hz what it was last given) adds nothing; one
+arriving within half a control step of the previous one replaces it
+without a difference (dt near 0); and a path whose setpoints have not
+changed for two of its intervals (at most ``STATIC_AFTER_S``) has stopped
+changing: what was derived is set to rest (a position-only target: v = a =
+0; a velocity: a = 0), jerk 0, kappa_bar from what the setpoint gives, so a
+step of the target is not held as a jerk for as long as it is re-sent. A stream that
 carries velocity and acceleration (MAVSDK ``set_position_velocity_acceleration_ned``)
 gives exact curvature and a first-difference jerk; a position-only stream
 gives third differences, which amplify the arrival-time jitter (at a high
@@ -42,7 +47,7 @@ import numpy as np
 
 from mavcontract.presets import SupervisorParams
 
-__all__ = ["RATIO_CAP", "PathSample", "SetpointIndex"]
+__all__ = ["RATIO_CAP", "STATIC_AFTER_S", "PathSample", "SetpointIndex"]
 
 
 class PathSample(NamedTuple):
@@ -58,6 +63,8 @@ class PathSample(NamedTuple):
 #: the largest kappa_bar or (|j| / j_lim)^2 taken [-]: a stream whose differences
 #: overflow (float32 extremes) counts as this violent, not as calm
 RATIO_CAP = 1e6
+#: the longest a path may go unchanged [s] before its derived motion is set to rest
+STATIC_AFTER_S = 0.5
 
 
 def _capped(ratio: float) -> float:
@@ -96,6 +103,9 @@ class SetpointIndex:
         self.kappa_bar = 0.0  # [-] of the latest setpoint
         self.jerk_ratio2 = 0.0  # (|j| / j_lim)^2 of the latest setpoint [-]
         self.p = 0.0
+        self._interval = STATIC_AFTER_S  # between the last two distinct setpoints [s]
+        self._given = (False, False)  # the latest gave its velocity, its acceleration
+        self._static = False  # the path has stopped changing (derived motion at rest)
 
     def add(self, t: float, x: np.ndarray, v: np.ndarray, a: np.ndarray, key: bytes) -> None:
         """A setpoint arrived at autopilot time ``t`` [s]: position ``x``, velocity ``v``,
@@ -109,8 +119,9 @@ class SetpointIndex:
             last = self._before
         x_k, v_k, a_k = _whole(x), _whole(v), _whole(a)
         j_k = None
+        self._given, self._static = (v_k is not None, a_k is not None), False
         if last is not None and t > last.t:
-            dt = t - last.t
+            dt = self._interval = t - last.t
             if v_k is None and x_k is not None and last.x is not None:
                 v_k = (x_k - last.x) / dt
             if a_k is None and v_k is not None and last.v is not None:
@@ -120,17 +131,36 @@ class SetpointIndex:
         if not replace:
             self._before = self._last
         self._last = PathSample(t, x_k, v_k, a_k)
-        with np.errstate(over="ignore", invalid="ignore"):  # float32 extremes: capped below
-            if v_k is not None and a_k is not None:
-                speed = max(float(np.linalg.norm(v_k)), self.prm.min_speed_m_s)
-                self.kappa_bar = _capped(
-                    float(np.linalg.norm(np.cross(v_k, a_k))) / (speed * self.g)
-                )
-            if j_k is not None:
+        if v_k is not None and a_k is not None:
+            self.kappa_bar = self._kappa(v_k, a_k)
+        if j_k is not None:
+            with np.errstate(over="ignore", invalid="ignore"):  # float32 extremes: capped
                 self.jerk_ratio2 = _capped(float(j_k @ j_k) / self.prm.jerk_limit_m_s3**2)
 
-    def step(self) -> float:
-        """One control step: the latest jerk into the window; P of this step [-]."""
+    def _kappa(self, v: np.ndarray, a: np.ndarray) -> float:
+        """kappa_bar [-] of velocity ``v`` [m/s] and acceleration ``a`` [m/s^2]."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            speed = max(float(np.linalg.norm(v)), self.prm.min_speed_m_s)
+            return _capped(float(np.linalg.norm(np.cross(v, a))) / (speed * self.g))
+
+    def _settle(self) -> None:
+        """The path has stopped changing: its derived motion at rest (module docstring)."""
+        last = self._last
+        assert last is not None
+        v_given, a_given = self._given
+        v = last.v if v_given else (np.zeros(3) if last.x is not None else None)
+        a = last.a if a_given else (np.zeros(3) if v is not None else None)
+        self._last, self._before, self._static = PathSample(last.t, last.x, v, a), None, True
+        self.jerk_ratio2 = 0.0
+        self.kappa_bar = self._kappa(v, a) if v is not None and a is not None else 0.0
+
+    def step(self, t: float) -> float:
+        """One control step at autopilot time ``t`` [s]: the latest jerk into the window;
+        P of this step [-]."""
+        last = self._last
+        static_after = min(max(2.0 * self._interval, 2.0 * self.ts_s), STATIC_AFTER_S)
+        if last is not None and not self._static and t - last.t > static_after:
+            self._settle()
         self._window[self._slot] = self.jerk_ratio2
         self._slot = (self._slot + 1) % self._window.size
         j_bar = float(self._window.mean())

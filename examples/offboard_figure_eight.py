@@ -59,7 +59,12 @@ def main() -> None:
     wait("5 m up", lambda: telemetry.position().relative_altitude_m > 4.7)
     print("offboard: holding 5 m up; streaming the figure eight")
 
-    seen = ""
+    def say(text: object, _user: object) -> None:  # the supervisor's events as they come
+        line = str(getattr(text, "text", ""))
+        if line.startswith(("switch", "warning")):
+            print(f"  {line}")
+
+    telemetry.subscribe_status_text(say)
     t0 = time.monotonic()
     while (s := (time.monotonic() - t0) * args.speed) < 2 * math.pi / W:
         pos = (6 * math.sin(W * s), 4 * math.sin(2 * W * s), -5.0)
@@ -68,10 +73,6 @@ def main() -> None:
         offboard.set_position_velocity_acceleration_ned(
             PositionNedYaw(*pos, 0.0), VelocityNedYaw(*vel, 0.0), AccelerationNed(*acc)
         )
-        text = telemetry.status_text().text
-        if text != seen and text.startswith(("switch", "warning")):
-            print(f"  {text}")
-        seen = text
         time.sleep(0.02)
 
     offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -5.0, 0.0))

@@ -14,7 +14,8 @@ PX4's rules, in autopilot time (so they scale with the lockstep speed-up):
   check (commander's offboardCheck) only asks for a setpoint within
   COM_OF_LOSS_T, so a client that sends one setpoint and switches at once
   (MAVSDK's ``set_position_ned`` then ``start``) is taken, here as there.
-  A gap over ``MAX_GAP_S`` starts a new stream for the P estimator.
+  A gap over COM_OF_LOSS_T starts a new stream for the P estimator (a
+  shorter one, a client's hiccup, is differentiated across).
 - In OFFBOARD, no setpoint for COM_OF_LOSS_T is an offboard loss: the
   failsafe (``autopilot.safety.failsafe``) takes the COM_OBL_RC_ACT action.
 
@@ -102,7 +103,7 @@ class SetpointStream:
 
     def push(self, t: float, sp: Setpoint) -> None:
         """A setpoint arrived at autopilot time ``t`` [s]."""
-        if t - self.t_latest > MAX_GAP_S and self.index is not None:
+        if t - self.t_latest > self.loss_s and self.index is not None:
             self.index.reset()  # a new stream: the old one's history is no path
         self.latest, self.t_latest = sp, t
         self.received += 1

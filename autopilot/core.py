@@ -123,6 +123,8 @@ class Autopilot:
         self.auto_arm = auto_arm
         self.armed = False
         self.t_arm: float | None = None
+        #: NAV_TAKEOFF asked on the ground before arming: flown on the arm (as PX4 does)
+        self.takeoff_on_arm = False
         self.estimate: State | None = None
         self._zero = np.zeros(4)
         self._last_k = -1
@@ -140,10 +142,14 @@ class Autopilot:
             offboard = self.manager.mode is Mode.OFFBOARD
             if not (offboard and self.manager.setpoints.unavailable(t) is None):
                 self.manager.mode = Mode.STANDBY
+            if self.takeoff_on_arm:
+                self.takeoff_on_arm = False
+                self.request(Request.TAKEOFF, t)
         return True
 
     def disarm(self) -> None:
         self.armed = False
+        self.takeoff_on_arm = False
         if self.manager is not None:
             self.manager.mode = Mode.STANDBY
 
@@ -151,13 +157,20 @@ class Autopilot:
     def mode(self) -> Mode:
         """The flight mode (a named reference flies as REFERENCE)."""
         if self.manager is not None:
-            return self.manager.mode
+            return Mode.TAKEOFF if self.takeoff_on_arm else self.manager.mode
         return Mode.REFERENCE if self.armed else Mode.STANDBY
 
     def request(self, req: Request, t: float) -> str | None:
         """A mode change asked by a ground station; None if done, else why not."""
         if self.manager is None:
             return "flying a named reference (started with --fly)"
+        if not self.armed and req is Request.TAKEOFF:
+            # PX4: the takeoff mode may be chosen on the ground; it flies once armed
+            if self.estimate is None:
+                return "no state estimate yet"
+            self.takeoff_on_arm = True
+            self.manager.mode = Mode.STANDBY  # the latest choice wins (not OFFBOARD)
+            return None
         if not self.armed and req is not Request.OFFBOARD:  # OFFBOARD: PX4 takes it disarmed
             return "not armed"
         if self.manager.mode is MODE_OF_REQUEST.get(req):
@@ -165,6 +178,7 @@ class Autopilot:
         reason = self.manager.request(req, t, self.estimate)
         if reason is None:
             self.controller.supervisor.proactive.reset()  # a new reference, not a manoeuvre
+            self.takeoff_on_arm = False  # (OFFBOARD chosen disarmed: the latest choice wins)
         return reason
 
     def change_speed(self, speed_m_s: float, t: float) -> str | None:

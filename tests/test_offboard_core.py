@@ -350,15 +350,21 @@ def test_offboard_asked_disarmed_then_armed_as_px4() -> None:
     ap = Autopilot(PRESET, Variant.DUAL, None, NOISE_PRESETS["mems"], auto_arm=False)
     ap.estimate = _state((0.0, 0.0, 0.0))
     assert ap.request(Request.OFFBOARD, 0.0) == "no offboard setpoints"
-    assert ap.request(Request.TAKEOFF, 0.0) == "not armed"
+    assert ap.request(Request.HOLD, 0.0) == "not armed"
+    assert ap.request(Request.TAKEOFF, 0.0) is None  # PX4: chosen disarmed, flown once armed
     assert ap.manager is not None
     ap.manager.setpoints.push(0.0, Setpoint(position=np.array([0.0, 0.0, -3.0])))
     assert ap.request(Request.OFFBOARD, 0.1) is None and ap.mode is Mode.OFFBOARD
-    assert ap.arm(0.2, require_aligned=False) and ap.mode is Mode.OFFBOARD
+    assert ap.arm(0.2, require_aligned=False) and ap.mode is Mode.OFFBOARD  # the latest choice
     ap.disarm()
     assert ap.mode is Mode.STANDBY
     assert ap.request(Request.OFFBOARD, 0.3) is None
     assert ap.arm(2.0, require_aligned=False) and ap.mode is Mode.STANDBY  # stream gone
+    ap.disarm()
+    ap.manager.setpoints.push(2.1, Setpoint(position=np.array([0.0, 0.0, -3.0])))
+    assert ap.request(Request.OFFBOARD, 2.1) is None and ap.request(Request.TAKEOFF, 2.1) is None
+    assert ap.mode is Mode.TAKEOFF  # chosen last: what the heartbeat shows and arming flies
+    assert ap.arm(2.2, require_aligned=False) and ap.mode is Mode.TAKEOFF
 
 
 @pytest.mark.parametrize("kind", ["position", "velocity"])

@@ -34,6 +34,7 @@ PREARM = [
     ("NaN innovation", "innovations", {"worst_ratio": math.nan}, "unhealthy"),
     ("2D fix only", "gps_fix", {"gps_fix": 2}, "no 3D GPS fix"),
     ("no GPS at all", "gps_fix", {"gps_fix": 0}, "no 3D GPS fix"),
+    ("baro and mag stopped", "sensor_data", {"missing": ("baro", "mag")}, "no baro, mag data"),
     ("mission invalid", "mission", {"mission_problem": "item 3: too far"}, "mission invalid"),
     ("battery under BAT_LOW_THR", "battery", {"battery": 0.1}, "battery low"),
     ("no battery status yet", "battery", {"battery": None}, "no battery status"),
@@ -77,6 +78,7 @@ FAILSAFES = [
      "sensor link lost", True),
     ("innovations over the limit", "estimator", {"worst_ratio": 3.0}, 1.0, Action.LAND,
      "estimator failure", True),
+    ("GPS fixes stop", "gps", {"gps_silent_s": 1.5}, 0.0, Action.LAND, "GPS lost", True),
     ("too far from home", "geofence", {"distance_m": 1200.0}, 0.0, Action.HOLD, "geofence", True),
     ("too high", "geofence", {"altitude_m": 130.0}, 0.0, Action.HOLD, "geofence", True),
     ("offboard setpoints stop", "offboard", {"offboard_age_s": 1.2}, 0.0, Action.HOLD,
@@ -139,8 +141,9 @@ def test_offboard_loss_stays_until_the_stream_is_back() -> None:
     quiet = dataclasses.replace(NOMINAL, in_offboard=False, offboard_age_s=math.inf)
     assert _only(FailsafeMachine().update(quiet, S), "offboard") == []
     for code, action in ((3, Action.RTL), (4, Action.LAND), (5, Action.HOLD), (0, Action.HOLD)):
-        prm = dataclasses.replace(S, safety=dataclasses.replace(S.safety,
-                                                                offboard_loss_action=code))
+        prm = dataclasses.replace(
+            S, safety=dataclasses.replace(S.safety, offboard_loss_action=code)
+        )
         assert _only(FailsafeMachine().update(lost, prm), "offboard")[0].action is action
 
 

@@ -38,6 +38,7 @@ class Inputs:
     distance_m: float  # horizontal, from home
     altitude_m: float  # above home
     battery: float | None  # charge fraction; None if unknown
+    gps_silent_s: float = 0.0  # since the last GPS fix (autopilot.safety.sensor_data)
     in_offboard: bool = False  # flying OFFBOARD
     offboard_age_s: float = math.inf  # since the latest offboard setpoint
 
@@ -105,6 +106,8 @@ RULES: tuple[Rule, ...] = (
     Rule("geofence", _fence, _none, lambda p: p.safety.fence_action,
          lambda i, p: f"geofence ({i.distance_m:.0f} m, up {i.altitude_m:.0f} m)", "in geofence",
          _fence_cleared),
+    Rule("gps", lambda i, p: i.gps_silent_s > p.safety.data_loss_s, _none,
+         lambda p: Action.LAND, lambda i, p: f"GPS lost ({i.gps_silent_s:.1f} s)", "GPS regained"),
     Rule("offboard",
          lambda i, p: i.in_offboard and i.offboard_age_s > p.safety.offboard_loss_s,
          _none, lambda p: p.safety.offboard_failsafe,

@@ -350,6 +350,8 @@ class AutopilotNode:
                                                         M.MAV_SEVERITY_WARNING)]  # fmt: skip
         result, texts = self.offboard.reposition(m)
         self._snap = None
+        if result == M.MAV_RESULT_ACCEPTED:
+            self.gcs.next_heartbeat_now()  # HOLD is seen at once
         for text, _ in texts:
             self.echo(f"t={self.sim_time():.2f} s {text}")
         return result, texts

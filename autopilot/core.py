@@ -172,7 +172,7 @@ class Autopilot:
         if self.report.landed:
             self.disarm()
             return Actuation(False, self._zero, None)
-        if self.manager.mode is Mode.STANDBY:  # armed on the ground: motors idle
+        if self.manager.mode is Mode.STANDBY or self.manager.idle:  # armed on the ground: idle
             return Actuation(True, self._zero, None)
         self.last_reference = ref
         res = self.controller.step(t - self.t_arm, state, ref)

@@ -56,7 +56,9 @@ import numpy as np
 
 from autopilot.core import Actuation, Autopilot
 from autopilot.estimation.estimator import Measurement
+from autopilot.flight.fence import FenceAreas, rally_points
 from autopilot.flight.manager import MissionStep
+from autopilot.flight.mission import COMPONENT_ARM_DISARM, DO_SET_ACTUATOR, relative_alt
 from autopilot.flight.modes import Mode, Request
 from autopilot.link.gcs import GcsLink, Out, Snapshot
 from autopilot.link.hil import gps_measurement, sensor_measurements
@@ -184,17 +186,24 @@ class HilAnswerer:
 
 
 def mission_steps(items: list[Any], home: Home) -> list[MissionStep]:
-    """Mission items (degE7, relative altitude) as local NED steps."""
-    kinds = {22: "takeoff", 16: "waypoint", 19: "loiter", 21: "land", 20: "rtl", 178: "speed"}
+    """Mission items (degE7; altitude relative, or AMSL in frames 0/5) as local NED steps."""
+    kinds = {22: "takeoff", 16: "waypoint", 19: "loiter", 21: "land", 20: "rtl", 178: "speed",
+             93: "delay", 177: "jump", 187: "actuator", 400: "arm"}  # fmt: skip
     out = []
     for it in items:
         kind = kinds[it.command]
         if kind == "speed":
             out.append(MissionStep("speed", it.seq, None, float(it.params[1])))
-        elif kind == "rtl":
-            out.append(MissionStep("rtl", it.seq))
+        elif kind in ("rtl", "actuator"):
+            out.append(MissionStep(kind, it.seq))
+        elif kind in ("delay", "arm"):
+            out.append(MissionStep(kind, it.seq, None, float(it.params[0])))
+        elif kind == "jump":
+            out.append(MissionStep(kind, it.seq, None, float(it.params[1]),
+                                   target=int(it.params[0])))  # fmt: skip
         else:
-            ned = geodetic_to_ned(it.x * 1e-7, it.y * 1e-7, home.alt_m + it.z, home)
+            alt = home.alt_m + relative_alt(it, home.alt_m)
+            ned = geodetic_to_ned(it.x * 1e-7, it.y * 1e-7, alt, home)
             accept = float(it.params[1]) if kind == "waypoint" else 0.0
             out.append(MissionStep(kind, it.seq, ned, float(it.params[0]), accept))
     return out
@@ -245,6 +254,7 @@ class AutopilotNode:
         self.speed = opts.speed
         self._applied = -1  # parameters applied (store version); -1: apply on the first step
         self._mission_version = -1
+        self._lists_version = (-1, -1, -1)  # fence, rally, current item set by a GCS
         self.last_us = -1  # time_usec of the last step answered
         self._last_reply: Any = None
         self.act: Actuation | None = None  # of the last step
@@ -298,6 +308,9 @@ class AutopilotNode:
         blocked = self.guard.blocks(req) if ap.armed else None
         reason = blocked or ap.request(req, t)
         self._snap = None
+        if ap.manager is not None:
+            self.gcs.mission_started = ap.manager.mission_started
+            self.gcs.mission_complete = ap.manager.mission_finished
         if reason:
             self.echo(f"{req.value} refused: {reason}")
             result = M.MAV_RESULT_TEMPORARILY_REJECTED if blocked else M.MAV_RESULT_DENIED
@@ -386,7 +399,23 @@ class AutopilotNode:
         if gcs.missions.version != self._mission_version and ap.manager is not None:
             self._mission_version = gcs.missions.version
             ap.manager.mission = mission_steps(gcs.missions.items, self.home)
-            gcs.mission_complete = False
+            gcs.mission_complete = gcs.mission_started = False
+        lists = (gcs.fences.version, gcs.rally.version, gcs.missions.version_current)
+        if lists != self._lists_version and ap.manager is not None:
+            self._sync_lists(lists)
+
+    def _sync_lists(self, lists: tuple[int, int, int]) -> None:
+        """A new fence (enforced from now on), rally list (RTL's choices) or current item."""
+        gcs, manager = self.gcs, self.ap.manager
+        assert manager is not None
+        fence = FenceAreas(gcs.fences.items, self.home) if gcs.fences.items else None
+        self.guard.fence = fence.violation_m if fence is not None else None
+        manager.rally = rally_points(gcs.rally.items, self.home)
+        if lists[2] != self._lists_version[2]:
+            manager.set_start(gcs.missions.current)
+            if manager.mode is Mode.MISSION and self.ap.estimate is not None:
+                manager.request_restart(self.sim_time(), self.ap.estimate)
+        self._lists_version = lists
 
     def _step(self, m: Any, wall: float) -> Out:
         out = self._follow_up(wall) if self._after is not None else []
@@ -428,7 +457,12 @@ class AutopilotNode:
         if ap.report is not None:
             rep, ap.report = ap.report, None
             for seq in rep.reached:
-                out += gcs.item_reached(seq)
+                out += self._item_done(seq) + gcs.item_reached(seq)
+            if rep.current is not None:
+                out += gcs.current_changed(rep.current)
+            if rep.finished or rep.current is not None:
+                gcs.mission_complete = ap.manager.mission_finished  # type: ignore[union-attr]
+                gcs.mission_started = ap.manager.mission_started  # type: ignore[union-attr]
             for note in rep.notes:
                 out += gcs.say(note)
                 self.echo(note)
@@ -450,6 +484,29 @@ class AutopilotNode:
                 self.echo(f"t={e.t:.2f} s {e.kind} P={e.p:.3g} Psi={e.psi:.3f} "
                           f"law={e.law.value} ({e.reason})")  # fmt: skip
         return out
+
+    def _item_done(self, seq: int) -> Out:
+        """Carry out a mission item that acts when reached: DO_SET_ACTUATOR (reported in
+        ACTUATOR_OUTPUT_STATUS), COMPONENT_ARM_DISARM (disarm only on the ground)."""
+        items = self.gcs.missions.items
+        if not 0 <= seq < len(items):
+            return []
+        it, ap = items[seq], self.ap
+        text = None
+        if it.command == DO_SET_ACTUATOR:
+            why = self.gcs.actuators.set(it.params)
+            text = f"item {seq}: actuators " + (f"refused: {why}" if why else "set")
+        elif it.command == COMPONENT_ARM_DISARM and it.params[0] == 0.0 and ap.armed:
+            on_ground = ap.manager is not None and (ap.manager.idle or ap.mode is Mode.STANDBY)
+            if on_ground:
+                ap.disarm()
+                self._snap = None
+                self.gcs.next_heartbeat_now()
+            text = f"item {seq}: " + ("disarmed" if on_ground else "disarm refused in flight")
+        if text is None:
+            return []
+        self.echo(f"t={self.sim_time():.2f} s {text}")
+        return self.gcs.say(text)
 
     def _sensor_loss(self, wall: float) -> Out:
         """No HIL_SENSOR for the wall limit: say so once and run the failsafes."""
@@ -507,4 +564,5 @@ class AutopilotNode:
             prearm_ok=self.guard.prearm_ok(t, ap, self._sensors_up(), hil.last_fix,
                                            self.gcs.missions, hil.charge),
             battery=hil.battery,
+            rotors=tuple((act.rotor_thrusts_n / hil.f_max).tolist()),
         )  # fmt: skip

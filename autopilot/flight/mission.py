@@ -5,13 +5,23 @@ Supported items (any other command: MAV_MISSION_UNSUPPORTED; the old mission sta
 =====================  =====  =========================================
 command                id     frame
 =====================  =====  =========================================
-NAV_WAYPOINT           16     GLOBAL_RELATIVE_ALT(_INT) 3/6 (p1 hold s, p2 acceptance m)
-NAV_LOITER_TIME        19     3/6 (p1 seconds)
+NAV_WAYPOINT           16     global: 3/6 relative, 0/5 AMSL (p1 hold s, p2 acceptance m)
+NAV_LOITER_TIME        19     global (p1 seconds)
 NAV_RETURN_TO_LAUNCH   20     any
-NAV_LAND               21     3/6
-NAV_TAKEOFF            22     3/6
+NAV_LAND               21     global
+NAV_TAKEOFF            22     global
+NAV_DELAY              93     any (p1 seconds, 0..3600; -1, a time of day, is refused)
+DO_JUMP                177    any (p1 target seq, p2 repeat count; see flight.sequence)
 DO_CHANGE_SPEED        178    any (p2 m/s)
+DO_SET_ACTUATOR        187    any (p1-p4 outputs -1..1 or NaN; x, y 0; z index 0)
+COMPONENT_ARM_DISARM   400    any (p1 1 arm, 0 disarm)
 =====================  =====  =========================================
+
+AMSL frames (MAV_FRAME_GLOBAL 0, GLOBAL_INT 5) carry the altitude above mean
+sea level: every check and the flight convert it with the home's AMSL
+altitude (``home_alt_m``); the item is stored and sent back as it came.
+The same server (``mission_type``, ``validator``) carries the fence and
+rally lists (:mod:`autopilot.flight.fence`), each in its own file.
 
 Upload (GCS -> vehicle): MISSION_COUNT; the vehicle asks MISSION_REQUEST_INT
 for each seq (re-asking after ``REQUEST_RETRY_S``, ``MAX_RETRIES`` times),
@@ -66,16 +76,20 @@ from typing import Any
 import pymap3d
 from pymap3d.haversine import anglesep
 
+from autopilot.flight.sequence import DO_JUMP, Jump, OrderError, flight_order, resolve
 from autopilot.statefile import read_json, reject, write_json
-from mavcontract.presets import SafetyParams, spec_of
+from mavcontract.presets import Home, SafetyParams, spec_of
 
 __all__ = ["MissionItem", "MissionServer", "mission_from_json", "mission_to_json", "validate"]
 
 NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RTL, NAV_LAND, NAV_TAKEOFF = 16, 19, 20, 21, 22
-DO_CHANGE_SPEED = 178
+NAV_DELAY, DO_CHANGE_SPEED, DO_SET_ACTUATOR, COMPONENT_ARM_DISARM = 93, 178, 187, 400
 NAV_COMMANDS = {NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LAND, NAV_TAKEOFF}
-SUPPORTED = NAV_COMMANDS | {NAV_RTL, DO_CHANGE_SPEED}
+SUPPORTED = NAV_COMMANDS | {NAV_RTL, DO_CHANGE_SPEED, NAV_DELAY, DO_JUMP, DO_SET_ACTUATOR,
+                            COMPONENT_ARM_DISARM}  # fmt: skip
 RELATIVE_FRAMES = {3, 6}  # MAV_FRAME_GLOBAL_RELATIVE_ALT, ..._INT
+AMSL_FRAMES = {0, 5}  # MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT
+GLOBAL_FRAMES = RELATIVE_FRAMES | AMSL_FRAMES
 MAX_ITEMS = 2000
 #: the farthest from home [m] and the highest above it [m] any item may be: the largest
 #: geofence the parameters allow (GF_MAX_HOR_DIST, GF_MAX_VER_DIST maxima)
@@ -88,13 +102,8 @@ MAX_RETRIES = 5
 
 # MAV_MISSION_RESULT
 ACCEPTED, ERROR, UNSUPPORTED_FRAME, UNSUPPORTED, NO_SPACE, INVALID = 0, 1, 2, 3, 4, 5
-INVALID_PARAM1, INVALID_PARAM2, INVALID_PARAM5_X, INVALID_PARAM6_Y, INVALID_PARAM7 = (
-    6,
-    7,
-    10,
-    11,
-    12,
-)
+INVALID_PARAM1, INVALID_PARAM2, INVALID_PARAM3, INVALID_PARAM4 = 6, 7, 8, 9
+INVALID_PARAM5_X, INVALID_PARAM6_Y, INVALID_PARAM7 = 10, 11, 12
 INVALID_SEQUENCE, DENIED, OPERATION_CANCELLED = 13, 14, 15
 
 
@@ -123,6 +132,17 @@ class MissionItem:
         return MissionItem(int(m.seq), int(m.frame), int(m.command), int(m.current),
                            int(m.autocontinue), (m.param1, m.param2, m.param3, m.param4),
                            x, y, float(m.z))  # fmt: skip
+
+
+def relative_alt(it: MissionItem, home_alt_m: float) -> float:
+    """The item's altitude above home [m] (AMSL frames converted with home's AMSL altitude)."""
+    return it.z - home_alt_m if it.frame in AMSL_FRAMES else it.z
+
+
+def jumps_of(items: list[MissionItem]) -> list[Jump | None]:
+    """The DO_JUMP of every item (None for any other), for :mod:`autopilot.flight.sequence`."""
+    return [Jump(int(it.params[0]), int(it.params[1])) if it.command == DO_JUMP else None
+            for it in items]  # fmt: skip
 
 
 def _degE7(value: float) -> int:
@@ -155,7 +175,9 @@ def _horizontal_m(a: tuple[int, int], b: tuple[int, int]) -> float:
     return math.radians(float(sep)) * _EARTH_RADIUS_M
 
 
-def _fence(items: list[MissionItem], home: tuple[int, int] | None, lim: Limits) -> tuple[int, str]:
+def _fence(
+    items: list[MissionItem], home: tuple[int, int] | None, lim: Limits, home_alt_m: float
+) -> tuple[int, str]:
     """Every position item inside the geofence (where it is on) and the hard limits."""
     hor = lim.fence_hor_m if 0.0 < lim.fence_hor_m <= HARD_MAX_HOR_M else HARD_MAX_HOR_M
     ver = lim.fence_ver_m if 0.0 < lim.fence_ver_m <= HARD_MAX_ALT_M else HARD_MAX_ALT_M
@@ -165,8 +187,9 @@ def _fence(items: list[MissionItem], home: tuple[int, int] | None, lim: Limits) 
     for it in items:
         if it.command not in NAV_COMMANDS:
             continue
-        if it.z > ver:
-            return INVALID_PARAM7, f"item {it.seq}: {it.z:.0f} m up > {ver_name} {ver:g} m"
+        up = relative_alt(it, home_alt_m)
+        if up > ver:
+            return INVALID_PARAM7, f"item {it.seq}: {up:.0f} m up > {ver_name} {ver:g} m"
         if home is not None:
             d = _horizontal_m(home, (it.x, it.y))
             if d > hor:
@@ -191,12 +214,16 @@ def _distances(items: list[MissionItem], home: tuple[int, int], lim: Limits) -> 
 
 
 def validate(
-    items: list[MissionItem], home: tuple[int, int] | None = None, limits: Limits = Limits()
+    items: list[MissionItem],
+    home: tuple[int, int] | None = None,
+    limits: Limits = Limits(),
+    home_alt_m: float = Home().alt_m,
 ) -> tuple[int, str]:
     """(MAV_MISSION_RESULT, reason) for a complete list; ACCEPTED if it can be flown.
 
     ``limits`` add the geofence (its altitude always, its distance with ``home``,
     lat, lon degE7) and, with ``home``, the MIS_DIST checks; the hard limits always hold.
+    ``home_alt_m`` [m AMSL] converts the altitude of items in an AMSL frame.
     """
     if len(items) > MAX_ITEMS:
         return NO_SPACE, f"{len(items)} items, at most {MAX_ITEMS}"
@@ -206,16 +233,17 @@ def validate(
         if it.command not in SUPPORTED:
             return UNSUPPORTED, f"{where}: command {it.command} is not supported"
         if it.command in NAV_COMMANDS:
-            if it.frame not in RELATIVE_FRAMES:
-                return UNSUPPORTED_FRAME, f"{where}: frame {it.frame} (use 3 or 6)"
+            if it.frame not in GLOBAL_FRAMES:
+                return UNSUPPORTED_FRAME, f"{where}: frame {it.frame} (use 0, 3, 5 or 6)"
             if not -900_000_000 <= it.x <= 900_000_000:
                 return INVALID_PARAM5_X, f"{where}: latitude out of range"
             if not -1_800_000_000 <= it.y <= 1_800_000_000:
                 return INVALID_PARAM6_Y, f"{where}: longitude out of range"
-            if not math.isfinite(it.z) or not -1000.0 <= it.z <= 10000.0:
+            up = relative_alt(it, home_alt_m)
+            if not math.isfinite(up) or not -1000.0 <= up <= 10000.0:
                 return INVALID_PARAM7, f"{where}: altitude {it.z} out of range"
-            if it.z < 0.0 and it.command != NAV_LAND:
-                return INVALID_PARAM7, f"{where}: altitude {it.z:g} m is below home"
+            if up < 0.0 and it.command != NAV_LAND:
+                return INVALID_PARAM7, f"{where}: altitude {up:g} m is below home"
             if it.command == NAV_TAKEOFF and seen_position:
                 return INVALID, f"{where}: takeoff must be the first position item"
             seen_position = True
@@ -230,10 +258,41 @@ def validate(
             math.isfinite(it.params[1]) and 0.0 < it.params[1] <= 30.0
         ):
             return INVALID, f"{where}: speed {it.params[1]} m/s out of range (0, 30]"
-    code, reason = _fence(items, home, limits)
+        bad = _check_command_item(it, len(items))
+        if bad is not None:
+            return bad
+    try:
+        flight_order(jumps_of(items))
+    except OrderError as exc:
+        return INVALID, str(exc)
+    code, reason = _fence(items, home, limits, home_alt_m)
     if code == ACCEPTED and home is not None:
         return _distances(items, home, limits)
     return code, reason
+
+
+def _check_command_item(it: MissionItem, n: int) -> tuple[int, str] | None:
+    """The checks of NAV_DELAY, DO_JUMP, DO_SET_ACTUATOR, COMPONENT_ARM_DISARM."""
+    where, (p1, p2, _p3, _p4) = f"item {it.seq}", it.params
+    if it.command == NAV_DELAY and not (math.isfinite(p1) and 0.0 <= p1 <= 3600.0):
+        return INVALID_PARAM1, f"{where}: delay {p1} s (0..3600; no time of day)"
+    if it.command == DO_JUMP:
+        if not (math.isfinite(p1) and p1 == int(p1) and 0 <= p1 < n and p1 != it.seq):
+            return INVALID_PARAM1, f"{where}: jump target {p1} is not another item"
+        if not (math.isfinite(p2) and p2 == int(p2) and 0 <= p2 <= 65535):
+            return INVALID_PARAM2, f"{where}: repeat count {p2} (0..65535)"
+    if it.command == DO_SET_ACTUATOR:
+        codes = (INVALID_PARAM1, INVALID_PARAM2, INVALID_PARAM3, INVALID_PARAM4)
+        for k, (code, v) in enumerate(zip(codes, it.params, strict=True)):
+            if not (math.isnan(v) or -1.0 <= v <= 1.0):
+                return code, f"{where}: actuator {k + 1} value {v} (-1..1 or NaN)"
+        if it.x != 0 or it.y != 0:
+            return INVALID_PARAM5_X, f"{where}: actuators 5-6 only by command"
+        if it.z != 0.0:
+            return INVALID_PARAM7, f"{where}: actuator set {it.z:g} (only 0)"
+    if it.command == COMPONENT_ARM_DISARM and p1 not in (0.0, 1.0):
+        return INVALID_PARAM1, f"{where}: arm {p1} (1 arm, 0 disarm)"
+    return None
 
 
 #: the fields of a stored item with the MAVLink range of each (MISSION_ITEM_INT's types)
@@ -299,10 +358,11 @@ class _Upload:
     items: list[MissionItem] = field(default_factory=list)
     last_request: float = 0.0
     retries: int = 0
+    reply_to: Any = None  # the runner's token for the uploader (set by the link)
 
 
 class MissionServer:
-    """The vehicle side of the mission protocol (mission_type 0 only).
+    """The vehicle side of the mission protocol for one mission type.
 
     Parameters
     ----------
@@ -312,16 +372,26 @@ class MissionServer:
         The current :class:`Limits` (read at each validation: parameters change).
     path : Path, optional
         Mission file: loaded at start, rewritten on every accepted change.
+    home_alt_m : float
+        Home's altitude [m AMSL] (items in an AMSL frame).
+    mission_type : int
+        MAV_MISSION_TYPE served (0 mission, 1 fence, 2 rally); every message it
+        sends carries it, a message for another type is refused.
+    validator : callable, optional
+        The check of a complete list of this type (default :func:`validate`).
     """
 
     def __init__(
         self, home: tuple[int, int] | None = None, limits: Callable[[], Limits] = Limits,
-        path: Path | None = None,
+        path: Path | None = None, home_alt_m: float = Home().alt_m, mission_type: int = 0,
+        validator: Callable[[list[MissionItem]], tuple[int, str]] | None = None,
     ) -> None:  # fmt: skip
+        self.home_alt_m, self.mission_type, self.validator = home_alt_m, mission_type, validator
         self.items: list[MissionItem] = []
         self.current = 0
         self.upload: _Upload | None = None
         self.version = 0  # bumps when a new mission replaces the old one
+        self.version_current = 0  # bumps when a ground station sets the current item
         self.last_result = ""
         self.home, self.limits, self.path = home, limits, path
         self.notes: list[str] = []  # what loading the file found (for STATUSTEXT and the log)
@@ -330,7 +400,10 @@ class MissionServer:
 
     def check(self, items: list[MissionItem] | None = None) -> tuple[int, str]:
         """:func:`validate` with this server's home and current limits (default: the mission)."""
-        return validate(self.items if items is None else items, self.home, self.limits())
+        items = self.items if items is None else items
+        if self.validator is not None:
+            return self.validator(items)
+        return validate(items, self.home, self.limits(), self.home_alt_m)
 
     def _replace(self, items: list[MissionItem], current: int) -> None:
         self.items, self.current = items, current
@@ -346,55 +419,62 @@ class MissionServer:
         value, note = read_json(path)
         if value is None:
             if note is not None:
-                self.notes.append(f"mission file {note}")
+                self.notes.append(f"{self._what} file {note}")
             return
         try:
             items, current = mission_from_json(value)
         except ValueError as exc:
-            self.notes.append(f"mission file {reject(path, str(exc))}")
+            self.notes.append(f"{self._what} file {reject(path, str(exc))}")
             return
         code, reason = self.check(items)
         if code != ACCEPTED:
-            self.notes.append(f"mission file {reject(path, reason)}")
+            self.notes.append(f"{self._what} file {reject(path, reason)}")
             return
         self.items, self.current = items, current
         self.version += 1
-        self.notes.append(f"mission of {len(items)} items restored")
+        self.notes.append(f"{self._what} of {len(items)} items restored")
+
+    @property
+    def _what(self) -> str:
+        return ("mission", "fence", "rally")[self.mission_type]
 
     # each handler returns a list of (message name, kwargs) to send to the peer
     def on_count(self, m: Any, peer: tuple[int, int], now: float) -> list[tuple[str, dict]]:
-        if getattr(m, "mission_type", 0) != 0:
+        mt = self.mission_type
+        if getattr(m, "mission_type", 0) != mt:
             return [_ack(peer, UNSUPPORTED, m.mission_type)]
         if self.upload is not None and self.upload.peer != peer:
-            return [_ack(peer, DENIED)]
+            return [_ack(peer, DENIED, mt)]
         if m.count == 0:
             self.upload = None
             self._replace([], 0)
-            self.last_result = "mission cleared"
-            return [_ack(peer, ACCEPTED)]
+            self.last_result = f"{self._what} cleared"
+            return [_ack(peer, ACCEPTED, mt)]
         if m.count > MAX_ITEMS:
-            return [_ack(peer, NO_SPACE)]
+            return [_ack(peer, NO_SPACE, mt)]
         self.upload = _Upload(peer, int(m.count), last_request=now)
-        return [_request(peer, 0)]
+        return [_request(peer, 0, mt)]
 
     def on_item(self, m: Any, peer: tuple[int, int], now: float) -> list[tuple[str, dict]]:
         up = self.upload
         if up is None or up.peer != peer:
             return []
+        mt = self.mission_type
         if m.seq != len(up.items):
-            return [_request(peer, len(up.items))] if m.seq > len(up.items) else []
+            return [_request(peer, len(up.items), mt)] if m.seq > len(up.items) else []
         up.items.append(MissionItem.from_msg(m))
         up.retries, up.last_request = 0, now
         if len(up.items) < up.count:
-            return [_request(peer, len(up.items))]
+            return [_request(peer, len(up.items), mt)]
         self.upload = None
         code, reason = self.check(up.items)
         if code == ACCEPTED:
             self._replace(
                 list(up.items), next((i for i, it in enumerate(up.items) if it.current), 0)
             )
-        self.last_result = reason if code else f"mission of {len(up.items)} items accepted"
-        return [_ack(peer, code)]
+        what = self._what
+        self.last_result = reason if code else f"{what} of {len(up.items)} items accepted"
+        return [_ack(peer, code, mt)]
 
     def tick(self, now: float) -> list[tuple[str, dict]]:
         """Re-request a missing item, or give up after ``MAX_RETRIES``."""
@@ -403,40 +483,48 @@ class MissionServer:
             return []
         if up.retries >= MAX_RETRIES:
             self.upload = None
-            self.last_result = "mission upload timed out: old mission kept"
-            return [_ack(up.peer, OPERATION_CANCELLED)]
+            self.last_result = f"{self._what} upload timed out: old list kept"
+            return [_ack(up.peer, OPERATION_CANCELLED, self.mission_type)]
         up.retries += 1
         up.last_request = now
-        return [_request(up.peer, len(up.items))]
+        return [_request(up.peer, len(up.items), self.mission_type)]
 
     def on_request_list(self, m: Any, peer: tuple[int, int]) -> list[tuple[str, dict]]:
-        if getattr(m, "mission_type", 0) != 0:
+        if getattr(m, "mission_type", 0) != self.mission_type:
             return [("mission_count", dict(target_system=peer[0], target_component=peer[1],
                                            count=0, mission_type=m.mission_type))]  # fmt: skip
         return [("mission_count", dict(target_system=peer[0], target_component=peer[1],
-                                       count=len(self.items), mission_type=0))]  # fmt: skip
+                                       count=len(self.items),
+                                       mission_type=self.mission_type))]  # fmt: skip
 
     def on_request(self, m: Any, peer: tuple[int, int], as_int: bool) -> list[tuple[str, dict]]:
         if not 0 <= m.seq < len(self.items):
-            return [_ack(peer, INVALID_SEQUENCE)]
+            return [_ack(peer, INVALID_SEQUENCE, self.mission_type)]
         it = self.items[m.seq]
         common = dict(target_system=peer[0], target_component=peer[1], seq=it.seq,
                       frame=it.frame, command=it.command,
                       current=1 if it.seq == self.current else 0, autocontinue=it.autocontinue,
                       param1=it.params[0], param2=it.params[1], param3=it.params[2],
-                      param4=it.params[3], z=it.z, mission_type=0)  # fmt: skip
+                      param4=it.params[3], z=it.z,
+                      mission_type=self.mission_type)  # fmt: skip
         if as_int:
             return [("mission_item_int", dict(common, x=it.x, y=it.y))]
         return [("mission_item", dict(common, x=it.x * 1e-7, y=it.y * 1e-7))]
 
     def on_clear(self, m: Any, peer: tuple[int, int]) -> list[tuple[str, dict]]:
         self._replace([], 0)
-        return [_ack(peer, ACCEPTED)]
+        return [_ack(peer, ACCEPTED, self.mission_type)]
 
     def set_current(self, seq: int) -> bool:
+        """MISSION_SET_CURRENT: a DO_JUMP is followed to its target (not counted), as
+        PX4 resolves a current item that is a jump; False if no such item."""
         if not 0 <= seq < len(self.items):
             return False
-        self.current = seq
+        target = resolve(jumps_of(self.items), seq)
+        if not 0 <= target < len(self.items):
+            return False
+        self.current = target
+        self.version_current += 1
         return True
 
 
@@ -445,6 +533,6 @@ def _ack(peer: tuple[int, int], code: int, mission_type: int = 0) -> tuple[str, 
                                 mission_type=mission_type))  # fmt: skip
 
 
-def _request(peer: tuple[int, int], seq: int) -> tuple[str, dict]:
+def _request(peer: tuple[int, int], seq: int, mission_type: int = 0) -> tuple[str, dict]:
     return ("mission_request_int", dict(target_system=peer[0], target_component=peer[1],
-                                        seq=seq, mission_type=0))  # fmt: skip
+                                        seq=seq, mission_type=mission_type))  # fmt: skip

@@ -69,9 +69,11 @@ from typing import Any, Protocol
 import numpy as np
 
 from autopilot.control.rotation import quat_to_euler
+from autopilot.flight.fence import FENCE_TYPE, RALLY_TYPE, validate_fence, validate_rally
 from autopilot.flight.manager import MAX_SPEED_M_S
 from autopilot.flight.mission import REQUEST_RETRY_S, Limits, MissionServer
 from autopilot.flight.modes import PX4_MODES, REQUEST_OF_PX4, Mode, Request
+from autopilot.link.actuators import ActuatorOutputs
 from autopilot.parameters import ParameterStore
 from autopilot.supervisor import Event, Law
 from mavcontract import __version__
@@ -125,6 +127,7 @@ DEFAULT_INTERVALS = {
     M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 1 / 10,
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     M.MAVLINK_MSG_ID_BATTERY_STATUS: 2.0,
+    M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 1.0,  # rotors and DO_SET_ACTUATOR outputs
 }
 #: POSITION_TARGET_LOCAL_NED type_mask: no "ignore" bit and FORCE_SET clear, i.e. position,
 #: velocity, acceleration (not force), yaw and yaw rate are all valid
@@ -168,6 +171,7 @@ class Snapshot:
     energy_j: float = 0.0  # rotor energy since arming [J]
     prearm_ok: bool = False
     battery: BatteryReading | None = None
+    rotors: tuple[float, ...] = ()  # rotor commands this step, thrust / rotor maximum
 
 
 class Vehicle(Protocol):
@@ -230,19 +234,27 @@ class GcsLink:
         self._next_heartbeat = -math.inf  # wall time [s]
         home_e7 = (int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)))
         self.missions = MissionServer(home_e7, lambda: Limits.from_params(params.get),
-                                      mission_path)  # fmt: skip
+                                      mission_path, home.alt_m)  # fmt: skip
+        state = mission_path.parent if mission_path is not None else None
+        #: fence and rally lists, stored apart from the mission as PX4 does
+        self.fences = MissionServer(path=state / "fence.json" if state else None,
+                                    mission_type=FENCE_TYPE, validator=validate_fence)  # fmt: skip
+        self.rally = MissionServer(path=state / "rally.json" if state else None,
+                                   mission_type=RALLY_TYPE, validator=validate_rally)  # fmt: skip
+        self.servers = (self.missions, self.fences, self.rally)  # by MAV_MISSION_TYPE
+        self.actuators = ActuatorOutputs()
         #: why arming is refused now (None: it is not); set by the autopilot
         self.arm_check: Callable[[], str | None] = lambda: None
         #: SETUP_SIGNING handler (the runner's: signing lives with the links); what it did
         self.setup_signing: Callable[[Any, Any], str] | None = None
         self.gcs_heartbeat_t: float | None = None  # sim time of the last GCS HEARTBEAT
         self.gcs_heartbeat_wall = 0.0  # and its wall time [s]
-        self._mission_peer: Any = None  # where the upload in progress came from
         self._param_streams: dict[Any, _ParamStream] = {}
         self._next_param_wall = -math.inf
         self._mission_lists: dict[Any, tuple[float, Any]] = {}  # peer -> (last answer, pending)
         self._statustext_id = 0  # of the last chunked STATUSTEXT
-        self.mission_complete = False
+        self.mission_complete = False  # the mission was flown to its end (MISSION_STATE_COMPLETE)
+        self.mission_started = False  # it has flown since it was uploaded or restarted
         self.rejected = 0  # messages that could not be handled
         self.errors: dict[str, int] = {}  # their exception types, counted
 
@@ -271,10 +283,12 @@ class GcsLink:
             beat = _ENC.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
                                          self.custom_mode(snap), status)  # fmt: skip
             out.append((GCS, beat))
-        if self._mission_peer is not None:
-            self._reply(out, self._mission_peer, self.missions.tick(wall))
-            if self.missions.upload is None:
-                self._mission_done(out)
+        for ms in self.servers:
+            up = ms.upload
+            if up is not None:
+                self._reply(out, up.reply_to, ms.tick(wall))
+                if ms.upload is None:
+                    self._mission_done(out, ms, up.reply_to)
         if self._param_streams and wall >= self._next_param_wall:
             self._param_burst(out, wall)
         if self._mission_lists:
@@ -290,9 +304,9 @@ class GcsLink:
         wake = self._next_heartbeat
         if self._param_streams:
             wake = min(wake, self._next_param_wall)
-        up = self.missions.upload
-        if self._mission_peer is not None and up is not None:
-            wake = min(wake, up.last_request + REQUEST_RETRY_S)
+        for ms in self.servers:
+            if ms.upload is not None:
+                wake = min(wake, ms.upload.last_request + REQUEST_RETRY_S)
         for last, pending in self._mission_lists.values():
             if pending is not None:
                 wake = min(wake, last + MISSION_LIST_MIN_S)
@@ -341,6 +355,8 @@ class GcsLink:
             return [self._home_position()]
         if msg_id == M.MAVLINK_MSG_ID_MISSION_CURRENT:
             return [self._mission_current(s)]
+        if msg_id == M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
+            return [self.actuators.status(mav, s.t, s.rotors)]
         if msg_id == M.MAVLINK_MSG_ID_ESTIMATOR_STATUS:
             r = s.innovation
             flags = M.ESTIMATOR_ATTITUDE | M.ESTIMATOR_VELOCITY_HORIZ | M.ESTIMATOR_POS_HORIZ_ABS
@@ -403,6 +419,9 @@ class GcsLink:
                                      0, volts_mv, centi_a, pct, 0, 0, 0, 0, 0, 0)  # fmt: skip
 
     def _mission_current(self, s: Snapshot | None) -> Any:
+        """MISSION_CURRENT as PX4 sends it: the item flown to (after the end, the last),
+        and the state: NOT_STARTED until the mission flies, ACTIVE in MISSION mode,
+        PAUSED in any other mode before its end, COMPLETE once flown to its end."""
         ms = self.missions
         if not ms.items:
             state = M.MISSION_STATE_NO_MISSION
@@ -410,6 +429,8 @@ class GcsLink:
             state = M.MISSION_STATE_COMPLETE
         elif s is not None and s.mode is Mode.MISSION:
             state = M.MISSION_STATE_ACTIVE
+        elif self.mission_started:
+            state = M.MISSION_STATE_PAUSED
         else:
             state = M.MISSION_STATE_NOT_STARTED
         return _ENC.mission_current_encode(ms.current, len(ms.items), state, 0)
@@ -501,17 +522,22 @@ class GcsLink:
 
     def _mission(self, m: Any, kind: str, peer: Any, wall: float, out: Out) -> None:
         sender = (m.get_srcSystem(), m.get_srcComponent())
-        ms = self.missions
+        mission_type = getattr(m, "mission_type", 0)
+        if kind == "MISSION_CLEAR_ALL" and mission_type == M.MAV_MISSION_TYPE_ALL:
+            for server in self.servers[1:]:
+                server.on_clear(m, sender)
+            mission_type = 0  # the ACK: the mission's, after the others are cleared
+        ms = self.servers[mission_type] if 0 <= mission_type < 3 else self.missions
         if kind == "MISSION_COUNT":
             self._reply(out, peer, ms.on_count(m, sender, wall))
             if ms.upload is not None and ms.upload.peer == sender:  # ours, not one refused
-                self._mission_peer = peer
+                ms.upload.reply_to = peer
             if ms.upload is None:
-                self._mission_done(out, peer)
+                self._mission_done(out, ms, peer)
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             self._reply(out, peer, ms.on_item(m, sender, wall))
             if ms.upload is None:
-                self._mission_done(out, peer)
+                self._mission_done(out, ms, peer)
         elif kind == "MISSION_REQUEST_LIST":
             last, _pending = self._mission_lists.get(peer, (-math.inf, None))
             if wall - last >= MISSION_LIST_MIN_S:
@@ -540,19 +566,19 @@ class GcsLink:
             self._reply(out, peer, self.missions.on_request_list(m, sender))
 
     def item_reached(self, seq: int) -> Out:
-        """MISSION_ITEM_REACHED, and the next item becomes current."""
-        if seq + 1 < len(self.missions.items):
-            self.missions.current = seq + 1
-        nav = [it.seq for it in self.missions.items if it.command != 178]
-        if nav and seq >= nav[-1]:
-            self.mission_complete = True
+        """MISSION_ITEM_REACHED (the autopilot sets the current item and the end)."""
         return [(GCS, _ENC.mission_item_reached_encode(seq))]
 
-    def _mission_done(self, out: Out, peer: Any = None) -> None:
-        if (self._mission_peer is not None or peer is not None) and self.missions.last_result:
-            out += self.say(self.missions.last_result)
-            self.missions.last_result = ""
-        self._mission_peer = None
+    def current_changed(self, seq: int) -> Out:
+        """The item flown to is now ``seq``: MISSION_CURRENT at once, as PX4 sends it."""
+        if 0 <= seq < len(self.missions.items):
+            self.missions.current = seq
+        return [(GCS, self._mission_current(self.vehicle.snapshot()))]
+
+    def _mission_done(self, out: Out, ms: MissionServer, peer: Any = None) -> None:
+        if peer is not None and ms.last_result:
+            out += self.say(ms.last_result)
+            ms.last_result = ""
 
     # parameters
     def _param_value(self, name: str) -> Any:
@@ -605,7 +631,7 @@ class GcsLink:
 
     # commands
     def _command(self, m: Any, peer: Any, out: Out) -> None:
-        cmd = m.command
+        cmd, kind = m.command, m.get_type()
         result = M.MAV_RESULT_UNSUPPORTED
         then: list[Any] = []  # sent after the COMMAND_ACK, as clients expect
         texts: list[tuple[str, int]] = []
@@ -635,6 +661,9 @@ class GcsLink:
                 result, texts = self.vehicle.change_mode(req)
         elif cmd == M.MAV_CMD_DO_CHANGE_SPEED:
             result, texts = self._change_speed(p[1])
+        elif cmd == M.MAV_CMD_DO_SET_ACTUATOR:
+            xyz = (m.param5, m.param6, m.param7) if kind == "COMMAND_LONG" else (m.x, m.y, m.z)
+            result, texts = self.actuators.command((*p, *map(float, xyz)))
         elif cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
             force = p[1] == 21196.0  # NaN (MAVSDK's "unset") is not a force
             snap = self.vehicle.snapshot()

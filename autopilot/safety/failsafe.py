@@ -37,6 +37,8 @@ class Inputs:
     distance_m: float  # horizontal, from home
     altitude_m: float  # above home
     battery: float | None  # charge fraction; None if unknown
+    #: how far [m] outside the uploaded fence areas (> 0 a breach; -inf: no area)
+    fence_out_m: float = -math.inf
 
 
 @dataclass(frozen=True)
@@ -59,8 +61,10 @@ def _battery_below(level: Callable[[Preset], float]) -> Callable[[Inputs, Preset
 
 def _fence(i: Inputs, p: Preset) -> bool:
     s = p.safety
-    return (s.fence_hor_m > 0 and i.distance_m > s.fence_hor_m) or (
-        s.fence_ver_m > 0 and i.altitude_m > s.fence_ver_m
+    return (
+        (s.fence_hor_m > 0 and i.distance_m > s.fence_hor_m)
+        or (s.fence_ver_m > 0 and i.altitude_m > s.fence_ver_m)
+        or i.fence_out_m > 0.0
     )
 
 
@@ -74,7 +78,14 @@ def _fence_cleared(i: Inputs, p: Preset) -> bool:
     return not (
         (s.fence_hor_m > 0 and i.distance_m > s.fence_hor_m - m)
         or (s.fence_ver_m > 0 and i.altitude_m > s.fence_ver_m - m)
+        or i.fence_out_m > -m
     )
+
+
+def _fence_text(i: Inputs, p: Preset) -> str:
+    if i.fence_out_m > 0.0:
+        return f"geofence ({i.fence_out_m:.0f} m out of the area)"
+    return f"geofence ({i.distance_m:.0f} m, up {i.altitude_m:.0f} m)"
 
 
 def _pct(i: Inputs) -> str:
@@ -100,8 +111,7 @@ RULES: tuple[Rule, ...] = (
          lambda p: p.safety.ekf_fail_s, lambda p: p.safety.ekf_action,
          lambda i, p: f"estimator failure (ratio {i.worst_ratio:.1f})", "estimator recovered"),
     Rule("geofence", _fence, _none, lambda p: p.safety.fence_action,
-         lambda i, p: f"geofence ({i.distance_m:.0f} m, up {i.altitude_m:.0f} m)", "in geofence",
-         _fence_cleared),
+         _fence_text, "in geofence", _fence_cleared),
     Rule("battery_low", _battery_below(lambda p: p.safety.bat_low), _none,
          lambda p: Action.WARN, lambda i, p: f"battery low {_pct(i)}", ""),
     Rule("battery_critical", _battery_below(lambda p: p.safety.bat_crit), _none,

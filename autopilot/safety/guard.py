@@ -11,6 +11,7 @@ prints it and logs it as an event.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -66,6 +67,8 @@ class SafetyGuard:
         self._prearm: str | None = "not checked yet"
         self._mission_key: tuple[int, int] = (-1, -1)
         self._mission_problem: str | None = None
+        #: how far [m] a NED point is outside the uploaded fence areas (None: no area)
+        self.fence: Callable[[Any], float] | None = None
 
     # -- pre-arm ---------------------------------------------------------------
     def mission_problem(self, missions: Any) -> str | None:
@@ -138,6 +141,7 @@ class SafetyGuard:
                sensors_silent_s: float, battery: float | None) -> Inputs:  # fmt: skip
         """The failsafe inputs at sim time ``t`` from the autopilot's estimate."""
         x = ap.estimate.x if ap.estimate is not None else (0.0, 0.0, 0.0)
+        out_m = self.fence(x) if self.fence is not None else -math.inf
         return Inputs(t=t, gcs_silent_s=gcs_silent_s, sensors_silent_s=sensors_silent_s,
                       worst_ratio=worst_ratio(ap), distance_m=math.hypot(x[0], x[1]),
-                      altitude_m=-float(x[2]), battery=battery)  # fmt: skip
+                      altitude_m=-float(x[2]), battery=battery, fence_out_m=out_m)  # fmt: skip

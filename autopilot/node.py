@@ -458,11 +458,11 @@ class AutopilotNode:
             rep, ap.report = ap.report, None
             for seq in rep.reached:
                 out += self._item_done(seq) + gcs.item_reached(seq)
-            if rep.current is not None:
-                out += gcs.current_changed(rep.current)
             if rep.finished or rep.current is not None:
                 gcs.mission_complete = ap.manager.mission_finished  # type: ignore[union-attr]
                 gcs.mission_started = ap.manager.mission_started  # type: ignore[union-attr]
+                self._snap = None  # the item's action (a disarm) shows in what is sent now
+                out += gcs.current_changed(ap.manager.current_seq)  # type: ignore[union-attr]
             for note in rep.notes:
                 out += gcs.say(note)
                 self.echo(note)

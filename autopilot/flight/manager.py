@@ -149,6 +149,14 @@ class FlightManager:
         return None
 
     @property
+    def current_seq(self) -> int:
+        """The mission item now current: the next to reach (the last, once all are done)."""
+        order = self._order or []
+        if not order:
+            return self.start_seq
+        return order[min(self._k, len(order) - 1)].seq
+
+    @property
     def idle(self) -> bool:
         """Motors idle: on the ground running the items after a mission's NAV_LAND."""
         return self._ground and self.mode is Mode.MISSION
@@ -442,7 +450,10 @@ class FlightManager:
         """On the ground after a mission's NAV_LAND: the items after it, by time; then
         landed (the caller disarms)."""
         self._check_targets(t - self._t0, state, rep)
-        if not self._targets and self.mode is Mode.MISSION:
+        if self._targets:
+            return
+        if rep.reached:  # the last item: the caller carries it out (it may disarm) first
             self._finish(rep)
-            self.mode, self._ground = Mode.STANDBY, False
-            rep.mode_changed, rep.landed = Mode.STANDBY, True
+            return
+        self.mode, self._ground = Mode.STANDBY, False
+        rep.mode_changed, rep.landed = Mode.STANDBY, True

@@ -419,7 +419,8 @@ def plan_mission(
     max_jerk_m_s3: float = math.inf,
 ) -> MissionPlan:
     """Waypoints (NED) from the current position on; ``speeds[i]`` [m/s] for leg
-    i -> i+1; ``holds_s[i]`` [s] to stop at point i (0: fly through). The plan
+    i -> i+1; ``holds_s[i]`` [s] to stop at point i (0: fly through; at the start
+    only from rest, at the end the plan lasts that much longer). The plan
     starts with ``start_velocity`` / ``start_accel`` (default at rest) and ends at
     rest; legs that ask more than ``max_accel_m_s2`` or ``max_jerk_m_s3`` are
     slowed, each by its own factor (see :meth:`MissionPlan.slowed`).
@@ -468,9 +469,10 @@ def plan_mission(
     # insert the holds as constant segments
     seg_c, seg_t = [], [0.0]
     times = np.zeros(len(pts))
+    at_rest = not (np.any(v0) or np.any(a0))  # a hold at the start only from rest
     for k in range(len(T)):
         times[k] = seg_t[-1]  # point k reached: its hold begins
-        if k > 0 and holds[k] > 0.0:
+        if holds[k] > 0.0 and (k > 0 or at_rest):
             hold = np.zeros((6, 3))
             hold[0] = pts[k]
             seg_c.append(hold)
@@ -478,6 +480,11 @@ def plan_mission(
         seg_c.append(coeffs[k])
         seg_t.append(seg_t[-1] + float(T[k]))
     times[-1] = seg_t[-1]
+    if holds[-1] > 0.0:  # the last point's hold (a NAV_DELAY there, a waypoint's hold time)
+        hold = np.zeros((6, 3))
+        hold[0] = pts[-1]
+        seg_c.append(hold)
+        seg_t.append(seg_t[-1] + float(holds[-1]))
     total = seg_t[-1]
     if not math.isfinite(total):
         raise PlanError("the plan's duration is not finite")

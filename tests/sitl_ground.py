@@ -1,0 +1,102 @@
+"""A pymavlink ground station for SITL tests whose waits are bounded in autopilot time.
+
+As PX4's MAVSDK tester does, a wait is given in simulated seconds: the clock
+is the autopilot's own ``time_boot_ms`` (ATTITUDE, GLOBAL_POSITION_INT and
+the other timed streams), so a test holds at any lockstep speed. A wall-time
+cap (``WALL_CAP_S`` per simulated second, generous) only stops a test whose
+SITL has died or stalled.
+
+Everything heard is kept in order with the sim time it arrived at
+(:attr:`Ground.log`), so a test asserts on the flight after it is flown.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+from pymavlink import mavutil
+
+M = mavutil.mavlink
+#: wall seconds allowed per simulated second waited (a stalled SITL fails, a slow one does not)
+WALL_CAP_S = 6.0
+WALL_FLOOR_S = 30.0
+
+
+class Ground:
+    """A pymavlink ground station bound on a free port; sends GCS heartbeats."""
+
+    def __init__(self) -> None:
+        self.conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255,
+                                               source_component=190)  # fmt: skip
+        self.port = self.conn.port.getsockname()[1]
+        self.t_s = 0.0  # the autopilot's time [s] (time_boot_ms of its timed streams)
+        self.log: list[tuple[float, Any]] = []  # (sim time, message), everything heard
+        self.texts: list[str] = []
+        self.hb: Any = None
+        self._next_hb = 0.0
+
+    def close(self) -> None:
+        self.conn.close()
+
+    def pump(self, timeout: float = 0.1) -> Any:
+        now = time.monotonic()
+        if now >= self._next_hb:
+            self.conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            self._next_hb = now + 0.25
+        m = self.conn.recv_match(blocking=True, timeout=timeout)
+        if m is None:
+            return None
+        ms = getattr(m, "time_boot_ms", None)
+        if ms is not None and m.get_srcComponent() == 1:
+            self.t_s = max(self.t_s, ms / 1000.0)
+        self.log.append((self.t_s, m))
+        kind = m.get_type()
+        if kind == "STATUSTEXT":
+            self.texts.append(m.text)
+        elif kind == "HEARTBEAT" and m.get_srcComponent() == 1:
+            self.hb = m
+        return m
+
+    def until(self, cond: Callable[[], bool], sim_s: float, what: str) -> None:
+        """Pump until ``cond()``; fail after ``sim_s`` of autopilot time."""
+        t0, wall_end = self.t_s, time.monotonic() + max(WALL_FLOOR_S, WALL_CAP_S * sim_s)
+        while not cond():
+            if self.t_s - t0 > sim_s or time.monotonic() > wall_end:
+                raise AssertionError(
+                    f"no {what} within {sim_s:g} s of autopilot time "
+                    f"(t={self.t_s:.1f} s); texts: {self.texts[-8:]}"
+                )
+            self.pump()
+
+    @property
+    def armed(self) -> bool:
+        return self.hb is not None and bool(self.hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def sub_mode(self) -> int:
+        """PX4 AUTO sub mode of the last HEARTBEAT (3 loiter, 4 mission, 5 RTL, 6 land)."""
+        return -1 if self.hb is None else (self.hb.custom_mode >> 24) & 0xFF
+
+    def command(self, cmd: int, *p: float) -> int:
+        """COMMAND_LONG; its COMMAND_ACK result."""
+        self.conn.mav.command_long_send(1, 1, cmd, 0, *(list(p) + [0.0] * (7 - len(p))))
+        n = len(self.log)
+        self.until(lambda: any(m.get_type() == "COMMAND_ACK" and m.command == cmd
+                               for _, m in self.log[n:]), 5.0, f"COMMAND_ACK {cmd}")  # fmt: skip
+        ack = next(m for _, m in self.log[n:] if m.get_type() == "COMMAND_ACK" and m.command == cmd)
+        return int(ack.result)
+
+    def of(self, kind: str, since: int = 0) -> list[tuple[float, Any]]:
+        """The (sim time, message) of every ``kind`` heard from log index ``since`` on."""
+        return [(t, m) for t, m in self.log[since:] if m.get_type() == kind]
+
+    def ready(self, sim_s: float = 60.0) -> None:
+        """Wait for the pre-arm bit in SYS_STATUS (estimator aligned, checks pass)."""
+
+        def ok() -> bool:
+            st = self.conn.messages.get("SYS_STATUS")
+            return st is not None and bool(st.onboard_control_sensors_health
+                                           & M.MAV_SYS_STATUS_PREARM_CHECK)  # fmt: skip
+
+        self.until(ok, sim_s, "pre-arm checks passing")

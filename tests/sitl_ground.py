@@ -59,11 +59,15 @@ class Ground:
             self.hb = m
         return m
 
-    def until(self, cond: Callable[[], bool], sim_s: float, what: str) -> None:
-        """Pump until ``cond()``; fail after ``sim_s`` of autopilot time."""
-        t0, wall_end = self.t_s, time.monotonic() + max(WALL_FLOOR_S, WALL_CAP_S * sim_s)
+    def until(self, cond: Callable[[], bool], sim_s: float, what: str,
+              wall_min_s: float = 0.0) -> None:  # fmt: skip
+        """Pump until ``cond()``; fail after ``sim_s`` of autopilot time (and at least
+        ``wall_min_s`` of wall time: a HEARTBEAT comes once a wall second at any speed)."""
+        start = time.monotonic()
+        t0, wall_end = self.t_s, start + max(WALL_FLOOR_S, WALL_CAP_S * sim_s)
         while not cond():
-            if self.t_s - t0 > sim_s or time.monotonic() > wall_end:
+            patient = time.monotonic() - start < wall_min_s
+            if (self.t_s - t0 > sim_s and not patient) or time.monotonic() > wall_end:
                 raise AssertionError(
                     f"no {what} within {sim_s:g} s of autopilot time "
                     f"(t={self.t_s:.1f} s); texts: {self.texts[-8:]}"

@@ -86,7 +86,7 @@ def flight() -> Iterator[Flight]:
         assert g.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
         assert g.command(M.MAV_CMD_MISSION_START, 0, 0) == M.MAV_RESULT_ACCEPTED
         g.until(lambda: any(seq == 8 for _, seq in f.reached()), 180.0, "item 8 reached")
-        g.until(lambda: not g.armed, 60.0, "disarm")  # HEARTBEAT: 1 Hz of wall time
+        g.until(lambda: not g.armed, 10.0, "disarm", wall_min_s=3.0)  # HEARTBEAT: 1 Hz wall
         g.pump(0.5)
         yield f
     g.close()

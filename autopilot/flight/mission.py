@@ -305,11 +305,12 @@ ITEM_KEYS = {*INT_FIELDS, "params", "z"}
 def mission_to_json(items: list[MissionItem], current: int) -> dict[str, Any]:
     """The mission as stored: ``{"current": seq, "items": [...]}``; a parameter that is
     not finite (NaN: "unchanged", as PX4 reads a yaw; no item has a use for an infinity)
-    is stored as null, read back as NaN."""
+    is stored as null, read back as NaN (z too: MAVSDK's RTL item carries a NaN z)."""
     rows = [{"seq": it.seq, "frame": it.frame, "command": it.command, "current": it.current,
              "autocontinue": it.autocontinue,
              "params": [p if math.isfinite(p) else None for p in it.params],
-             "x": it.x, "y": it.y, "z": it.z} for it in items]  # fmt: skip
+             "x": it.x, "y": it.y,
+             "z": it.z if math.isfinite(it.z) else None} for it in items]  # fmt: skip
     return {"current": current, "items": rows}
 
 
@@ -344,7 +345,8 @@ def mission_from_json(value: Any) -> tuple[list[MissionItem], int]:
             raise ValueError(f"{where}: seq {row['seq']} (items out of sequence)")
         items.append(MissionItem(i, row["frame"], row["command"], row["current"],
                                  row["autocontinue"], p, row["x"], row["y"],  # type: ignore[arg-type]
-                                 _number(row["z"], f"{where}: z")))  # fmt: skip
+                                 math.nan if row["z"] is None
+                                 else _number(row["z"], f"{where}: z")))  # fmt: skip
     current = value["current"]
     if type(current) is not int or not 0 <= current < max(1, len(items)):
         raise ValueError(f'"current" is not an item seq 0..{max(0, len(items) - 1)}')

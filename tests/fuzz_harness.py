@@ -36,7 +36,7 @@ INBOUND = [
     "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT",
     "MISSION_ACK", "SET_MODE", "TIMESYNC", "PING", "HEARTBEAT",
 ]  # fmt: skip
-SUPPORTED_COMMANDS = {16, 19, 20, 21, 22, 178}
+SUPPORTED_COMMANDS = {16, 19, 20, 21, 22, 93, 177, 178, 187, 400}  # issue 17 added 4
 NAV_COMMANDS = {16, 19, 21, 22}
 
 
@@ -132,14 +132,15 @@ def accepted_mission_is_valid(items: list[Any]) -> str | None:
     """None if every item of a mission the link accepted can be flown, else what is wrong.
 
     Written apart from ``autopilot.flight.mission.validate`` so the check does not
-    just repeat it: supported commands, relative frames for navigation, finite
-    coordinates on the globe, finite altitudes and hold times, speeds in (0, 30].
+    just repeat it: supported commands, global frames for navigation, finite
+    coordinates on the globe, finite altitudes, hold and delay times, speeds in
+    (0, 30], jumps onto another item with a whole repeat count.
     """
     for it in items:
         if it.command not in SUPPORTED_COMMANDS:
             return f"item {it.seq}: command {it.command}"
         if it.command in NAV_COMMANDS:
-            if it.frame not in (3, 6):
+            if it.frame not in (0, 3, 5, 6):
                 return f"item {it.seq}: frame {it.frame}"
             if abs(it.x) > 90e7 or abs(it.y) > 180e7:
                 return f"item {it.seq}: position {it.x}, {it.y} off the globe"
@@ -149,4 +150,12 @@ def accepted_mission_is_valid(items: list[Any]) -> str | None:
             return f"item {it.seq}: hold time {it.params[0]}"
         if it.command == 178 and not (math.isfinite(it.params[1]) and 0 < it.params[1] <= 30):
             return f"item {it.seq}: speed {it.params[1]}"
+        if it.command == 93 and not (math.isfinite(it.params[0]) and it.params[0] >= 0):
+            return f"item {it.seq}: delay {it.params[0]}"
+        target, repeat = it.params[0], it.params[1]
+        if it.command == 177 and not (
+            math.isfinite(target) and target == int(target) and 0 <= target < len(items)
+            and target != it.seq and math.isfinite(repeat) and repeat == int(repeat) >= 0
+        ):  # fmt: skip
+            return f"item {it.seq}: jump to {target} x{repeat}"
     return None

@@ -24,12 +24,18 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   SYS_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION,
   ESTIMATOR_STATUS, BATTERY_STATUS; each rate settable with SET_MESSAGE_INTERVAL.
 - Missions: the full upload/download/clear/set-current protocol with
-  re-requests and timeouts (``autopilot.flight.mission``), MISSION_CURRENT at
-  1 Hz; the mission persists in the state directory if one is given.
+  re-requests and timeouts (``autopilot.flight.mission``), for the mission,
+  fence and rally lists (one server each, by mission_type; MISSION_CLEAR_ALL
+  of type ALL clears the three); MISSION_CURRENT at 1 Hz and at every change
+  of the current item, with PX4's mission_state (the autopilot sets the
+  current item, the start and the end: :meth:`current_changed`); the lists
+  persist in the state directory if one is given.
   MISSION_REQUEST_LIST gets at most one MISSION_COUNT per peer every
   ``MISSION_LIST_MIN_S``; one asked for sooner is answered when that is over.
 - Commands that ask the autopilot for something (ARM_DISARM, NAV_TAKEOFF /
-  LAND / RETURN_TO_LAUNCH, MISSION_START, DO_SET_MODE, DO_CHANGE_SPEED) are
+  LAND / RETURN_TO_LAUNCH, MISSION_START, DO_SET_MODE, DO_CHANGE_SPEED,
+  DO_SET_ACTUATOR: :mod:`autopilot.link.actuators`, reported in
+  ACTUATOR_OUTPUT_STATUS at 1 Hz) are
   carried out when they arrive (:class:`Vehicle`); the COMMAND_ACK says what
   happened: ACCEPTED, DENIED (not possible now: not armed, no mission, a
   pre-arm check) or TEMPORARILY_REJECTED (a failsafe holds a safer mode), with

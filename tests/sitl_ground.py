@@ -12,6 +12,8 @@ Everything heard is kept in order with the sim time it arrived at
 
 from __future__ import annotations
 
+import bisect
+import socket
 import time
 from collections.abc import Callable
 from typing import Any
@@ -30,9 +32,13 @@ class Ground:
     def __init__(self) -> None:
         self.conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255,
                                                source_component=190)  # fmt: skip
+        # room for a few seconds of telemetry at a high speed-up: a test busy checking
+        # must not lose a COMMAND_ACK to a full socket buffer
+        self.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
         self.port = self.conn.port.getsockname()[1]
         self.t_s = 0.0  # the autopilot's time [s] (time_boot_ms of its timed streams)
         self.log: list[tuple[float, Any]] = []  # (sim time, message), everything heard
+        self._kinds: dict[str, list[tuple[int, float, Any]]] = {}  # by type: (log index, t, m)
         self.texts: list[str] = []
         self.hb: Any = None
         self._next_hb = 0.0
@@ -51,8 +57,9 @@ class Ground:
         ms = getattr(m, "time_boot_ms", None)
         if ms is not None and m.get_srcComponent() == 1:
             self.t_s = max(self.t_s, ms / 1000.0)
-        self.log.append((self.t_s, m))
         kind = m.get_type()
+        self._kinds.setdefault(kind, []).append((len(self.log), self.t_s, m))
+        self.log.append((self.t_s, m))
         if kind == "STATUSTEXT":
             self.texts.append(m.text)
         elif kind == "HEARTBEAT" and m.get_srcComponent() == 1:
@@ -84,16 +91,20 @@ class Ground:
 
     def command(self, cmd: int, *p: float) -> int:
         """COMMAND_LONG; its COMMAND_ACK result."""
-        self.conn.mav.command_long_send(1, 1, cmd, 0, *(list(p) + [0.0] * (7 - len(p))))
         n = len(self.log)
-        self.until(lambda: any(m.get_type() == "COMMAND_ACK" and m.command == cmd
-                               for _, m in self.log[n:]), 5.0, f"COMMAND_ACK {cmd}")  # fmt: skip
-        ack = next(m for _, m in self.log[n:] if m.get_type() == "COMMAND_ACK" and m.command == cmd)
-        return int(ack.result)
+        self.conn.mav.command_long_send(1, 1, cmd, 0, *(list(p) + [0.0] * (7 - len(p))))
+
+        def acks() -> list[Any]:
+            return [m for _, m in self.of("COMMAND_ACK", n) if m.command == cmd]
+
+        self.until(lambda: bool(acks()), 5.0, f"COMMAND_ACK {cmd}")
+        return int(acks()[0].result)
 
     def of(self, kind: str, since: int = 0) -> list[tuple[float, Any]]:
         """The (sim time, message) of every ``kind`` heard from log index ``since`` on."""
-        return [(t, m) for t, m in self.log[since:] if m.get_type() == kind]
+        rows = self._kinds.get(kind, [])
+        first = bisect.bisect_left(rows, since, key=lambda r: r[0])
+        return [(t, m) for _, t, m in rows[first:]]
 
     def ready(self, sim_s: float = 60.0) -> None:
         """Wait for the pre-arm bit in SYS_STATUS (estimator aligned, checks pass)."""

@@ -1,6 +1,6 @@
 """Mission completion, fences and rally points with MAVSDK, against one SITL.
 
-The SITL (``--speed max``, lockstep, a state directory) sends to two ground
+The SITL (``--speed 8``, lockstep, a state directory) sends to two ground
 links: MAVSDK's (Mission, Geofence, MissionRaw, Action, Telemetry) and a
 pymavlink ground station that keeps everything heard with the autopilot's
 time, which bounds every wait (PX4's tester style). In order:
@@ -84,7 +84,7 @@ class Rig:
         """Arm when the pre-arm checks pass."""
         self.g.ready()
         self.action.arm()  # ACCEPTED (raises otherwise); the mission starts at once: at
-        # --speed max the 1 Hz HEARTBEAT comes after COM_DISARM_PRFLT of sim time
+        # a high speed-up the 1 Hz HEARTBEAT may come after COM_DISARM_PRFLT of sim time
 
     def landed_disarmed(self, sim_s: float = 120.0) -> None:
         self.g.until(lambda: not self.g.armed, sim_s, "landing and disarm", wall_min_s=3.0)
@@ -96,7 +96,7 @@ def rig(tmp_path_factory: pytest.TempPathFactory, free_udp_port) -> Iterator[Rig
     sdk_port = free_udp_port()
     state = tmp_path_factory.mktemp("state")
     links = [f"udpout:127.0.0.1:{sdk_port}", f"udpout:127.0.0.1:{g.port}"]
-    cfg = SitlConfig(fly="none", speed="max", state_dir=state, gcs=links)
+    cfg = SitlConfig(fly="none", speed="8", state_dir=state, gcs=links)
     with Sitl(cfg) as sitl:
         sdk = mavsdk.Mavsdk(
             mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)

@@ -1,6 +1,6 @@
 """DO_JUMP, NAV_DELAY, DO_SET_ACTUATOR, COMPONENT_ARM_DISARM and an AMSL frame, flown.
 
-One SITL (``--speed max``, lockstep), one pymavlink ground station, one flight
+One SITL (``--speed 8``, lockstep), one pymavlink ground station, one flight
 of a small mission that has them all (every wait bounded in autopilot time):
 
 ====  ======================  =============================================
@@ -76,7 +76,7 @@ class Flight:
 @pytest.fixture(scope="module")
 def flight() -> Iterator[Flight]:
     g = Ground()
-    cfg = SitlConfig(fly="none", speed="max", gcs=[f"udpout:127.0.0.1:{g.port}"])
+    cfg = SitlConfig(fly="none", speed="8", gcs=[f"udpout:127.0.0.1:{g.port}"])
     with Sitl(cfg) as sitl:
         g.until(lambda: g.hb is not None, 30.0, "HEARTBEAT")
         g.conn.target_system, g.conn.target_component = 1, 1

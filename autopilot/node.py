@@ -399,7 +399,9 @@ class AutopilotNode:
         if gcs.missions.version != self._mission_version and ap.manager is not None:
             self._mission_version = gcs.missions.version
             ap.manager.mission = mission_steps(gcs.missions.items, self.home)
+            ap.manager.set_start(gcs.missions.current)  # the item uploaded as current
             gcs.mission_complete = gcs.mission_started = False
+            gcs.last_reached = -1
         lists = (gcs.fences.version, gcs.rally.version, gcs.missions.version_current)
         if lists != self._lists_version and ap.manager is not None:
             self._sync_lists(lists)
@@ -413,6 +415,7 @@ class AutopilotNode:
         manager.rally = rally_points(gcs.rally.items, self.home)
         if lists[2] != self._lists_version[2]:
             manager.set_start(gcs.missions.current)
+            gcs.mission_complete = False  # a new start: not flown to its end yet
             if manager.mode is Mode.MISSION and self.ap.estimate is not None:
                 manager.request_restart(self.sim_time(), self.ap.estimate)
         self._lists_version = lists

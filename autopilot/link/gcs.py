@@ -102,6 +102,7 @@ HEARTBEAT_S = 1.0  # wall seconds between HEARTBEATs
 PARAM_BURST = 10  # PARAM_VALUE per burst, over all peers asking for the list
 PARAM_BURST_S = 0.02  # wall seconds between bursts: at most 500 PARAM_VALUE/s
 MISSION_LIST_MIN_S = 0.1  # wall seconds between two MISSION_COUNT answers to one peer
+REACHED_REPEATS = 10  # the last MISSION_ITEM_REACHED, sent again with MISSION_CURRENT (PX4)
 MAX_LIST_PEERS = 8  # list requests in progress at once (the oldest dropped beyond)
 CAPABILITIES = (
     M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
@@ -261,6 +262,8 @@ class GcsLink:
         self._statustext_id = 0  # of the last chunked STATUSTEXT
         self.mission_complete = False  # the mission was flown to its end (MISSION_STATE_COMPLETE)
         self.mission_started = False  # it has flown since it was uploaded or restarted
+        self.last_reached = -1  # the last MISSION_ITEM_REACHED (-1: none since the upload)
+        self._reached_repeats = 0  # times it is sent again beside MISSION_CURRENT
         self.rejected = 0  # messages that could not be handled
         self.errors: dict[str, int] = {}  # their exception types, counted
 
@@ -360,6 +363,10 @@ class GcsLink:
         if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
             return [self._home_position()]
         if msg_id == M.MAVLINK_MSG_ID_MISSION_CURRENT:
+            if self._reached_repeats > 0 and self.last_reached >= 0:  # PX4: 10 more times
+                self._reached_repeats -= 1
+                reached = mav.mission_item_reached_encode(self.last_reached)
+                return [self._mission_current(s), reached]
             return [self._mission_current(s)]
         if msg_id == M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
             return [self.actuators.status(mav, s.t, s.rotors)]
@@ -572,7 +579,10 @@ class GcsLink:
             self._reply(out, peer, self.missions.on_request_list(m, sender))
 
     def item_reached(self, seq: int) -> Out:
-        """MISSION_ITEM_REACHED (the autopilot sets the current item and the end)."""
+        """MISSION_ITEM_REACHED now, and again beside the next ``REACHED_REPEATS``
+        MISSION_CURRENT (PX4 does so: a client that lost it still sees the end); the
+        autopilot sets the current item and the end."""
+        self.last_reached, self._reached_repeats = seq, REACHED_REPEATS
         return [(GCS, _ENC.mission_item_reached_encode(seq))]
 
     def current_changed(self, seq: int) -> Out:

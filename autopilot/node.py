@@ -11,8 +11,11 @@ in process; the tests feed it scripted exchanges.
   clock is the sensor time stamp). A HIL_SENSOR repeated with a time already
   answered (the vehicle re-requesting a lost reply) gets the same answer again
   without another step; an older one is ignored. HIL_STATE_QUATERNION (truth)
-  goes only to the flight log; BATTERY_STATUS feeds the low-battery failsafe
-  and the ground-station telemetry.
+  goes to the flight log and, if a ground station asked for it, on to the
+  ground (never to the controller); BATTERY_STATUS feeds the low-battery
+  failsafe and the ground-station telemetry; COMMAND_ACK answers a relayed
+  failure injection. Which of GPS, baro and mag still report is kept by sim
+  time (:mod:`autopilot.safety.sensor_data`).
 - ``on_gcs(msg, peer, wall)``: a message from a ground station
   (:class:`autopilot.link.gcs.GcsLink`); ``peer`` is the runner's token for
   its sender, used as the destination of the replies.
@@ -60,17 +63,23 @@ from autopilot.flight.fence import FenceAreas, rally_points
 from autopilot.flight.manager import MissionStep
 from autopilot.flight.mission import COMPONENT_ARM_DISARM, DO_SET_ACTUATOR, relative_alt
 from autopilot.flight.modes import Mode, Request
-from autopilot.link.gcs import GcsLink, Out, Snapshot
+from autopilot.flightlogs import LOG_DIR, FlightLogs
+from autopilot.link.failure import FailureRelay
+from autopilot.link.gcs import GCS, GcsLink, Out, Snapshot
 from autopilot.link.hil import gps_measurement, sensor_measurements
+from autopilot.link.logs import LogServer, param_values
 from autopilot.parameters import ParameterStore
 from autopilot.safety.guard import Notice, SafetyGuard, gcs_silence
+from autopilot.safety.sensor_data import SensorData
 from autopilot.supervisor import Law, Variant
 from mavcontract.energy import step_power_w
 from mavcontract.geodesy import geodetic_to_ned
 from mavcontract.hil import (
     ARMED_FLAG,
+    BARO_BITS,
     CUSTOM_MODE_FLAG,
     LOCKSTEP_FLAG,
+    MAG_BITS,
     BatteryReading,
     battery_reading,
     decode_truth,
@@ -158,6 +167,8 @@ class HilAnswerer:
         self.satellites = 0
         self.battery: BatteryReading | None = None
         self.last_gps_us = -1
+        self.data = SensorData()  # when GPS, baro and mag last reported
+        self.gps_msg: Any = None  # the last HIL_GPS
 
     @property
     def charge(self) -> float | None:
@@ -169,12 +180,19 @@ class HilAnswerer:
         if msg.time_usec <= self.last_gps_us:
             return
         self.last_gps_us = int(msg.time_usec)
+        self.gps_msg = msg
+        self.data.seen("gps", msg.time_usec * 1e-6)
         self.pending.append(gps_measurement(msg, self.home))
         self.last_fix, self.satellites = int(msg.fix_type), int(msg.satellites_visible)
 
     def sensor(self, msg: Any) -> tuple[Any, Actuation]:
         """The reply to a (new) HIL_SENSOR, and what the autopilot did."""
         t = msg.time_usec * 1e-6
+        bits = msg.fields_updated
+        if bits & BARO_BITS == BARO_BITS:
+            self.data.seen("baro", t)
+        if bits & MAG_BITS == MAG_BITS:
+            self.data.seen("mag", t)
         measurements = self.pending + sensor_measurements(msg, self.home)
         self.pending = []
         act = self.ap.on_sensors(t, measurements)
@@ -245,11 +263,18 @@ class AutopilotNode:
                                     state / "params.json" if state else None)  # fmt: skip
         self.guard = SafetyGuard(self.store)
         self.gcs = GcsLink(self.store, opts.home, self, opts.system_id,
-                           state / "mission.json" if state else None)  # fmt: skip
+                           state / "mission.json" if state else None,
+                           NOISE_PRESETS[opts.noise])  # fmt: skip
+        self.gcs.failures = FailureRelay(SIM, opts.system_id)
         self.gcs.arm_check = lambda: self.guard.prearm(
-            self.ap, self._sensors_up(), self.hil.last_fix, self.gcs.missions, self.hil.charge
-        )
+            self.ap, self._sensors_up(), self._gps_fix(), self.gcs.missions, self.hil.charge,
+            self.hil.data.missing(),
+        )  # fmt: skip
         self.log = FlightLog()
+        # one tlog per arming in the state dir, served over LOG_REQUEST_* (autopilot.flightlogs)
+        self.flightlogs = FlightLogs(state / LOG_DIR if state else None, opts.system_id)
+        self.gcs.logs = LogServer(self.flightlogs, opts.system_id)
+        self._log_armed = False
         self.telemetry_on = bool(opts.gcs)  # no ground-station link: no streams to build
         self.speed = opts.speed
         self._applied = -1  # parameters applied (store version); -1: apply on the first step
@@ -286,7 +311,12 @@ class AutopilotNode:
             if ap.armed:
                 return M.MAV_RESULT_ACCEPTED, []
             if ap.arm(t):
-                return M.MAV_RESULT_ACCEPTED, [("armed", M.MAV_SEVERITY_INFO)]
+                texts = [("armed", M.MAV_SEVERITY_INFO)]
+                self.gcs.next_heartbeat_now()
+                if ap.mode is not Mode.STANDBY:  # a takeoff asked before the arm flies now
+                    self.echo(f"t={t:.2f} s mode {ap.mode.value}")
+                    texts.append((f"mode {ap.mode.value}", M.MAV_SEVERITY_INFO))
+                return M.MAV_RESULT_ACCEPTED, texts
             return M.MAV_RESULT_DENIED, [("arming refused: estimator not aligned",
                                           M.MAV_SEVERITY_WARNING)]  # fmt: skip
         if not ap.armed:
@@ -316,6 +346,7 @@ class AutopilotNode:
             result = M.MAV_RESULT_TEMPORARILY_REJECTED if blocked else M.MAV_RESULT_DENIED
             return result, [(f"{req.value} refused: {reason}", M.MAV_SEVERITY_WARNING)]
         self.echo(f"t={t:.2f} s mode {ap.mode.value}")
+        self.gcs.next_heartbeat_now()  # the new mode is seen at once, at any speed-up
         return M.MAV_RESULT_ACCEPTED, [(f"mode {ap.mode.value}", M.MAV_SEVERITY_INFO)]
 
     def change_speed(self, speed_m_s: float) -> tuple[int, Texts]:
@@ -344,16 +375,21 @@ class AutopilotNode:
             return self._step(m, wall)
         if kind == "HIL_GPS":
             self.hil.gps(m)
-        elif kind == "HIL_STATE_QUATERNION" and self.record:  # truth only goes to the log
-            self.truth = decode_truth(m, self.home)
+            self.gcs.gps.latest = self.hil.gps_msg
+        elif kind == "HIL_STATE_QUATERNION":  # truth: for the log and the ground-truth stream
+            self.gcs.truth.latest = m
+            if self.record:
+                self.truth = decode_truth(m, self.home)
         elif kind == "BATTERY_STATUS":
             self.hil.battery = battery_reading(m)
+        elif kind == "COMMAND_ACK" and self.gcs.failures is not None:
+            return self.gcs.failures.on_vehicle_ack(m)  # a relayed failure injection
         return []
 
     def on_gcs(self, m: Any, peer: Any, wall: float) -> Out:
         """A message from a ground station (``peer``: its sender); the replies."""
         out = self._follow_up(wall) if self._after is not None else []
-        return out + self.gcs.handle(m, peer, wall)
+        return out + self._logged(self.gcs.handle(m, peer, wall))
 
     def tick(self, wall: float) -> Out:
         """Whatever is due at ``wall``: a step's follow-up, heartbeats, sensor loss, timers."""
@@ -370,9 +406,10 @@ class AutopilotNode:
         # the vehicle's silence: look at the sockets again before calling it a loss
         stalled = wall - self._tick_wall > 0.5 * SENS_LOSS_WALL_FLOOR_S
         self._tick_wall = wall
-        if not self.sensors_lost and not stalled and wall > self._loss_deadline():
-            out += self._sensor_loss(wall)
-        return out + self.gcs.tick(wall)
+        lost = not self.sensors_lost and not stalled and wall > self._loss_deadline()
+        later = self._sensor_loss(wall) if lost else []
+        self.flightlogs.flush_due(wall)
+        return out + self._logged(later + self.gcs.tick(wall))
 
     def next_wake(self) -> float:
         """Wall time [s] :meth:`tick` next has something to do."""
@@ -384,6 +421,10 @@ class AutopilotNode:
     # -- the step ---------------------------------------------------------------------
     def _sensors_up(self) -> bool:
         return self.last_us >= 0 and not self.sensors_lost
+
+    def _gps_fix(self) -> int:
+        """The receiver's fix type now: 0 (no GPS) once its fixes stopped."""
+        return 0 if "gps" in self.hil.data.lost else self.hil.last_fix
 
     def _loss_deadline(self) -> float:
         if self.last_us < 0:
@@ -452,9 +493,12 @@ class AutopilotNode:
             power = step_power_w(act.rotor_thrusts_n.tolist(), veh.yaw_coeff_m, veh.k_f)
             self.energy_j += power * ap.ts
         mode_before = ap.mode
+        data = self.hil.data
+        out = self._sensor_data(t)
         hb = gcs_silence(t, gcs.gcs_heartbeat_t, wall - gcs.gcs_heartbeat_wall)
-        notices = self.guard.step(ap, self.guard.inputs(ap, t, hb, 0.0, self.hil.charge))
-        out = self._announce(notices, mode_before) if notices else []
+        inputs = self.guard.inputs(ap, t, hb, 0.0, self.hil.charge, data.silent_s("gps", t))
+        notices = self.guard.step(ap, inputs)
+        out += self._announce(notices, mode_before) if notices else []
         if self.telemetry_on:
             out += gcs.telemetry(t)
         if ap.report is not None:
@@ -471,6 +515,7 @@ class AutopilotNode:
                 self.echo(note)
             if rep.mode_changed is not None:
                 self._snap = None
+                gcs.next_heartbeat_now()
                 out += gcs.say(f"mode {rep.mode_changed.value}")
                 self.echo(f"t={t:.2f} s mode {rep.mode_changed.value}")
         if act.step is not None:
@@ -486,6 +531,43 @@ class AutopilotNode:
                 self.log.events.append(e.as_dict())
                 self.echo(f"t={e.t:.2f} s {e.kind} P={e.p:.3g} Psi={e.psi:.3f} "
                           f"law={e.law.value} ({e.reason})")  # fmt: skip
+        return self._logged(out)
+
+    def _logged(self, out: Out) -> Out:
+        """Put what goes to every ground station in the flight log, open while armed:
+        opened at the arming (the parameters first), closed at the disarm."""
+        logs, armed = self.flightlogs, self.ap.armed
+        if armed and not self._log_armed:
+            self._log_armed = True
+            keep = self.store.preset.logs.logs_kept  # LOG_MAX_FILES
+            logs.start(self.sim_time(), keep, param_values(self.store))
+        if out and logs.recording:
+            logs.write([m for dest, m in out if dest is GCS], self.sim_time())
+        if self._log_armed and not armed:
+            self._log_armed = False
+            logs.stop()
+        if logs.notes:
+            for note in logs.notes:
+                self.echo(note)
+                out += self.gcs.say(note, M.MAV_SEVERITY_WARNING)
+            logs.notes.clear()
+        return out
+
+    def close(self) -> None:
+        """Close the flight log being written and any log transfer (the autopilot stops)."""
+        self.flightlogs.stop()
+        if self.gcs.logs is not None:
+            self.gcs.logs.close()
+
+    def _sensor_data(self, t: float) -> Out:
+        """Say which of GPS, baro and mag stopped (or resumed) reporting at sim time ``t``."""
+        out: Out = []
+        for kind, lost in self.hil.data.update(t, self.store.preset.safety.data_loss_s):
+            text = SensorData.text(kind, lost)
+            out += self.gcs.say(text, M.MAV_SEVERITY_CRITICAL if lost else M.MAV_SEVERITY_INFO)
+            self.echo(f"t={t:.2f} s {text}")
+            self.log.events.append({"t": t, "kind": "sensor_data", "text": text})
+            self._snap = None
         return out
 
     def _item_done(self, seq: int) -> Out:
@@ -540,6 +622,7 @@ class AutopilotNode:
                                     "mode": ap.mode.value})  # fmt: skip
         if notices and ap.mode is not mode_before:
             self._snap = None
+            self.gcs.next_heartbeat_now()
             out += self.gcs.say(f"mode {ap.mode.value}")
             self.echo(f"t={notices[0].t:.2f} s mode {ap.mode.value}")
         return out
@@ -560,12 +643,12 @@ class AutopilotNode:
             aligned=est.aligned, healthy=est.healthy if est.aligned else False,
             p=sup.p if sup else 0.0, psi=sup.psi if sup else 0.0,
             law=sup.law if sup else ap.controller.supervisor.law,
-            tier=int(sup.tier) if sup else 0, gps_fix=hil.last_fix, satellites=hil.satellites,
+            tier=int(sup.tier) if sup else 0, gps_fix=self._gps_fix(), satellites=hil.satellites,
             innovation={k: v.test_ratio for k, v in est.ekf.stats.items()}, mode=ap.mode,
             reference=None if ref is None else ref.vector, t_flight=t_flight,
             energy_j=self.energy_j,
-            prearm_ok=self.guard.prearm_ok(t, ap, self._sensors_up(), hil.last_fix,
-                                           self.gcs.missions, hil.charge),
-            battery=hil.battery,
+            prearm_ok=self.guard.prearm_ok(t, ap, self._sensors_up(), self._gps_fix(),
+                                           self.gcs.missions, hil.charge, hil.data.missing()),
+            battery=hil.battery, missing=hil.data.missing(),
             rotors=tuple((act.rotor_thrusts_n / hil.f_max).tolist()),
         )  # fmt: skip

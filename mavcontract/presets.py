@@ -48,6 +48,7 @@ __all__ = [
     "GeometricGains",
     "Home",
     "InitialOffsets",
+    "LogParams",
     "MissionParams",
     "ParamSpec",
     "Preset",
@@ -344,6 +345,9 @@ class SystemParams:
                          "rule: " + ", ".join(f"{i} {v.value}" for i, v in enumerate(VARIANTS)))
     autostart: int = _spec(0, "-", 0, 0, "PX4 name: the airframe id ground stations read",
                            "SYS_AUTOSTART", "PX4 airframe id QGC reads; fixed 0 (SITL quadrotor)")
+    failure_injection: bool = _spec(False, "bool", 0, 1, "PX4 name and default",
+                                    "SYS_FAILURE_EN",
+                                    "1 allows MAV_CMD_INJECT_FAILURE (in the simulated vehicle)")
     # fmt: on
 
     @property
@@ -393,6 +397,9 @@ class SafetyParams:
                               "innovation ratio over FS_EKF_RATIO this long: failure")
     ekf_action: FailsafeAction = _spec(FailsafeAction.LAND, "-", 0, 3, "ours",
                                        "FS_EKF_ACT", f"estimator failure action: {_ACT}")
+    data_loss_s: float = _spec(
+        1.0, "s", 0.1, 60.0, "ours: PX4's estimator has its own timeouts",
+        "FS_DATA_LOSS_T", "GPS, baro or mag silent this long: lost (GPS lost in flight: land)")
     fence_hor_m: float = _spec(
         1000.0, "m", 0.0, 1e5, "PX4 name; ours: 1 km (PX4: off)",
         "GF_MAX_HOR_DIST", "geofence: horizontal distance from home; 0 off")
@@ -415,6 +422,17 @@ class SafetyParams:
 
 
 @dataclass(frozen=True)
+class LogParams:
+    """The autopilot's own flight logs (``autopilot.flightlogs``): one per arming, kept in
+    the state directory, the oldest removed beyond ``logs_kept`` so the disk never fills."""
+
+    # fmt: off
+    logs_kept: int = _spec(20, "-", 1, 500, "ArduPilot name; ours: 20 (ArduPilot: 500)",
+                           "LOG_MAX_FILES", "flight logs kept in the state dir; oldest removed")
+    # fmt: on
+
+
+@dataclass(frozen=True)
 class Home:
     """Geodetic origin of the local NED frame (the SITL's home)."""
 
@@ -427,7 +445,7 @@ class Home:
 class Preset:
     """Everything a flight needs, under one name.
 
-    ``system``, ``mission`` and ``safety`` are the vehicle's settings rather than
+    ``system``, ``mission``, ``safety`` and ``logs`` are the vehicle's settings rather than
     the preset's: setting SYS_PRESET (:meth:`switched_to`) reloads every other
     group and keeps them.
     """
@@ -445,13 +463,14 @@ class Preset:
     mission: MissionParams
     safety: SafetyParams
     battery: BatteryParams = BatteryParams()
+    logs: LogParams = LogParams()
 
     def switched_to(self, other: Preset) -> Preset:
-        """``other``'s gains, thresholds and models with this preset's rule, mission and
-        safety settings: what setting SYS_PRESET to ``other`` does."""
+        """``other``'s gains, thresholds and models with this preset's rule, mission,
+        safety and log settings: what setting SYS_PRESET to ``other`` does."""
         system = dataclasses.replace(self.system, preset=other.system.preset)
         return dataclasses.replace(other, system=system, mission=self.mission,
-                                   safety=self.safety)  # fmt: skip
+                                   safety=self.safety, logs=self.logs)  # fmt: skip
 
 
 _PAPER = Preset(

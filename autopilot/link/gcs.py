@@ -9,7 +9,9 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   COMMAND_INT | PARAM_ENCODE_BYTEWISE | MAVLINK2.
 - COMMAND_LONG / COMMAND_INT: every one gets a COMMAND_ACK addressed to the
   sender; REQUEST_MESSAGE, SET/GET_MESSAGE_INTERVAL, ARM_DISARM,
-  REQUEST_AUTOPILOT_CAPABILITIES are handled, anything else is UNSUPPORTED.
+  REQUEST_AUTOPILOT_CAPABILITIES are handled, INJECT_FAILURE is relayed to
+  the vehicle (:mod:`autopilot.link.failure`: its ACK is the vehicle's),
+  anything else is UNSUPPORTED.
 - TIMESYNC answered (tc1 = our time in ns, ts1 echoed), PING echoed.
 - Parameters: PARAM_REQUEST_READ (by name or index), PARAM_SET (validated;
   the PARAM_VALUE reply is the acknowledgement and carries the old value if
@@ -23,6 +25,10 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   ATTITUDE_QUATERNION, GLOBAL_POSITION_INT, LOCAL_POSITION_NED, VFR_HUD,
   SYS_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION,
   ESTIMATOR_STATUS, BATTERY_STATUS; each rate settable with SET_MESSAGE_INTERVAL.
+  GPS_RAW_INT is the receiver's last fix with its accuracy
+  (:mod:`autopilot.link.gps`); HIL_STATE_QUATERNION, off unless asked, is
+  the vehicle's ground truth (:mod:`autopilot.link.truth`). SYS_STATUS
+  clears the health bit of a GPS, baro or mag that stopped reporting.
 - Missions: the full upload/download/clear/set-current protocol with
   re-requests and timeouts (``autopilot.flight.mission``), for the mission,
   fence and rally lists (one server each, by mission_type; MISSION_CLEAR_ALL
@@ -56,6 +62,9 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   up; DEBUG_VECT ``SUP`` = (P, Psi, flight time [s]) on every step the
   supervisor ran, off by default (a ground station asks for it with
   SET_MESSAGE_INTERVAL; ``gcs fly`` asks for every step).
+- Log download: LOG_REQUEST_LIST / DATA / END and LOG_ERASE go to
+  :class:`autopilot.link.logs.LogServer` (the autopilot's flight logs, paced
+  bursts from :meth:`GcsLink.tick`).
 
 No sockets and no clock here (sans-I/O, as h11): :class:`GcsLink` takes a
 message, its sender (an opaque token) and the wall time, and returns
@@ -80,13 +89,17 @@ from autopilot.flight.manager import MAX_SPEED_M_S
 from autopilot.flight.mission import REQUEST_RETRY_S, Limits, MissionServer
 from autopilot.flight.modes import PX4_MODES, REQUEST_OF_PX4, Mode, Request
 from autopilot.link.actuators import ActuatorOutputs
+from autopilot.link.failure import FailureRelay
+from autopilot.link.gps import RawGps
+from autopilot.link.logs import LOG_REQUESTS, LogServer
+from autopilot.link.truth import GroundTruth
 from autopilot.parameters import ParameterStore
 from autopilot.supervisor import Event, Law
 from mavcontract import __version__
 from mavcontract.geodesy import ned_to_geodetic
 from mavcontract.hil import BatteryReading
 from mavcontract.modes import decode_custom_mode, encode_custom_mode
-from mavcontract.presets import Home
+from mavcontract.presets import NOISE_PRESETS, Home, SensorParams
 from mavcontract.streams import LAW_CODES, SUPERVISOR_VECT, event_text, law_fault_text
 from mavcontract.udp import mavlink
 
@@ -135,10 +148,14 @@ DEFAULT_INTERVALS = {
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     M.MAVLINK_MSG_ID_BATTERY_STATUS: 2.0,
     M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 1.0,  # rotors and DO_SET_ACTUATOR outputs
+    M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: -1.0,  # ground truth, off unless asked (link/truth)
 }
 #: POSITION_TARGET_LOCAL_NED type_mask: no "ignore" bit and FORCE_SET clear, i.e. position,
 #: velocity, acceleration (not force), yaw and yaw rate are all valid
 TARGET_TYPE_MASK = 0
+#: SYS_STATUS health bit of each sensor autopilot.safety.sensor_data watches
+SENSOR_BITS = {"gps": M.MAV_SYS_STATUS_SENSOR_GPS, "mag": M.MAV_SYS_STATUS_SENSOR_3D_MAG,
+               "baro": M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE}  # fmt: skip
 SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO
     | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -179,6 +196,7 @@ class Snapshot:
     prearm_ok: bool = False
     battery: BatteryReading | None = None
     rotors: tuple[float, ...] = ()  # rotor commands this step, thrust / rotor maximum
+    missing: tuple[str, ...] = ()  # sensors that stopped reporting (safety.sensor_data)
 
 
 class Vehicle(Protocol):
@@ -229,7 +247,7 @@ class GcsLink:
 
     def __init__(
         self, params: ParameterStore, home: Home, vehicle: Vehicle, system_id: int = 1,
-        mission_path: Path | None = None,
+        mission_path: Path | None = None, noise: SensorParams = NOISE_PRESETS["mems"],
     ) -> None:  # fmt: skip
         self.system_id = system_id
         self.params = params
@@ -254,6 +272,8 @@ class GcsLink:
         self.arm_check: Callable[[], str | None] = lambda: None
         #: SETUP_SIGNING handler (the runner's: signing lives with the links); what it did
         self.setup_signing: Callable[[Any, Any], str] | None = None
+        #: log download (LOG_REQUEST_*: autopilot.link.logs); set by the autopilot
+        self.logs: LogServer | None = None
         self.gcs_heartbeat_t: float | None = None  # sim time of the last GCS HEARTBEAT
         self.gcs_heartbeat_wall = 0.0  # and its wall time [s]
         self._param_streams: dict[Any, _ParamStream] = {}
@@ -264,6 +284,10 @@ class GcsLink:
         self.mission_started = False  # it has flown since it was uploaded or restarted
         self.last_reached = -1  # the last MISSION_ITEM_REACHED (-1: none since the upload)
         self._reached_repeats = 0  # times it is sent again beside MISSION_CURRENT
+        self.truth = GroundTruth()  # the vehicle's HIL_STATE_QUATERNION, set by the autopilot
+        self.gps = RawGps(noise)  # its last HIL_GPS, set by the autopilot
+        #: MAV_CMD_INJECT_FAILURE relay to the vehicle (None: refused as UNSUPPORTED)
+        self.failures: FailureRelay | None = None
         self.rejected = 0  # messages that could not be handled
         self.errors: dict[str, int] = {}  # their exception types, counted
 
@@ -302,6 +326,10 @@ class GcsLink:
             self._param_burst(out, wall)
         if self._mission_lists:
             self._mission_list_due(out, wall)
+        if self.failures is not None:
+            out += self.failures.tick(wall)
+        if self.logs is not None and self.logs.busy:
+            out += self.logs.tick(wall)
         return out
 
     def next_heartbeat_now(self) -> None:
@@ -319,6 +347,10 @@ class GcsLink:
         for last, pending in self._mission_lists.values():
             if pending is not None:
                 wake = min(wake, last + MISSION_LIST_MIN_S)
+        if self.failures is not None:
+            wake = min(wake, self.failures.next_wake())
+        if self.logs is not None:
+            wake = min(wake, self.logs.next_wake())
         return wake
 
     def telemetry(self, t: float) -> Out:
@@ -373,6 +405,8 @@ class GcsLink:
         if msg_id == M.MAVLINK_MSG_ID_ESTIMATOR_STATUS:
             r = s.innovation
             flags = M.ESTIMATOR_ATTITUDE | M.ESTIMATOR_VELOCITY_HORIZ | M.ESTIMATOR_POS_HORIZ_ABS
+            if "gps" in s.missing:  # dead reckoning: no absolute position or velocity aiding
+                flags = M.ESTIMATOR_ATTITUDE
             return [mav.estimator_status_encode(
                 int(s.t * 1e6), flags if s.aligned else 0, r.get("gps", 0.0), r.get("gps", 0.0),
                 r.get("baro", 0.0), r.get("mag", 0.0), 0.0, 0.0, 0.0, 0.0)]  # fmt: skip
@@ -388,6 +422,10 @@ class GcsLink:
             return [mav.position_target_local_ned_encode(
                 ms, M.MAV_FRAME_LOCAL_NED, TARGET_TYPE_MASK, *map(float, ref[0:9]),
                 float(ref[12]), float(ref[13]))]  # fmt: skip
+        if msg_id == M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
+            return self.truth.stream()
+        if msg_id == M.MAVLINK_MSG_ID_GPS_RAW_INT:
+            return self.gps.message(s.gps_fix)
         if s.state is None:
             return []
         x, v, q, w = s.state[0:3], s.state[3:6], s.state[6:10], s.state[10:13]
@@ -399,14 +437,9 @@ class GcsLink:
                                                    float(q[2]), *map(float, w))]  # fmt: skip
         if msg_id == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
             return [mav.local_position_ned_encode(ms, *map(float, x), *map(float, v))]
-        if msg_id in (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_GPS_RAW_INT):
+        if msg_id == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
             lat, lon, alt = ned_to_geodetic(x, self.home)
             hdg = int(round(math.degrees(yaw) % 360.0 * 100.0))
-            if msg_id == M.MAVLINK_MSG_ID_GPS_RAW_INT:
-                cog = int(round(math.degrees(math.atan2(v[1], v[0])) % 360.0 * 100.0))
-                return [mav.gps_raw_int_encode(
-                    int(s.t * 1e6), s.gps_fix, int(lat * 1e7), int(lon * 1e7), int(alt * 1000),
-                    30, 50, int(math.hypot(v[0], v[1]) * 100), cog, s.satellites)]  # fmt: skip
             return [mav.global_position_int_encode(
                 ms, int(lat * 1e7), int(lon * 1e7), int(alt * 1000), int(-x[2] * 1000),
                 *(int(c * 100) for c in v), hdg)]  # fmt: skip
@@ -420,6 +453,8 @@ class GcsLink:
         present = SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK | M.MAV_SYS_STATUS_SENSOR_BATTERY
         health = SENSORS if s.healthy else SENSORS & ~M.MAV_SYS_STATUS_SENSOR_GPS
         health |= M.MAV_SYS_STATUS_PREARM_CHECK if s.prearm_ok else 0
+        for kind in s.missing:
+            health &= ~SENSOR_BITS[kind]
         b = s.battery
         if b is None or not math.isfinite(b.remaining):
             volts_mv, centi_a, pct = 65535, -1, -1
@@ -497,7 +532,12 @@ class GcsLink:
     def _handle(self, m: Any, peer: Any, wall: float, out: Out) -> None:
         kind = m.get_type()
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
-            self._command(m, peer, out)
+            if m.command == M.MAV_CMD_INJECT_FAILURE and self.failures is not None:
+                enabled = self.params.get("SYS_FAILURE_EN") > 0.5
+                now, texts = self.failures.request(m, peer, enabled, wall)
+                out += self._texts(texts) + now
+            else:
+                self._command(m, peer, out)
         elif kind == "PARAM_REQUEST_LIST":
             self._param_list(peer)
         elif kind == "PARAM_REQUEST_READ":
@@ -518,6 +558,8 @@ class GcsLink:
         elif kind == "SETUP_SIGNING" and self.setup_signing is not None:
             if m.target_system == self.system_id:
                 out += self.say(self.setup_signing(m, peer))
+        elif kind in LOG_REQUESTS and self.logs is not None:
+            out += self.logs.handle(m, peer, wall)
         elif kind == "PING" and m.target_system == 0:
             out.append((peer, _ENC.ping_encode(m.time_usec, m.seq, m.get_srcSystem(),
                                                m.get_srcComponent())))  # fmt: skip
@@ -713,6 +755,9 @@ class GcsLink:
             return M.MAV_RESULT_ACCEPTED, [version]
         if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
             return M.MAV_RESULT_ACCEPTED, [self._home_position()]
+        if msg_id == M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:  # none yet: try again later
+            truth = self.truth.request()
+            return (M.MAV_RESULT_ACCEPTED if truth else M.MAV_RESULT_TEMPORARILY_REJECTED), truth
         snap = self.vehicle.snapshot() if msg_id in self.intervals else None
         if snap is not None:
             return M.MAV_RESULT_ACCEPTED, self._stream(msg_id, snap)

@@ -39,6 +39,7 @@ class Inputs:
     battery: float | None  # charge fraction; None if unknown
     #: how far [m] outside the uploaded fence areas (> 0 a breach; -inf: no area)
     fence_out_m: float = -math.inf
+    gps_silent_s: float = 0.0  # since the last GPS fix (autopilot.safety.sensor_data)
 
 
 @dataclass(frozen=True)
@@ -112,6 +113,8 @@ RULES: tuple[Rule, ...] = (
          lambda i, p: f"estimator failure (ratio {i.worst_ratio:.1f})", "estimator recovered"),
     Rule("geofence", _fence, _none, lambda p: p.safety.fence_action,
          _fence_text, "in geofence", _fence_cleared),
+    Rule("gps", lambda i, p: i.gps_silent_s > p.safety.data_loss_s, _none,
+         lambda p: Action.LAND, lambda i, p: f"GPS lost ({i.gps_silent_s:.1f} s)", "GPS regained"),
     Rule("battery_low", _battery_below(lambda p: p.safety.bat_low), _none,
          lambda p: Action.WARN, lambda i, p: f"battery low {_pct(i)}", ""),
     Rule("battery_critical", _battery_below(lambda p: p.safety.bat_crit), _none,

@@ -68,6 +68,7 @@ from autopilot.link.failure import FailureRelay
 from autopilot.link.gcs import GCS, GcsLink, Out, Snapshot
 from autopilot.link.hil import gps_measurement, sensor_measurements
 from autopilot.link.logs import LogServer, param_values
+from autopilot.link.offboard import OffboardLink
 from autopilot.parameters import ParameterStore
 from autopilot.safety.guard import Notice, SafetyGuard, gcs_silence
 from autopilot.safety.sensor_data import SensorData
@@ -270,6 +271,8 @@ class AutopilotNode:
             self.ap, self._sensors_up(), self._gps_fix(), self.gcs.missions, self.hil.charge,
             self.hil.data.missing(),
         )  # fmt: skip
+        self.offboard = OffboardLink(self.ap, opts.home, opts.system_id, self.sim_time)
+        self.gcs.setpoint, self.gcs.reposition = self.offboard.setpoint, self.reposition
         self.log = FlightLog()
         # one tlog per arming in the state dir, served over LOG_REQUEST_* (autopilot.flightlogs)
         self.flightlogs = FlightLogs(state / LOG_DIR if state else None, opts.system_id)
@@ -343,11 +346,28 @@ class AutopilotNode:
             self.gcs.mission_complete = ap.manager.mission_finished
         if reason:
             self.echo(f"{req.value} refused: {reason}")
-            result = M.MAV_RESULT_TEMPORARILY_REJECTED if blocked else M.MAV_RESULT_DENIED
+            # PX4 answers a mode that cannot run now (OFFBOARD with no stream) so
+            temporary = blocked or req is Request.OFFBOARD
+            result = M.MAV_RESULT_TEMPORARILY_REJECTED if temporary else M.MAV_RESULT_DENIED
             return result, [(f"{req.value} refused: {reason}", M.MAV_SEVERITY_WARNING)]
         self.echo(f"t={t:.2f} s mode {ap.mode.value}")
         self.gcs.next_heartbeat_now()  # the new mode is seen at once, at any speed-up
         return M.MAV_RESULT_ACCEPTED, [(f"mode {ap.mode.value}", M.MAV_SEVERITY_INFO)]
+
+    def reposition(self, m: Any) -> tuple[int, Texts]:
+        """DO_REPOSITION (Go to, ``autopilot.link.offboard``): refused while a failsafe
+        holds a mode safer than HOLD."""
+        blocked = self.guard.blocks(Request.HOLD) if self.ap.armed else None
+        if blocked:
+            return M.MAV_RESULT_TEMPORARILY_REJECTED, [(f"go to refused: {blocked}"[:50],
+                                                        M.MAV_SEVERITY_WARNING)]  # fmt: skip
+        result, texts = self.offboard.reposition(m)
+        self._snap = None
+        if result == M.MAV_RESULT_ACCEPTED:
+            self.gcs.next_heartbeat_now()  # HOLD is seen at once
+        for text, _ in texts:
+            self.echo(f"t={self.sim_time():.2f} s {text}")
+        return result, texts
 
     def change_speed(self, speed_m_s: float) -> tuple[int, Texts]:
         t = self.sim_time()

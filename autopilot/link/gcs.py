@@ -21,6 +21,8 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   repeated request joins the answer under way (it goes on until every
   parameter has been sent once more after the latest request), so a flood of
   requests costs no more output than one.
+- OFFBOARD setpoints (SET_POSITION_TARGET_LOCAL_NED / GLOBAL_INT) and Go to
+  (DO_REPOSITION) are read by ``autopilot.link.offboard``.
 - Telemetry at PX4's default rates, on the simulation clock: ATTITUDE,
   ATTITUDE_QUATERNION, GLOBAL_POSITION_INT, LOCAL_POSITION_NED, VFR_HUD,
   SYS_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION,
@@ -41,7 +43,7 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
 - Commands that ask the autopilot for something (ARM_DISARM, NAV_TAKEOFF /
   LAND / RETURN_TO_LAUNCH, MISSION_START, DO_SET_MODE, DO_CHANGE_SPEED,
   DO_SET_ACTUATOR: :mod:`autopilot.link.actuators`, reported in
-  ACTUATOR_OUTPUT_STATUS at 1 Hz) are
+  ACTUATOR_OUTPUT_STATUS at 1 Hz; DO_REPOSITION) are
   carried out when they arrive (:class:`Vehicle`); the COMMAND_ACK says what
   happened: ACCEPTED, DENIED (not possible now: not armed, no mission, a
   pre-arm check) or TEMPORARILY_REJECTED (a failsafe holds a safer mode), with
@@ -272,6 +274,9 @@ class GcsLink:
         self.arm_check: Callable[[], str | None] = lambda: None
         #: SETUP_SIGNING handler (the runner's: signing lives with the links); what it did
         self.setup_signing: Callable[[Any, Any], str] | None = None
+        #: SET_POSITION_TARGET_* and DO_REPOSITION handlers (autopilot.link.offboard)
+        self.setpoint: Callable[[Any], list[tuple[str, int]]] | None = None
+        self.reposition: Callable[[Any], tuple[int, list[tuple[str, int]]]] | None = None
         #: log download (LOG_REQUEST_*: autopilot.link.logs); set by the autopilot
         self.logs: LogServer | None = None
         self.gcs_heartbeat_t: float | None = None  # sim time of the last GCS HEARTBEAT
@@ -550,6 +555,8 @@ class GcsLink:
             req = REQUEST_OF_PX4.get(decode_custom_mode(int(m.custom_mode)))
             if req is not None:
                 out += self._texts(self.vehicle.change_mode(req)[1])
+        elif kind.startswith("SET_POSITION_TARGET_") and self.setpoint is not None:
+            out += self._texts(self.setpoint(m))
         elif kind == "HEARTBEAT" and m.type == M.MAV_TYPE_GCS:
             self.gcs_heartbeat_t = self.vehicle.sim_time()
             self.gcs_heartbeat_wall = wall
@@ -722,6 +729,8 @@ class GcsLink:
         elif cmd == M.MAV_CMD_DO_SET_ACTUATOR:
             xyz = (m.param5, m.param6, m.param7) if kind == "COMMAND_LONG" else (m.x, m.y, m.z)
             result, texts = self.actuators.command((*p, *map(float, xyz)))
+        elif cmd == M.MAV_CMD_DO_REPOSITION and self.reposition is not None:
+            result, texts = self.reposition(m)
         elif cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
             force = p[1] == 21196.0  # NaN (MAVSDK's "unset") is not a force
             snap = self.vehicle.snapshot()

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import signal
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -19,18 +20,10 @@ from typing import Any
 import click
 
 from gcs.signing import SIGNING_KEY, signing_key, signing_key_file
+from gcs.sitlopts import SitlOptions, sitl_options
 from gcs.web import web_options
 from mavcontract.modes import MODES as PX4_MODES
-from mavcontract.process import (
-    INSTANCE,
-    SEED,
-    SPEED,
-    HomeType,
-    LazyChoice,
-    law_options,
-    lazy,
-    run_cli,
-)
+from mavcontract.process import LazyChoice, lazy, run_cli
 
 # What a command needs is imported when it runs: `gcs --help` loads neither
 # pymavlink nor numpy (a start-up of about 0.1 s instead of 1.5 s).
@@ -54,18 +47,6 @@ def _trajectories() -> list[str]:
     return list(TRAJECTORIES)
 
 
-def _presets() -> list[str]:
-    from mavcontract.presets import PRESETS
-
-    return list(PRESETS)
-
-
-def _noise_presets() -> list[str]:
-    from mavcontract.presets import NOISE_PRESETS
-
-    return list(NOISE_PRESETS)
-
-
 def _link_error(text: str) -> Exception:
     from gcs.link import LinkError
 
@@ -73,11 +54,13 @@ def _link_error(text: str) -> Exception:
 
 
 TRAJECTORY_OR_NONE = LazyChoice(lambda: [*_trajectories(), "none"], case_sensitive=False)
-SCENARIO = LazyChoice(lambda: ["calm", *_trajectories()], case_sensitive=False)
-PRESET = LazyChoice(_presets)
-NOISE = LazyChoice(_noise_presets)
 #: the AUTO modes ``gcs mode`` switches to (gcs.commands.MODES: PX4's, HOLD for LOITER)
 MODE_NAMES = [*(n for n in PX4_MODES if n != "READY"), "HOLD"]
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    """A signal handler: stop as Ctrl-C does."""
+    raise KeyboardInterrupt
 
 
 class _Group(click.Group):
@@ -126,75 +109,44 @@ def trajectories() -> None:
         click.echo(f"{name:<6} {tr.duration_s:6.2f} s  {tr.description}")
 
 
-def _side_laws(euler_law: str | None, geometric_law: str | None) -> list[str]:
-    """The autopilot options that replace a side of the switched pair."""
-    out = []
-    for flag, spec in (("--euler-law", euler_law), ("--geometric-law", geometric_law)):
-        if spec:
-            out += [flag, spec]
-    return out
-
-
 @cli.command()
 @click.option(
     "--fly",
     type=TRAJECTORY_OR_NONE,
-    default="T2",
+    default="none",
     show_default=True,
-    help="Reference the autopilot flies once aligned; 'none': the vehicle waits on the "
-    "ground for a ground station (arm, takeoff, mission, land).",
+    help="'none': the vehicle waits on the ground at home for a ground station (arm, "
+    "takeoff, mission, land), as PX4's and ArduPilot's SITL do; a trajectory (T1-T4, "
+    "BRAKE, T1F...): the autopilot flies it once aligned.",
 )
-@law_options()
-@click.option("--preset", type=PRESET, default="paper", show_default=True)
-@click.option(
-    "--scenario",
-    type=SCENARIO,
-    default=None,
-    help="Disturbances (default: the reference's own; T3 adds the gust).",
-)
-@click.option("--seed", type=SEED, default=0, show_default=True)
-@click.option(
-    "--speed", type=SPEED, default="1", show_default=True, help="N times real time, or 'max'."
-)
-@click.option("--noise", type=NOISE, default="mems", show_default=True)
-@click.option("--home", type=HomeType(), default=None, help="Home LAT,LON,ALT (default PX4's).")
-@click.option("--instance", type=INSTANCE, default=0, show_default=True,
-              help="SITL instance N (PX4's numbering): system id N+1, vehicle on UDP "
-              "4560+N, ground links to 14550 and 14540+N.")  # fmt: skip
-@click.option(
-    "--sim-port",
-    type=click.IntRange(0, 65535),
-    default=None,
-    help="UDP port of the vehicle [default: 4560+N, PX4's simulator port; 0 = a free one].",
-)
+@sitl_options(speed="1")
 @click.option(
     "--duration",
-    type=float,
+    type=click.FloatRange(min=0.0, min_open=True),
     default=None,
-    help="Sim seconds to run (default: run-in + reference + 2 s).",
+    help="Stop after this many sim seconds [default: run until Ctrl-C].",
 )
 @click.option("--tlog", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Where to record the autopilot's telemetry as a tlog "
               "(default logs/<date>-sitl-<fly>.tlog).")  # fmt: skip
 @click.option("--no-tlog", is_flag=True, help="Record no tlog.")
 def sitl(
-    fly: str, law: str, euler_law: str | None, geometric_law: str | None, preset: str,
-    scenario: str | None, seed: int, speed: float, noise: str,
-    home: tuple[float, float, float] | None, instance: int, sim_port: int | None,
-    duration: float | None, tlog: Path | None, no_tlog: bool,
-) -> None:  # fmt: skip
+    fly: str, sitl: SitlOptions, duration: float | None, tlog: Path | None, no_tlog: bool
+) -> None:
     """Start the SITL: the vehicle and the autopilot, lockstep over UDP MAVLink.
 
-    Streams both processes' status lines (switch events included) and stops
-    both on Ctrl-C or when either exits; if one dies (or the autopilot ends
-    first) it says which, with its exit code, and exits 1. Records what the
-    autopilot sends to ground stations as a tlog (a third GCS endpoint of its
-    own), unless --no-tlog.
+    The vehicle waits on the ground at home until Ctrl-C (SIGINT or SIGTERM
+    stop both processes cleanly), or --duration sim seconds. Streams both
+    processes' status lines (switch events included); if one dies (or the
+    autopilot ends first) it says which, with its exit code, and exits 1.
+    Records what the autopilot sends to ground stations as a tlog (a third
+    GCS endpoint of its own), unless --no-tlog.
 
     \b
     Examples:
-      gcs sitl                        # T2, real time: connect a ground station
-      gcs sitl --fly T3 --speed max   # the gust scenario, as fast as it goes
+      gcs sitl                        # on the ground, real time: connect a ground station
+      gcs sitl --fly T2               # the autopilot flies T2 by itself, then hovers
+      gcs sitl --fly T3 --speed max --duration 40   # the gust scenario, then stop
       gcs sitl --instance 1           # a second vehicle beside the first (QGC shows both)
     """
     import datetime
@@ -205,13 +157,13 @@ def sitl(
     from mavcontract.instances import sim_port as instance_port
     from mavcontract.udp import check_free
 
+    instance = sitl.instance or 0
+    sim_port = sitl.sim_port
     cfg = SitlConfig(
-        fly=fly if fly.lower() == "none" else fly.upper(), law=law, preset=preset,
-        scenario=scenario.upper() if scenario else None,
-        seed=seed, speed="max" if math.isinf(speed) else repr(speed), noise=noise,
-        instance=instance, sim_port=instance_port(instance) if sim_port is None else sim_port,
-        duration_s=duration, home=",".join(map(repr, home)) if home else None,
-        autopilot_args=_side_laws(euler_law, geometric_law),
+        fly=fly if fly.lower() == "none" else fly.upper(),
+        scenario=sitl.scenario.upper() if sitl.scenario else None, instance=instance,
+        sim_port=instance_port(instance) if sim_port is None else sim_port,
+        duration_s=math.inf if duration is None else duration, **sitl.config(),
     )  # fmt: skip
     if cfg.sim_port:
         check_free(cfg.sim_port)  # PortInUse: one line, exit 2, before anything starts
@@ -223,10 +175,14 @@ def sitl(
         click.echo(f"gcs: recording the telemetry to {recorder.path}")
     sitl_run = Sitl(cfg)
     code = 0
+    signal.signal(signal.SIGTERM, _interrupt)  # SIGTERM stops as Ctrl-C does
     try:
         sitl_run.start()
         click.echo(f"gcs: SITL instance {instance} (system id {sitl_run.system_id}): vehicle on "
                    f"udp 127.0.0.1:{sitl_run.sim_port}")  # fmt: skip
+        if cfg.fly == "none":
+            until = f" for {duration:g} sim s" if duration is not None else "; Ctrl-C stops"
+            click.echo(f"gcs: the vehicle waits on the ground at home{until}")
         click.echo(f"gcs: QGroundControl: the autopilot sends to UDP 127.0.0.1:{GCS_PORT} "
                    "(QGC's default)")  # fmt: skip
         click.echo(f"gcs: MAVSDK: connect with udpin://0.0.0.0:{api_port(instance)}")
@@ -240,6 +196,8 @@ def sitl(
                        f"{ROLES[other]}", err=True)  # fmt: skip
             code = 1
     except KeyboardInterrupt:
+        for sig in (signal.SIGINT, signal.SIGTERM):  # a second one does not cut the stop short
+            signal.signal(sig, signal.SIG_IGN)
         click.echo("gcs: stopping the SITL")
     finally:
         sitl_run.stop()
@@ -254,21 +212,7 @@ def sitl(
 @click.option("--connect", default=None,
               help="Fly an existing vehicle at this pymavlink connection string; default: "
               "start a SITL (vehicle on the ground at home).")  # fmt: skip
-@click.option(
-    "--speed",
-    type=SPEED,
-    default="max",
-    show_default=True,
-    help="SITL speed-up (N times real time, or 'max').",
-)
-@click.option("--seed", type=SEED, default=0, show_default=True, help="SITL sensor-noise seed.")
-@click.option(
-    "--scenario",
-    type=SCENARIO,
-    default=None,
-    help="SITL disturbances (default: the trajectory's, e.g. T3's gust).",
-)
-@law_options()
+@sitl_options(speed="max")
 @click.option(
     "--tlog",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -283,20 +227,13 @@ def sitl(
     show_default=True,
     help="Seconds the vehicle may stay silent.",
 )
-@click.option("--instance", type=INSTANCE, default=None,
-              help="Start the SITL as instance N (PX4's numbering): system id N+1, vehicle on "
-              "UDP 4560+N, gcs fly on 14540+N [default: free ports, system id 1].")  # fmt: skip
-@click.option("--sim-port", type=click.IntRange(0, 65535), default=None,
-              help="UDP port of the SITL's vehicle [default: 4560+N, or a free one].")  # fmt: skip
 @click.option("--api-port", type=click.IntRange(0, 65535), default=None,
               help="UDP port gcs fly listens on [default: 14540+N, or a free one].")  # fmt: skip
 @web_options
 @SIGNING_KEY
 def fly(
-    target: str, connect: str | None, speed: float, seed: int, scenario: str | None, law: str,
-    euler_law: str | None, geometric_law: str | None, tlog: Path | None, as_json: bool,
-    timeout: float, instance: int | None, sim_port: int | None, api_port: int | None,
-    web: bool, web_port: int,
+    target: str, connect: str | None, sitl: SitlOptions, tlog: Path | None, as_json: bool,
+    timeout: float, api_port: int | None, web: bool, web_port: int,
 ) -> None:  # fmt: skip
     """Fly TARGET (T1-T4, BRAKE, T1F... or a mission file): upload, arm, fly, land, disarm.
 
@@ -306,10 +243,17 @@ def fly(
     the whole mission was flown. If a SITL process it started dies, it says
     which (with its exit code), stops the other and exits 1.
 
+    The SITL's home is --home, else the file's planned home (a .plan's, a
+    WPL's line 0), else PX4's. With --home a mission planned elsewhere is
+    moved there: every position keeps its north/east offset from the file's
+    planned home (else from its first position item), relative altitudes
+    stay, AMSL ones move with the home's altitude.
+
     \b
     Examples:
       gcs fly T3                       # SITL at max speed, T3's gust on
       gcs fly mission_files/T4.waypoints --speed 1
+      gcs fly mission.waypoints --home -35.363261,149.165230,584   # planned elsewhere
       gcs fly T2 --connect udpin:0.0.0.0:14550
       gcs fly T1 --instance 1          # beside another SITL (instance 0)
       gcs fly T3 --web                 # and watch it in the browser
@@ -322,10 +266,18 @@ def fly(
     name = target.upper()
     if name in _trajectories():
         plan = make_mission(name)
+    elif not Path(target).exists():
+        known = ", ".join(_trajectories())
+        raise click.BadParameter(f"{target!r} is neither a trajectory ({known}) nor a file",
+                                 param_hint="TARGET")  # fmt: skip
     else:
         plan = read(Path(target))  # MissionFileError -> exit 2 before anything starts
         check_flyable(plan, target)
         name = Path(target).stem
+    if sitl.home is not None:
+        from gcs.relocate import relocate
+
+        plan = relocate(plan, sitl.home)
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     tlog = tlog or Path("logs") / f"{stamp}-{name}.tlog"
     # with --json the JSON is all of stdout; the live lines go to stderr
@@ -338,14 +290,13 @@ def fly(
         if connect is not None:
             summary = fly_mission(connect, plan, tlog, timeout, say, 0.0, hooks, signing_key())
         else:
+            scenario = sitl.scenario
             scen = scenario.upper() if scenario else (name if name in _trajectories() else "calm")
-            pace = "max" if math.isinf(speed) else repr(speed)
-            own = _OwnSitl(instance, sim_port, api_port, fly="none", law=law, scenario=scen,
-                           seed=seed, speed=pace,
-                           autopilot_args=_side_laws(euler_law, geometric_law))  # fmt: skip
+            own = _OwnSitl(sitl.instance, sitl.sim_port, api_port, fly="none", scenario=scen,
+                           **sitl.config(plan.home))  # fmt: skip
             if signing_key_file() is not None:  # the SITL signs with the key we sign with
                 own.cfg.autopilot_args += ["--signing-key", str(signing_key_file())]
-            with own.running(say, f"scenario {scen}, seed {seed}; flying {name}"):
+            with own.running(say, f"scenario {scen}, seed {sitl.seed}; flying {name}"):
                 summary = fly_mission(own.url, plan, tlog, timeout, say, STARTUP_S, hooks,
                                       signing_key())  # fmt: skip
     except BaseException:
@@ -359,7 +310,8 @@ def fly(
 
         d = summary.as_dict()
         click.echo(f"{'completed' if summary.completed else 'NOT completed'}: "
-                   f"{len(summary.reached)} items reached, {summary.switches} switches, "
+                   f"{len(summary.reached)}/{summary.nav_items} navigation items reached "
+                   f"({summary.items} items), {summary.switches} switches, "
                    f"{summary.duration_s:.1f} s, max altitude {summary.max_alt_m:.1f} m, "
                    f"RMSE {shown(d['rmse_m'], 'm')}, energy {shown(d['energy_kj'], 'kJ')}; "
                    f"tlog {summary.tlog}")  # fmt: skip
@@ -465,7 +417,8 @@ class _OwnSitl:
             with sitl_run.supervise():
                 sitl_run.start()
                 say(f"SITL up (instance {self.cfg.instance}, system id {sitl_run.system_id}, "
-                    f"vehicle on udp {sitl_run.sim_port}, {what})")  # fmt: skip
+                    f"vehicle on udp {sitl_run.sim_port}, home {self.cfg.home or 'PX4 default'}, "
+                    f"{what})")  # fmt: skip
                 yield
         except ChildExited as exc:
             other = "autopilot" if exc.name == "sim" else "sim"

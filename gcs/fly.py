@@ -58,7 +58,8 @@ class FlightSummary:
         rec = self.record.summary()
         return {
             "completed": self.completed, "duration_s": round(self.duration_s, 2),
-            "items": self.items, "reached": len(self.reached), "switches": self.switches,
+            "items": self.items, "nav_items": self.nav_items, "reached": len(self.reached),
+            "switches": self.switches,
             "events": self.events, "max_alt_m": round(self.max_alt_m, 2),
             "rmse_m": rec["rmse_m"], "energy_kj": rec["energy_kj"], "tlog": self.tlog,
         }  # fmt: skip

@@ -1,11 +1,21 @@
 """Mission files: QGC WPL 110 and QGroundControl .plan, read, written and made.
 
-- WPL: first line ``QGC WPL 110`` (``100`` and ``PB 110`` are read too),
-  then one item per line, 12 fields separated by tabs (or spaces):
+- WPL: first line ``QGC WPL 110`` (``120``, ``100`` and ``PB 110`` are read
+  too), then one item per line, 12 fields separated by tabs (or spaces):
   ``seq current frame command p1 p2 p3 p4 lat lon alt autocontinue``; ``#``
-  lines are comments. A first item with frame 0 and current 1 is the planned
-  home that QGroundControl and ArduPilot tools save: it is taken as home, not
-  flown, and the reader says so.
+  lines are comments. The planned home, as QGroundControl reads it
+  (``MissionController::_loadTextMissionFile``): in a ``QGC WPL 110`` file
+  the first item line is the planned home, whatever it holds, and only its
+  latitude, longitude and altitude are used; a ``QGC WPL 120`` file has no
+  home line. We write line 0 as Mission Planner does: ``0 1 0 16 0 0 0 0
+  LAT LON ALT 1`` (seq 0, current 1, MAV_FRAME_GLOBAL, NAV_WAYPOINT, AMSL
+  altitude), the flyable items from seq 1. We read QGC's rule with one
+  exception, for our own older files, which began with the takeoff at line
+  0: a line 0 whose command is not NAV_WAYPOINT (16, or 0 as old Mission
+  Planner files have) is flown, and a note says QGC would take it as home. A
+  home line at latitude and longitude 0 (Mission Planner's "no home yet") is
+  no home. ``100`` and ``PB 110`` files: a first item with frame 0 and current
+  1 is the home.
 - .plan: QGC's JSON (``fileType: Plan``), SimpleItems only.
 - ``make_mission(name)``: a trajectory of the paper as a mission: a takeoff
   to its start altitude at its start point, then waypoints every ``step_s``
@@ -46,7 +56,9 @@ __all__ = [
 
 NAV_WAYPOINT, NAV_LAND, NAV_TAKEOFF, DO_CHANGE_SPEED = 16, 21, 22, 178
 FRAME_MISSION, FRAME_GLOBAL, FRAME_RELATIVE = 2, 0, 3
-WPL_HEADERS = ("QGC WPL 110", "QGC WPL 100", "QGC WPL PB 110")
+WPL_HEADERS = ("QGC WPL 110", "QGC WPL 120", "QGC WPL 100", "QGC WPL PB 110")
+#: commands a WPL 110 line 0 has when it is the planned home (Mission Planner's 0 included)
+HOME_LINE_COMMANDS = (0, NAV_WAYPOINT)
 
 
 class MissionFileError(ValueError):
@@ -142,6 +154,7 @@ def _read_wpl(path: Path, text: str) -> MissionFile:
     if not lines or lines[0].strip() not in WPL_HEADERS:
         first = lines[0].strip() if lines else ""
         raise MissionFileError(f"{path}:1: header {first!r} is not 'QGC WPL 110'")
+    header = lines[0].strip()
     out = MissionFile([])
     expected = 0
     for number, raw in enumerate(lines[1:], start=2):
@@ -164,13 +177,31 @@ def _read_wpl(path: Path, text: str) -> MissionFile:
         auto = _integer(fields[11], "autocontinue", where, 1)
         item = FileItem(frame, command, p, lat, lon, alt, auto)  # type: ignore[arg-type]
         _check_coords(item, where)
-        if seq == 0 and frame == FRAME_GLOBAL and current == 1:
-            out.home = (lat, lon, alt)
-            out.notes.append(f"{where}: item 0 is a planned home (frame 0, current 1): "
-                             "used as home, not flown")  # fmt: skip
+        if seq == 0 and _home_line(header, item, current, where, out):
             continue
         out.items.append(item)
     return out
+
+
+def _home_line(header: str, item: FileItem, current: int, where: str, out: MissionFile) -> bool:
+    """True if line 0 (``item``) is the planned home (the module docstring's rule);
+    sets ``out.home`` and says what was decided in ``out.notes``."""
+    if header == "QGC WPL 120":
+        return False
+    if header == "QGC WPL 110":
+        if item.command not in HOME_LINE_COMMANDS:
+            out.notes.append(f"{where}: line 0 is command {item.command}, not a planned home: "
+                             "flown (QGroundControl would take it as home)")  # fmt: skip
+            return False
+    elif not (item.frame == FRAME_GLOBAL and current == 1):
+        return False
+    if item.lat == 0.0 and item.lon == 0.0:
+        out.notes.append(f"{where}: line 0 is a planned home at 0,0 (none set): not flown")
+        return True
+    out.home = (item.lat, item.lon, item.alt)
+    out.notes.append(f"{where}: line 0 is the planned home {item.lat:.7f},{item.lon:.7f} "
+                     f"{item.alt:g} m: used as home, not flown")  # fmt: skip
+    return True
 
 
 def _read_plan(path: Path, text: str) -> MissionFile:
@@ -248,14 +279,21 @@ def check_flyable(mission: MissionFile, path: Path | str) -> None:
         raise MissionFileError(f"{path}: no waypoint, takeoff or landing to fly ({n} items)")
 
 
+def _planned_home(m: MissionFile) -> tuple[float, float, float]:
+    return m.home if m.home else (Home().lat_deg, Home().lon_deg, Home().alt_m)
+
+
 def write(path: Path, mission: MissionFile) -> None:
-    """Write WPL (any suffix but .plan) or .plan; seq 0 is the first item (PX4 style)."""
+    """Write WPL (any suffix but .plan) or .plan. WPL: line 0 the planned home (the
+    mission's, else PX4's default), the items from seq 1 (the module docstring)."""
     path = Path(path)
     if path.suffix.lower() == ".plan":
         text = _plan_text(mission)
     else:
+        lat, lon, alt = _planned_home(mission)
+        home = FileItem(FRAME_GLOBAL, NAV_WAYPOINT, (0.0, 0.0, 0.0, 0.0), lat, lon, alt)
         rows = ["QGC WPL 110"]
-        for seq, it in enumerate(mission.items):
+        for seq, it in enumerate([home, *mission.items]):
             p = "\t".join(f"{v:.8g}" for v in it.params)
             where = f"{it.lat:.10f}\t{it.lon:.10f}\t{it.alt:.6f}"
             head = f"{seq}\t{1 if seq == 0 else 0}\t{it.frame}\t{it.command}"
@@ -275,7 +313,7 @@ def _plan_text(m: MissionFile) -> str:
             "autoContinue": bool(it.autocontinue), "doJumpId": i + 1, "Altitude": it.alt,
             "AltitudeMode": 1, "AMSLAltAboveTerrain": None,
         })  # fmt: skip
-    home = list(m.home) if m.home else [Home().lat_deg, Home().lon_deg, Home().alt_m]
+    home = list(_planned_home(m))
     plan = {
         "fileType": "Plan", "version": 1, "groundStation": "dualswitch gcs",
         "mission": {"version": 2, "firmwareType": 12, "vehicleType": 2, "cruiseSpeed": 5,

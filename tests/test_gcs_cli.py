@@ -32,7 +32,14 @@ def test_committed_mission_files_are_up_to_date(name: str, tmp_path: Path) -> No
 def test_our_wpl_loads_in_mavwp_and_theirs_in_ours(tmp_path: Path) -> None:
     ours = read(ROOT / "mission_files" / "T4.waypoints")
     loader = mavwp.MAVWPLoader()
-    assert loader.load(str(ROOT / "mission_files" / "T4.waypoints")) == len(ours.items)
+    # mavwp reads line 0 (our planned home) as item 0, as ArduPilot tools do
+    assert loader.load(str(ROOT / "mission_files" / "T4.waypoints")) == len(ours.items) + 1
+    home = loader.wp(0)
+    assert (home.seq, home.frame, home.command) == (0, 0, 16)
+    assert (home.x, home.y, home.z) == pytest.approx(ours.home)
+    for k, it in enumerate(ours.items, start=1):
+        wp = loader.wp(k)
+        assert (wp.seq, wp.command, wp.frame) == (k, it.command, it.frame)
     # a file saved by mavwp with a planned-home line first, as QGC/ArduPilot tools save it
     theirs = mavwp.MAVWPLoader()
     theirs.add(mavutil.mavlink.MAVLink_mission_item_message(

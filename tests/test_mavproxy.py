@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil, mavwp
 
+from gcs.missionfile import read
 from gcs.sitl import Sitl, SitlConfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,10 +94,23 @@ def test_mavproxy_session(tmp_path: Path, udp_port: int) -> None:
             mp.expect("ACCEPTED")
             mp.send("wp list")
             mp.expect("Requesting 5 waypoints")
-            # a file written by `gcs mission make` loads too (86 items, speed items included)
+            # a file written by `gcs mission make` loads too: MAVProxy sends its planned
+            # home (line 0) and the 86 items; the vehicle keeps exactly the 86 flyable ones
             mp.send(f"wp load {ROOT / 'mission_files' / 'T4.waypoints'}")
-            mp.expect("Sent all 86 waypoints")
+            mp.expect("Sent all 87 waypoints")
             mp.expect("mission of 86 items accepted")
+            mp.send("wp list")
+            mp.expect("Requesting 86 waypoints")
+            saved = tmp_path / "back.waypoints"
+            mp.send(f"wp save {saved}")
+            mp.expect("Saved 86 waypoints")
+            back = mavwp.MAVWPLoader()
+            assert back.load(str(saved)) == 86
+            flyable = read(ROOT / "mission_files" / "T4.waypoints").items
+            for seq, it in enumerate(flyable):
+                wp = back.wp(seq)
+                assert (wp.seq, wp.command, wp.frame) == (seq, it.command, it.frame)
+                assert (wp.x, wp.y, wp.z) == pytest.approx((it.lat, it.lon, it.alt), abs=1e-6)
             mp.send("param set SW_REARM 2.5")
             time.sleep(1.0)
             mp.send("param show SW_REARM")

@@ -66,6 +66,7 @@ from typing import Any
 import pymap3d
 from pymap3d.haversine import anglesep
 
+from autopilot.flight.planned_home import without_planned_home
 from autopilot.statefile import read_json, reject, write_json
 from mavcontract.presets import SafetyParams, spec_of
 
@@ -388,12 +389,13 @@ class MissionServer:
         if len(up.items) < up.count:
             return [_request(peer, len(up.items))]
         self.upload = None
-        code, reason = self.check(up.items)
+        items = without_planned_home(up.items)  # a WPL file's line 0, as MAVProxy sends it
+        code, reason = self.check(items)
         if code == ACCEPTED:
-            self._replace(
-                list(up.items), next((i for i, it in enumerate(up.items) if it.current), 0)
-            )
-        self.last_result = reason if code else f"mission of {len(up.items)} items accepted"
+            self._replace(list(items), next((i for i, it in enumerate(items) if it.current), 0))
+        self.last_result = reason if code else f"mission of {len(items)} items accepted"
+        if code == ACCEPTED and len(items) < len(up.items):
+            self.last_result += " (item 0, a planned home, not flown)"
         return [_ack(peer, code)]
 
     def tick(self, now: float) -> list[tuple[str, dict]]:

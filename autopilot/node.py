@@ -447,8 +447,10 @@ class AutopilotNode:
             for e in sup.events:
                 out += gcs.event(e)
                 self.log.events.append(e.as_dict())
-                self.echo(f"t={e.t:.2f} s {e.kind} P={e.p:.3g} Psi={e.psi:.3f} "
-                          f"law={e.law.value} ({e.reason})")  # fmt: skip
+                # one clock in this log: the autopilot's (sim time); the supervisor's own
+                # (time into the reference, as STATUSTEXT and gcs replay say it) in brackets
+                self.echo(f"t={t:.2f} s {e.kind} P={e.p:.3g} Psi={e.psi:.3f} "
+                          f"law={e.law.value} ({e.reason}; flight t={e.t:.2f} s)")  # fmt: skip
         return out
 
     def _sensor_loss(self, wall: float) -> Out:

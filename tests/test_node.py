@@ -316,3 +316,27 @@ def test_param_list_to_two_peers_shares_the_rate(aligned: Bench) -> None:
     for peer in (STATION, other):
         got = [m.param_index for d, m in b.out if d == peer and m.get_type() == "PARAM_VALUE"]
         assert sorted(got) == list(range(count)), peer  # each peer: every value, once
+
+
+def test_the_autopilot_log_has_one_clock() -> None:
+    """Every ``t=... s`` line the node prints in a step carries that step's sim time (the
+    supervisor's flight time only in brackets), so mode lines and events read in order."""
+    import re
+
+    b = Bench("T1F")
+    stamp = re.compile(r"^t=([0-9.]+) s ")
+    stamped: list[tuple[float, float, str]] = []  # (step sim time, printed t, line)
+    while not any(" switch " in line for _, _, line in stamped) and b.j < 1500:
+        before = len(b.lines)
+        t_step = b.j * PAPER.sim.ts_s
+        b.step()
+        for line in b.lines[before:]:
+            if (m := stamp.match(line)) is not None:
+                stamped.append((t_step, float(m.group(1)), line))
+    events = [s for s in stamped if " switch " in s[2] or " warning " in s[2]]
+    assert events, b.lines[-10:]
+    for t_step, printed, line in stamped:
+        assert abs(printed - t_step) <= PAPER.sim.ts_s, line
+    for _, printed, line in events:  # the flight began after the 2 s alignment run-in
+        flight = float(re.search(r"flight t=([0-9.]+) s", line).group(1))  # type: ignore[union-attr]
+        assert printed - flight >= PAPER.estimator.align_s - 0.05, line

@@ -16,7 +16,15 @@ import click
 
 from mavcontract import __version__
 from mavcontract.instances import GCS_PORT, api_port, sim_port, system_id
-from mavcontract.presets import NOISE_PRESETS, PARAMETERS, PRESETS, Home, get_preset, spec_of
+from mavcontract.presets import (
+    NOISE_PRESETS,
+    PARAMETERS,
+    PRESETS,
+    Home,
+    get_preset,
+    source_of,
+    spec_of,
+)
 from mavcontract.process import (
     INSTANCE,
     SPEED,
@@ -82,7 +90,7 @@ def presets(preset: str, gcs_only: bool) -> None:
                 else str(value)  # fmt: skip
             rng = f"[{meta['min']}, {meta['max']}]"
             click.echo(f"  {f.name:<20} {shown:>10} {meta['unit']:<14} {rng:<16} "
-                       f"{meta['param'] or '-':<16} {meta['source']}")  # fmt: skip
+                       f"{meta['param'] or '-':<16} {source_of(p, g.name, f.name)}")  # fmt: skip
 
 
 @cli.command()
@@ -138,10 +146,11 @@ def presets(preset: str, gcs_only: bool) -> None:
     "ground and fly what a ground station asks (arm, takeoff, missions, land, RTL).",
 )
 @law_options("switched")
-@click.option("--preset", type=click.Choice(list(PRESETS)), default="paper", show_default=True)
+@click.option("--preset", type=click.Choice(list(PRESETS), case_sensitive=False), default="paper",
+              show_default=True)  # fmt: skip
 @click.option(
     "--noise",
-    type=click.Choice(list(NOISE_PRESETS)),
+    type=click.Choice(list(NOISE_PRESETS), case_sensitive=False),
     default="mems",
     show_default=True,
     help="The sensor noise the EKF assumes (match the vehicle's).",

@@ -894,6 +894,7 @@ def main(argv: list[str] | None = None) -> int:
         "gcs",
         argv,
         usage_errors=(
+            "gcs.link:ConnectionStringError",
             "gcs.missionfile:MissionFileError",
             "gcs.params:ParamFileError",
             "gcs.params:UnknownParam",

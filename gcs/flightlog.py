@@ -12,7 +12,12 @@ What it reads (see ``autopilot.link.gcs`` for what our vehicle streams):
   POSITION_TARGET_LOCAL_NED (the reference it flew): RMSE pairs each position
   with the reference linearly interpolated to its time stamp, over the span the
   reference was streamed (flight), in vehicle time (``time_boot_ms``);
-- NAMED_VALUE_FLOAT ``E_J``: rotor energy since arming [J] (the last value);
+- NAMED_VALUE_FLOAT ``E_J``: rotor energy since arming [J], which the vehicle
+  resets at each arming and holds once disarmed; with the autopilot's
+  HEARTBEAT armed flag it gives the energy since the log's first arming: the
+  sum over the armings in the log of each one's last ``E_J`` ("not in log" if
+  the log holds no arming: an idle log, or one that began mid-flight, would
+  otherwise report energy left over from a flight it never saw);
   ``P``, ``Psi``, ``law`` (10 Hz); DEBUG_VECT ``SUP``: P, Psi and the
   supervisor's flight time on every control step (``gcs replay --what-if``);
 - PARAM_VALUE of the supervisor parameters (``SW_*``), if the log holds them
@@ -68,6 +73,9 @@ class FlightRecord:
     """DEBUG_VECT SUP samples: (vehicle time [s], P, Psi, flight time [s])."""
     params: dict[str, tuple[float, int]] = field(default_factory=dict)  # (field, param_type)
     messages: int = 0
+    armed: bool | None = None  # the autopilot's HEARTBEAT armed flag (None: none seen yet)
+    sessions: list[float | None] = field(default_factory=list)
+    """Per arming seen in the log: the last E_J [J] after it (None: none came)."""
 
     def add(self, m: Any) -> str | None:
         """Take one message; returns the event text if it is a switch event."""
@@ -90,13 +98,28 @@ class FlightRecord:
             self.positions.append((m.time_boot_ms / 1000.0, m.x, m.y, m.z))
         elif kind == "POSITION_TARGET_LOCAL_NED":
             self.targets.append((m.time_boot_ms / 1000.0, m.x, m.y, m.z))
+        elif kind == "HEARTBEAT":
+            self._heartbeat(m)
         elif kind == "NAMED_VALUE_FLOAT":
-            self.values.setdefault(_name(m.name), []).append((m.time_boot_ms / 1000.0, m.value))
+            name = _name(m.name)
+            self.values.setdefault(name, []).append((m.time_boot_ms / 1000.0, m.value))
+            if name == "E_J" and self.sessions:
+                self.sessions[-1] = float(m.value)
         elif kind == "DEBUG_VECT" and _name(m.name) == SUPERVISOR_VECT:
             self.indices.append((m.time_usec * 1e-6, m.x, m.y, m.z))
         elif kind == "PARAM_VALUE":
             self.params[_name(m.param_id)] = (float(m.param_value), int(m.param_type))
         return None
+
+    def _heartbeat(self, m: Any) -> None:
+        """An arming (disarmed -> armed) opens an energy session; ground stations'
+        heartbeats (MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID) are not the vehicle's."""
+        if m.type == 6 or m.autopilot == 8:
+            return
+        armed = bool(m.base_mode & 128)  # MAV_MODE_FLAG_SAFETY_ARMED
+        if armed and self.armed is False:
+            self.sessions.append(None)
+        self.armed = armed
 
     @property
     def switches(self) -> int:
@@ -122,9 +145,10 @@ class FlightRecord:
         return None if tr is None else rmse(tr[1], tr[2])
 
     def energy_kj(self) -> float | None:
-        """Rotor energy since arming [kJ]: the last ``E_J`` (None: not in log)."""
-        e = self.values.get("E_J")
-        return None if not e else e[-1][1] / 1e3
+        """Rotor energy since the log's first arming [kJ] (None: no arming, or no ``E_J``
+        after one, in the log)."""
+        seen = [e for e in self.sessions if e is not None]
+        return sum(seen) / 1e3 if seen else None
 
     def duration_s(self) -> float | None:
         """Vehicle seconds the reference was flown (POSITION_TARGET_LOCAL_NED span)."""

@@ -99,6 +99,10 @@ def fly_mission(
     conn.message_hooks.append(lambda _conn, msg: summary.record.add(msg))
     conn.message_hooks.extend(hooks)
     stop_recording = record(conn, tlog)[1] if tlog is not None else None
+    heard = conn.messages.get("HEARTBEAT")  # the one connect() waited for, before the hooks:
+    if heard is not None:  # the tlog and the record begin with the vehicle still disarmed
+        for hook in list(conn.message_hooks):
+            hook(conn, heard)
     try:
         _wait_armable(conn, timeout_s)
         upload_mission(conn, mission.items, timeout_s)

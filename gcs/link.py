@@ -23,7 +23,8 @@ from pymavlink import mavutil
 from gcs.missionfile import FileItem
 from mavcontract.signing import SigningState, fingerprint, signature_ok
 
-__all__ = ["LinkError", "connect", "download_mission", "sign", "target", "upload_mission"]
+__all__ = ["ConnectionStringError", "LinkError", "connect", "download_mission", "sign", "target",
+           "upload_mission"]  # fmt: skip
 
 M = mavutil.mavlink
 RESTART_S = 1.5  # silence after which a transfer step is sent again (QGC's ack timeout)
@@ -32,6 +33,10 @@ ACK_NAMES = {value: entry.name for value, entry in M.enums["MAV_MISSION_RESULT"]
 
 class LinkError(RuntimeError):
     """The vehicle did not answer, or refused."""
+
+
+class ConnectionStringError(ValueError):
+    """A ``--connect`` string pymavlink cannot read (a usage error: exit 2)."""
 
 
 def connect(
@@ -45,7 +50,10 @@ def connect(
     error names ``key_hint``, the option that gives the key)."""
     try:
         conn = mavutil.mavlink_connection(url, source_system=255, source_component=190)
-    except (OSError, ValueError) as exc:
+    except ValueError as exc:  # pymavlink's word for a string it cannot read: a usage error
+        raise ConnectionStringError(f"--connect {url!r} is not a connection string: {exc}") \
+            from None  # fmt: skip
+    except OSError as exc:
         raise LinkError(f"cannot open {url}: {exc}") from None
     hb = conn.wait_heartbeat(timeout=min(timeout_s, 5.0))
     if hb is None and timeout_s > 5.0:

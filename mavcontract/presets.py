@@ -40,6 +40,7 @@ __all__ = [
     "PARAMETERS",
     "PARAMETERS_BY_NAME",
     "PRESETS",
+    "PRESET_SOURCES",
     "PRESET_NAMES",
     "BatteryParams",
     "EstimatorParams",
@@ -58,6 +59,7 @@ __all__ = [
     "SystemParams",
     "VehicleParams",
     "get_preset",
+    "source_of",
     "spec_of",
 ]
 
@@ -490,6 +492,29 @@ _TUNED = dataclasses.replace(
 )
 
 PRESETS: dict[str, Preset] = {p.name: p for p in (_PAPER, _TUNED)}
+
+_TUNED_LOOP = "ours (tuned): one position loop per unit mass, omega_n 2.5 rad/s, damping 0.8"
+#: the source of a preset's value where it is not the field's own (the metadata's, the
+#: paper's reading): "group.field" -> source text; ``source_of`` reads it
+PRESET_SOURCES: dict[str, dict[str, str]] = {
+    "paper": {},
+    "tuned": {
+        **{f"euler.{n}": _TUNED_LOOP for n in ("kp_xy", "kp_z", "kd_xy", "kd_z")},
+        **{f"geometric.{n}": _TUNED_LOOP for n in ("kx", "kv")},
+        "euler.tilt_compensation": "ours (tuned): the 1/cos thrust compensation of a real "
+        "cascaded controller",
+        "geometric.per_unit_mass": "ours (tuned): gains per unit mass, as the Euler loop's",
+        "system.preset": "ours: the index of this preset",
+    },
+}
+
+
+def source_of(preset: Preset, group: str, name: str) -> str:
+    """Where ``preset``'s value of ``group.name`` comes from: the preset's own reason where
+    it departs from the field's declared value, else the field's source."""
+    own = PRESET_SOURCES.get(preset.name, {}).get(f"{group}.{name}")
+    return own if own is not None else str(spec_of(getattr(preset, group), name)["source"])
+
 assert tuple(PRESETS) == PRESET_NAMES and all(
     PRESET_NAMES[p.system.preset] == p.name for p in PRESETS.values()
 )

@@ -111,6 +111,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="dualswitch-autopilot", prog_name="sim")
 @click.pass_context
 def cli(ctx: click.Context) -> None:
     """The simulated vehicle: in-process flights (run), the SITL vehicle (serve), campaigns."""
@@ -199,6 +200,8 @@ def run(
     """
     from autopilot.lawcli import law_choice
 
+    if all_ and trajectory is not None:
+        raise click.UsageError(f"give a TRAJECTORY ({trajectory}) or --all, not both")
     chosen = law_choice(law, euler_law, geometric_law, get_preset(preset.lower()))
     if all_:
         click.echo(_table8(preset.lower(), seed, estimator.lower(), noise.lower()))
@@ -319,7 +322,8 @@ def _start_on(name: str, seed: int) -> tuple[np.ndarray, float]:
     help="Seconds of straight level run-in before the start state (launch); default 0, "
     "or the estimator's alignment time with --start-on.",
 )
-@click.option("--noise", type=click.Choice(list(NOISE_PRESETS)), default="mems", show_default=True)
+@click.option("--noise", type=click.Choice(list(NOISE_PRESETS), case_sensitive=False),
+              default="mems", show_default=True)
 @click.option("--duration", type=float, default=math.inf, help="Stop after this much sim time [s].")
 @click.option(
     "--give-up",

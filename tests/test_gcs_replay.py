@@ -111,6 +111,8 @@ def test_rmse_pairs_position_and_reference_across_stream_phases() -> None:
     apart: interpolating the reference to each position time gives exactly 0.5 m."""
     mav = mavlink2.MAVLink(None)
     record = FlightRecord()
+    for base_mode in (0, 128):  # disarmed, then armed: the energy counts from this arming
+        record.add(mav.heartbeat_encode(2, 12, base_mode, 0, 4))
     for k in range(50):
         t_ref, t_pos = 1000 + 100 * k, 1050 + 100 * k  # ms
         along = 2.0 * t_ref / 1000.0  # 2 m/s north

@@ -32,7 +32,7 @@ TARGETS = ("table6", "table8", "table9", "atrest", "sweep", "figures", "report",
 @click.option(
     "--preset",
     "presets",
-    type=click.Choice(list(PRESETS)),
+    type=click.Choice(list(PRESETS), case_sensitive=False),
     multiple=True,
     help="Preset(s) to fly (repeatable). Default: both for table8 and atrest, paper otherwise.",
 )

@@ -31,7 +31,12 @@ def test_gcs_fly_t3_completes_with_switches_and_a_tlog(t3_flight: Flight) -> Non
     assert "NAMED_VALUE_FLOAT" in dump.stdout and "Psi" in dump.stdout
 
 
-def test_gcs_fly_bad_target_is_a_usage_error(tmp_path: Path) -> None:
-    out = subprocess.run([*GCS, "fly", str(tmp_path / "nope.waypoints")],
+@pytest.mark.parametrize("target", ["T9", "nope.waypoints"])
+def test_gcs_fly_bad_target_is_a_usage_error(tmp_path: Path, target: str) -> None:
+    """Neither a trajectory (they are listed) nor a file: one line, exit 2."""
+    out = subprocess.run([*GCS, "fly", str(tmp_path / target) if "." in target else target],
                          capture_output=True, text=True, timeout=60)  # fmt: skip
-    assert out.returncode == 2 and "cannot read" in out.stderr and "Traceback" not in out.stderr
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "neither a trajectory" in lines[0] and "nor a file" in lines[0]
+    assert "T1, T2, T3, T4" in lines[0]

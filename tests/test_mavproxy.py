@@ -136,3 +136,28 @@ def test_mavproxy_session(tmp_path: Path, udp_port: int) -> None:
     # the vehicle streams position and reference at 1 Hz by default: MAVProxy logged them
     assert summary["duration_s"] > 5.0 and summary["rmse_m"] is not None, summary
     assert "Traceback" not in replay.stderr
+
+
+def test_mavproxy_names_the_ground_mode_and_sees_no_fence_breach(
+    tmp_path: Path, udp_port: int
+) -> None:
+    """On the ground the vehicle is in AUTO.LOITER (QGC's "Hold", MAVProxy's LOITER: both
+    name it, AUTO.READY MAVProxy does not), and SYS_STATUS carries the geofence bits
+    present, enabled and healthy, so MAVProxy's fence module reports no breach."""
+    cfg = SitlConfig(fly="none", speed="1", gcs=[f"udpout:127.0.0.1:{udp_port}"],
+                     duration_s=600.0)  # fmt: skip
+    with Sitl(cfg):
+        mp = _Console(udp_port, tmp_path)
+        try:
+            mp.expect("Detected vehicle 1:1")
+            mp.expect("Mode LOITER")
+            mp.expect("Received", timeout=60)  # parameters: SYS_STATUS has come many times
+            mp.send("status SYS_STATUS")
+            status = mp.expect("onboard_control_sensors_health")
+        finally:
+            mp.close()
+    said = "".join(mp.seen)
+    assert "UNKNOWN" not in said and "fence breach" not in said, said
+    geofence = mavutil.mavlink.MAV_SYS_STATUS_GEOFENCE
+    health = int(status.split("onboard_control_sensors_health")[1].split()[1].strip(":,"))
+    assert health & geofence, status

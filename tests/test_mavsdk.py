@@ -61,7 +61,7 @@ def test_mavsdk_mission(udp_port: int) -> None:
         telemetry, action, mission = Telemetry(system), Action(system), Mission(system)
         assert _wait(lambda: telemetry.health().is_armable, 30.0)
         assert telemetry.health_all_ok()
-        assert FlightMode(int(telemetry.flight_mode())) is FlightMode.READY  # PX4 AUTO.READY
+        assert FlightMode(int(telemetry.flight_mode())) is FlightMode.HOLD  # on the ground
         plan = _items(22)
         mission.upload_mission(MissionPlan(plan))
         back = mission.download_mission().mission_items

@@ -55,7 +55,7 @@ TRANSITIONS: Mapping[tuple[Mode, Request], Mode] = {
 
 #: mode -> its PX4 mode (``mavcontract.modes``); a named reference flies as MISSION
 PX4_MODES: Mapping[Mode, PX4Mode] = {
-    Mode.STANDBY: PX4_NAMES["READY"],
+    Mode.STANDBY: PX4_NAMES["LOITER"],  # on the ground: HOLD, which QGC and MAVProxy name
     Mode.TAKEOFF: PX4_NAMES["TAKEOFF"],
     Mode.HOLD: PX4_NAMES["LOITER"],
     Mode.MISSION: PX4_NAMES["MISSION"],

@@ -72,6 +72,7 @@ from autopilot.control.rotation import quat_to_euler
 from autopilot.flight.manager import MAX_SPEED_M_S
 from autopilot.flight.mission import REQUEST_RETRY_S, Limits, MissionServer
 from autopilot.flight.modes import PX4_MODES, REQUEST_OF_PX4, Mode, Request
+from autopilot.link.fence_status import geofence_bits
 from autopilot.parameters import ParameterStore
 from autopilot.supervisor import Event, Law
 from mavcontract import __version__
@@ -399,7 +400,10 @@ class GcsLink:
             pct = int(math.floor(b.remaining * 100))
             low = self.params.get("BAT_LOW_THR")
             health |= M.MAV_SYS_STATUS_SENSOR_BATTERY if b.remaining >= low else 0
-        return mav.sys_status_encode(present, SENSORS | M.MAV_SYS_STATUS_SENSOR_BATTERY, health,
+        fence = geofence_bits(s.state, self.params.get("GF_MAX_HOR_DIST"),
+                              self.params.get("GF_MAX_VER_DIST"))  # fmt: skip
+        enabled = SENSORS | M.MAV_SYS_STATUS_SENSOR_BATTERY | fence[1]
+        return mav.sys_status_encode(present | fence[0], enabled, health | fence[2],
                                      0, volts_mv, centi_a, pct, 0, 0, 0, 0, 0, 0)  # fmt: skip
 
     def _mission_current(self, s: Snapshot | None) -> Any:

@@ -76,3 +76,15 @@ def test_autopilot_presets_tuned_does_not_credit_the_paper() -> None:
     out = _run("autopilot.cli", "presets", "--preset", "tuned").stdout
     row = next(line for line in out.splitlines() if line.split()[:1] == ["kp_xy"])
     assert "6.25" in row and "Sec. 3.2" not in row and "ours (tuned)" in row
+
+
+def test_readme_parameter_counts_are_the_declarations() -> None:
+    """Every "N parameters" the README says is ``len(PARAMETERS)`` (it said 29 once)."""
+    import re
+    from pathlib import Path
+
+    from mavcontract.presets import PARAMETERS
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    counts = [int(n) for n in re.findall(r"\b(\d+) (?:ground-station )?parameters\b", text)]
+    assert counts and set(counts) == {len(PARAMETERS)}, counts

@@ -20,7 +20,7 @@ from typing import Any
 import click
 
 from gcs.signing import SIGNING_KEY, signing_key, signing_key_file
-from gcs.sitlopts import SitlOptions, sitl_options
+from gcs.sitlopts import SitlOptions, refuse_with, sitl_options
 from gcs.web import web_options
 from mavcontract.modes import MODES as PX4_MODES
 from mavcontract.process import LazyChoice, lazy, run_cli
@@ -247,7 +247,8 @@ def fly(
     WPL's line 0), else PX4's. With --home a mission planned elsewhere is
     moved there: every position keeps its north/east offset from the file's
     planned home (else from its first position item), relative altitudes
-    stay, AMSL ones move with the home's altitude.
+    stay, AMSL ones move with the home's altitude. With --connect, --home
+    says where that vehicle's home is; the other SITL options need a SITL.
 
     \b
     Examples:
@@ -263,6 +264,8 @@ def fly(
 
     from gcs.fly import fly_mission
 
+    if connect is not None:  # --home moves the mission to where that vehicle's home is
+        refuse_with("--connect", allowed=("home",))
     name = target.upper()
     if name in _trajectories():
         plan = make_mission(name)

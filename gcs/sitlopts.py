@@ -21,7 +21,7 @@ import click
 
 from mavcontract.process import INSTANCE, SEED, SPEED, HomeType, LazyChoice, law_options
 
-__all__ = ["NOISE", "PRESET", "SCENARIO", "SitlOptions", "sitl_options"]
+__all__ = ["NOISE", "PRESET", "SCENARIO", "SitlOptions", "refuse_with", "sitl_options"]
 
 
 def _trajectories() -> list[str]:
@@ -130,3 +130,15 @@ def sitl_options(speed: str = "1") -> Callable[[Any], Any]:
         return decorated
 
     return decorate
+
+
+def refuse_with(other: str, allowed: tuple[str, ...] = ()) -> None:
+    """A usage error if a SITL option (but ``allowed``) was given on the command line
+    together with ``other`` (e.g. ``--connect``: an existing vehicle, no SITL started)."""
+    from click.core import ParameterSource
+
+    ctx = click.get_current_context()
+    for name in _NAMES:
+        if name not in allowed and ctx.get_parameter_source(name) is ParameterSource.COMMANDLINE:
+            flag = "--" + name.replace("_", "-")
+            raise click.UsageError(f"{flag} is a SITL option: not with {other} (no SITL started)")

@@ -493,6 +493,10 @@ _TUNED = dataclasses.replace(
 
 PRESETS: dict[str, Preset] = {p.name: p for p in (_PAPER, _TUNED)}
 
+assert tuple(PRESETS) == PRESET_NAMES and all(
+    PRESET_NAMES[p.system.preset] == p.name for p in PRESETS.values()
+)
+
 _TUNED_LOOP = "ours (tuned): one position loop per unit mass, omega_n 2.5 rad/s, damping 0.8"
 #: the source of a preset's value where it is not the field's own (the metadata's, the
 #: paper's reading): "group.field" -> source text; ``source_of`` reads it
@@ -515,9 +519,6 @@ def source_of(preset: Preset, group: str, name: str) -> str:
     own = PRESET_SOURCES.get(preset.name, {}).get(f"{group}.{name}")
     return own if own is not None else str(spec_of(getattr(preset, group), name)["source"])
 
-assert tuple(PRESETS) == PRESET_NAMES and all(
-    PRESET_NAMES[p.system.preset] == p.name for p in PRESETS.values()
-)
 
 #: sensor noise presets: realistic MEMS (default) and the paper's Sec. 3.1 figures
 NOISE_PRESETS: dict[str, SensorParams] = {

@@ -322,8 +322,12 @@ def _start_on(name: str, seed: int) -> tuple[np.ndarray, float]:
     help="Seconds of straight level run-in before the start state (launch); default 0, "
     "or the estimator's alignment time with --start-on.",
 )
-@click.option("--noise", type=click.Choice(list(NOISE_PRESETS), case_sensitive=False),
-              default="mems", show_default=True)
+@click.option(
+    "--noise",
+    type=click.Choice(list(NOISE_PRESETS), case_sensitive=False),
+    default="mems",
+    show_default=True,
+)
 @click.option("--duration", type=float, default=math.inf, help="Stop after this much sim time [s].")
 @click.option(
     "--give-up",

@@ -31,6 +31,7 @@ def test_every_command_has_a_version_from_the_package_metadata(module: str, prog
     ["gcs.cli", "fly", "T1", "--connect", "bogus:1:2", "--timeout", "1"],
     ["gcs.cli", "arm", "--connect", "bogus:1:2", "--timeout", "1"],
     ["gcs.cli", "sitl", "--preset", "nosuch", "--no-tlog"],
+    ["gcs.cli", "fly", "T1", "--connect", "udpin:127.0.0.1:9", "--preset", "tuned"],
 ])  # fmt: skip
 def test_usage_mistakes_are_one_line_and_exit_2(argv: list[str]) -> None:
     out = _run(*argv)

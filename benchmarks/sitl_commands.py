@@ -33,6 +33,15 @@ from pymavlink import mavutil
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def _t3_run_s() -> str:
+    """Sim seconds of ``gcs sitl --fly T3``'s flight (alignment run-in, T3, 2 s after):
+    ``gcs sitl`` now runs until Ctrl-C unless given ``--duration``."""
+    from mavcontract.presets import get_preset
+    from mavcontract.trajectory import make_trajectory
+
+    return repr(get_preset("paper").estimator.align_s + make_trajectory("T3").duration_s + 2.0)
+
+
 def _run(tree: Path, args: list[str]) -> float:
     """Wall seconds of one ``gcs`` command run in ``tree`` with its own venv (must succeed)."""
     python = tree / ".venv" / "bin" / "python"
@@ -62,7 +71,7 @@ def _round(tree: Path, tmp: Path, rows: dict[str, list[float]]) -> None:
     sitl_tlog, fly_tlog = tmp / "sitl.tlog", tmp / "fly.tlog"
     rows["gcs sitl --fly T3 --speed max [s]"].append(_run(
         tree, ["sitl", "--fly", "T3", "--speed", "max", "--sim-port", "0",
-               "--tlog", str(sitl_tlog)]))  # fmt: skip
+               "--duration", _t3_run_s(), "--tlog", str(sitl_tlog)]))  # fmt: skip
     rows["gcs fly T3 [s]"].append(_run(tree, ["fly", "T3", "--tlog", str(fly_tlog)]))
     sitl, fly = tlog_speed(sitl_tlog), tlog_speed(fly_tlog)
     rows["gcs sitl: lockstep speed [x]"].append(sitl)

@@ -506,15 +506,19 @@ def mission_upload(file: Path, connect: str, timeout: float) -> None:
 @TIMEOUT
 @SIGNING_KEY
 def mission_download(file: Path, connect: str, timeout: float) -> None:
-    """Download the vehicle's mission into FILE."""
+    """Download the vehicle's mission into FILE (its home, HOME_POSITION, as the planned
+    home: a WPL's line 0, a .plan's plannedHomePosition)."""
+    from gcs.link import home_position
+
     conn = connect_vehicle(connect, timeout)
     try:
         msgs = download_mission(conn, timeout)
+        home = home_position(conn, min(timeout, 3.0))  # the file's planned home (WPL line 0)
     finally:
         conn.close()
     items = [FileItem(m.frame, m.command, (m.param1, m.param2, m.param3, m.param4),
                       m.x * 1e-7, m.y * 1e-7, m.z, m.autocontinue) for m in msgs]  # fmt: skip
-    write(file, MissionFile(items))
+    write(file, MissionFile(items, home))
     click.echo(f"downloaded {len(items)} items to {file}")
 
 

@@ -23,8 +23,8 @@ from pymavlink import mavutil
 from gcs.missionfile import FileItem
 from mavcontract.signing import SigningState, fingerprint, signature_ok
 
-__all__ = ["ConnectionStringError", "LinkError", "connect", "download_mission", "sign", "target",
-           "upload_mission"]  # fmt: skip
+__all__ = ["ConnectionStringError", "LinkError", "connect", "download_mission", "home_position",
+           "sign", "target", "upload_mission"]  # fmt: skip
 
 M = mavutil.mavlink
 RESTART_S = 1.5  # silence after which a transfer step is sent again (QGC's ack timeout)
@@ -164,3 +164,15 @@ def clear_mission(conn: Any, timeout_s: float = 5.0) -> None:
     ack = conn.recv_match(type="MISSION_ACK", blocking=True, timeout=timeout_s)
     if ack is None or ack.type != M.MAV_MISSION_ACCEPTED:
         raise LinkError("the vehicle did not clear its mission")
+
+
+def home_position(conn: Any, timeout_s: float) -> tuple[float, float, float] | None:
+    """The vehicle's home (lat, lon deg, alt m AMSL) from HOME_POSITION, asked for with
+    MAV_CMD_REQUEST_MESSAGE (None: no answer within ``timeout_s``)."""
+    system, component = target(conn)
+    conn.mav.command_long_send(system, component, M.MAV_CMD_REQUEST_MESSAGE, 0,
+                               M.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0)  # fmt: skip
+    m = conn.recv_match(type="HOME_POSITION", blocking=True, timeout=timeout_s)
+    if m is None:
+        return None
+    return m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3

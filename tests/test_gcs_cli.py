@@ -11,6 +11,7 @@ from pymavlink import mavutil, mavwp
 
 from gcs.missionfile import MissionFileError, make_mission, read, write
 from gcs.sitl import Sitl, SitlConfig
+from mavcontract.presets import Home
 
 ROOT = Path(__file__).resolve().parents[1]
 GCS = [sys.executable, "-m", "gcs.cli"]
@@ -107,7 +108,10 @@ def test_upload_download_through_the_cli(tmp_path: Path, udp_port: int) -> None:
         down = _gcs("mission", "download", str(tmp_path / "back.waypoints"), *link)
         assert down.returncode == 0, down.stderr
     sent = read(ROOT / "mission_files" / "T4.waypoints").items
-    back = read(tmp_path / "back.waypoints").items
+    downloaded = read(tmp_path / "back.waypoints")
+    home = Home()  # the SITL's: the downloaded file's planned home (line 0)
+    assert downloaded.home == pytest.approx((home.lat_deg, home.lon_deg, home.alt_m), abs=1e-6)
+    back = downloaded.items
     assert len(back) == len(sent)
     for a, b in zip(sent, back, strict=True):
         assert a.command == b.command and a.lat == pytest.approx(b.lat, abs=1e-7)

@@ -156,10 +156,15 @@ def test_gcs_checks_the_form_only() -> None:
 
 
 def test_gcs_passes_the_law_to_autopilot_serve() -> None:
-    from gcs.cli import _side_laws
+    from gcs.sitlopts import SitlOptions
 
-    assert _side_laws("a.b:C", None) == ["--euler-law", "a.b:C"]
-    assert _side_laws(None, "x:Y") == ["--geometric-law", "x:Y"]
+    def side_laws(euler: str | None, geometric: str | None) -> list[str]:
+        opts = SitlOptions("switched", euler, geometric, "paper", "mems", None, 0, 1.0, None,
+                           None, None)  # fmt: skip
+        return list(opts.config()["autopilot_args"])
+
+    assert side_laws("a.b:C", None) == ["--euler-law", "a.b:C"]
+    assert side_laws(None, "x:Y") == ["--geometric-law", "x:Y"]
 
 
 @given(

@@ -49,6 +49,7 @@ __all__ = [
     "GeometricGains",
     "Home",
     "InitialOffsets",
+    "LogParams",
     "MissionParams",
     "ParamSpec",
     "Preset",
@@ -417,6 +418,17 @@ class SafetyParams:
 
 
 @dataclass(frozen=True)
+class LogParams:
+    """The autopilot's own flight logs (``autopilot.flightlogs``): one per arming, kept in
+    the state directory, the oldest removed beyond ``logs_kept`` so the disk never fills."""
+
+    # fmt: off
+    logs_kept: int = _spec(20, "-", 1, 500, "ArduPilot name; ours: 20 (ArduPilot: 500)",
+                           "LOG_MAX_FILES", "flight logs kept in the state dir; oldest removed")
+    # fmt: on
+
+
+@dataclass(frozen=True)
 class Home:
     """Geodetic origin of the local NED frame (the SITL's home)."""
 
@@ -429,7 +441,7 @@ class Home:
 class Preset:
     """Everything a flight needs, under one name.
 
-    ``system``, ``mission`` and ``safety`` are the vehicle's settings rather than
+    ``system``, ``mission``, ``safety`` and ``logs`` are the vehicle's settings rather than
     the preset's: setting SYS_PRESET (:meth:`switched_to`) reloads every other
     group and keeps them.
     """
@@ -447,13 +459,14 @@ class Preset:
     mission: MissionParams
     safety: SafetyParams
     battery: BatteryParams = BatteryParams()
+    logs: LogParams = LogParams()
 
     def switched_to(self, other: Preset) -> Preset:
-        """``other``'s gains, thresholds and models with this preset's rule, mission and
-        safety settings: what setting SYS_PRESET to ``other`` does."""
+        """``other``'s gains, thresholds and models with this preset's rule, mission,
+        safety and log settings: what setting SYS_PRESET to ``other`` does."""
         system = dataclasses.replace(self.system, preset=other.system.preset)
         return dataclasses.replace(other, system=system, mission=self.mission,
-                                   safety=self.safety)  # fmt: skip
+                                   safety=self.safety, logs=self.logs)  # fmt: skip
 
 
 _PAPER = Preset(

@@ -332,6 +332,10 @@ class FailsafeAction(enum.IntEnum):
 
 
 _ACT = ", ".join(f"{a.value} {a.label}" for a in FailsafeAction)
+#: COM_OBL_RC_ACT codes 0-5 (PX4's): their names, and the action each takes here
+_OBL_NAMES = ("position (hold)", "altitude (hold)", "stabilized (hold)", "return", "land", "hold")
+_OBL_ACTIONS = (FailsafeAction.HOLD, FailsafeAction.HOLD, FailsafeAction.HOLD,
+                FailsafeAction.RTL, FailsafeAction.LAND, FailsafeAction.HOLD)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -347,6 +351,9 @@ class SystemParams:
                          "rule: " + ", ".join(f"{i} {v.value}" for i, v in enumerate(VARIANTS)))
     autostart: int = _spec(0, "-", 0, 0, "PX4 name: the airframe id ground stations read",
                            "SYS_AUTOSTART", "PX4 airframe id QGC reads; fixed 0 (SITL quadrotor)")
+    failure_injection: bool = _spec(False, "bool", 0, 1, "PX4 name and default",
+                                    "SYS_FAILURE_EN",
+                                    "1 allows MAV_CMD_INJECT_FAILURE (in the simulated vehicle)")
     # fmt: on
 
     @property
@@ -375,7 +382,7 @@ class MissionParams:
 @dataclass(frozen=True)
 class SafetyParams:
     """Pre-flight auto-disarm and the failsafes (GCS link, sensor link, estimator,
-    geofence, battery). Times are sim seconds, so they scale with the lockstep
+    geofence, battery, offboard setpoints). Times are sim seconds, so they scale with the lockstep
     speed-up; actions are :class:`FailsafeAction` codes; battery levels are charge
     fractions. The estimator's own limit is ``EstimatorParams.unhealthy_ratio``."""
 
@@ -396,6 +403,9 @@ class SafetyParams:
                               "innovation ratio over FS_EKF_RATIO this long: failure")
     ekf_action: FailsafeAction = _spec(FailsafeAction.LAND, "-", 0, 3, "ours",
                                        "FS_EKF_ACT", f"estimator failure action: {_ACT}")
+    data_loss_s: float = _spec(
+        1.0, "s", 0.1, 60.0, "ours: PX4's estimator has its own timeouts",
+        "FS_DATA_LOSS_T", "GPS, baro or mag silent this long: lost (GPS lost in flight: land)")
     fence_hor_m: float = _spec(
         1000.0, "m", 0.0, 1e5, "PX4 name; ours: 1 km (PX4: off)",
         "GF_MAX_HOR_DIST", "geofence: horizontal distance from home; 0 off")
@@ -414,7 +424,21 @@ class SafetyParams:
     bat_crit_action: FailsafeAction = _spec(
         FailsafeAction.RTL, "-", 0, 3, "PX4 name; ours: return",
         "COM_LOW_BAT_ACT", f"action at BAT_CRIT_THR: {_ACT}")
+    offboard_loss_s: float = _spec(
+        1.0, "s", 0.0, 60.0, "PX4 name, default and range",
+        "COM_OF_LOSS_T", "no offboard setpoint this long in OFFBOARD: offboard loss")
+    offboard_loss_action: int = _spec(
+        0, "-", 0, 5, "PX4 name, codes and default (6 terminate, 7 disarm: not offered)",
+        "COM_OBL_RC_ACT", "offboard loss action: " + ", ".join(
+            f"{code} {name}" for code, name in enumerate(_OBL_NAMES)))
     # fmt: on
+
+    @property
+    def offboard_failsafe(self) -> FailsafeAction:
+        """What COM_OBL_RC_ACT does here. Its codes are PX4's; the manual modes it
+        names (0 position, 1 altitude, 2 stabilized) need sticks this vehicle has
+        none of, so they hold, as PX4 falls back to hold without RC."""
+        return _OBL_ACTIONS[int(self.offboard_loss_action)]
 
 
 @dataclass(frozen=True)

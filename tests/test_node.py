@@ -231,9 +231,9 @@ def test_refused_mode_changes_are_not_acked_as_accepted() -> None:
     b.until(lambda: b.node.ap.estimator.aligned and b.node.guard.prearm(
         b.node.ap, True, b.node.hil.last_fix, b.node.gcs.missions, b.node.hil.charge) is None,
         3000, "pre-arm checks")  # fmt: skip
-    # Not armed: a takeoff is not possible now
-    assert b.command(TAKEOFF) == M.MAV_RESULT_DENIED
-    assert any("takeoff refused: not armed" in t for t in b.texts())
+    # Not armed: a landing is not possible now (a takeoff is: it flies on the arm)
+    assert b.command(M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_DENIED
+    assert any("land refused: not armed" in t for t in b.texts())
     # A 3 m fence under the 2.5 m + climb: the geofence failsafe holds the vehicle
     b.send(M.MAVLink_param_set_message(1, 1, b"GF_MAX_VER_DIST", 2.0, M.MAV_PARAM_TYPE_REAL32))
     assert b.command(ARM, 1) == M.MAV_RESULT_ACCEPTED
@@ -340,3 +340,21 @@ def test_the_autopilot_log_has_one_clock() -> None:
     for _, printed, line in events:  # the flight began after the 2 s alignment run-in
         flight = float(re.search(r"flight t=([0-9.]+) s", line).group(1))  # type: ignore[union-attr]
         assert printed - flight >= PAPER.estimator.align_s - 0.05, line
+
+
+def test_a_takeoff_asked_before_arming_is_flown_on_the_arm() -> None:
+    # PX4's behaviour (Commander: NAV_TAKEOFF changes the mode, armed or not)
+    b = Bench()
+    assert b.command(TAKEOFF) == M.MAV_RESULT_DENIED  # no estimate yet: it could not fly it
+    assert any("takeoff refused: no state estimate yet" in t for t in b.texts())
+    b.until(lambda: b.node.snapshot() is not None and b.node.snapshot().prearm_ok, 3000,
+            "pre-arm checks")  # fmt: skip
+    assert b.command(TAKEOFF) == M.MAV_RESULT_ACCEPTED
+    takeoff = gcs_link.encode_custom_mode(gcs_link.PX4_MODES[Mode.TAKEOFF])
+    assert b.node.gcs.custom_mode(b.node.snapshot()) == takeoff  # the HEARTBEAT says TAKEOFF
+    b.step(100)
+    assert not b.node.ap.armed and -b.world.truth(0.0)[2] < 0.01  # it waits for the arm
+    assert b.command(ARM, 1) == M.MAV_RESULT_ACCEPTED
+    assert "mode takeoff" in b.texts()
+    b.until(lambda: b.node.ap.mode is Mode.HOLD, 3000, "hold")
+    assert -b.world.truth(0.0)[2] == pytest.approx(PAPER.mission.takeoff_alt_m, abs=0.3)

@@ -9,7 +9,9 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   COMMAND_INT | PARAM_ENCODE_BYTEWISE | MAVLINK2.
 - COMMAND_LONG / COMMAND_INT: every one gets a COMMAND_ACK addressed to the
   sender; REQUEST_MESSAGE, SET/GET_MESSAGE_INTERVAL, ARM_DISARM,
-  REQUEST_AUTOPILOT_CAPABILITIES are handled, anything else is UNSUPPORTED.
+  REQUEST_AUTOPILOT_CAPABILITIES are handled, INJECT_FAILURE is relayed to
+  the vehicle (:mod:`autopilot.link.failure`: its ACK is the vehicle's),
+  anything else is UNSUPPORTED.
 - TIMESYNC answered (tc1 = our time in ns, ts1 echoed), PING echoed.
 - Parameters: PARAM_REQUEST_READ (by name or index), PARAM_SET (validated;
   the PARAM_VALUE reply is the acknowledgement and carries the old value if
@@ -19,17 +21,24 @@ What a ground station sees (see ``shared/MAVLINK.md`` for why each choice):
   repeated request joins the answer under way (it goes on until every
   parameter has been sent once more after the latest request), so a flood of
   requests costs no more output than one.
+- OFFBOARD setpoints (SET_POSITION_TARGET_LOCAL_NED / GLOBAL_INT) and Go to
+  (DO_REPOSITION) are read by ``autopilot.link.offboard``.
 - Telemetry at PX4's default rates, on the simulation clock: ATTITUDE,
   ATTITUDE_QUATERNION, GLOBAL_POSITION_INT, LOCAL_POSITION_NED, VFR_HUD,
   SYS_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION,
   ESTIMATOR_STATUS, BATTERY_STATUS; each rate settable with SET_MESSAGE_INTERVAL.
+  GPS_RAW_INT is the receiver's last fix with its accuracy
+  (:mod:`autopilot.link.gps`); HIL_STATE_QUATERNION, off unless asked, is
+  the vehicle's ground truth (:mod:`autopilot.link.truth`). SYS_STATUS
+  clears the health bit of a GPS, baro or mag that stopped reporting.
 - Missions: the full upload/download/clear/set-current protocol with
   re-requests and timeouts (``autopilot.flight.mission``), MISSION_CURRENT at
   1 Hz; the mission persists in the state directory if one is given.
   MISSION_REQUEST_LIST gets at most one MISSION_COUNT per peer every
   ``MISSION_LIST_MIN_S``; one asked for sooner is answered when that is over.
 - Commands that ask the autopilot for something (ARM_DISARM, NAV_TAKEOFF /
-  LAND / RETURN_TO_LAUNCH, MISSION_START, DO_SET_MODE, DO_CHANGE_SPEED) are
+  LAND / RETURN_TO_LAUNCH, MISSION_START, DO_SET_MODE, DO_CHANGE_SPEED,
+  DO_REPOSITION) are
   carried out when they arrive (:class:`Vehicle`); the COMMAND_ACK says what
   happened: ACCEPTED, DENIED (not possible now: not armed, no mission, a
   pre-arm check) or TEMPORARILY_REJECTED (a failsafe holds a safer mode), with
@@ -75,15 +84,18 @@ from autopilot.control.rotation import quat_to_euler
 from autopilot.flight.manager import MAX_SPEED_M_S
 from autopilot.flight.mission import REQUEST_RETRY_S, Limits, MissionServer
 from autopilot.flight.modes import PX4_MODES, REQUEST_OF_PX4, Mode, Request
+from autopilot.link.failure import FailureRelay
 from autopilot.link.fence_status import geofence_bits
+from autopilot.link.gps import RawGps
 from autopilot.link.logs import LOG_REQUESTS, LogServer
+from autopilot.link.truth import GroundTruth
 from autopilot.parameters import ParameterStore
 from autopilot.supervisor import Event, Law
 from mavcontract import __version__
 from mavcontract.geodesy import ned_to_geodetic
 from mavcontract.hil import BatteryReading
 from mavcontract.modes import decode_custom_mode, encode_custom_mode
-from mavcontract.presets import Home
+from mavcontract.presets import NOISE_PRESETS, Home, SensorParams
 from mavcontract.streams import LAW_CODES, SUPERVISOR_VECT, event_text, law_fault_text
 from mavcontract.udp import mavlink
 
@@ -130,10 +142,14 @@ DEFAULT_INTERVALS = {
     M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 1 / 10,
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     M.MAVLINK_MSG_ID_BATTERY_STATUS: 2.0,
+    M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: -1.0,  # ground truth, off unless asked (link/truth)
 }
 #: POSITION_TARGET_LOCAL_NED type_mask: no "ignore" bit and FORCE_SET clear, i.e. position,
 #: velocity, acceleration (not force), yaw and yaw rate are all valid
 TARGET_TYPE_MASK = 0
+#: SYS_STATUS health bit of each sensor autopilot.safety.sensor_data watches
+SENSOR_BITS = {"gps": M.MAV_SYS_STATUS_SENSOR_GPS, "mag": M.MAV_SYS_STATUS_SENSOR_3D_MAG,
+               "baro": M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE}  # fmt: skip
 SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO
     | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -173,6 +189,7 @@ class Snapshot:
     energy_j: float = 0.0  # rotor energy since arming [J]
     prearm_ok: bool = False
     battery: BatteryReading | None = None
+    missing: tuple[str, ...] = ()  # sensors that stopped reporting (safety.sensor_data)
 
 
 class Vehicle(Protocol):
@@ -223,7 +240,7 @@ class GcsLink:
 
     def __init__(
         self, params: ParameterStore, home: Home, vehicle: Vehicle, system_id: int = 1,
-        mission_path: Path | None = None,
+        mission_path: Path | None = None, noise: SensorParams = NOISE_PRESETS["mems"],
     ) -> None:  # fmt: skip
         self.system_id = system_id
         self.params = params
@@ -240,6 +257,9 @@ class GcsLink:
         self.arm_check: Callable[[], str | None] = lambda: None
         #: SETUP_SIGNING handler (the runner's: signing lives with the links); what it did
         self.setup_signing: Callable[[Any, Any], str] | None = None
+        #: SET_POSITION_TARGET_* and DO_REPOSITION handlers (autopilot.link.offboard)
+        self.setpoint: Callable[[Any], list[tuple[str, int]]] | None = None
+        self.reposition: Callable[[Any], tuple[int, list[tuple[str, int]]]] | None = None
         #: log download (LOG_REQUEST_*: autopilot.link.logs); set by the autopilot
         self.logs: LogServer | None = None
         self.gcs_heartbeat_t: float | None = None  # sim time of the last GCS HEARTBEAT
@@ -250,6 +270,10 @@ class GcsLink:
         self._mission_lists: dict[Any, tuple[float, Any]] = {}  # peer -> (last answer, pending)
         self._statustext_id = 0  # of the last chunked STATUSTEXT
         self.mission_complete = False
+        self.truth = GroundTruth()  # the vehicle's HIL_STATE_QUATERNION, set by the autopilot
+        self.gps = RawGps(noise)  # its last HIL_GPS, set by the autopilot
+        #: MAV_CMD_INJECT_FAILURE relay to the vehicle (None: refused as UNSUPPORTED)
+        self.failures: FailureRelay | None = None
         self.rejected = 0  # messages that could not be handled
         self.errors: dict[str, int] = {}  # their exception types, counted
 
@@ -286,6 +310,8 @@ class GcsLink:
             self._param_burst(out, wall)
         if self._mission_lists:
             self._mission_list_due(out, wall)
+        if self.failures is not None:
+            out += self.failures.tick(wall)
         if self.logs is not None and self.logs.busy:
             out += self.logs.tick(wall)
         return out
@@ -305,6 +331,8 @@ class GcsLink:
         for last, pending in self._mission_lists.values():
             if pending is not None:
                 wake = min(wake, last + MISSION_LIST_MIN_S)
+        if self.failures is not None:
+            wake = min(wake, self.failures.next_wake())
         if self.logs is not None:
             wake = min(wake, self.logs.next_wake())
         return wake
@@ -355,6 +383,8 @@ class GcsLink:
         if msg_id == M.MAVLINK_MSG_ID_ESTIMATOR_STATUS:
             r = s.innovation
             flags = M.ESTIMATOR_ATTITUDE | M.ESTIMATOR_VELOCITY_HORIZ | M.ESTIMATOR_POS_HORIZ_ABS
+            if "gps" in s.missing:  # dead reckoning: no absolute position or velocity aiding
+                flags = M.ESTIMATOR_ATTITUDE
             return [mav.estimator_status_encode(
                 int(s.t * 1e6), flags if s.aligned else 0, r.get("gps", 0.0), r.get("gps", 0.0),
                 r.get("baro", 0.0), r.get("mag", 0.0), 0.0, 0.0, 0.0, 0.0)]  # fmt: skip
@@ -370,6 +400,10 @@ class GcsLink:
             return [mav.position_target_local_ned_encode(
                 ms, M.MAV_FRAME_LOCAL_NED, TARGET_TYPE_MASK, *map(float, ref[0:9]),
                 float(ref[12]), float(ref[13]))]  # fmt: skip
+        if msg_id == M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
+            return self.truth.stream()
+        if msg_id == M.MAVLINK_MSG_ID_GPS_RAW_INT:
+            return self.gps.message(s.gps_fix)
         if s.state is None:
             return []
         x, v, q, w = s.state[0:3], s.state[3:6], s.state[6:10], s.state[10:13]
@@ -381,14 +415,9 @@ class GcsLink:
                                                    float(q[2]), *map(float, w))]  # fmt: skip
         if msg_id == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
             return [mav.local_position_ned_encode(ms, *map(float, x), *map(float, v))]
-        if msg_id in (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_GPS_RAW_INT):
+        if msg_id == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
             lat, lon, alt = ned_to_geodetic(x, self.home)
             hdg = int(round(math.degrees(yaw) % 360.0 * 100.0))
-            if msg_id == M.MAVLINK_MSG_ID_GPS_RAW_INT:
-                cog = int(round(math.degrees(math.atan2(v[1], v[0])) % 360.0 * 100.0))
-                return [mav.gps_raw_int_encode(
-                    int(s.t * 1e6), s.gps_fix, int(lat * 1e7), int(lon * 1e7), int(alt * 1000),
-                    30, 50, int(math.hypot(v[0], v[1]) * 100), cog, s.satellites)]  # fmt: skip
             return [mav.global_position_int_encode(
                 ms, int(lat * 1e7), int(lon * 1e7), int(alt * 1000), int(-x[2] * 1000),
                 *(int(c * 100) for c in v), hdg)]  # fmt: skip
@@ -402,6 +431,8 @@ class GcsLink:
         present = SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK | M.MAV_SYS_STATUS_SENSOR_BATTERY
         health = SENSORS if s.healthy else SENSORS & ~M.MAV_SYS_STATUS_SENSOR_GPS
         health |= M.MAV_SYS_STATUS_PREARM_CHECK if s.prearm_ok else 0
+        for kind in s.missing:
+            health &= ~SENSOR_BITS[kind]
         b = s.battery
         if b is None or not math.isfinite(b.remaining):
             volts_mv, centi_a, pct = 65535, -1, -1
@@ -477,7 +508,12 @@ class GcsLink:
     def _handle(self, m: Any, peer: Any, wall: float, out: Out) -> None:
         kind = m.get_type()
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
-            self._command(m, peer, out)
+            if m.command == M.MAV_CMD_INJECT_FAILURE and self.failures is not None:
+                enabled = self.params.get("SYS_FAILURE_EN") > 0.5
+                now, texts = self.failures.request(m, peer, enabled, wall)
+                out += self._texts(texts) + now
+            else:
+                self._command(m, peer, out)
         elif kind == "PARAM_REQUEST_LIST":
             self._param_list(peer)
         elif kind == "PARAM_REQUEST_READ":
@@ -490,6 +526,8 @@ class GcsLink:
             req = REQUEST_OF_PX4.get(decode_custom_mode(int(m.custom_mode)))
             if req is not None:
                 out += self._texts(self.vehicle.change_mode(req)[1])
+        elif kind.startswith("SET_POSITION_TARGET_") and self.setpoint is not None:
+            out += self._texts(self.setpoint(m))
         elif kind == "HEARTBEAT" and m.type == M.MAV_TYPE_GCS:
             self.gcs_heartbeat_t = self.vehicle.sim_time()
             self.gcs_heartbeat_wall = wall
@@ -651,6 +689,8 @@ class GcsLink:
                 result, texts = self.vehicle.change_mode(req)
         elif cmd == M.MAV_CMD_DO_CHANGE_SPEED:
             result, texts = self._change_speed(p[1])
+        elif cmd == M.MAV_CMD_DO_REPOSITION and self.reposition is not None:
+            result, texts = self.reposition(m)
         elif cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
             force = p[1] == 21196.0  # NaN (MAVSDK's "unset") is not a force
             snap = self.vehicle.snapshot()
@@ -684,6 +724,9 @@ class GcsLink:
             return M.MAV_RESULT_ACCEPTED, [version]
         if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
             return M.MAV_RESULT_ACCEPTED, [self._home_position()]
+        if msg_id == M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:  # none yet: try again later
+            truth = self.truth.request()
+            return (M.MAV_RESULT_ACCEPTED if truth else M.MAV_RESULT_TEMPORARILY_REJECTED), truth
         snap = self.vehicle.snapshot() if msg_id in self.intervals else None
         if snap is not None:
             return M.MAV_RESULT_ACCEPTED, self._stream(msg_id, snap)

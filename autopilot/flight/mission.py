@@ -76,6 +76,7 @@ from typing import Any
 import pymap3d
 from pymap3d.haversine import anglesep
 
+from autopilot.flight.planned_home import without_planned_home
 from autopilot.flight.sequence import DO_JUMP, Jump, OrderError, flight_order, resolve
 from autopilot.statefile import read_json, reject, write_json
 from mavcontract.presets import Home, SafetyParams, spec_of
@@ -469,13 +470,16 @@ class MissionServer:
         if len(up.items) < up.count:
             return [_request(peer, len(up.items), mt)]
         self.upload = None
-        code, reason = self.check(up.items)
+        items = up.items
+        if mt == 0:  # MAV_MISSION_TYPE_MISSION: a WPL file's line 0, as MAVProxy sends it
+            items = without_planned_home(items)
+        code, reason = self.check(items)
         if code == ACCEPTED:
-            self._replace(
-                list(up.items), next((i for i, it in enumerate(up.items) if it.current), 0)
-            )
+            self._replace(list(items), next((i for i, it in enumerate(items) if it.current), 0))
         what = self._what
-        self.last_result = reason if code else f"{what} of {len(up.items)} items accepted"
+        self.last_result = reason if code else f"{what} of {len(items)} items accepted"
+        if code == ACCEPTED and len(items) < len(up.items):
+            self.last_result += " (item 0, a planned home, not flown)"
         return [_ack(peer, code, mt)]
 
     def tick(self, now: float) -> list[tuple[str, dict]]:

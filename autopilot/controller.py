@@ -193,8 +193,12 @@ class FlightController:
                 self._reset(t, Law.GEOMETRIC)  # prepare it (Table 4, medium tier)
             if out.law is not before:
                 self._reset(t, out.law)
-        cmd = self._update(t, state, ref, self.supervisor.law)
-        out = self._last = self._say_fault(out)
+        if self._classes:
+            cmd = self._update(t, state, ref, self.supervisor.law)
+            out = self._last = self._say_fault(out)
+        else:  # built-in laws only: _update's and _say_fault's plain case, inlined
+            self._t = t
+            cmd = self.laws[self.supervisor.law].update(t, state, ref)
         return StepResult(self.mixer.mix(cmd), cmd, out)
 
     def step_fixed(self, t: float, state: State, ref: Reference, law: Law) -> StepResult:

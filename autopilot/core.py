@@ -85,6 +85,8 @@ class Autopilot:
         self.supervisor_offsets = supervisor_offsets
         self.ts = preset.sim.ts_s
         self.lookahead_steps = int(round(lookahead_s / self.ts))
+        #: the supervisor measures the reference the laws track (no noise, no look-ahead)
+        self._exact = supervisor_offsets is None and not self.lookahead_steps
         self.trajectory = trajectory
         #: with no named reference, flight modes (takeoff, mission, land...) decide what to fly
         self.manager: FlightManager | None = None
@@ -108,6 +110,11 @@ class Autopilot:
             self.n_steps = max(1, int(round(seconds / self.ts)))
             self.grid = trajectory.grid(np.arange(self.n_steps) * self.ts)
             self._hold = Reference.of(trajectory.sample(trajectory.duration_s).x)
+            # reference(k) of every step, built once (views of the grid)
+            self._refs = [
+                self.grid.at(k) if k * self.ts <= self._ref_duration else self._hold
+                for k in range(self.n_steps)
+            ]
         self.report: StepReport | None = None
         #: the reference of the last controller step (logs), whichever mode made it
         self.last_reference: Reference | None = None
@@ -198,9 +205,8 @@ class Autopilot:
         return self.manager is None and self.t_arm is not None and self._last_k >= self.n_steps - 1
 
     def reference(self, k: int) -> Reference:
-        if k < self.n_steps and k * self.ts <= self._ref_duration:
-            return self.grid.at(k)
-        return self._hold
+        """The reference of step ``k`` (its last point held past its end)."""
+        return self._refs[k] if 0 <= k < self.n_steps else self._hold
 
     def _measured(self, k: int, ref: Reference) -> Reference | None:
         """The reference as the supervisor measures it at step ``k`` (None: exact)."""
@@ -222,8 +228,7 @@ class Autopilot:
     def ingest(self, t: float, measurements: list[Measurement]) -> State | None:
         """Feed the estimator this step's measurements; arm if due. Returns the estimate."""
         est = self.estimator
-        for m in measurements:
-            est.push(m)
+        est.push_all(measurements)
         self.estimate = est.step(t)
         if self.auto_arm and not self.armed and self.estimate is not None:
             self.arm(t)
@@ -235,14 +240,15 @@ class Autopilot:
             return Actuation(self.armed, self._zero, None)
         if self.manager is not None:
             return self._fly_modes(t, state)
-        k = self.flight_step(t)
+        k = int(round((t - self.t_arm) / self.ts))  # type: ignore[operator]  # flight_step, inlined (armed: t_arm set)
         self._last_k = k
         if k >= self.n_steps:  # reference complete: hold its end, no more switching
             self.last_reference = self._hold
             res = self.controller.step_fixed(k * self.ts, state, self._hold, Law.GEOMETRIC)
         else:
             ref = self.last_reference = self.reference(k)
-            res = self.controller.step(k * self.ts, state, ref, self._measured(k, ref))
+            measured = None if self._exact else self._measured(k, ref)
+            res = self.controller.step(k * self.ts, state, ref, measured)
         return Actuation(True, res.rotor_thrusts_n, res)
 
 

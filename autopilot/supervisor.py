@@ -346,23 +346,29 @@ class Supervisor:
     ) -> None:
         self.prm = prm
         self.variant = variant
-        self._table = TABLES[variant]
-        self._compiled = _compile(self._table)
-        self._c = (prm.p_th, prm.hysteresis * prm.p_th, prm.psi_high, prm.psi_medium)
-        self._switching = self._table[Law.EULER] != ()
+        self._set_rule(prm, variant)
         self.proactive = ProactiveIndex(prm, ts_s, gravity_m_s2)
         self.events: list[Event] = []
         self.reset()
+
+    def _set_rule(self, prm: SupervisorParams, variant: Variant) -> None:
+        """The thresholds and the compiled table of ``variant`` (the hot path reads
+        these: plain floats, and one 16-entry list per law so no enum is hashed)."""
+        self.prm, self.variant = prm, variant
+        self._table = TABLES[variant]
+        self._compiled = _compile(self._table)
+        self._c = (prm.p_th, prm.hysteresis * prm.p_th, prm.psi_high, prm.psi_medium)
+        n = 1 << len(_BITS)
+        self._next_euler = [self._compiled[Law.EULER, m] for m in range(n)]
+        self._next_geometric = [self._compiled[Law.GEOMETRIC, m] for m in range(n)]
+        self._switching = self._table[Law.EULER] != ()
+        self._lambda = prm.decay_lambda
 
     def retune(self, prm: SupervisorParams, variant: Variant) -> None:
         """New thresholds and rule from the next step on; the law in charge and the
         reference history are kept (the history restarts if N_w changed)."""
         window = self.proactive
-        self.prm, self.variant = prm, variant
-        self._table = TABLES[variant]
-        self._compiled = _compile(self._table)
-        self._c = (prm.p_th, prm.hysteresis * prm.p_th, prm.psi_high, prm.psi_medium)
-        self._switching = self._table[Law.EULER] != ()
+        self._set_rule(prm, variant)
         self.proactive = ProactiveIndex(prm, window.ts_s, window.gravity_m_s2)
         if prm.window_n == window.window_size:
             self.proactive.restore(window)
@@ -375,11 +381,12 @@ class Supervisor:
         # per warning cause: present last step, and since when it has been absent
         self._present = {P_WARNING: False, PSI_WARNING: False}
         self._absent_since = {P_WARNING: -math.inf, PSI_WARNING: -math.inf}
+        self._p_was = self._psi_was = False  # the two of _present, as plain flags
         self.events = []
 
     def indices(self, t: float, state: State, ref: Reference) -> tuple[float, float]:
         """P and Psi of this step (advances the proactive layer's history)."""
-        return self.proactive.update_with_psi(t - self._t0, state, ref, self.prm.decay_lambda)
+        return self.proactive.update_with_psi(t - self._t0, state, ref, self._lambda)
 
     def step(self, t: float, state: State, ref: Reference) -> SupervisorOutput:
         """One step at time ``t`` [s] on the state (truth or estimate) and the reference."""
@@ -390,10 +397,29 @@ class Supervisor:
         """The switching half of :meth:`step`: warnings and the law, from this step's
         indices ``p`` and ``psi`` at time ``t`` [s]. The thresholds act only here, so
         re-deciding logged indices with other thresholds replays a flight (what-if)."""
-        tier = tier_of(psi, self.prm)
-        p_high = p > self.prm.p_th
+        p_th, p_back, psi_high, psi_med = self._c
+        # tier_of(psi, self.prm), inline: this runs every step
+        tier = Tier.HIGH if psi >= psi_high else Tier.MEDIUM if psi >= psi_med else Tier.LOW
+        p_high, psi_up = p > p_th, tier is not Tier.LOW
         new: list[Event] = []
-        for reason, present in ((P_WARNING, p_high), (PSI_WARNING, tier >= Tier.MEDIUM)):
+        if p_high is not self._p_was or psi_up is not self._psi_was:  # a cause came or went
+            self._p_was, self._psi_was = p_high, psi_up
+            self._warn(t, p, psi, tier, ((P_WARNING, p_high), (PSI_WARNING, psi_up)), new)
+        mask = (p > p_th) | (p < p_back) << 1 | (psi >= psi_high) << 2 | (psi < psi_med) << 3
+        law, tr = (self._next_euler if self.law is Law.EULER else self._next_geometric)[mask]
+        if tr is not None:
+            kind = "switch" if law is Law.GEOMETRIC else "switch_back"
+            new.append(Event(t, kind, p, psi, tier, law, tr.reason))
+            self.law = law
+        if not new:
+            return SupervisorOutput(self.law, p, psi, tier, ())
+        self.events.extend(new)
+        return SupervisorOutput(self.law, p, psi, tier, tuple(new))
+
+    def _warn(self, t: float, p: float, psi: float, tier: Tier,
+              causes: tuple[tuple[str, bool], ...], new: list[Event]) -> None:  # fmt: skip
+        """Warnings of the causes that appeared (debounced), absences of those that went."""
+        for reason, present in causes:
             was = self._present[reason]
             self._present[reason] = present
             if present and not was:
@@ -402,11 +428,3 @@ class Supervisor:
                     new.append(Event(t, "warning", p, psi, tier, self.law, reason))
             elif was and not present:
                 self._absent_since[reason] = t
-        law, tr = self._compiled[self.law, _mask(p, psi, *self._c)]
-        if tr is not None:
-            kind = "switch" if law is Law.GEOMETRIC else "switch_back"
-            new.append(Event(t, kind, p, psi, tier, law, tr.reason))
-            self.law = law
-        if new:
-            self.events.extend(new)
-        return SupervisorOutput(self.law, p, psi, tier, tuple(new))

@@ -296,6 +296,7 @@ def fly(
     flown = 0
     max_steps = n + int(math.ceil(4.0 * preset.estimator.align_s / ts)) + 10
     clock = time.perf_counter_ns
+    kinds, measurement = _KINDS, Measurement  # to_measurement, inlined in the loop
     wall0 = time.perf_counter()
     wire = _Wire(ap, world, preset, variant) if wire_codec else None
     for j in range(max_steps):
@@ -312,7 +313,7 @@ def fly(
             if sensors_hook is not None and ap.armed:
                 readings = sensors_hook(t - (ap.t_arm or 0.0), readings)
             e0 = clock()
-            flown_on = ap.ingest(t, [to_measurement(r) for r in readings])
+            flown_on = ap.ingest(t, [measurement(kinds[r[0]], r[1], r[2], r[3]) for r in readings])
             est_ns += clock() - e0
         if wire is None:
             if est is None:

@@ -85,6 +85,24 @@ def _walk_and_imu(
             out[3 + i] = w[i] + biases[3 + i] + sig[4] * noise[3 + i]
 
 
+@njit(cache=True)
+def _walk_and_imu_at(
+    biases: np.ndarray,
+    sig: np.ndarray,
+    buf: np.ndarray,
+    i: int,
+    dt: float,
+    f: np.ndarray,
+    state: np.ndarray,
+    imu: bool,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """:func:`_walk_and_imu` with the walk and noise numbers read from ``buf[i:i + 13]``
+    (the next 7 and 6 of one block of :class:`_Normals`) and the rate from ``state``."""
+    _walk_and_imu(biases, sig, buf[i : i + 7], buf[i + 7 : i + 13], dt, f, state[10:13],
+                  imu, out)  # fmt: skip
+
+
 class _Normals:
     """Standard normal numbers drawn from one generator in blocks (cheaper than
     a call per sample; the sequence is still fixed by the seed)."""
@@ -161,20 +179,29 @@ class SensorSuite:
         prm, normal = self.prm, self._n.take
         dt = max(0.0, t - self._last_t)
         self._last_t = t
-        out: list[Reading] = []
         imu_due = self._imu.due(t)
         z = np.empty(6)
-        _walk_and_imu(self.biases, self._sig, normal(7), normal(6), dt, specific_force,
-                      state[10:13], imu_due, z)  # fmt: skip
-        if imu_due:
-            out.append(Reading("imu", t, z))
-        if self._gps.due(t):
+        nb = self._n
+        if nb._i + 13 <= nb._block:  # normal(7), normal(6) from one block: the kernel slices
+            _walk_and_imu_at(self.biases, self._sig, nb._buf, nb._i, dt, specific_force,
+                             state, imu_due, z)  # fmt: skip
+            nb._i += 13
+        else:
+            _walk_and_imu(self.biases, self._sig, normal(7), normal(6), dt, specific_force,
+                          state[10:13], imu_due, z)  # fmt: skip
+        out = [Reading("imu", t, z)] if imu_due else []
+        # the slower sensors, on plain float clocks (each one's _Clock.due, inlined:
+        # this runs every step, and they are due on one step in five or ten)
+        queue = self._gps_queue
+        if t + 1e-9 >= self._gps.next_t and self._gps.due(t):
             noise = normal(6) * self._gps_sigma
-            self._gps_queue.append((t, state[0:6] + noise))
-        while self._gps_queue and self._gps_queue[0][0] <= t - prm.gps_latency_s + 1e-9:
-            t_fix, z = self._gps_queue.popleft()
+            queue.append((t, state[0:6] + noise))
+        while queue and queue[0][0] <= t - prm.gps_latency_s + 1e-9:
+            t_fix, z = queue.popleft()
             if self.gps_enabled:
                 out.append(Reading("gps", t_fix, z, 3, prm.gps_satellites))
+        if t + 1e-9 < self._baro.next_t and t + 1e-9 < self._mag.next_t:
+            return out
         if self._baro.due(t):
             alt = -state[2] + self.biases[6] + prm.baro_noise_m * normal(1)[0]
             out.append(Reading("baro", t, np.array([alt])))

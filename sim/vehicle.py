@@ -151,8 +151,9 @@ def world_to_body(q: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _specific_force(
-    s: np.ndarray, thrust: float, f_ext: np.ndarray, mass: float, g: float, out: np.ndarray
+    s: np.ndarray, rotors: np.ndarray, f_ext: np.ndarray, mass: float, g: float, out: np.ndarray
 ) -> None:  # pragma: no cover - compiled
+    thrust = rotors[0] + rotors[1] + rotors[2] + rotors[3]
     rt = world_to_body(s[6:10])
     on_ground = s[2] >= 0.0 and s[3] == 0.0 and s[4] == 0.0 and s[5] == 0.0
     for i in range(3):
@@ -198,6 +199,7 @@ class Vehicle:
             ]
         )
         self._f_max = airframe.rotor_max_thrust_n
+        self._mass, self._g = float(airframe.mass_kg), float(airframe.gravity_m_s2)
         self._tau = airframe.motor_tau_s
         self.state = hover_state() if state is None else np.array(state, dtype=float)
         if self.state.shape != (STATE_SIZE,):
@@ -247,9 +249,8 @@ class Vehicle:
         """
         out = np.empty(3)
         force = self._zero_force if f_ext_n is None else f_ext_n
-        _specific_force(
-            self.state, float(self.rotor_thrusts.sum()), force, self._p[0], self._p[6], out
-        )
+        # plain floats: numba types a numpy scalar argument far slower than a float
+        _specific_force(self.state, self.rotor_thrusts, force, self._mass, self._g, out)
         if self.impact_m_s2 is not None:  # the step that touched down
             out += world_to_body(self.state[6:10]) @ self.impact_m_s2
         return out

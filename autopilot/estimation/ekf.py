@@ -16,11 +16,15 @@ Prediction, driven by the IMU (specific force f_m, body rate w_m, step dt)::
 The process noise is the sensors' own figures (white per-sample noise and
 bias random walks), so a correctly modelled run should be consistent (NEES).
 
-Updates, each through filterpy's ``update(z, HJacobian, Hx, R, residual=...)``
-after a chi-square gate on the Mahalanobis distance of the innovation:
-GPS position and velocity (6), barometric altitude (1), magnetometer body
-field (3, H = R^T [m]x). A gated-out or non-finite measurement is counted and
-never touches the filter.
+Updates, filterpy's EKF update (Joseph form) after a chi-square gate on the
+Mahalanobis distance of the innovation: GPS position and velocity (6),
+barometric altitude (1), magnetometer body field (3, H = R^T [m]x). A
+gated-out or non-finite measurement is counted and never touches the filter.
+
+The hot path (``propagate_imu``, ``update_gps/baro/mag``) runs each step as one
+compiled call with the measurement model inside it; ``predict`` and ``update``
+keep filterpy's interface, and ``tests/test_estimation.py`` checks both hot-path
+halves against filterpy's own ``predict`` and ``update`` to 1e-12.
 """
 
 from __future__ import annotations
@@ -174,6 +178,73 @@ def _inject(nom: np.ndarray, x: np.ndarray) -> None:  # pragma: no cover - compi
     x[:, 0] = 0.0
 
 
+@njit(cache=True)
+def _predict(
+    nom: np.ndarray,
+    jac: np.ndarray,
+    cov: np.ndarray,
+    qdiag: np.ndarray,
+    z: np.ndarray,
+    dt: float,
+    g: float,
+    cov_prior: np.ndarray,
+    rate: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """One whole prediction on an IMU sample ``z`` = [f_m(3), w_m(3)]: the nominal
+    and ``jac`` (:func:`_propagate_nominal`), cov = F cov F^T + Q, a copy of it to
+    ``cov_prior``, and the bias-corrected body rate w_m - b_g to ``rate`` (3,)."""
+    _propagate_nominal(nom, jac, z[0:3], z[3:6], dt, g)
+    _propagate_cov(cov, jac, qdiag)
+    cov_prior[:, :] = cov
+    for i in range(3):
+        rate[i] = z[3 + i] - nom[10 + i]
+
+
+GPS, BARO, MAG = 0, 1, 2  # the ``kind`` of :func:`_fuse_kernel`
+
+
+@njit(cache=True)
+def _fuse_kernel(
+    kind: int,
+    cov: np.ndarray,
+    x: np.ndarray,
+    nom: np.ndarray,
+    h: np.ndarray,
+    r: np.ndarray,
+    z: np.ndarray,
+    hx: np.ndarray,
+    gate: float,
+    s_out: np.ndarray,
+    si_out: np.ndarray,
+    k_out: np.ndarray,
+    y: np.ndarray,
+) -> tuple[bool, float]:  # pragma: no cover - compiled
+    """One gated update of a ``kind`` sensor with the innovation formed here.
+
+    Returns (z finite, d2). A non-finite ``z`` leaves everything untouched. Else
+    y = z - h(nominal) goes to ``y``: GPS h = [p, v] (``h`` is [I6 0]), baro
+    h = -p_z, mag the given ``hx`` (R^T m_ned, with ``h`` its Jacobian: numpy's
+    3x3 products, kept as they were so flights repeat to the bit); then
+    :func:`_update`, and if d2 <= ``gate`` the correction is injected into
+    ``nom`` (:func:`_inject`).
+    """
+    for i in range(z.size):
+        if not math.isfinite(z[i]):
+            return False, 0.0
+    if kind == GPS:
+        for i in range(6):
+            y[i] = z[i] - nom[i]
+    elif kind == BARO:
+        y[0] = z[0] - (-nom[2])
+    else:
+        for i in range(z.size):
+            y[i] = z[i] - hx[i]
+    d2 = _update(cov, x, h, r, y, gate, s_out, si_out, k_out)
+    if d2 <= gate:
+        _inject(nom, x)
+    return True, d2
+
+
 @dataclass
 class SensorStats:
     """Per-sensor bookkeeping of the updates."""
@@ -198,6 +269,8 @@ class ErrorStateEKF(ExtendedKalmanFilter):
     """
 
     def __init__(self, sensors: SensorParams, est: EstimatorParams, gravity_m_s2: float) -> None:
+        self._q_matrix: np.ndarray | None = None
+        self._q_diag = np.zeros(DIM)
         super().__init__(dim_x=DIM, dim_z=6)
         self.sp, self.ep = sensors, est
         self.g = gravity_m_s2
@@ -219,9 +292,17 @@ class ErrorStateEKF(ExtendedKalmanFilter):
         self._h_baro = np.zeros((1, DIM))
         self._h_baro[0, 2] = -1.0
         self._q_dt = math.nan
-        self._q_diag = np.zeros(DIM)
         self._buffers: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._d2 = 0.0
+        # the hot path's own buffers: the prior covariance, the mag Jacobian, and
+        # per sensor (S, S^-1, K, y) of its size
+        self._p_prior = np.zeros((DIM, DIM))
+        self._h_mag = np.zeros((3, DIM))
+        self._no_hx = np.zeros(0)  # GPS and baro form h(nominal) in the kernel
+        self._fast: dict[str, tuple[np.ndarray, ...]] = {
+            kind: (np.zeros((m, m)), np.zeros((m, m)), np.zeros((DIM, m)), np.zeros(m))
+            for kind, m in (("gps", 6), ("baro", 1), ("mag", 3))
+        }
 
     p = property(lambda self: self.nominal[0:3], doc="position NED [m]")
     v = property(lambda self: self.nominal[3:6], doc="velocity NED [m/s]")
@@ -265,22 +346,51 @@ class ErrorStateEKF(ExtendedKalmanFilter):
         assert u is not None
         dt = u[2]
         if dt != self._q_dt:
-            sp = self.sp
-            self._q_diag = np.zeros(DIM)
-            self._q_diag[V_] = (sp.accel_noise_m_s2 * dt) ** 2
-            self._q_diag[TH_] = (sp.gyro_noise_rad_s * dt) ** 2
-            self._q_diag[BG_] = sp.gyro_bias_walk**2 * dt
-            self._q_diag[BA_] = sp.accel_bias_walk**2 * dt
-            self.Q = np.diag(self._q_diag)
-            self._q_dt = dt
+            self._set_q(dt)
         self.predict_x(u)
         _propagate_cov(self.P, self.F, self._q_diag)
         self.x_prior = self.x
         self.P_prior = self.P.copy()
 
+    def _set_q(self, dt: float) -> None:
+        """Q for an IMU step of ``dt`` [s]: its diagonal, kept for the kernels, in
+        place. The IMU's time stamps are multiples of its period, so dt changes by an
+        ulp about every other step: this runs that often, and builds the matrix
+        :attr:`Q` only when it is read."""
+        sp = self.sp
+        qd = self._q_diag
+        qd[V_] = (sp.accel_noise_m_s2 * dt) ** 2
+        qd[TH_] = (sp.gyro_noise_rad_s * dt) ** 2
+        qd[BG_] = sp.gyro_bias_walk**2 * dt
+        qd[BA_] = sp.accel_bias_walk**2 * dt
+        self._q_dt = dt
+        self._q_matrix = None
+
+    @property
+    def Q(self) -> np.ndarray:  # noqa: N802 - filterpy's name
+        """Process noise (15, 15) of the last IMU step: diag of the kernels' Q."""
+        if self._q_matrix is None:
+            self._q_matrix = np.diag(self._q_diag)
+        return self._q_matrix
+
+    @Q.setter
+    def Q(self, value: np.ndarray) -> None:  # noqa: N802 - filterpy's name
+        self._q_matrix = np.asarray(value, dtype=float)
+
     def propagate(self, f_m: np.ndarray, w_m: np.ndarray, dt: float) -> None:
         """One prediction step on an IMU sample: specific force [m/s^2], rate [rad/s], dt [s]."""
         self.predict(u=(f_m, w_m, dt))
+
+    def propagate_imu(self, z: np.ndarray, dt: float, rate: np.ndarray) -> None:
+        """:meth:`propagate` on an IMU sample ``z`` = [f_m(3), w_m(3)] in one compiled
+        call (the estimator's hot path; ``tests/test_estimation.py`` checks it against
+        filterpy's ``predict``); writes the bias-corrected body rate [rad/s] to ``rate``.
+        ``P_prior`` is a buffer the next prediction overwrites."""
+        if dt != self._q_dt:
+            self._set_q(dt)
+        _predict(self.nominal, self.F, self.P, self._q_diag, z, dt, self.g, self._p_prior, rate)
+        self.x_prior = self.x
+        self.P_prior = self._p_prior
 
     # -- updates ----------------------------------------------------------
     def update(
@@ -319,34 +429,42 @@ class ErrorStateEKF(ExtendedKalmanFilter):
 
     def update_gps(self, z: np.ndarray) -> bool:
         """GPS NED position [m] and velocity [m/s] (6,); True if fused."""
-        return self._fuse("gps", z, self._h_gps, self.nominal[0:6].copy(), self._r_gps)
+        return self._fuse_fast("gps", GPS, z, self._h_gps, self._r_gps, self._no_hx)
 
     def update_baro(self, alt_m: float) -> bool:
         """Barometric altitude above home [m]; True if fused."""
-        return self._fuse(
-            "baro", np.array([alt_m]), self._h_baro, np.array([-self.p[2]]), self._r_baro
-        )
+        return self._fuse_fast("baro", BARO, np.array([alt_m]), self._h_baro, self._r_baro,
+                               self._no_hx)  # fmt: skip
 
     def update_mag(self, m_body: np.ndarray) -> bool:
         """Body-frame magnetic field [gauss] (3,); True if fused."""
         r = quat_to_rot(self.q)
-        h = np.zeros((3, DIM))
-        h[:, TH_] = r.T @ hat(self.mag_ned)
-        return self._fuse("mag", m_body, h, r.T @ self.mag_ned, self._r_mag)
+        self._h_mag[:, TH_] = r.T @ hat(self.mag_ned)
+        return self._fuse_fast("mag", MAG, m_body, self._h_mag, self._r_mag, r.T @ self.mag_ned)
 
-    def _fuse(self, kind: str, z: np.ndarray, h: np.ndarray, hx: np.ndarray, r: np.ndarray) -> bool:
+    def _fuse_fast(self, kind: str, code: int, z: np.ndarray, h: np.ndarray, r: np.ndarray,
+                   hx: np.ndarray) -> bool:  # fmt: skip
+        """:meth:`_fuse` with the measurement model evaluated in the compiled kernel
+        (one call per update; ``tests/test_estimation.py`` checks it against
+        filterpy's ``update``). Leaves the same attributes (y, S, SI, K, z)."""
         st = self.stats[kind]
         z = np.asarray(z, dtype=float)
-        if not np.isfinite(z).all():
+        s, si, k, y = self._fast[kind]
+        gate = self._gate[z.size]
+        finite, d2 = _fuse_kernel(code, self.P, self.x, self.nominal, h, r, z, hx, gate,
+                                  s, si, k, y)  # fmt: skip
+        if not finite:
             st.non_finite += 1
             return False
-        gate = self._gate[z.size]
-        fused = self.update(z, HJacobian=lambda _x: h, Hx=lambda _x: hx, R=r, gate=gate)
-        st.test_ratio = self._d2 / gate
-        if not fused:
+        self._d2 = d2
+        st.test_ratio = d2 / gate
+        if not d2 <= gate:
             st.rejected += 1
             return False
-        self._inject()
+        self.S, self.SI, self.K, self.y, self.z = s, si, k, y, z
+        self._mahalanobis = math.sqrt(d2)
+        self.x_post = self.x
+        self.P_post = self.P
         st.accepted += 1
         return True
 

@@ -127,11 +127,16 @@ class Estimator:
         """Queue a measurement for the next :meth:`step`."""
         self._queue.append(m)
 
+    def push_all(self, ms: list[Measurement]) -> None:
+        """Queue measurements, in order, for the next :meth:`step`."""
+        self._queue.extend(ms)
+
     def step(self, t: float) -> State | None:
         """Drain the queue; return the estimate at ``t`` [s] (``None`` until aligned)."""
         queue, self._queue = self._queue, []
         for m in queue:
-            if not math.isfinite(float(m.z.sum())):
+            # one NaN or inf makes the sum non-finite (plain floats: cheaper than numpy here)
+            if not math.isfinite(sum(m.z.tolist())):
                 self.non_finite += 1
                 if m.kind is not Kind.IMU:
                     self.ekf.stats[m.kind.value].non_finite += 1
@@ -196,8 +201,9 @@ class Estimator:
             dt = m.t - self._t_imu if self._t_imu is not None else 0.0
             self._t_imu = m.t
             if dt > 0.0:
-                ekf.propagate(m.z[0:3], m.z[3:6], dt)
-            self._rate = m.z[3:6] - ekf.bg
+                ekf.propagate_imu(m.z, dt, self._rate)  # also sets the rate, w_m - b_g
+            else:
+                self._rate = m.z[3:6] - ekf.bg
         elif m.kind is Kind.GPS:
             if m.fix_type >= 3:
                 self._gps_timeout(m, ekf.update_gps(m.z))

@@ -240,7 +240,8 @@ class Autopilot:
             return Actuation(self.armed, self._zero, None)
         if self.manager is not None:
             return self._fly_modes(t, state)
-        k = int(round((t - self.t_arm) / self.ts))  # type: ignore[operator]  # flight_step, inlined (armed: t_arm set)
+        # self.flight_step(t), inlined (armed, so t_arm is set)
+        k = int(round((t - self.t_arm) / self.ts))  # type: ignore[operator]
         self._last_k = k
         if k >= self.n_steps:  # reference complete: hold its end, no more switching
             self.last_reference = self._hold

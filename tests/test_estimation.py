@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 
 import numpy as np
 import pytest
+from filterpy.kalman import ExtendedKalmanFilter
 from scipy.stats import chi2
 
-from autopilot.control.rotation import euler_to_quat
+from autopilot.control.rotation import euler_to_quat, hat, quat_to_rot
+from autopilot.estimation.ekf import ErrorStateEKF
 from autopilot.estimation.estimator import Estimator
 from autopilot.supervisor import Variant
 from mavcontract.presets import NOISE_PRESETS, Preset, get_preset
@@ -170,3 +173,66 @@ def test_laws_fly_on_the_estimate_close_to_truth(trajectory: str, variant: Varia
     assert ekf.exit_status is ExitStatus.COMPLETE
     assert ekf.rmse_m < truth.rmse_m + 0.15
     assert ekf.est_pos_rmse_m < 0.15 and ekf.est_att_rmse_deg < 1.5
+
+
+def _random_filter(rng: np.random.Generator) -> ErrorStateEKF:
+    """An EKF at a random nominal state with a random positive-definite covariance."""
+    ekf = ErrorStateEKF(MEMS, PAPER.estimator, PAPER.vehicle.gravity_m_s2)
+    q = rng.normal(size=4)
+    a = rng.normal(size=(15, 15))
+    cov = 0.01 * a @ a.T + 1e-3 * np.eye(15)
+    ekf.initialize(10.0 * rng.normal(size=3), rng.normal(size=3), q / np.linalg.norm(q),
+                   0.01 * rng.normal(size=3), 0.1 * rng.normal(size=3), cov)  # fmt: skip
+    return ekf
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_hot_path_prediction_equals_filterpys(seed: int) -> None:
+    # propagate_imu (one compiled call) against filterpy's own predict on the same
+    # process model: P = F P F^T + Q with numpy, the nominal by predict_x.
+    rng = np.random.default_rng(seed)
+    ours = _random_filter(rng)
+    ref = copy.deepcopy(ours)
+    z = np.concatenate([rng.normal(size=3) + [0.0, 0.0, -9.8], rng.normal(size=3)])
+    dt = float(rng.uniform(0.001, 0.02))
+    rate = np.zeros(3)
+    ours.propagate_imu(z, dt, rate)
+    ref._set_q(dt)
+    ExtendedKalmanFilter.predict(ref, u=(z[0:3], z[3:6], dt))
+    assert np.array_equal(ours.nominal, ref.nominal)
+    assert np.abs(ours.P - ref.P).max() <= 1e-12 * np.abs(ref.P).max()
+    assert np.abs(ours.P_prior - ref.P_prior).max() <= 1e-12 * np.abs(ref.P).max()
+    assert np.allclose(ours.Q, ref.Q, rtol=0.0, atol=0.0)
+    assert np.array_equal(rate, z[3:6] - ours.bg)
+
+
+@pytest.mark.parametrize("seed", range(10))
+@pytest.mark.parametrize("sensor", ["gps", "baro", "mag"])
+def test_hot_path_updates_equal_filterpys(seed: int, sensor: str) -> None:
+    # update_gps/baro/mag (the model evaluated in one compiled call) against
+    # filterpy's own update (Joseph form, numpy inverse) with the same H and h(x),
+    # then the same injection into the nominal state.
+    rng = np.random.default_rng(seed)
+    ours = _random_filter(rng)
+    ref = copy.deepcopy(ours)
+    if sensor == "gps":
+        h, hx, r = ref._h_gps, ref.nominal[0:6].copy(), ref._r_gps
+    elif sensor == "baro":
+        h, hx, r = ref._h_baro, np.array([-ref.p[2]]), ref._r_baro
+    else:
+        rot = quat_to_rot(ref.q)
+        h = np.zeros((3, 15))
+        h[:, 6:9] = rot.T @ hat(ref.mag_ned)
+        hx, r = rot.T @ ref.mag_ned, ref._r_mag
+    z = hx + 0.5 * np.sqrt(np.diag(r)) * rng.normal(size=hx.size)  # inside the gate
+    ExtendedKalmanFilter.update(ref, z.reshape(-1, 1), HJacobian=lambda _x: h,
+                                Hx=lambda _x: hx.reshape(-1, 1), R=r)  # fmt: skip
+    ref._inject()
+    fused = {"gps": ours.update_gps, "mag": ours.update_mag}.get(sensor)
+    assert (fused(z) if fused else ours.update_baro(float(z[0]))) is True
+    assert ours.stats[sensor].accepted == 1
+    scale = np.abs(ref.P).max()
+    assert np.abs(ours.P - ref.P).max() <= 1e-12 * scale
+    assert np.abs(ours.nominal - ref.nominal).max() <= 1e-12 * np.abs(ref.nominal).max()
+    assert np.abs(ours.K - ref.K).max() <= 1e-12 * np.abs(ref.K).max()
+    assert not ours.x.any()

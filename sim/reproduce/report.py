@@ -336,6 +336,35 @@ def figure6_block(out: Path) -> str:
 
 
 #: block name -> how to render it from an output directory
+def calibration_path_block(out: Path) -> str:
+    """What the paper's printed P_th calibration path (Sec. 4.1) demands (no flight)."""
+    import math
+
+    from mavcontract.presets import get_preset
+
+    veh = get_preset("paper").vehicle
+    omega = 0.8 * math.pi  # rad/s, the manoeuvre's sin/cos argument rate
+    radius = 5.0  # m
+    start_straight_end = (5.0, 0.0, 5.0)  # x(5 s) of the straight segment
+    start_manoeuvre = (5.0 + 5.0 * math.sin(0.0), 5.0 * math.cos(0.0), 5.0)
+    jump = math.dist(start_straight_end, start_manoeuvre)
+    speed = math.hypot(radius * omega, 2.0)
+    centripetal = radius * omega**2
+    g = veh.gravity_m_s2
+    lateral_max = math.sqrt((veh.max_total_thrust_n / veh.mass_kg) ** 2 - g**2)
+    lines = [
+        "| figure | value |",
+        "|---|---|",
+        f"| position jump at 5 s (straight end -> manoeuvre start) | {jump:.1f} m |",
+        f"| manoeuvre speed (circle r = {radius:g} m at {omega:.2f} rad/s, climbing 2 m/s) "
+        f"| {speed:.1f} m/s |",
+        f"| manoeuvre centripetal acceleration r w^2 | {centripetal:.1f} m/s^2 |",
+        f"| largest level acceleration the thrust allows, sqrt((F_max/m)^2 - g^2) "
+        f"| {lateral_max:.1f} m/s^2 |",
+    ]
+    return "\n".join(lines) + "\n\n_Made by `sim reproduce report` from Sec. 4.1's formulas._\n"
+
+
 BLOCKS: dict[str, Callable[[Path], str]] = {
     "method": method_block,
     "table7": table7_block,
@@ -347,6 +376,8 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "table9": table9_block,
     "atrest": atrest_block,
     "brake-psi": brake_psi_block,
+    "calibration-path": calibration_path_block,
+    "power": lambda out: _power().power_block(),
     "sweep": lambda out: _sweep().sweep_block(out),
     "sensitivity": lambda out: _sweep().sensitivity_block(out),
 }
@@ -356,6 +387,12 @@ def _sweep() -> Any:
     from sim.reproduce import sweep
 
     return sweep
+
+
+def _power() -> Any:
+    from sim.reproduce import power
+
+    return power
 
 
 _BLOCK = re.compile(r"(<!-- generated: ([\w-]+) -->\n)(.*?)(<!-- end: \2 -->)", re.DOTALL)

@@ -1,0 +1,50 @@
+"""The endurance and motor-adjustment measures of sim.reproduce.power."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+from mavcontract.presets import get_preset
+from sim.battery import Battery
+from sim.reproduce.power import adjustment_rate_hz, hover_endurance_min, mean_power_w
+
+
+def test_adjustment_rate_counts_steps_over_the_threshold() -> None:
+    steady = np.full((100, 4), 9.3)
+    assert adjustment_rate_hz(steady, 0.01, 0.2) == 0.0
+    # every other step one rotor moves by 0.3 N: 50 changes over 1 s
+    rotors = steady.copy()
+    rotors[1::2, 2] += 0.3
+    assert adjustment_rate_hz(rotors, 0.01, 0.2) == 99.0  # each step differs from the last
+    assert adjustment_rate_hz(rotors, 0.01, 0.5) == 0.0
+    rotors = steady.copy()
+    rotors[50:, 0] += 1.0  # one step
+    assert adjustment_rate_hz(rotors, 0.01, 0.2) == 1.0
+
+
+@given(st.floats(0.5, 19.0), st.integers(2, 50))
+def test_constant_thrust_power_and_endurance_follow_the_battery(f: float, n: int) -> None:
+    prm = get_preset("paper").battery
+    bat = Battery(prm)
+    rotors = np.full((n, 4), f)
+    power = mean_power_w(rotors)
+    assert np.isclose(power, bat.rotor_power_w(rotors[0]) + prm.avionics_w)
+    # one drain step of the battery draws exactly that power
+    bat.drain(rotors[0], 1.0, armed=True)
+    assert np.isclose(bat.power_w, power)
+
+
+def test_hover_endurance_empties_the_pack_in_simulation() -> None:
+    veh, prm = get_preset("paper").vehicle, get_preset("paper").battery
+    power, minutes = hover_endurance_min()
+    bat = Battery(prm)
+    hover = np.full(4, veh.hover_thrust_n / 4.0)
+    steps = int(minutes * 60.0 / 1.0)
+    for _ in range(steps - 1):
+        bat.drain(hover, 1.0, armed=True)
+    assert bat.remaining > 0.0
+    bat.drain(hover, 2.0, armed=True)
+    assert bat.remaining == 0.0
+    assert np.isclose(bat.power_w, power)

@@ -110,11 +110,10 @@ class Autopilot:
             self.n_steps = max(1, int(round(seconds / self.ts)))
             self.grid = trajectory.grid(np.arange(self.n_steps) * self.ts)
             self._hold = Reference.of(trajectory.sample(trajectory.duration_s).x)
-            # reference(k) of every step, built once (views of the grid)
-            self._refs = [
-                self.grid.at(k) if k * self.ts <= self._ref_duration else self._hold
-                for k in range(self.n_steps)
-            ]
+            # reference(k) is the grid's sample for k below this (k Ts within the duration)
+            self._k_end = next(
+                (k for k in range(self.n_steps) if k * self.ts > self._ref_duration), self.n_steps
+            )
         self.report: StepReport | None = None
         #: the reference of the last controller step (logs), whichever mode made it
         self.last_reference: Reference | None = None
@@ -206,7 +205,7 @@ class Autopilot:
 
     def reference(self, k: int) -> Reference:
         """The reference of step ``k`` (its last point held past its end)."""
-        return self._refs[k] if 0 <= k < self.n_steps else self._hold
+        return Reference(self.grid.vectors[k]) if k < self._k_end else self._hold
 
     def _measured(self, k: int, ref: Reference) -> Reference | None:
         """The reference as the supervisor measures it at step ``k`` (None: exact)."""

@@ -6,9 +6,11 @@ Each side runs in its own fresh interpreter with ``PYTHONPATH`` set to its tree
 switched law, ``--flights`` flights on true state and as many on the EKF (after
 one warm-up flight each), and reports the median real-time factor (simulated
 seconds per wall second) and the same per CPU second of the process (less
-disturbed by other load on a shared machine). With ``--campaign`` each run also
-times the Table 8 campaign (T1-T4 x 3 laws x ``--seeds`` seeds, paper preset,
-EKF) on a Dask LocalCluster of ``--workers`` processes, cluster start included.
+disturbed by other load on a shared machine), each the best of the run's
+flights (the least disturbed one, as ``timeit`` takes the minimum). With
+``--campaign`` each run also times the Table 8 campaign (T1-T4 x 3 laws x
+``--seeds`` seeds, paper preset, EKF) on a Dask LocalCluster of ``--workers``
+processes, cluster start included.
 
 Prints the median over runs of each figure, the spread (min-max), and the
 ratio this tree / the other.
@@ -45,8 +47,8 @@ for est in ("truth", "ekf"):
         r = fly("T2", Variant.DUAL, preset, seed=i, estimator=est)
         cpu.append(r.duration_s / (time.process_time() - c0))
         wall.append(r.realtime_factor)
-    out[est] = statistics.median(wall)
-    out[est + "_cpu"] = statistics.median(cpu)
+    out[est] = max(wall)  # the least disturbed flight (as timeit's min)
+    out[est + "_cpu"] = max(cpu)
 if campaign:
     from sim.reproduce.campaign import dask_client, run_campaign
     from sim.reproduce.tables import table8

@@ -2,7 +2,16 @@
 
 from __future__ import annotations
 
-__all__ = ["FIGURE6_PSI", "TABLE6", "TABLE7", "TABLE8", "TABLE8_IMPROVEMENT", "TABLE9_CLAIMS"]
+__all__ = [
+    "ENDURANCE_MIN",
+    "FIGURE6_PSI",
+    "MOTOR_ADJUSTMENT_HZ",
+    "TABLE6",
+    "TABLE7",
+    "TABLE8",
+    "TABLE8_IMPROVEMENT",
+    "TABLE9_CLAIMS",
+]
 
 #: Table 8: metric -> trajectory -> (Euler, geometric, proposed), each (mean, std)
 TABLE8: dict[str, dict[str, tuple[tuple[float, float], ...]]] = {
@@ -39,6 +48,12 @@ TABLE7: dict[tuple[str, str], float] = {
     ("T2", "jerk_max_m_s3"): 15.0,
     ("T4", "kappa_avg_1_m"): 2.8,
 }
+
+#: Sec. 5: endurance [min] of the DJI airframe, geometric control -> the proposed method
+ENDURANCE_MIN: tuple[float, float] = (29.0, 42.0)
+
+#: Sec. 5: motor speed adjustments [Hz], geometric control -> the proposed method (a range)
+MOTOR_ADJUSTMENT_HZ: tuple[float, tuple[float, float]] = (50.0, (18.0, 22.0))
 
 #: Figure 6: Psi tier -> time [s] it is reached (the paper's text, on its T3 run)
 FIGURE6_PSI: dict[str, float] = {"psi_medium_s": 3.4, "psi_high_s": 6.2}

@@ -26,6 +26,7 @@ import numpy as np
 
 from mavcontract.presets import get_preset
 from sim.battery import Battery
+from sim.reproduce import paper
 
 __all__ = ["THRESHOLDS", "PowerFigures", "adjustment_rate_hz", "hover_endurance_min", "measure"]
 
@@ -112,12 +113,13 @@ def power_block(seeds: int = 3) -> str:
     """REPRODUCTION.md's endurance and motor-adjustment table."""
     prm = get_preset("paper").battery
     hover_w, hover_min = hover_endurance_min()
+    (e0, e1), (m0, m1) = paper.ENDURANCE_MIN, paper.MOTOR_ADJUSTMENT_HZ
     th = " | ".join(f"motor changes > {100 * t:g} % f_max [Hz]" for t in THRESHOLDS)
     lines = [
         f"| path | law | mean power [W] | energy per flight [kJ] | endurance [min] | {th} |",
         "|---|---|---|---|---|" + "---|" * len(THRESHOLDS),
-        f"| paper (DJI, Sec. 5) | geometric -> proposed | | | 29 -> 42 | 50 -> 18-22 |"
-        + " |" * (len(THRESHOLDS) - 1),
+        f"| paper (DJI, Sec. 5) | geometric -> proposed | | | {e0:g} -> {e1:g} "
+        f"| {m0:g} -> {m1[0]:g}-{m1[1]:g} |" + " |" * (len(THRESHOLDS) - 1),
         f"| hover | - | {hover_w:.0f} | | {hover_min:.1f} |" + " |" * len(THRESHOLDS),
     ]
     for f in measure(seeds):

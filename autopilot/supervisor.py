@@ -223,8 +223,12 @@ def _both_indices(
     """P (left in ``h``, see :func:`_proactive_update`) and Psi (returned) of one step
     from a State vector ``s`` and a Reference vector ``r``; NaN, with the history
     untouched, if either holds a NaN or inf."""
-    if not (np.isfinite(s).all() and np.isfinite(r).all()):
-        return np.nan
+    for i in range(s.size):  # loops: no temporary arrays
+        if not math.isfinite(s[i]):
+            return np.nan
+    for i in range(r.size):
+        if not math.isfinite(r[i]):
+            return np.nan
     _proactive_update(h, window, r[0:3], c)
     roll, pitch, _ = quat_to_euler(s[6:10])
     return confirmation_index(t_rel, roll, pitch, s[10:13], decay_lambda)

@@ -221,8 +221,10 @@ class Vehicle:
         force = self._zero_force if f_ext_n is None else f_ext_n
         new = np.empty(STATE_SIZE)
         old = self.state  # the kernel writes into ``new``: ``old`` stays as it was
+        if type(rotor_cmd_n) is not np.ndarray or rotor_cmd_n.dtype != np.float64:
+            rotor_cmd_n = np.asarray(rotor_cmd_n, dtype=float)
         _step(
-            old, self.rotor_thrusts, np.asarray(rotor_cmd_n, dtype=float), force,
+            old, self.rotor_thrusts, rotor_cmd_n, force,
             self._p, dt, substeps, self._f_max, self._tau, new,
         )  # fmt: skip
         self.state = new

@@ -11,8 +11,11 @@ in process; the tests feed it scripted exchanges.
   clock is the sensor time stamp). A HIL_SENSOR repeated with a time already
   answered (the vehicle re-requesting a lost reply) gets the same answer again
   without another step; an older one is ignored. HIL_STATE_QUATERNION (truth)
-  goes only to the flight log; BATTERY_STATUS feeds the low-battery failsafe
-  and the ground-station telemetry.
+  goes to the flight log and, if a ground station asked for it, on to the
+  ground (never to the controller); BATTERY_STATUS feeds the low-battery
+  failsafe and the ground-station telemetry; COMMAND_ACK answers a relayed
+  failure injection. Which of GPS, baro and mag still report is kept by sim
+  time (:mod:`autopilot.safety.sensor_data`).
 - ``on_gcs(msg, peer, wall)``: a message from a ground station
   (:class:`autopilot.link.gcs.GcsLink`); ``peer`` is the runner's token for
   its sender, used as the destination of the replies.
@@ -59,18 +62,22 @@ from autopilot.estimation.estimator import Measurement
 from autopilot.flight.manager import MissionStep
 from autopilot.flight.modes import Mode, Request
 from autopilot.flightlogs import LOG_DIR, FlightLogs
+from autopilot.link.failure import FailureRelay
 from autopilot.link.gcs import GCS, GcsLink, Out, Snapshot
 from autopilot.link.hil import gps_measurement, sensor_measurements
 from autopilot.link.logs import LogServer, param_values
 from autopilot.parameters import ParameterStore
 from autopilot.safety.guard import Notice, SafetyGuard, gcs_silence
+from autopilot.safety.sensor_data import SensorData
 from autopilot.supervisor import Law, Variant
 from mavcontract.energy import step_power_w
 from mavcontract.geodesy import geodetic_to_ned
 from mavcontract.hil import (
     ARMED_FLAG,
+    BARO_BITS,
     CUSTOM_MODE_FLAG,
     LOCKSTEP_FLAG,
+    MAG_BITS,
     BatteryReading,
     battery_reading,
     decode_truth,
@@ -158,6 +165,8 @@ class HilAnswerer:
         self.satellites = 0
         self.battery: BatteryReading | None = None
         self.last_gps_us = -1
+        self.data = SensorData()  # when GPS, baro and mag last reported
+        self.gps_msg: Any = None  # the last HIL_GPS
 
     @property
     def charge(self) -> float | None:
@@ -169,12 +178,19 @@ class HilAnswerer:
         if msg.time_usec <= self.last_gps_us:
             return
         self.last_gps_us = int(msg.time_usec)
+        self.gps_msg = msg
+        self.data.seen("gps", msg.time_usec * 1e-6)
         self.pending.append(gps_measurement(msg, self.home))
         self.last_fix, self.satellites = int(msg.fix_type), int(msg.satellites_visible)
 
     def sensor(self, msg: Any) -> tuple[Any, Actuation]:
         """The reply to a (new) HIL_SENSOR, and what the autopilot did."""
         t = msg.time_usec * 1e-6
+        bits = msg.fields_updated
+        if bits & BARO_BITS == BARO_BITS:
+            self.data.seen("baro", t)
+        if bits & MAG_BITS == MAG_BITS:
+            self.data.seen("mag", t)
         measurements = self.pending + sensor_measurements(msg, self.home)
         self.pending = []
         act = self.ap.on_sensors(t, measurements)
@@ -238,10 +254,13 @@ class AutopilotNode:
                                     state / "params.json" if state else None)  # fmt: skip
         self.guard = SafetyGuard(self.store)
         self.gcs = GcsLink(self.store, opts.home, self, opts.system_id,
-                           state / "mission.json" if state else None)  # fmt: skip
+                           state / "mission.json" if state else None,
+                           NOISE_PRESETS[opts.noise])  # fmt: skip
+        self.gcs.failures = FailureRelay(SIM, opts.system_id)
         self.gcs.arm_check = lambda: self.guard.prearm(
-            self.ap, self._sensors_up(), self.hil.last_fix, self.gcs.missions, self.hil.charge
-        )
+            self.ap, self._sensors_up(), self._gps_fix(), self.gcs.missions, self.hil.charge,
+            self.hil.data.missing(),
+        )  # fmt: skip
         self.log = FlightLog()
         # one tlog per arming in the state dir, served over LOG_REQUEST_* (autopilot.flightlogs)
         self.flightlogs = FlightLogs(state / LOG_DIR if state else None, opts.system_id)
@@ -282,7 +301,12 @@ class AutopilotNode:
             if ap.armed:
                 return M.MAV_RESULT_ACCEPTED, []
             if ap.arm(t):
-                return M.MAV_RESULT_ACCEPTED, [("armed", M.MAV_SEVERITY_INFO)]
+                texts = [("armed", M.MAV_SEVERITY_INFO)]
+                self.gcs.next_heartbeat_now()
+                if ap.mode is not Mode.STANDBY:  # a takeoff asked before the arm flies now
+                    self.echo(f"t={t:.2f} s mode {ap.mode.value}")
+                    texts.append((f"mode {ap.mode.value}", M.MAV_SEVERITY_INFO))
+                return M.MAV_RESULT_ACCEPTED, texts
             return M.MAV_RESULT_DENIED, [("arming refused: estimator not aligned",
                                           M.MAV_SEVERITY_WARNING)]  # fmt: skip
         if not ap.armed:
@@ -309,6 +333,7 @@ class AutopilotNode:
             result = M.MAV_RESULT_TEMPORARILY_REJECTED if blocked else M.MAV_RESULT_DENIED
             return result, [(f"{req.value} refused: {reason}", M.MAV_SEVERITY_WARNING)]
         self.echo(f"t={t:.2f} s mode {ap.mode.value}")
+        self.gcs.next_heartbeat_now()  # the new mode is seen at once, at any speed-up
         return M.MAV_RESULT_ACCEPTED, [(f"mode {ap.mode.value}", M.MAV_SEVERITY_INFO)]
 
     def change_speed(self, speed_m_s: float) -> tuple[int, Texts]:
@@ -337,10 +362,15 @@ class AutopilotNode:
             return self._step(m, wall)
         if kind == "HIL_GPS":
             self.hil.gps(m)
-        elif kind == "HIL_STATE_QUATERNION" and self.record:  # truth only goes to the log
-            self.truth = decode_truth(m, self.home)
+            self.gcs.gps.latest = self.hil.gps_msg
+        elif kind == "HIL_STATE_QUATERNION":  # truth: for the log and the ground-truth stream
+            self.gcs.truth.latest = m
+            if self.record:
+                self.truth = decode_truth(m, self.home)
         elif kind == "BATTERY_STATUS":
             self.hil.battery = battery_reading(m)
+        elif kind == "COMMAND_ACK" and self.gcs.failures is not None:
+            return self.gcs.failures.on_vehicle_ack(m)  # a relayed failure injection
         return []
 
     def on_gcs(self, m: Any, peer: Any, wall: float) -> Out:
@@ -378,6 +408,10 @@ class AutopilotNode:
     # -- the step ---------------------------------------------------------------------
     def _sensors_up(self) -> bool:
         return self.last_us >= 0 and not self.sensors_lost
+
+    def _gps_fix(self) -> int:
+        """The receiver's fix type now: 0 (no GPS) once its fixes stopped."""
+        return 0 if "gps" in self.hil.data.lost else self.hil.last_fix
 
     def _loss_deadline(self) -> float:
         if self.last_us < 0:
@@ -427,9 +461,12 @@ class AutopilotNode:
             power = step_power_w(act.rotor_thrusts_n.tolist(), veh.yaw_coeff_m, veh.k_f)
             self.energy_j += power * ap.ts
         mode_before = ap.mode
+        data = self.hil.data
+        out = self._sensor_data(t)
         hb = gcs_silence(t, gcs.gcs_heartbeat_t, wall - gcs.gcs_heartbeat_wall)
-        notices = self.guard.step(ap, self.guard.inputs(ap, t, hb, 0.0, self.hil.charge))
-        out = self._announce(notices, mode_before) if notices else []
+        inputs = self.guard.inputs(ap, t, hb, 0.0, self.hil.charge, data.silent_s("gps", t))
+        notices = self.guard.step(ap, inputs)
+        out += self._announce(notices, mode_before) if notices else []
         if self.telemetry_on:
             out += gcs.telemetry(t)
         if ap.report is not None:
@@ -441,6 +478,7 @@ class AutopilotNode:
                 self.echo(note)
             if rep.mode_changed is not None:
                 self._snap = None
+                gcs.next_heartbeat_now()
                 out += gcs.say(f"mode {rep.mode_changed.value}")
                 self.echo(f"t={t:.2f} s mode {rep.mode_changed.value}")
         if act.step is not None:
@@ -484,6 +522,17 @@ class AutopilotNode:
         if self.gcs.logs is not None:
             self.gcs.logs.close()
 
+    def _sensor_data(self, t: float) -> Out:
+        """Say which of GPS, baro and mag stopped (or resumed) reporting at sim time ``t``."""
+        out: Out = []
+        for kind, lost in self.hil.data.update(t, self.store.preset.safety.data_loss_s):
+            text = SensorData.text(kind, lost)
+            out += self.gcs.say(text, M.MAV_SEVERITY_CRITICAL if lost else M.MAV_SEVERITY_INFO)
+            self.echo(f"t={t:.2f} s {text}")
+            self.log.events.append({"t": t, "kind": "sensor_data", "text": text})
+            self._snap = None
+        return out
+
     def _sensor_loss(self, wall: float) -> Out:
         """No HIL_SENSOR for the wall limit: say so once and run the failsafes."""
         self.sensors_lost = True
@@ -513,6 +562,7 @@ class AutopilotNode:
                                     "mode": ap.mode.value})  # fmt: skip
         if notices and ap.mode is not mode_before:
             self._snap = None
+            self.gcs.next_heartbeat_now()
             out += self.gcs.say(f"mode {ap.mode.value}")
             self.echo(f"t={notices[0].t:.2f} s mode {ap.mode.value}")
         return out
@@ -533,11 +583,11 @@ class AutopilotNode:
             aligned=est.aligned, healthy=est.healthy if est.aligned else False,
             p=sup.p if sup else 0.0, psi=sup.psi if sup else 0.0,
             law=sup.law if sup else ap.controller.supervisor.law,
-            tier=int(sup.tier) if sup else 0, gps_fix=hil.last_fix, satellites=hil.satellites,
+            tier=int(sup.tier) if sup else 0, gps_fix=self._gps_fix(), satellites=hil.satellites,
             innovation={k: v.test_ratio for k, v in est.ekf.stats.items()}, mode=ap.mode,
             reference=None if ref is None else ref.vector, t_flight=t_flight,
             energy_j=self.energy_j,
-            prearm_ok=self.guard.prearm_ok(t, ap, self._sensors_up(), hil.last_fix,
-                                           self.gcs.missions, hil.charge),
-            battery=hil.battery,
+            prearm_ok=self.guard.prearm_ok(t, ap, self._sensors_up(), self._gps_fix(),
+                                           self.gcs.missions, hil.charge, hil.data.missing()),
+            battery=hil.battery, missing=hil.data.missing(),
         )  # fmt: skip

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mavcontract.presets import get_preset
@@ -24,6 +24,7 @@ def test_adjustment_rate_counts_steps_over_the_threshold() -> None:
     assert adjustment_rate_hz(rotors, 0.01, 0.2) == 1.0
 
 
+@settings(deadline=None)  # a shared machine: wall time per example is not the point
 @given(st.floats(0.5, 19.0), st.integers(2, 50))
 def test_constant_thrust_power_and_endurance_follow_the_battery(f: float, n: int) -> None:
     prm = get_preset("paper").battery

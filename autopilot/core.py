@@ -26,6 +26,8 @@ from autopilot.controller import FlightController, StepResult
 from autopilot.estimation.estimator import Estimator, Measurement
 from autopilot.flight.manager import FlightManager, StepReport
 from autopilot.flight.modes import MODE_OF_REQUEST, Mode, Request
+from autopilot.flight.offboard import SetpointStream
+from autopilot.flight.offboard_index import SetpointIndex
 from autopilot.supervisor import Law, Variant
 from mavcontract.presets import NOISE_PRESETS, Preset, SensorParams
 from mavcontract.trajectory import Trajectory
@@ -102,8 +104,13 @@ class Autopilot:
             # term is scaled by: where legs join P then stays well under P_th (T2 and
             # T4 missions: P <= 0.5), while the printed T1/T3 turn still crosses it
             mis = preset.mission
+            stream = SetpointStream(
+                SetpointIndex(preset.supervisor, self.ts, veh.gravity_m_s2),
+                preset.safety.offboard_loss_s,
+            )
             self.manager = FlightManager(mis.takeoff_alt_m, mis.speed_m_s, 0.5 * lateral,
-                                         2.0 * preset.supervisor.jerk_limit_m_s3)  # fmt: skip
+                                         2.0 * preset.supervisor.jerk_limit_m_s3,
+                                         stream)  # fmt: skip
         else:
             self._ref_duration = trajectory.duration_s
             seconds = trajectory.duration_s if duration_s is None else duration_s
@@ -137,7 +144,10 @@ class Autopilot:
         self.armed, self.t_arm = True, t
         self.controller.reset(0.0)
         if self.manager is not None:
-            self.manager.mode = Mode.STANDBY
+            # PX4 arms into OFFBOARD if it was asked for disarmed and the stream is alive
+            offboard = self.manager.mode is Mode.OFFBOARD
+            if not (offboard and self.manager.setpoints.unavailable(t) is None):
+                self.manager.mode = Mode.STANDBY
             if self.takeoff_on_arm:
                 self.takeoff_on_arm = False
                 self.request(Request.TAKEOFF, t)
@@ -165,14 +175,16 @@ class Autopilot:
             if self.estimate is None:
                 return "no state estimate yet"
             self.takeoff_on_arm = True
+            self.manager.mode = Mode.STANDBY  # the latest choice wins (not OFFBOARD)
             return None
-        if not self.armed:
+        if not self.armed and req is not Request.OFFBOARD:  # OFFBOARD: PX4 takes it disarmed
             return "not armed"
         if self.manager.mode is MODE_OF_REQUEST.get(req):
             return None  # already flying it: a retried or duplicated command changes nothing
         reason = self.manager.request(req, t, self.estimate)
         if reason is None:
             self.controller.supervisor.proactive.reset()  # a new reference, not a manoeuvre
+            self.takeoff_on_arm = False  # (OFFBOARD chosen disarmed: the latest choice wins)
         return reason
 
     def change_speed(self, speed_m_s: float, t: float) -> str | None:
@@ -193,7 +205,10 @@ class Autopilot:
         if self.manager.mode is Mode.STANDBY:  # armed on the ground: motors idle
             return Actuation(True, self._zero, None)
         self.last_reference = ref
-        res = self.controller.step(t - self.t_arm, state, ref)
+        # OFFBOARD: P from the setpoints' own history (autopilot.flight.offboard_index)
+        index = self.manager.setpoints.index if self.manager.mode is Mode.OFFBOARD else None
+        p = index.step(t) if index is not None else None
+        res = self.controller.step(t - self.t_arm, state, ref, p=p)
         return Actuation(True, res.rotor_thrusts_n, res)
 
     def apply(self, preset: Preset, variant: Variant) -> None:
@@ -202,6 +217,11 @@ class Autopilot:
         self.controller.retune(preset, variant)
         if self.manager is not None:
             self.manager.takeoff_alt_m = preset.mission.takeoff_alt_m
+            self.manager.setpoints.loss_s = preset.safety.offboard_loss_s
+            index = self.manager.setpoints.index
+            if index is not None and index.prm != preset.supervisor:
+                g = preset.vehicle.gravity_m_s2
+                self.manager.setpoints.index = SetpointIndex(preset.supervisor, self.ts, g)
 
     # -- the step ------------------------------------------------------------
     def flight_step(self, t: float) -> int:

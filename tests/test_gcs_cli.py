@@ -11,6 +11,7 @@ from pymavlink import mavutil, mavwp
 
 from gcs.missionfile import MissionFileError, make_mission, read, write
 from gcs.sitl import Sitl, SitlConfig
+from mavcontract.presets import Home
 
 ROOT = Path(__file__).resolve().parents[1]
 GCS = [sys.executable, "-m", "gcs.cli"]
@@ -32,7 +33,14 @@ def test_committed_mission_files_are_up_to_date(name: str, tmp_path: Path) -> No
 def test_our_wpl_loads_in_mavwp_and_theirs_in_ours(tmp_path: Path) -> None:
     ours = read(ROOT / "mission_files" / "T4.waypoints")
     loader = mavwp.MAVWPLoader()
-    assert loader.load(str(ROOT / "mission_files" / "T4.waypoints")) == len(ours.items)
+    # mavwp reads line 0 (our planned home) as item 0, as ArduPilot tools do
+    assert loader.load(str(ROOT / "mission_files" / "T4.waypoints")) == len(ours.items) + 1
+    home = loader.wp(0)
+    assert (home.seq, home.frame, home.command) == (0, 0, 16)
+    assert (home.x, home.y, home.z) == pytest.approx(ours.home)
+    for k, it in enumerate(ours.items, start=1):
+        wp = loader.wp(k)
+        assert (wp.seq, wp.command, wp.frame) == (k, it.command, it.frame)
     # a file saved by mavwp with a planned-home line first, as QGC/ArduPilot tools save it
     theirs = mavwp.MAVWPLoader()
     theirs.add(mavutil.mavlink.MAVLink_mission_item_message(
@@ -100,7 +108,10 @@ def test_upload_download_through_the_cli(tmp_path: Path, udp_port: int) -> None:
         down = _gcs("mission", "download", str(tmp_path / "back.waypoints"), *link)
         assert down.returncode == 0, down.stderr
     sent = read(ROOT / "mission_files" / "T4.waypoints").items
-    back = read(tmp_path / "back.waypoints").items
+    downloaded = read(tmp_path / "back.waypoints")
+    home = Home()  # the SITL's: the downloaded file's planned home (line 0)
+    assert downloaded.home == pytest.approx((home.lat_deg, home.lon_deg, home.alt_m), abs=1e-6)
+    back = downloaded.items
     assert len(back) == len(sent)
     for a, b in zip(sent, back, strict=True):
         assert a.command == b.command and a.lat == pytest.approx(b.lat, abs=1e-7)

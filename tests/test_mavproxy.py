@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil, mavwp
 
+from gcs.missionfile import read
 from gcs.sitl import Sitl, SitlConfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,10 +94,23 @@ def test_mavproxy_session(tmp_path: Path, udp_port: int) -> None:
             mp.expect("ACCEPTED")
             mp.send("wp list")
             mp.expect("Requesting 5 waypoints")
-            # a file written by `gcs mission make` loads too (86 items, speed items included)
+            # a file written by `gcs mission make` loads too: MAVProxy sends its planned
+            # home (line 0) and the 86 items; the vehicle keeps exactly the 86 flyable ones
             mp.send(f"wp load {ROOT / 'mission_files' / 'T4.waypoints'}")
-            mp.expect("Sent all 86 waypoints")
+            mp.expect("Sent all 87 waypoints")
             mp.expect("mission of 86 items accepted")
+            mp.send("wp list")
+            mp.expect("Requesting 86 waypoints")
+            saved = tmp_path / "back.waypoints"
+            mp.send(f"wp save {saved}")
+            mp.expect("Saved 86 waypoints")
+            back = mavwp.MAVWPLoader()
+            assert back.load(str(saved)) == 86
+            flyable = read(ROOT / "mission_files" / "T4.waypoints").items
+            for seq, it in enumerate(flyable):
+                wp = back.wp(seq)
+                assert (wp.seq, wp.command, wp.frame) == (seq, it.command, it.frame)
+                assert (wp.x, wp.y, wp.z) == pytest.approx((it.lat, it.lon, it.alt), abs=1e-6)
             mp.send("param set SW_REARM 2.5")
             time.sleep(1.0)
             mp.send("param show SW_REARM")
@@ -122,3 +136,28 @@ def test_mavproxy_session(tmp_path: Path, udp_port: int) -> None:
     # the vehicle streams position and reference at 1 Hz by default: MAVProxy logged them
     assert summary["duration_s"] > 5.0 and summary["rmse_m"] is not None, summary
     assert "Traceback" not in replay.stderr
+
+
+def test_mavproxy_names_the_ground_mode_and_sees_no_fence_breach(
+    tmp_path: Path, udp_port: int
+) -> None:
+    """On the ground the vehicle is in AUTO.LOITER (QGC's "Hold", MAVProxy's LOITER: both
+    name it, AUTO.READY MAVProxy does not), and SYS_STATUS carries the geofence bits
+    present, enabled and healthy, so MAVProxy's fence module reports no breach."""
+    cfg = SitlConfig(fly="none", speed="1", gcs=[f"udpout:127.0.0.1:{udp_port}"],
+                     duration_s=600.0)  # fmt: skip
+    with Sitl(cfg):
+        mp = _Console(udp_port, tmp_path)
+        try:
+            mp.expect("Detected vehicle 1:1")
+            mp.expect("Mode LOITER")
+            mp.expect("Received", timeout=60)  # parameters: SYS_STATUS has come many times
+            mp.send("status SYS_STATUS")
+            status = mp.expect("onboard_control_sensors_health")
+        finally:
+            mp.close()
+    said = "".join(mp.seen)
+    assert "UNKNOWN" not in said and "fence breach" not in said, said
+    geofence = mavutil.mavlink.MAV_SYS_STATUS_GEOFENCE
+    health = int(status.split("onboard_control_sensors_health")[1].split()[1].strip(":,"))
+    assert health & geofence, status

@@ -180,7 +180,7 @@ def test_offboard_refused_without_a_stream(rig: Rig) -> None:
     assert g.command(M.MAV_CMD_DO_SET_MODE, 1, *MODES["OFFBOARD"]) == (
         M.MAV_RESULT_TEMPORARILY_REJECTED
     )
-    assert g.mode() == MODES["READY"]
+    assert g.mode() == MODES["LOITER"]  # still on the ground: HOLD (AUTO.LOITER)
 
 
 def test_set_position_ned(rig: Rig) -> None:

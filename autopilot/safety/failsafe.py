@@ -38,6 +38,8 @@ class Inputs:
     distance_m: float  # horizontal, from home
     altitude_m: float  # above home
     battery: float | None  # charge fraction; None if unknown
+    #: how far [m] outside the uploaded fence areas (> 0 a breach; -inf: no area)
+    fence_out_m: float = -math.inf
     gps_silent_s: float = 0.0  # since the last GPS fix (autopilot.safety.sensor_data)
     in_offboard: bool = False  # flying OFFBOARD
     offboard_age_s: float = math.inf  # since the latest offboard setpoint
@@ -63,8 +65,10 @@ def _battery_below(level: Callable[[Preset], float]) -> Callable[[Inputs, Preset
 
 def _fence(i: Inputs, p: Preset) -> bool:
     s = p.safety
-    return (s.fence_hor_m > 0 and i.distance_m > s.fence_hor_m) or (
-        s.fence_ver_m > 0 and i.altitude_m > s.fence_ver_m
+    return (
+        (s.fence_hor_m > 0 and i.distance_m > s.fence_hor_m)
+        or (s.fence_ver_m > 0 and i.altitude_m > s.fence_ver_m)
+        or i.fence_out_m > 0.0
     )
 
 
@@ -78,7 +82,14 @@ def _fence_cleared(i: Inputs, p: Preset) -> bool:
     return not (
         (s.fence_hor_m > 0 and i.distance_m > s.fence_hor_m - m)
         or (s.fence_ver_m > 0 and i.altitude_m > s.fence_ver_m - m)
+        or i.fence_out_m > -m
     )
+
+
+def _fence_text(i: Inputs, p: Preset) -> str:
+    if i.fence_out_m > 0.0:
+        return f"geofence ({i.fence_out_m:.0f} m out of the area)"
+    return f"geofence ({i.distance_m:.0f} m, up {i.altitude_m:.0f} m)"
 
 
 def _pct(i: Inputs) -> str:
@@ -104,8 +115,7 @@ RULES: tuple[Rule, ...] = (
          lambda p: p.safety.ekf_fail_s, lambda p: p.safety.ekf_action,
          lambda i, p: f"estimator failure (ratio {i.worst_ratio:.1f})", "estimator recovered"),
     Rule("geofence", _fence, _none, lambda p: p.safety.fence_action,
-         lambda i, p: f"geofence ({i.distance_m:.0f} m, up {i.altitude_m:.0f} m)", "in geofence",
-         _fence_cleared),
+         _fence_text, "in geofence", _fence_cleared),
     Rule("gps", lambda i, p: i.gps_silent_s > p.safety.data_loss_s, _none,
          lambda p: Action.LAND, lambda i, p: f"GPS lost ({i.gps_silent_s:.1f} s)", "GPS regained"),
     Rule("offboard",

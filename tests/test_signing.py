@@ -106,6 +106,8 @@ def test_signing_setup_then_only_signed_fresh_frames_are_answered(
             value = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=5,
                                    condition="PARAM_VALUE.param_index==2")  # fmt: skip
             assert value is not None and value.get_signed()
+            while len(heard) <= 1000:  # enough of what it sends to look for the key in
+                assert gcs.recv_match(blocking=True, timeout=5) is not None
 
             plain = M.MAVLink(None, srcSystem=255, srcComponent=192)
             assert not _answered(raw, vehicle, _param_request(plain, 3), 3)  # unsigned

@@ -26,6 +26,7 @@ from mavcontract.presets import (
     spec_of,
 )
 from mavcontract.process import (
+    CPU,
     INSTANCE,
     SPEED,
     HomeType,
@@ -172,13 +173,14 @@ def presets(preset: str, gcs_only: bool) -> None:
     default=None,
     help="Write the flight log (.npz) at exit.",
 )
+@CPU
 def serve(
     instance: int, sim_url: str | None, gcs_urls: tuple[str, ...], no_gcs: bool,
     state_dir: Path | None, signing_key: Path | None, signing_setup_link: str | None,
     trajectory: str, law: str,
     euler_law: str | None, geometric_law: str | None, preset: str, noise: str, speed: float,
     home: tuple[float, float, float] | None,
-    log_path: Path | None,
+    log_path: Path | None, cpu: int | None,
 ) -> None:  # fmt: skip
     """The flight-controller process: HIL lockstep with the vehicle, MAVLink to ground stations.
 
@@ -217,7 +219,7 @@ def serve(
         home=Home(*home) if home else Home(), noise=noise,
         speed=speed, log_path=log_path, state_dir=state_dir, signing_key=signing_key,
         signing_setup_link=signing_setup_link,
-        system_id=system_id(instance),
+        system_id=system_id(instance), cpu=cpu,
     )  # fmt: skip
     say_if_compiling(lambda text: click.echo(f"autopilot: {text}", err=False),
                      Path(__file__).resolve().parent)  # fmt: skip

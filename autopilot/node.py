@@ -129,6 +129,7 @@ class AutopilotOptions:
     signing_setup_link: str | None = None  # the only GCS link SETUP_SIGNING is taken from
     system_id: int = SYSTEM_ID  # MAV_SYS_ID: SITL instance N flies as N + 1
     custom: dict[Law, str] = field(default_factory=dict)  # sides flown by a user's law
+    cpu: int | None = None  # run on this CPU once the kernels are loaded (None: the OS's choice)
 
 
 def sensor_loss_wall_s(loss_t: float, speed: float) -> float:

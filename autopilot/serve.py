@@ -27,7 +27,7 @@ from autopilot.link.gcs import GCS, Out
 from autopilot.link.vehicle_signing import VehicleSigning
 from autopilot.node import COMPONENT_ID, SIM, SYSTEM_ID, AutopilotNode, AutopilotOptions, _print
 from autopilot.supervisor import Law
-from mavcontract.process import wakers
+from mavcontract.process import pin_to_cpu, wakers
 from mavcontract.udp import Endpoint
 
 __all__ = ["AutopilotOptions", "Ports", "serve_autopilot"]
@@ -113,6 +113,9 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
     node.gcs.setup_signing = lambda m, peer: signing.on_setup_signing(
         m, ports.gcs, ports.gcs[peer[0]]
     )
+    note = pin_to_cpu(opts.cpu)  # after the start-up, which may use every CPU
+    if note:
+        echo(note)
     echo(signing.describe())
     what = f"flying {opts.trajectory}" if opts.trajectory else (
         "waiting for a ground station (missions, modes)")  # fmt: skip

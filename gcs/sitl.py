@@ -5,6 +5,7 @@ port is known in advance (instance N's 4560 + N, a given port, or a free
 one picked here), so neither waits for the other's start-up. It streams
 both processes' lines and stops both (SIGCONT, SIGINT, then SIGTERM, then
 SIGKILL, each with a timeout) when asked or on exit from a ``with`` block.
+Both run on one CPU once started (:mod:`gcs.cpus`: lockstep alternates them).
 
 Supervision: :meth:`Sitl.supervise` makes the death of either child raise
 :class:`ChildExited` in the main thread at once (SIGCHLD), whatever it is
@@ -31,6 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 
+from gcs.cpus import choose_cpu
 from mavcontract.instances import GCS_PORT, api_port, sim_port, system_id
 from mavcontract.presets import get_preset
 from mavcontract.trajectory import make_trajectory
@@ -65,6 +67,7 @@ class SitlConfig:
     autopilot_args: list[str] = field(default_factory=list)  # more options (--signing-key...)
     battery_wh: float | None = None  # vehicle battery capacity (None: the preset's)
     state_dir: Path | None = None  # where the autopilot persists parameters and the mission
+    cpu: str = "auto"  # the CPU both processes share: auto, any or a number (gcs.cpus)
 
     @classmethod
     def for_instance(cls, n: int, **kw: object) -> SitlConfig:
@@ -114,6 +117,7 @@ class Sitl:
         self.all_lines: list[tuple[str, str]] = []
         self.ended: list[str] = []  # children whose output ended (exited), in order
         self._supervising = False
+        self.cpu: int | None = None  # the CPU both run on once started (None: the OS's)
 
     # -- start / stop ---------------------------------------------------------
     def start(self) -> None:
@@ -122,6 +126,7 @@ class Sitl:
         if cfg.sim_port:
             check_free(cfg.sim_port)
         self.sim_port = cfg.sim_port or free_port()
+        self.cpu = choose_cpu(cfg.cpu)
         self._spawn("sim", self._sim_command(self.sim_port))
         self._spawn("autopilot", self._autopilot_command(self.sim_port))
 
@@ -150,7 +155,7 @@ class Sitl:
             cmd += ["--home", cfg.home]
         if cfg.battery_wh is not None:
             cmd += ["--battery-wh", repr(cfg.battery_wh)]
-        return cmd
+        return cmd + self._cpu_args
 
     def _autopilot_command(self, port: int) -> list[str]:
         cfg = self.cfg
@@ -168,7 +173,11 @@ class Sitl:
             cmd += ["--home", cfg.home]
         if cfg.state_dir is not None:
             cmd += ["--state-dir", str(cfg.state_dir)]
-        return cmd + cfg.autopilot_args
+        return cmd + self._cpu_args + cfg.autopilot_args
+
+    @property
+    def _cpu_args(self) -> list[str]:
+        return [] if self.cpu is None else ["--cpu", str(self.cpu)]
 
     @property
     def system_id(self) -> int:

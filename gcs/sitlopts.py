@@ -2,7 +2,7 @@
 
 ``@sitl_options(speed=...)`` gives a command ``--law`` (and ``--euler-law``,
 ``--geometric-law``), ``--preset``, ``--noise``, ``--scenario``, ``--seed``,
-``--speed``, ``--home``, ``--instance`` and ``--sim-port``, and passes them to
+``--speed``, ``--home``, ``--instance``, ``--sim-port`` and ``--cpu``, and passes them to
 the command as one :class:`SitlOptions` (keyword ``sitl``). Choices ignore
 case (``--preset TUNED`` is ``tuned``), as in ``sim`` and ``autopilot``.
 Used by ``gcs sitl`` and ``gcs fly``; only the ``--speed`` default differs
@@ -47,7 +47,24 @@ NOISE = LazyChoice(_noise_presets, case_sensitive=False)
 SCENARIO = LazyChoice(lambda: ["calm", *_trajectories()], case_sensitive=False)
 
 _NAMES = ("law", "euler_law", "geometric_law", "preset", "noise", "scenario", "seed", "speed",
-          "home", "instance", "sim_port")  # fmt: skip
+          "home", "instance", "sim_port", "cpu")  # fmt: skip
+
+
+class CpuChoice(click.ParamType):
+    """``auto``, ``any`` or the number of a CPU this process may use (:mod:`gcs.cpus`)."""
+
+    name = "auto|any|N"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> str:
+        from gcs.cpus import allowed_cpus
+
+        text = str(value).strip().lower()
+        if text in ("auto", "any"):
+            return text
+        cpus = allowed_cpus()
+        if not text.isdigit() or (cpus and int(text) not in cpus):
+            self.fail(f"{value!r} is not auto, any or one of the CPUs {cpus}", param, ctx)
+        return str(int(text))
 
 
 @dataclass(frozen=True)
@@ -65,6 +82,7 @@ class SitlOptions:
     home: tuple[float, float, float] | None  # LAT, LON, ALT (deg, deg, m AMSL)
     instance: int | None
     sim_port: int | None
+    cpu: str = "auto"
 
     @property
     def pace(self) -> str:
@@ -88,7 +106,7 @@ class SitlOptions:
         return {
             "law": self.law, "preset": self.preset, "noise": self.noise, "seed": self.seed,
             "speed": self.pace, "home": ",".join(map(repr, where)) if where else None,
-            "autopilot_args": self.side_laws,
+            "autopilot_args": self.side_laws, "cpu": self.cpu,
         }  # fmt: skip
 
 
@@ -120,6 +138,11 @@ def sitl_options(speed: str = "1") -> Callable[[Any], Any]:
                          help="SITL instance N (PX4's numbering): system id N+1, vehicle on "
                          "UDP 4560+N, ground links to 14550 and 14540+N [gcs sitl: 0; gcs fly: "
                          "free ports, system id 1]."),
+            click.option("--cpu", type=CpuChoice(), default="auto", show_default=True,
+                         help="CPU the SITL's vehicle and autopilot share once started "
+                         "(lockstep alternates them; a wake-up on another CPU costs more "
+                         "than a step): auto = the least busy now, any = the OS's choice, "
+                         "or a CPU number."),
             click.option("--sim-port", type=click.IntRange(0, 65535), default=None,
                          help="UDP port of the SITL's vehicle [default: 4560+N; gcs fly "
                          "without --instance: a free one; 0 = a free one]."),

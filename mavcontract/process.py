@@ -15,9 +15,9 @@ import click
 
 from mavcontract.instances import MAX_INSTANCE
 
-__all__ = ["INSTANCE", "SEED", "SPEED", "HomeType", "LazyChoice", "SignalStop",
-           "exit_now", "install_signal_stop", "kernels_cold", "law_options", "lazy", "run_cli",
-           "say_if_compiling", "wakers"]  # fmt: skip
+__all__ = ["CPU", "INSTANCE", "SEED", "SPEED", "HomeType", "LazyChoice", "SignalStop",
+           "exit_now", "install_signal_stop", "kernels_cold", "law_options", "lazy",
+           "pin_to_cpu", "run_cli", "say_if_compiling", "wakers"]  # fmt: skip
 
 #: an exception class as ``"module:Name"``: matched only if that module was imported
 #: (it cannot have raised otherwise), so naming it imports nothing
@@ -97,6 +97,29 @@ class SignalStop:
     def fileno(self) -> int:
         """Readable once a signal came (for ``select``)."""
         return self._read
+
+
+#: ``--cpu N`` of the two SITL processes (the launcher gives both the same one)
+CPU = click.option(
+    "--cpu", type=click.IntRange(min=0), default=None,
+    help="Run on this CPU once started (the SITL launcher puts the vehicle and the "
+    "autopilot on one: lockstep alternates them, and waking a process on another CPU "
+    "costs more than a step) [default: wherever the OS puts it].",
+)  # fmt: skip
+
+
+def pin_to_cpu(cpu: int | None) -> str | None:
+    """Run this process on CPU ``cpu`` from now on (None: leave it to the OS). Returns
+    a note if that cannot be done (no such CPU, or an OS without affinity)."""
+    if cpu is None:
+        return None
+    if not hasattr(os, "sched_setaffinity"):
+        return f"--cpu {cpu} ignored: this OS does not set CPU affinity"
+    try:
+        os.sched_setaffinity(0, {cpu})
+    except OSError as exc:
+        return f"--cpu {cpu} ignored: {exc.strerror}"
+    return None
 
 
 def exit_now(code: int) -> None:

@@ -19,6 +19,7 @@ import numpy as np
 from mavcontract.instances import sim_port
 from mavcontract.presets import NOISE_PRESETS, PRESETS, BatteryParams, Home, get_preset
 from mavcontract.process import (
+    CPU,
     INSTANCE,
     SEED,
     SPEED,
@@ -345,6 +346,7 @@ def _start_on(name: str, seed: int) -> tuple[np.ndarray, float]:
     default=None,
     help="Write the truth log (.npz) at exit.",
 )
+@CPU
 @click.option("--no-lockstep", is_flag=True,
               help="Step on the clock (a finite --speed), not on actuator replies.")  # fmt: skip
 @click.option(
@@ -359,7 +361,7 @@ def serve(
     ctx: click.Context, instance: int, connect: str | None, speed: float, seed: int, scenario: str,
     home: tuple[float, float, float] | None, start_text: str | None, start_on: str | None,
     run_in: float | None, noise: str, duration: float, give_up: float, log_path: Path | None,
-    no_lockstep: bool, battery_wh: float | None,
+    no_lockstep: bool, cpu: int | None, battery_wh: float | None,
 ) -> None:  # fmt: skip
     """The simulated vehicle process (PX4 HIL messages over UDP, lockstep).
 
@@ -392,7 +394,7 @@ def serve(
         connect=connect, speed=speed, seed=seed, scenario=scenario.upper(),
         home=Home(*home) if home else Home(), start=start, run_in_s=run_in or 0.0,
         noise=noise, duration_s=duration, give_up_s=give_up, log_path=log_path,
-        lockstep=not no_lockstep, battery_wh=battery_wh,
+        lockstep=not no_lockstep, battery_wh=battery_wh, cpu=cpu,
     )  # fmt: skip
     exit_now(serve_vehicle(opts, install_signal_stop()))
 

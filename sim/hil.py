@@ -105,6 +105,7 @@ class ServeOptions:
     log_path: Path | None = None
     lockstep: bool = True
     battery_wh: float | None = None  # None: the preset's capacity
+    cpu: int | None = None  # run on this CPU once the kernels are loaded (None: the OS's choice)
 
 
 class TruthLog:

@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from mavcontract.process import install_signal_stop, say_if_compiling, wakers
+from mavcontract.process import install_signal_stop, pin_to_cpu, say_if_compiling, wakers
 from mavcontract.udp import Endpoint
 from sim.hil import COMPONENT_ID, ServeOptions, VehicleCore
 
@@ -41,6 +41,9 @@ def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
     try:
         say_if_compiling(_say, Path(__file__).resolve().parent)
         core = VehicleCore(opts)  # loads (or compiles) the kernels
+        note = pin_to_cpu(opts.cpu)  # after the start-up, which may use every CPU
+        if note:
+            _say(note)
         host, port = link.local_address
         speed = f"{opts.speed:g}".replace("inf", "max")
         _say(f"vehicle on {link.kind}:{host}:{port}, scenario {opts.scenario}, seed {opts.seed}, "

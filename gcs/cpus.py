@@ -1,0 +1,69 @@
+"""The CPU a SITL's two processes share.
+
+In lockstep the vehicle and the autopilot take turns: one works while the
+other waits for its datagram, so the pair needs one CPU at a time. Waking a
+process that sleeps on another CPU costs an inter-processor interrupt (a
+VM exit in a virtual machine), and here that cost is larger than a step's
+work: a T2 flight with the EKF ran 16-20x real time with the two processes
+spread over both CPUs and 30-39x with both on one (2 vCPUs; see README,
+Speed). So the launcher puts both on one CPU (``sim serve --cpu`` /
+``autopilot serve --cpu``, applied after their start-up, which may use
+every CPU).
+
+``auto`` picks the least busy CPU now (two reads of ``/proc/stat``
+``SAMPLE_S`` apart), the highest-numbered on a tie (CPU 0 takes more
+interrupts); a number names one; ``any`` leaves both to the OS, as does an
+OS without CPU affinity.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+__all__ = ["SAMPLE_S", "allowed_cpus", "choose_cpu", "idle_ticks"]
+
+SAMPLE_S = 0.05
+STAT = Path("/proc/stat")
+
+
+def allowed_cpus() -> list[int]:
+    """The CPUs this process may run on (sorted); [] where the OS does not say."""
+    if not hasattr(os, "sched_getaffinity"):
+        return []
+    return sorted(os.sched_getaffinity(0))
+
+
+def idle_ticks(text: str) -> dict[int, int]:
+    """Idle plus I/O-wait ticks per CPU from ``/proc/stat`` text (lines ``cpuN ...``)."""
+    out = {}
+    for line in text.splitlines():
+        name, *fields = line.split() or [""]
+        if (name.startswith("cpu") and name[3:].isdigit() and len(fields) >= 5
+                and fields[3].isdigit() and fields[4].isdigit()):  # fmt: skip
+            out[int(name[3:])] = int(fields[3]) + int(fields[4])
+    return out
+
+
+def choose_cpu(choice: str) -> int | None:
+    """The CPU for both SITL processes, or None (the OS places them). ``choice``:
+    ``auto``, ``any`` or a CPU number; ValueError if it names a CPU not allowed."""
+    cpus = allowed_cpus()
+    if choice == "any" or not cpus:
+        return None
+    if choice != "auto":
+        cpu = int(choice)
+        if cpu not in cpus:
+            raise ValueError(f"CPU {cpu} is not one this process may use ({cpus})")
+        return cpu
+    if len(cpus) == 1:
+        return cpus[0]
+    try:
+        before = idle_ticks(STAT.read_text())
+        time.sleep(SAMPLE_S)
+        after = idle_ticks(STAT.read_text())
+    except OSError:
+        return None
+    idle = {c: after.get(c, 0) - before.get(c, 0) for c in cpus}
+    return max(reversed(cpus), key=lambda c: idle[c])

@@ -1,0 +1,86 @@
+"""The SITL's two processes share one CPU (gcs.cpus): chosen, applied, refused."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from gcs.cpus import allowed_cpus, choose_cpu, idle_ticks
+from gcs.sitl import Sitl, SitlConfig
+
+needs_affinity = pytest.mark.skipif(not hasattr(os, "sched_getaffinity"),
+                                    reason="no CPU affinity on this OS")  # fmt: skip
+
+STAT = """cpu  100 0 50 1000 10 0 0 0 0 0
+cpu0 60 0 30 400 5 0 0 0 0 0
+cpu1 40 0 20 600 5 0 0 0 0 0
+intr 12345
+"""
+
+
+def test_idle_ticks_read_per_cpu_idle_and_iowait() -> None:
+    assert idle_ticks(STAT) == {0: 405, 1: 605}
+
+
+@given(st.text())
+def test_idle_ticks_never_raise(text: str) -> None:
+    ticks = idle_ticks(text)
+    assert all(isinstance(c, int) and v >= 0 for c, v in ticks.items())
+
+
+@needs_affinity
+def test_choices_any_a_number_and_a_cpu_not_allowed() -> None:
+    cpus = allowed_cpus()
+    assert choose_cpu("any") is None
+    assert choose_cpu(str(cpus[-1])) == cpus[-1]
+    with pytest.raises(ValueError, match="not one this process may use"):
+        choose_cpu(str(max(cpus) + 1))
+    assert choose_cpu("auto") in cpus
+
+
+@needs_affinity
+@pytest.mark.skipif(len(allowed_cpus()) < 2, reason="one CPU: nothing to choose")
+def test_auto_avoids_a_cpu_kept_busy() -> None:
+    busy_cpu = allowed_cpus()[-1]  # the one auto would take on a tie
+    spin = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        os.sched_setaffinity(spin.pid, {busy_cpu})
+        time.sleep(0.2)
+        picks = [choose_cpu("auto") for _ in range(3)]
+    finally:
+        spin.kill()
+        spin.wait(timeout=10)
+    assert picks.count(busy_cpu) <= 1, picks  # another process may be busy elsewhere too
+
+
+def _affinities(sitl: Sitl) -> dict[str, set[int]]:
+    return {name: os.sched_getaffinity(p.pid) for name, p in sitl.procs.items()}
+
+
+@needs_affinity
+@pytest.mark.parametrize("choice", ["auto", "any"])
+def test_the_two_processes_share_the_cpu_chosen(udp_port: int, choice: str) -> None:
+    cfg = SitlConfig(fly="none", speed="1", gcs=[f"udpout:127.0.0.1:{udp_port}"], cpu=choice)
+    with Sitl(cfg) as sitl:
+        # both have started serving (the vehicle heard the autopilot) before looking
+        assert sitl.wait_for("autopilot", "waiting for a ground station", timeout_s=60.0)
+        assert sitl.wait_for("sim", "waiting for the autopilot", timeout_s=60.0)
+        time.sleep(0.5)
+        seen = _affinities(sitl)
+    if choice == "any":
+        assert seen["sim"] == seen["autopilot"] == set(allowed_cpus())
+    else:
+        assert sitl.cpu is not None and seen["sim"] == seen["autopilot"] == {sitl.cpu}
+
+
+def test_a_cpu_not_allowed_is_a_usage_error() -> None:
+    out = subprocess.run([sys.executable, "-m", "gcs.cli", "sitl", "--cpu", "4096"],
+                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert out.returncode == 2 and "--cpu" in out.stderr and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1, out.stderr

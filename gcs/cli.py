@@ -319,7 +319,7 @@ def fly(
 
         d = summary.as_dict()
         click.echo(f"{'completed' if summary.completed else 'NOT completed'}: "
-                   f"{len(summary.reached)}/{summary.nav_items} navigation items reached "
+                   f"{summary.reached_nav}/{summary.nav_items} navigation items reached "
                    f"({summary.items} items), {summary.switches} switches, "
                    f"{summary.duration_s:.1f} s, max altitude {summary.max_alt_m:.1f} m, "
                    f"RMSE {shown(d['rmse_m'], 'm')}, energy {shown(d['energy_kj'], 'kJ')}; "

@@ -47,18 +47,24 @@ class FlightSummary:
     items: int = 0
     last_nav: int = 0  # seq of the last navigation item: reaching it completes the mission
     nav_items: int = 0
-    reached: list[int] = field(default_factory=list)
+    nav_seqs: frozenset[int] = frozenset()  # the navigation items' seqs
+    reached: list[int] = field(default_factory=list)  # every item reported reached
     switches: int = 0
     events: list[str] = field(default_factory=list)
     max_alt_m: float = 0.0
     tlog: str | None = None
     record: FlightRecord = field(default_factory=FlightRecord, repr=False)
 
+    @property
+    def reached_nav(self) -> int:
+        """Navigation items reached (the vehicle reports speed items reached too)."""
+        return len(self.nav_seqs.intersection(self.reached))
+
     def as_dict(self) -> dict[str, object]:
         rec = self.record.summary()
         return {
             "completed": self.completed, "duration_s": round(self.duration_s, 2),
-            "items": self.items, "nav_items": self.nav_items, "reached": len(self.reached),
+            "items": self.items, "nav_items": self.nav_items, "reached": self.reached_nav,
             "switches": self.switches,
             "events": self.events, "max_alt_m": round(self.max_alt_m, 2),
             "rmse_m": rec["rmse_m"], "energy_kj": rec["energy_kj"], "tlog": self.tlog,
@@ -94,7 +100,7 @@ def fly_mission(
         conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
     nav = [i for i, it in enumerate(mission.items) if it.command != 178]
     summary = FlightSummary(items=len(mission.items), last_nav=nav[-1] if nav else 0,
-                            nav_items=len(nav),
+                            nav_items=len(nav), nav_seqs=frozenset(nav),
                             tlog=str(tlog) if tlog else None)  # fmt: skip
     conn.message_hooks.append(lambda _conn, msg: summary.record.add(msg))
     conn.message_hooks.extend(hooks)
@@ -201,7 +207,7 @@ class _Watch:
         if time.monotonic() >= self.next_status:
             self.next_status = time.monotonic() + 1.0
             v = self.values
-            self.say(f"  item {len(self.s.reached)}/{self.s.nav_items}  at {m.lat * 1e-7:.6f},"
+            self.say(f"  item {self.s.reached_nav}/{self.s.nav_items}  at {m.lat * 1e-7:.6f},"
                      f"{m.lon * 1e-7:.6f}  alt {alt:5.1f} m  law {law_name(v.get('law', 0.0)):<9} "
                      f"P {v.get('P', 0.0):6.3f}  Psi {v.get('Psi', 0.0):5.2f}  "
                      f"tier {tier_name(v.get('tier', 0.0))}")  # fmt: skip

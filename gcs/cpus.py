@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 __all__ = ["SAMPLE_S", "allowed_cpus", "choose_cpu", "idle_ticks"]
@@ -46,9 +47,14 @@ def idle_ticks(text: str) -> dict[int, int]:
     return out
 
 
-def choose_cpu(choice: str) -> int | None:
+def _read_stat() -> str:
+    return STAT.read_text()
+
+
+def choose_cpu(choice: str, read_stat: Callable[[], str] = _read_stat) -> int | None:
     """The CPU for both SITL processes, or None (the OS places them). ``choice``:
-    ``auto``, ``any`` or a CPU number; ValueError if it names a CPU not allowed."""
+    ``auto``, ``any`` or a CPU number; ValueError if it names a CPU not allowed.
+    ``read_stat``: the text of ``/proc/stat`` now (tests give their own)."""
     cpus = allowed_cpus()
     if choice == "any" or not cpus:
         return None
@@ -60,9 +66,9 @@ def choose_cpu(choice: str) -> int | None:
     if len(cpus) == 1:
         return cpus[0]
     try:
-        before = idle_ticks(STAT.read_text())
+        before = idle_ticks(read_stat())
         time.sleep(SAMPLE_S)
-        after = idle_ticks(STAT.read_text())
+        after = idle_ticks(read_stat())
     except OSError:
         return None
     idle = {c: after.get(c, 0) - before.get(c, 0) for c in cpus}

@@ -65,6 +65,7 @@ class FlightSummary:
         return {
             "completed": self.completed, "duration_s": round(self.duration_s, 2),
             "items": self.items, "nav_items": self.nav_items, "reached": self.reached_nav,
+            "items_reached": len(self.reached),  # every item reported reached (as replay counts)
             "switches": self.switches,
             "events": self.events, "max_alt_m": round(self.max_alt_m, 2),
             "rmse_m": rec["rmse_m"], "energy_kj": rec["energy_kj"], "tlog": self.tlog,

@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 
 import pytest
 from hypothesis import given
@@ -44,19 +45,21 @@ def test_choices_any_a_number_and_a_cpu_not_allowed() -> None:
     assert choose_cpu("auto") in cpus
 
 
-@needs_affinity
-@pytest.mark.skipif(len(allowed_cpus()) < 2, reason="one CPU: nothing to choose")
-def test_auto_avoids_a_cpu_kept_busy() -> None:
-    busy_cpu = allowed_cpus()[-1]  # the one auto would take on a tie
-    spin = subprocess.Popen([sys.executable, "-c", "while True: pass"])
-    try:
-        os.sched_setaffinity(spin.pid, {busy_cpu})
-        time.sleep(0.2)
-        picks = [choose_cpu("auto") for _ in range(3)]
-    finally:
-        spin.kill()
-        spin.wait(timeout=10)
-    assert picks.count(busy_cpu) <= 1, picks  # another process may be busy elsewhere too
+def test_auto_takes_the_least_busy_cpu_the_highest_on_a_tie(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr("gcs.cpus.allowed_cpus", lambda: [0, 1, 2])
+
+    def reads(*texts: str) -> Callable[[], str]:
+        it = iter(texts)
+        return lambda: next(it)
+
+    before = "cpu0 0 0 0 100 0\ncpu1 0 0 0 100 0\ncpu2 0 0 0 100 0\n"
+    busy_2 = "cpu0 0 0 0 105 0\ncpu1 0 0 0 102 1\ncpu2 5 0 0 100 0\n"  # idle 5, 3, 0
+    assert choose_cpu("auto", reads(before, busy_2)) == 0
+    tie = "cpu0 0 0 0 105 0\ncpu1 0 0 0 105 0\ncpu2 0 0 0 105 0\n"
+    assert choose_cpu("auto", reads(before, tie)) == 2
+    assert choose_cpu("auto", lambda: (_ for _ in ()).throw(OSError())) is None  # unreadable
 
 
 def _affinities(sitl: Sitl) -> dict[str, set[int]]:

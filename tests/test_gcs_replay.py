@@ -39,7 +39,7 @@ def test_replay_prints_the_live_events_and_the_summary(flight: Flight) -> None:
     assert out.returncode == 0, out.stderr
     live = [line for line in flight.live if line.startswith("event: ")]
     assert live and [line for line in out.stdout.splitlines() if line.startswith("event: ")] == live
-    assert f"items reached  {flight.summary['reached']}" in out.stdout
+    assert f"items reached  {flight.summary['items_reached']}" in out.stdout
     assert f"switches       {flight.summary['switches']}" in out.stdout
     assert "not in log" not in out.stdout
 
@@ -51,7 +51,7 @@ def test_replay_json_matches_the_live_summary_and_plots(flight: Flight, tmp_path
     got = json.loads(out.stdout)
     live = flight.summary
     assert got["events"] == live["events"] and got["switches"] == live["switches"]
-    assert got["items_reached"] == live["reached"]
+    assert got["items_reached"] == live["items_reached"]
     # the same code on the same messages: the same numbers as gcs fly printed
     assert got["rmse_m"] == live["rmse_m"] and got["energy_kj"] == live["energy_kj"]
     assert got["duration_s"] == live["duration_s"] and got["max_alt_m"] == live["max_alt_m"]

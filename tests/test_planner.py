@@ -209,3 +209,16 @@ def test_a_mission_the_planner_cannot_fly_is_refused_with_its_reason() -> None:
     assert not rep.reached and not rep.notes
     with pytest.raises(PlanError, match="finite"):
         plan_mission([np.zeros(3), np.array([np.nan, 0.0, 0.0])], [1.0], 4.0)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known: the slowing iteration diverges on this mission "
+    "(found by Hypothesis in test_random_missions_stay_in_the_box_within_the_"
+    "limit; the vehicle refuses it with PlanError rather than flying it)",
+)
+def test_a_slow_leg_beside_a_fast_one_plans() -> None:
+    pts = np.array([(0.0, 0.0, -1.0), (-2.0, 0.0, -12.0), (12.0, 0.0, -1.0),
+                    (36.0, 0.0, -22.0), (52.0, 44.0, -1.0)])  # fmt: skip
+    plan = plan_mission(list(pts), [1.0, 1.0, 7.0, 9.0], 1.0)
+    _check_box_and_limit(plan, pts, 1.0)

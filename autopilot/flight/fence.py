@@ -36,13 +36,11 @@ from autopilot.flight.mission import (
     ACCEPTED,
     INVALID,
     INVALID_PARAM1,
-    INVALID_PARAM5_X,
-    INVALID_PARAM6_Y,
     INVALID_PARAM7,
     NO_SPACE,
     UNSUPPORTED,
-    UNSUPPORTED_FRAME,
     MissionItem,
+    position_problem,
 )
 from mavcontract.geodesy import geodetic_to_ned
 from mavcontract.presets import Home
@@ -66,17 +64,6 @@ MAX_RALLY_ITEMS = 32
 MAX_RADIUS_M = 100_000.0
 
 
-def _position(it: MissionItem) -> tuple[int, str] | None:
-    where = f"item {it.seq}"
-    if it.frame not in GLOBAL_FRAMES:
-        return UNSUPPORTED_FRAME, f"{where}: frame {it.frame} (use 0, 3, 5 or 6)"
-    if not -900_000_000 <= it.x <= 900_000_000:
-        return INVALID_PARAM5_X, f"{where}: latitude out of range"
-    if not -1_800_000_000 <= it.y <= 1_800_000_000:
-        return INVALID_PARAM6_Y, f"{where}: longitude out of range"
-    return None
-
-
 def validate_fence(items: list[MissionItem]) -> tuple[int, str]:
     """(MAV_MISSION_RESULT, reason) for a complete fence list; ACCEPTED if usable."""
     if len(items) > MAX_FENCE_ITEMS:
@@ -84,7 +71,7 @@ def validate_fence(items: list[MissionItem]) -> tuple[int, str]:
     i = 0
     while i < len(items):
         it = items[i]
-        bad = _position(it)
+        bad = position_problem(it)
         if bad is not None:
             return bad
         p1 = it.params[0]
@@ -102,7 +89,7 @@ def validate_fence(items: list[MissionItem]) -> tuple[int, str]:
         if len(group) < count or any(g.command != it.command or g.params[0] != p1 for g in group):
             return INVALID, f"item {it.seq}: polygon of {count} vertices is incomplete"
         for g in group[1:]:
-            bad = _position(g)
+            bad = position_problem(g)
             if bad is not None:
                 return bad
         i += count
@@ -116,7 +103,7 @@ def validate_rally(items: list[MissionItem]) -> tuple[int, str]:
     for it in items:
         if it.command != RALLY_POINT:
             return UNSUPPORTED, f"item {it.seq}: command {it.command} is not a rally point"
-        bad = _position(it)
+        bad = position_problem(it)
         if bad is not None:
             return bad
         if not (math.isfinite(it.z) and -1000.0 <= it.z <= 10000.0):

@@ -135,6 +135,19 @@ class MissionItem:
                            x, y, float(m.z))  # fmt: skip
 
 
+def position_problem(it: MissionItem) -> tuple[int, str] | None:
+    """What is wrong with a position item's frame, latitude or longitude, as
+    (MAV_MISSION_RESULT, reason); None if nothing (mission, fence and rally items)."""
+    where = f"item {it.seq}"
+    if it.frame not in GLOBAL_FRAMES:
+        return UNSUPPORTED_FRAME, f"{where}: frame {it.frame} (use 0, 3, 5 or 6)"
+    if not -900_000_000 <= it.x <= 900_000_000:
+        return INVALID_PARAM5_X, f"{where}: latitude out of range"
+    if not -1_800_000_000 <= it.y <= 1_800_000_000:
+        return INVALID_PARAM6_Y, f"{where}: longitude out of range"
+    return None
+
+
 def relative_alt(it: MissionItem, home_alt_m: float) -> float:
     """The item's altitude above home [m] (AMSL frames converted with home's AMSL altitude)."""
     return it.z - home_alt_m if it.frame in AMSL_FRAMES else it.z
@@ -234,12 +247,9 @@ def validate(
         if it.command not in SUPPORTED:
             return UNSUPPORTED, f"{where}: command {it.command} is not supported"
         if it.command in NAV_COMMANDS:
-            if it.frame not in GLOBAL_FRAMES:
-                return UNSUPPORTED_FRAME, f"{where}: frame {it.frame} (use 0, 3, 5 or 6)"
-            if not -900_000_000 <= it.x <= 900_000_000:
-                return INVALID_PARAM5_X, f"{where}: latitude out of range"
-            if not -1_800_000_000 <= it.y <= 1_800_000_000:
-                return INVALID_PARAM6_Y, f"{where}: longitude out of range"
+            bad = position_problem(it)
+            if bad is not None:
+                return bad
             up = relative_alt(it, home_alt_m)
             if not math.isfinite(up) or not -1000.0 <= up <= 10000.0:
                 return INVALID_PARAM7, f"{where}: altitude {it.z} out of range"

@@ -175,6 +175,13 @@ def _armable(g: Ground) -> bool:
     return _health(g, M.MAV_SYS_STATUS_PREARM_CHECK)
 
 
+def _arm(g: Ground, within_s: float) -> None:
+    """ARM as a ground station does: again while a passing pre-arm failure refuses it
+    (the estimator's test ratio settling after a restored sensor), in autopilot time."""
+    arm = M.MAV_CMD_COMPONENT_ARM_DISARM
+    g.wait(lambda: _armable(g) and g.command(arm, 1) == M.MAV_RESULT_ACCEPTED, within_s, "armed")
+
+
 def _offset(north_m: float, east_m: float) -> tuple[float, float]:
     lat = HOME.lat_deg + north_m / 111_120.0
     return lat, HOME.lon_deg + east_m / (111_120.0 * math.cos(math.radians(HOME.lat_deg)))
@@ -234,7 +241,7 @@ def test_gps_off_during_a_mission_lands_without_climbing(rig: Rig) -> None:
               (M.MAV_CMD_NAV_WAYPOINT, 0.0, *far, 5.0),
               (M.MAV_CMD_NAV_LAND, 0.0, *far, 0.0)])  # fmt: skip
     g.reached.clear()
-    assert g.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    _arm(g, 10.0)
     assert g.command(M.MAV_CMD_MISSION_START, 0, 0) == M.MAV_RESULT_ACCEPTED
     # on the way to the waypoint, at the mission's height: the GPS fails
     g.wait(lambda: 0 in g.reached, 20.0, "the takeoff item reached")
@@ -278,9 +285,8 @@ def test_gps_off_during_a_mission_lands_without_climbing(rig: Rig) -> None:
 def test_a_motor_off_brings_the_vehicle_down(rig: Rig) -> None:
     g = _failures(rig)
     g.set_param("SYS_FAILURE_EN", 1, integer=True)
-    g.wait(lambda: _armable(g), 15.0, "pre-arm checks passing")
     t_arm = g.t_s
-    assert g.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    _arm(g, 15.0)
     assert g.command(M.MAV_CMD_NAV_TAKEOFF) == M.MAV_RESULT_ACCEPTED
     g.wait(lambda: g.truth_alt_m(HOME.alt_m) > 2.0, 10.0, "the takeoff")
     g.wait(lambda: g.said("mode hold", t_arm), 10.0, "hold after the takeoff")

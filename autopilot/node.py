@@ -316,7 +316,6 @@ class AutopilotNode:
                 return M.MAV_RESULT_ACCEPTED, []
             if ap.arm(t):
                 texts = [("armed", M.MAV_SEVERITY_INFO)]
-                self.gcs.next_heartbeat_now()
                 if ap.mode is not Mode.STANDBY:  # a takeoff asked before the arm flies now
                     self.echo(f"t={t:.2f} s mode {ap.mode.value}")
                     texts.append((f"mode {ap.mode.value}", M.MAV_SEVERITY_INFO))
@@ -352,7 +351,6 @@ class AutopilotNode:
             result = M.MAV_RESULT_TEMPORARILY_REJECTED if temporary else M.MAV_RESULT_DENIED
             return result, [(f"{req.value} refused: {reason}", M.MAV_SEVERITY_WARNING)]
         self.echo(f"t={t:.2f} s mode {ap.mode.value}")
-        self.gcs.next_heartbeat_now()  # the new mode is seen at once, at any speed-up
         return M.MAV_RESULT_ACCEPTED, [(f"mode {ap.mode.value}", M.MAV_SEVERITY_INFO)]
 
     def reposition(self, m: Any) -> tuple[int, Texts]:
@@ -364,8 +362,6 @@ class AutopilotNode:
                                                         M.MAV_SEVERITY_WARNING)]  # fmt: skip
         result, texts = self.offboard.reposition(m)
         self._snap = None
-        if result == M.MAV_RESULT_ACCEPTED:
-            self.gcs.next_heartbeat_now()  # HOLD is seen at once
         for text, _ in texts:
             self.echo(f"t={self.sim_time():.2f} s {text}")
         return result, texts
@@ -430,6 +426,7 @@ class AutopilotNode:
         lost = not self.sensors_lost and not stalled and wall > self._loss_deadline()
         later = self._sensor_loss(wall) if lost else []
         self.flightlogs.flush_due(wall)
+        self._show_state()  # a change since the last step (a command, a sensor-loss failsafe)
         return out + self._logged(later + self.gcs.tick(wall))
 
     def next_wake(self) -> float:
@@ -520,10 +517,7 @@ class AutopilotNode:
         inputs = self.guard.inputs(ap, t, hb, 0.0, self.hil.charge, data.silent_s("gps", t))
         notices = self.guard.step(ap, inputs)
         out += self._announce(notices, mode_before) if notices else []
-        shown = (ap.armed, ap.mode)
-        if shown != self._shown:  # armed or disarmed, a new mode: said now (heartbeat...)
-            self._shown = shown
-            gcs.state_changed()
+        self._show_state()  # before the telemetry: the landed state goes with it
         if self.telemetry_on:
             out += gcs.telemetry(t)
         if ap.report is not None:
@@ -540,7 +534,6 @@ class AutopilotNode:
                 self.echo(note)
             if rep.mode_changed is not None:
                 self._snap = None
-                gcs.next_heartbeat_now()
                 out += gcs.say(f"mode {rep.mode_changed.value}")
                 self.echo(f"t={t:.2f} s mode {rep.mode_changed.value}")
         if act.step is not None:
@@ -613,7 +606,6 @@ class AutopilotNode:
             if on_ground:
                 ap.disarm()
                 self._snap = None
-                self.gcs.next_heartbeat_now()
             text = f"item {seq}: " + ("disarmed" if on_ground else "disarm refused in flight")
         if text is None:
             return []
@@ -633,10 +625,16 @@ class AutopilotNode:
         mode_before = ap.mode
         notices = self.guard.step(ap, self.guard.inputs(ap, t_last, hb, silent, self.hil.charge))
         self._snap = None
-        out = self._announce(notices, mode_before)
-        if ap.mode is not mode_before:  # the heartbeat shows the new mode at once
-            gcs.next_heartbeat_now()
-        return out
+        return self._announce(notices, mode_before)
+
+    def _show_state(self) -> None:
+        """Armed, disarmed or a new mode since the last look, whatever changed it (a
+        command, a step, a failsafe, a mission item): HEARTBEAT and the landed state
+        go out now (:meth:`GcsLink.state_changed`), not at their next period."""
+        shown = (self.ap.armed, self.ap.mode)
+        if shown != self._shown:
+            self._shown = shown
+            self.gcs.state_changed()
 
     def _announce(self, notices: list[Notice], mode_before: Mode) -> Out:
         """Say, print and log what the safety layer did (and the mode it chose)."""
@@ -649,7 +647,6 @@ class AutopilotNode:
                                     "mode": ap.mode.value})  # fmt: skip
         if notices and ap.mode is not mode_before:
             self._snap = None
-            self.gcs.next_heartbeat_now()
             out += self.gcs.say(f"mode {ap.mode.value}")
             self.echo(f"t={notices[0].t:.2f} s mode {ap.mode.value}")
         return out

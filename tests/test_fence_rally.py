@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from json_values import any_json, mostly
 
 from autopilot.control.types import State
 from autopilot.flight.fence import (
@@ -168,16 +169,11 @@ def test_flight_order() -> None:
 
 
 # -- the files ------------------------------------------------------------------------------
-JSON = st.recursive(
-    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=5),
-    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=5), inner,
-                                                                max_size=4),
-    max_leaves=12,
-)  # fmt: skip
+JSON = any_json(text=5, items=4, leaves=12)
 
 
 def _mostly(valid: st.SearchStrategy[Any]) -> st.SearchStrategy[Any]:
-    return st.sampled_from(range(10)).flatmap(lambda k: JSON if k == 9 else valid)
+    return mostly(valid, JSON)
 
 
 ROW = st.fixed_dictionaries({

@@ -18,6 +18,7 @@ os.environ.setdefault("MAVLINK20", "1")
 import pytest  # noqa: E402
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
+from json_values import any_json, mostly  # noqa: E402
 
 from autopilot.flight.mission import (  # noqa: E402
     ACCEPTED,
@@ -39,17 +40,11 @@ from gcs.missionfile import make_mission  # noqa: E402
 HOME = (473977420, 85455940)  # PX4's SITL home [degE7]
 LIMITS = Limits(900.0, 900.0)
 
-JSON = st.recursive(
-    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=5),
-    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=5), inner,
-                                                                max_size=4),
-    max_leaves=12,
-)  # fmt: skip
+JSON = any_json(text=5, items=4, leaves=12)
 
 
 def _mostly(valid: st.SearchStrategy[Any]) -> st.SearchStrategy[Any]:
-    """A valid field value nine times in ten, else any JSON value."""
-    return st.sampled_from(range(10)).flatmap(lambda k: JSON if k == 9 else valid)
+    return mostly(valid, JSON)
 
 
 PARAM = st.none() | st.floats(0.0, 20.0)

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from json_values import any_json
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.link import _to_msg
@@ -71,13 +72,7 @@ def test_wpl_lines_of_arbitrary_fields(lines: list[str]) -> None:
     _read_bytes(("QGC WPL 110\n" + "\n".join(lines)).encode(), ".waypoints")
 
 
-JSON = st.recursive(
-    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
-    lambda inner: (
-        st.lists(inner, max_size=8) | st.dictionaries(st.text(max_size=8), inner, max_size=6)
-    ),  # fmt: skip
-    max_leaves=40,
-)
+JSON = any_json(text=8, items=8, entries=6, leaves=40)
 NUMBERISH = (
     st.none() | st.booleans() | st.integers(-(2**70), 2**70) | st.floats() | st.text(max_size=3)
 )

@@ -22,6 +22,7 @@ from typing import Any
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from json_values import any_json
 from pymavlink import mavutil
 
 from autopilot.flight.modes import Mode
@@ -203,12 +204,7 @@ def test_param_set_type_must_match(msg: str, name: str, raw: float, ptype: int,
 
 # -- the file ------------------------------------------------------------------------
 REAL_NAMES = [d.name for d in PARAMETERS]
-JSON = st.recursive(
-    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
-    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=4), inner,
-                                                                 max_size=3),
-    max_leaves=8,
-)  # fmt: skip
+JSON = any_json(text=8, items=3, keys=4, leaves=8)
 
 
 @st.composite

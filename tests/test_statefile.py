@@ -7,14 +7,11 @@ from pathlib import Path
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from json_values import any_json
 
 from autopilot.statefile import MAX_DEPTH, read_json, write_json
 
-JSON = st.recursive(
-    st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False) | st.text(),
-    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(), inner, max_size=4),
-    max_leaves=20,
-)
+JSON = any_json(text=None, items=4, leaves=20, nan=False)
 
 
 @settings(max_examples=150, deadline=None)

@@ -661,6 +661,7 @@ class AutopilotNode:
         if sup and ap.t_arm is not None:
             t_flight = t - ap.t_arm if ap.manager is not None else ap.flight_step(t) * ap.ts
         hil = self.hil
+        missing = hil.data.missing()
         return Snapshot(
             t=t, armed=ap.armed, flying=ap.armed,
             done=ap.flight_done, state=None if ap.estimate is None else ap.estimate.vector,
@@ -671,17 +672,18 @@ class AutopilotNode:
             mode=ap.mode,
             reference=None if ref is None else ref.vector, t_flight=t_flight,
             energy_j=self.energy_j,
-            battery=hil.battery, missing=hil.data.missing(),
+            battery=hil.battery, missing=missing,
             rotors=tuple((act.rotor_thrusts_n / hil.f_max).tolist()),
-            checks_of=lambda: self._checks(t),
+            checks_of=lambda: self._checks(t, missing),
         )  # fmt: skip
 
-    def _checks(self, t: float) -> Checks:
-        """Estimator health, innovation ratios and pre-arm verdict at step time ``t`` [s]."""
-        ap, est, hil = self.ap, self.ap.estimator, self.hil
+    def _checks(self, t: float, missing: tuple[str, ...]) -> Checks:
+        """Estimator health, innovation ratios and pre-arm verdict at step time ``t`` [s],
+        with the sensors ``missing`` then."""
+        ap, est = self.ap, self.ap.estimator
         return Checks(
             est.healthy if est.aligned else False,
             {k: v.test_ratio for k, v in est.ekf.stats.items()},
             self.guard.prearm_ok(t, ap, self._sensors_up(), self._gps_fix(), self.gcs.missions,
-                                 hil.charge, hil.data.missing()),
+                                 self.hil.charge, missing),
         )  # fmt: skip

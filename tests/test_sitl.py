@@ -85,7 +85,8 @@ def test_two_runs_same_seed_byte_identical(t2_flights: tuple[Path, list[Sitl]]) 
 def test_killed_autopilot_vehicle_waits_then_gives_up(tmp_path: Path) -> None:
     # lockstep waits for a silent autopilot (no simulated time passes), resending the
     # step, and gives up only after --give-up wall seconds without any datagram
-    cfg = _config(tmp_path, "kill_ap", give_up_s=3.0, duration_s=60.0)
+    # 3600 s of flight: the kill comes long before the end at any speed
+    cfg = _config(tmp_path, "kill_ap", give_up_s=3.0, duration_s=3600.0)
     with Sitl(cfg) as sitl:
         assert sitl.wait_for("autopilot", "flying", timeout_s=30.0)
         for _ in sitl.lines(timeout_s=2.0):  # well into the flight by then
@@ -93,13 +94,14 @@ def test_killed_autopilot_vehicle_waits_then_gives_up(tmp_path: Path) -> None:
         sitl.kill("autopilot")
         code = sitl.wait("sim", timeout_s=60)
         out = sitl.text("sim")
+    assert "done at" not in out  # killed mid-flight, not ended
     assert "no actuator reply for 1 s" in out and "lockstep waits for the autopilot" in out
     assert "no word from the autopilot for 3 s" in out and "giving up" in out
     assert code == 3
 
 
 def test_killed_sim_autopilot_reports_sensor_loss(tmp_path: Path) -> None:
-    cfg = _config(tmp_path, "kill_sim", duration_s=60.0)
+    cfg = _config(tmp_path, "kill_sim", duration_s=3600.0)
     with Sitl(cfg) as sitl:
         assert sitl.wait_for("autopilot", "flying", timeout_s=30.0)
         for _ in sitl.lines(timeout_s=2.0):

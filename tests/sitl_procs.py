@@ -74,17 +74,18 @@ class Command:
 
 
 def gone(pid: int, timeout_s: float = 10.0) -> bool:
-    """True once ``pid`` no longer runs (exited: gone or a zombie)."""
+    """True once ``pid`` no longer runs (exited: gone or a zombie); looks at least once."""
     end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
+    while True:
         try:
             state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
         except OSError:
             return True
         if state in ("Z", "X"):
             return True
+        if time.monotonic() >= end:
+            return False
         time.sleep(0.05)
-    return False
 
 
 def pause(pid: int, seconds: float) -> None:

@@ -52,8 +52,9 @@ def test_gcs_fly_at_max_speed_waits_for_a_paused_autopilot(tmp_path: object) -> 
     run = Command([*GCS, "fly", "T1", "--tlog", f"{tmp_path}/t1.tlog"])
     try:
         assert run.wait_line("armed, AUTO.MISSION", timeout_s=240), run.output
-        time.sleep(0.3)
-        pause(run.child("autopilot.cli"), 1.5)  # 30 s of flight at 20x: far beyond a resend
+        autopilot = run.child("autopilot.cli")
+        assert not gone(autopilot, timeout_s=0.0), "the flight ended before the pause"
+        pause(autopilot, 1.5)  # 45 s of flight at 30x: far beyond a resend
         code = run.wait(timeout_s=240)
     finally:
         run.stop()

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mavcontract.presets import get_preset
 from mavcontract.trajectory import TRAJECTORIES, make_trajectory
+from sim.reproduce.scaled import scaled
 
 VEH = get_preset("paper").vehicle
 
@@ -68,3 +71,21 @@ def test_unknown_name_lists_the_choices() -> None:
     with pytest.raises(KeyError, match="T1, T2"):
         make_trajectory("T9")
     assert set(TRAJECTORIES) >= {"T1", "T2", "T3", "T4", "BRAKE"}
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    name=st.sampled_from(sorted(TRAJECTORIES)),
+    speed=st.sampled_from([1.0, 0.5, 1.7]),
+    fractions=st.lists(st.floats(0.0, 1.0), min_size=1, max_size=40),
+)
+def test_a_grid_row_equals_the_sample_at_its_time(
+    name: str, speed: float, fractions: list[float]
+) -> None:
+    # The campaigns evaluate whole grids where a sample per time was taken before
+    # (critical intervals): the numbers must be the same to the bit, not just close.
+    tr = scaled(name, speed)
+    t = np.array(fractions) * tr.duration_s
+    rows = tr.grid(t).vectors
+    for k, tk in enumerate(t):
+        assert np.array_equal(rows[k], tr.sample(float(tk)).vector)

@@ -57,9 +57,11 @@ def demanded_attitude(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Times [s], demanded tilt [rad] and demanded attitude rate [rad/s] on a Ts grid."""
     t = np.arange(int(round(traj.duration_s / ts_s)) + 1) * ts_s
-    refs = [traj.sample(float(tk)) for tk in t]
-    acc = np.array([r.x_ddot for r in refs])
-    yaw_rate = np.array([r.yaw_dot for r in refs])
+    # one call for the whole grid: its rows equal ``traj.sample(t_k)`` bit for bit
+    # (tests/test_trajectories.py), at a fraction of the cost of a call per sample
+    refs = traj.grid(t)
+    acc = refs.x_ddot
+    yaw_rate = refs.vectors[:, 13]
     thrust = np.column_stack([-acc[:, 0], -acc[:, 1], gravity_m_s2 - acc[:, 2]])
     b3 = thrust / np.linalg.norm(thrust, axis=1, keepdims=True)
     tilt = np.arccos(np.clip(b3[:, 2], -1.0, 1.0))

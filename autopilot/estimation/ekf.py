@@ -98,6 +98,24 @@ def _mm(a: np.ndarray, b: np.ndarray) -> np.ndarray:  # pragma: no cover - compi
 
 
 @njit(cache=True)
+def _mm_bt(a: np.ndarray, b: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """a @ b.T by loops, skipping zeros of ``b``: ``_mm(a, b.T.copy())`` without the copy
+    and with b's sparsity (the Jacobians F, H and I - K H) rather than a's. Each
+    out[i, j] sums its products in the same order (ascending c) as :func:`_mm`; only
+    exact-zero products are left out where :func:`_mm` left out others."""
+    n, k = a.shape
+    m = b.shape[0]
+    out = np.zeros((n, m))
+    for j in range(m):
+        for c in range(k):
+            bjc = b[j, c]
+            if bjc != 0.0:
+                for i in range(n):
+                    out[i, j] += a[i, c] * bjc
+    return out
+
+
+@njit(cache=True)
 def _inv(s: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
     """Inverse of a small symmetric positive-definite matrix (Gauss-Jordan, pivoting)."""
     n = s.shape[0]
@@ -128,7 +146,7 @@ def _inv(s: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
 @njit(cache=True)
 def _propagate_cov(cov: np.ndarray, jac: np.ndarray, qdiag: np.ndarray) -> None:  # pragma: no cover
     """In place: cov = F cov F^T + diag(qdiag)."""
-    cov[:, :] = _mm(_mm(jac, cov), jac.T.copy())
+    cov[:, :] = _mm_bt(_mm(jac, cov), jac)
     for i in range(DIM):
         cov[i, i] += qdiag[i]
 
@@ -151,16 +169,16 @@ def _update(
     K = P H^T S^-1 to ``k_out``, x += K y and the Joseph form
     P <- (I-KH) P (I-KH)^T + K R K^T; otherwise P and x are left untouched.
     """
-    s_out[:, :] = _mm(_mm(h, cov), h.T.copy()) + r
+    s_out[:, :] = _mm_bt(_mm(h, cov), h) + r
     si_out[:, :] = _inv(s_out)
     d2 = float(y @ (si_out @ y))
     if not d2 <= gate:
         return d2
-    k_out[:, :] = _mm(_mm(cov, h.T.copy()), si_out)
+    k_out[:, :] = _mm(_mm_bt(cov, h), si_out)
     ikh = -_mm(k_out, h)
     for i in range(DIM):
         ikh[i, i] += 1.0
-    cov[:, :] = _mm(_mm(ikh, cov), ikh.T.copy()) + _mm(_mm(k_out, r), k_out.T.copy())
+    cov[:, :] = _mm_bt(_mm(ikh, cov), ikh) + _mm_bt(_mm(k_out, r), k_out)
     dx = k_out @ y
     for i in range(DIM):
         x[i, 0] += dx[i]
@@ -271,6 +289,7 @@ class ErrorStateEKF(ExtendedKalmanFilter):
     def __init__(self, sensors: SensorParams, est: EstimatorParams, gravity_m_s2: float) -> None:
         self._q_matrix: np.ndarray | None = None
         self._q_diag = np.zeros(DIM)
+        self._q_by_dt: dict[float, np.ndarray] = {}  # Q's diagonal by IMU step (_set_q)
         super().__init__(dim_x=DIM, dim_z=6)
         self.sp, self.ep = sensors, est
         self.g = gravity_m_s2
@@ -353,16 +372,22 @@ class ErrorStateEKF(ExtendedKalmanFilter):
         self.P_prior = self.P.copy()
 
     def _set_q(self, dt: float) -> None:
-        """Q for an IMU step of ``dt`` [s]: its diagonal, kept for the kernels, in
-        place. The IMU's time stamps are multiples of its period, so dt changes by an
-        ulp about every other step: this runs that often, and builds the matrix
-        :attr:`Q` only when it is read."""
-        sp = self.sp
-        qd = self._q_diag
-        qd[V_] = (sp.accel_noise_m_s2 * dt) ** 2
-        qd[TH_] = (sp.gyro_noise_rad_s * dt) ** 2
-        qd[BG_] = sp.gyro_bias_walk**2 * dt
-        qd[BA_] = sp.accel_bias_walk**2 * dt
+        """Q for an IMU step of ``dt`` [s]: its diagonal, for the kernels. The IMU's
+        time stamps are multiples of its period, so dt changes by an ulp about every
+        other step: this runs that often, so each dt's diagonal is computed once and
+        kept (a flight sees a handful), and the matrix :attr:`Q` is built only when
+        it is read."""
+        qd = self._q_by_dt.get(dt)
+        if qd is None:
+            sp = self.sp
+            qd = np.zeros(DIM)
+            qd[V_] = (sp.accel_noise_m_s2 * dt) ** 2
+            qd[TH_] = (sp.gyro_noise_rad_s * dt) ** 2
+            qd[BG_] = sp.gyro_bias_walk**2 * dt
+            qd[BA_] = sp.accel_bias_walk**2 * dt
+            if len(self._q_by_dt) < 64:  # an irregular IMU clock must not grow it forever
+                self._q_by_dt[dt] = qd
+        self._q_diag = qd
         self._q_dt = dt
         self._q_matrix = None
 

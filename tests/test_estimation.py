@@ -9,10 +9,12 @@ import math
 import numpy as np
 import pytest
 from filterpy.kalman import ExtendedKalmanFilter
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.stats import chi2
 
 from autopilot.control.rotation import euler_to_quat, hat, quat_to_rot
-from autopilot.estimation.ekf import ErrorStateEKF
+from autopilot.estimation.ekf import ErrorStateEKF, _mm, _mm_bt
 from autopilot.estimation.estimator import Estimator
 from autopilot.supervisor import Variant
 from mavcontract.presets import NOISE_PRESETS, Preset, get_preset
@@ -236,3 +238,19 @@ def test_hot_path_updates_equal_filterpys(seed: int, sensor: str) -> None:
     assert np.abs(ours.nominal - ref.nominal).max() <= 1e-12 * np.abs(ref.nominal).max()
     assert np.abs(ours.K - ref.K).max() <= 1e-12 * np.abs(ref.K).max()
     assert not ours.x.any()
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 15), k=st.integers(1, 15),
+       m=st.integers(1, 15), density=st.floats(0.0, 1.0))  # fmt: skip
+def test_sparse_transposed_product_equals_the_dense_one(
+    seed: int, n: int, k: int, m: int, density: float
+) -> None:
+    # The prediction and the Joseph update form a @ b.T skipping b's zeros; the
+    # filter's numbers must stay those of _mm(a, b.T.copy()) exactly, not 1e-12 near,
+    # for any pattern of zeros (flights repeat to the bit through it).
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(n, k)) * (rng.random((n, k)) < density)
+    b = rng.normal(size=(m, k)) * (rng.random((m, k)) < density)
+    assert np.array_equal(_mm_bt(a, b), _mm(a, b.T.copy()))
+    assert np.allclose(_mm_bt(a, b), a @ b.T, rtol=1e-12, atol=1e-12)

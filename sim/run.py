@@ -299,9 +299,12 @@ def fly(
     kinds, measurement = _KINDS, Measurement  # to_measurement, inlined in the loop
     wall0 = time.perf_counter()
     wire = _Wire(ap, world, preset, variant) if wire_codec else None
+    vehicle = world.vehicle
     for j in range(max_steps):
         t = j * ts
-        truth = world.truth(t).copy()
+        # world.truth(t), inlined; no copy needed: each vehicle step makes a new state
+        # array (sim.vehicle.Vehicle.step) and nothing writes into an old one
+        truth = vehicle.state if world.t_release is not None else world.carried_state(t)
         if wire is not None:
             c0 = clock()
             act, rotors, flown_on = wire.step(j, t, truth)
@@ -318,7 +321,7 @@ def fly(
         if wire is None:
             if est is None:
                 flown_on = State(truth)
-            k = ap.flight_step(t)
+            k = -1 if ap.t_arm is None else int(round((t - ap.t_arm) / ts))  # ap.flight_step(t)
             c0 = clock()
             try:
                 act = ap.fly(t, flown_on)
@@ -334,12 +337,12 @@ def fly(
         law_log[k] = sup.law is geometric
         p_log[k] = sup.p
         psi_log[k] = sup.psi
-        rotor_log[k] = world.vehicle.rotor_thrusts
+        rotor_log[k] = vehicle.rotor_thrusts
         if est_log is not None and flown_on is not None:
             est_log[k] = flown_on.vector
             if nees_log is not None:
                 nees_log[k] = _nees(est, truth)  # type: ignore[arg-type]
-        ref_log[k] = ap.last_reference.x  # type: ignore[union-attr]
+        ref_log[k] = ap.last_reference.vector[0:3]  # type: ignore[union-attr]
         flown = k + 1
         if k % 10 == 0:
             e = truth[0:3] - ref_log[k]

@@ -43,6 +43,9 @@ class Reading(NamedTuple):
     satellites: int = 0
 
 
+_new_reading = tuple.__new__  # Reading(...) without its Python-level __new__ (every step)
+
+
 class _Clock:
     """Fires at a fixed rate on a simulation clock."""
 
@@ -177,9 +180,16 @@ class SensorSuite:
     def sample(self, t: float, state: np.ndarray, specific_force: np.ndarray) -> list[Reading]:
         """Readings due at ``t`` [s] for the true ``state`` (13,) and body specific force."""
         prm, normal = self.prm, self._n.take
-        dt = max(0.0, t - self._last_t)
+        dt = t - self._last_t
+        if not dt > 0.0:  # max(0.0, dt), as a comparison: this runs every step
+            dt = 0.0
         self._last_t = t
-        imu_due = self._imu.due(t)
+        clock = self._imu  # clock.due(t), inlined
+        imu_due = t + 1e-9 >= clock.next_t
+        if imu_due:
+            clock.next_t += clock.period
+            if clock.next_t <= t:
+                clock.next_t = t + clock.period
         z = np.empty(6)
         nb = self._n
         if nb._i + 13 <= nb._block:  # normal(7), normal(6) from one block: the kernel slices
@@ -189,7 +199,7 @@ class SensorSuite:
         else:
             _walk_and_imu(self.biases, self._sig, normal(7), normal(6), dt, specific_force,
                           state[10:13], imu_due, z)  # fmt: skip
-        out = [Reading("imu", t, z)] if imu_due else []
+        out = [_new_reading(Reading, ("imu", t, z, 0, 0))] if imu_due else []
         # the slower sensors, on plain float clocks (each one's _Clock.due, inlined:
         # this runs every step, and they are due on one step in five or ten)
         queue = self._gps_queue

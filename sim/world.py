@@ -87,10 +87,13 @@ class SimulatedVehicle:
 
     def sense(self, t: float) -> list[Reading]:
         """Sensor readings due at sensor time ``t`` [s]."""
-        if self.sensors is None:
+        sensors = self.sensors
+        if sensors is None:
             return []
-        f = self.vehicle.specific_force(self.force(t)) if self.released else self._f_level
-        return self.sensors.sample(t, self.truth(t), f)
+        if self.t_release is None:
+            return sensors.sample(t, self.carried_state(t), self._f_level)
+        vehicle = self.vehicle
+        return sensors.sample(t, vehicle.state, vehicle.specific_force(self.force(t)))
 
     def actuate(self, t: float, armed: bool, rotor_thrusts_n: np.ndarray, dt: float,
                 substeps: int = 1) -> None:  # fmt: skip

@@ -35,6 +35,9 @@ class Kind(enum.Enum):
     MAG = "mag"  # [body field FRD (3) gauss]
 
 
+_IMU = Kind.IMU  # (a module global: cheaper to read per measurement than the enum's member)
+
+
 class Measurement(NamedTuple):
     """A timestamped sensor sample (``t`` [s] on the autopilot clock)."""
 
@@ -134,18 +137,30 @@ class Estimator:
     def step(self, t: float) -> State | None:
         """Drain the queue; return the estimate at ``t`` [s] (``None`` until aligned)."""
         queue, self._queue = self._queue, []
+        imu, ekf = _IMU, self.ekf
         for m in queue:
             # one NaN or inf makes the sum non-finite (plain floats: cheaper than numpy here)
             if not math.isfinite(sum(m.z.tolist())):
                 self.non_finite += 1
-                if m.kind is not Kind.IMU:
-                    self.ekf.stats[m.kind.value].non_finite += 1
+                if m.kind is not imu:
+                    ekf.stats[m.kind.value].non_finite += 1
                 continue
-            if self.aligned:
-                self._fuse(m)
-            else:
+            if not self.aligned:
                 self._gather(m, t)
-        return self.state() if self.aligned else None
+            elif m.kind is imu and self._t_imu is not None and m.t > self._t_imu:
+                # _fuse's usual IMU case, inlined (every step has one)
+                dt = m.t - self._t_imu
+                self._t_imu = m.t
+                ekf.propagate_imu(m.z, dt, self._rate)
+            else:
+                self._fuse(m)
+        if not self.aligned:
+            return None
+        # self.state(), inlined
+        out = np.empty(13)
+        out[0:10] = ekf.nominal[0:10]
+        out[10:13] = self._rate
+        return State(out)
 
     def _gather(self, m: Measurement, t: float) -> None:
         if self._t_first is None:

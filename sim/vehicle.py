@@ -67,9 +67,9 @@ class Airframe(Protocol):
 
 @njit(cache=True)
 def _derivative(
-    s: np.ndarray, f: np.ndarray, f_ext: np.ndarray, p: np.ndarray
-) -> np.ndarray:  # pragma: no cover - compiled
-    """ds/dt; ``p`` = [m, jx, jy, jz, d, c, g]."""
+    s: np.ndarray, f: np.ndarray, f_ext: np.ndarray, p: np.ndarray, ds: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """ds/dt, written to ``ds`` (13,); ``p`` = [m, jx, jy, jz, d, c, g]."""
     m, jx, jy, jz, d, c, g = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
     qx, qy, qz, qw = s[6], s[7], s[8], s[9]
     wx, wy, wz = s[10], s[11], s[12]
@@ -81,7 +81,6 @@ def _derivative(
     b3x = 2.0 * (qx * qz + qy * qw)
     b3y = 2.0 * (qy * qz - qx * qw)
     b3z = 1.0 - 2.0 * (qx * qx + qy * qy)
-    ds = np.empty(13)
     ds[0] = s[3]
     ds[1] = s[4]
     ds[2] = s[5]
@@ -95,7 +94,6 @@ def _derivative(
     ds[10] = (mx - (jz - jy) * wy * wz) / jx
     ds[11] = (my - (jx - jz) * wz * wx) / jy
     ds[12] = (mz - (jy - jx) * wx * wy) / jz
-    return ds
 
 
 @njit(cache=True)
@@ -114,22 +112,36 @@ def _step(
     """Advance ``s`` by ``dt`` into ``out``; updates ``f_actual`` in place."""
     h = dt / substeps
     alpha = 1.0 if tau <= 0.0 else 1.0 - math.exp(-h / tau)
+    # RK4 in loops over preallocated stages: per element the very operations of
+    # s + 0.5 h k1 ... and s + h/6 (k1 + 2 k2 + 2 k3 + k4), without a temporary array each
+    half, sixth = 0.5 * h, h / 6.0
+    k1, k2, k3, k4 = np.empty(13), np.empty(13), np.empty(13), np.empty(13)
+    tmp = np.empty(13)
+    out[:] = s
+    s = out
     for _ in range(substeps):
         for i in range(4):
             target = min(f_max, max(0.0, f_cmd[i]))
             f_actual[i] += alpha * (target - f_actual[i])
-        k1 = _derivative(s, f_actual, f_ext, p)
-        k2 = _derivative(s + 0.5 * h * k1, f_actual, f_ext, p)
-        k3 = _derivative(s + 0.5 * h * k2, f_actual, f_ext, p)
-        k4 = _derivative(s + h * k3, f_actual, f_ext, p)
-        s = s + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        _derivative(s, f_actual, f_ext, p, k1)
+        for i in range(13):
+            tmp[i] = s[i] + half * k1[i]
+        _derivative(tmp, f_actual, f_ext, p, k2)
+        for i in range(13):
+            tmp[i] = s[i] + half * k2[i]
+        _derivative(tmp, f_actual, f_ext, p, k3)
+        for i in range(13):
+            tmp[i] = s[i] + h * k3[i]
+        _derivative(tmp, f_actual, f_ext, p, k4)
+        for i in range(13):
+            s[i] = s[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         n = math.sqrt(s[6] ** 2 + s[7] ** 2 + s[8] ** 2 + s[9] ** 2)
-        s[6:10] /= n
+        for i in range(6, 10):
+            s[i] /= n
         if s[2] >= 0.0 and s[5] >= 0.0:
             s[2] = 0.0
             s[3:6] = 0.0
             s[10:13] = 0.0
-    out[:] = s
 
 
 @njit(cache=True)

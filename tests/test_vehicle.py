@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from autopilot.control.rotation import euler_to_quat, quat_to_rot
-from mavcontract.presets import Preset
-from sim.vehicle import Vehicle, hover_state
+from mavcontract.presets import Preset, get_preset
+from sim.vehicle import Vehicle, _derivative, hover_state
 
 TS = 0.01
 
@@ -131,3 +134,63 @@ def test_touchdown_is_felt_by_the_accelerometer_once() -> None:
     assert readings[touch] == pytest.approx(-prm.gravity_m_s2 - v_impact / dt, rel=0.15)
     assert np.allclose(readings[touch + 1 :], -prm.gravity_m_s2)
     assert all(abs(f) < 1e-9 for f in readings[: touch - 1])  # free fall before: weightless
+
+
+def _array_rk4(
+    s: np.ndarray, f_actual: np.ndarray, f_cmd: np.ndarray, f_ext: np.ndarray, p: np.ndarray,
+    dt: float, substeps: int, f_max: float, tau: float,
+) -> np.ndarray:  # fmt: skip
+    """The vehicle's RK4 step as array expressions (how the kernel read before its
+    stages were written in loops), for the bit-for-bit comparison below."""
+
+    def deriv(x: np.ndarray) -> np.ndarray:
+        ds = np.empty(13)
+        _derivative(x, f_actual, f_ext, p, ds)
+        return ds
+
+    h = dt / substeps
+    alpha = 1.0 if tau <= 0.0 else 1.0 - math.exp(-h / tau)
+    for _ in range(substeps):
+        for i in range(4):
+            target = min(f_max, max(0.0, f_cmd[i]))
+            f_actual[i] += alpha * (target - f_actual[i])
+        k1 = deriv(s)
+        k2 = deriv(s + 0.5 * h * k1)
+        k3 = deriv(s + 0.5 * h * k2)
+        k4 = deriv(s + h * k3)
+        s = s + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        s[6:10] /= math.sqrt(s[6] ** 2 + s[7] ** 2 + s[8] ** 2 + s[9] ** 2)
+        if s[2] >= 0.0 and s[5] >= 0.0:
+            s[2] = 0.0
+            s[3:6] = 0.0
+            s[10:13] = 0.0
+    return s
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), substeps=st.integers(1, 4),
+       tau=st.sampled_from([0.0, 0.02]), low=st.booleans())  # fmt: skip
+def test_rk4_step_equals_its_array_form_to_the_bit(
+    seed: int, substeps: int, tau: float, low: bool
+) -> None:
+    # The kernel's stages are loops over preallocated arrays (a speed-up): every
+    # state must come out as the array expressions gave it, bit for bit, with sub-steps,
+    # motor lag and ground contact (``low``: starting at or just above the ground).
+    rng = np.random.default_rng(seed)
+    veh = dataclasses.replace(get_preset("paper").vehicle, motor_tau_s=tau)
+    q = euler_to_quat(*rng.normal(0.0, 0.5, 3))
+    s = np.concatenate([rng.normal(0.0, 3.0, 3), rng.normal(0.0, 2.0, 3), q,
+                        rng.normal(0.0, 1.0, 3)])  # fmt: skip
+    if low:
+        s[2], s[5] = -abs(rng.normal(0.0, 0.01)), abs(rng.normal(0.0, 1.0))
+    vehicle = Vehicle(veh, s)
+    vehicle.rotor_thrusts[:] = rng.uniform(0.0, veh.rotor_max_thrust_n, 4)
+    f_actual = vehicle.rotor_thrusts.copy()
+    cmd = rng.uniform(-1.0, veh.rotor_max_thrust_n + 1.0, 4)
+    f_ext = rng.normal(0.0, 2.0, 3)
+    want = _array_rk4(s.copy(), f_actual, cmd, f_ext, vehicle._p, TS, substeps,
+                      veh.rotor_max_thrust_n, tau)  # fmt: skip
+    got = vehicle.step(cmd, TS, f_ext, substeps)
+    assert np.array_equal(got, want)
+    assert np.array_equal(vehicle.rotor_thrusts, f_actual)
+    assert np.array_equal(vehicle.state, got) and not np.shares_memory(got, s)

@@ -204,6 +204,43 @@ class _Wire:
 
 
 _KINDS = {k.value: k for k in Kind}
+_NO_ESTIMATE = np.full(13, np.nan)
+
+
+class _Logs:
+    """The per-step histories of :func:`fly` as lists, one entry per flown step."""
+
+    def __init__(self, estimates: bool, nees: bool) -> None:
+        self.lists: tuple[Any, ...] = (
+            [], [], [], [], [], [], [] if estimates else None, [] if nees else None,
+        )  # fmt: skip
+
+    def resize(self, k: int) -> None:
+        """Make step ``k`` the next entry: a step skipped gets the empty rows the
+        preallocated arrays had (NaN states, zeros), a repeated one is overwritten."""
+        gap = (np.full(13, np.nan), np.zeros(14), np.zeros(4), False, 0.0, 0.0, _NO_ESTIMATE,
+               math.nan)  # fmt: skip
+        for log, empty in zip(self.lists, gap, strict=True):
+            if log is not None:
+                del log[k:]
+                log.extend([empty] * (k - len(log)))
+
+    def flight_log(self, flown: int, ts: float) -> FlightLog:
+        """The histories of the first ``flown`` steps as arrays."""
+        states, refs, rotors, laws, ps, psis, ests, nees = (
+            None if log is None else log[:flown] for log in self.lists
+        )
+        return FlightLog(
+            np.arange(flown) * ts, _rows(states, 13), _rows(refs, 14)[:, 0:3], _rows(rotors, 4),
+            np.array(laws, dtype=np.int8), np.array(ps, dtype=float), np.array(psis, dtype=float),
+            None if ests is None else _rows(ests, 13),
+            None if nees is None else np.array(nees, dtype=float),
+        )  # fmt: skip
+
+
+def _rows(rows: list[np.ndarray] | None, width: int) -> np.ndarray:
+    """(len(rows), width) array of equal-length rows (also when there are none)."""
+    return np.array(rows, dtype=float).reshape(len(rows or ()), width)
 
 
 def to_measurement(r: Reading) -> Measurement:
@@ -280,14 +317,10 @@ def fly(
     if est is None:
         ap.arm(0.0, require_aligned=False)
 
-    state_log = np.full((n, 13), np.nan)
-    est_log = np.full((n, 13), np.nan) if est is not None else None
-    nees_log = np.full(n, np.nan) if record_nees and est is not None else None
-    rotor_log = np.zeros((n, 4))
-    ref_log = np.zeros((n, 3))
-    law_log = np.zeros(n, dtype=np.int8)
-    p_log = np.zeros(n)
-    psi_log = np.zeros(n)
+    # per flown step k = 0, 1, ... (appended in order: cheaper per step than writing
+    # array rows; made arrays after the loop, inside the timed part)
+    logs = _Logs(est is not None, record_nees and est is not None)
+    state_log, ref_log, rotor_log, law_log, p_log, psi_log, est_log, nees_log = logs.lists
     substeps = preset.sim.substeps
     limit2 = preset.sim.diverged_error_m**2
     status = ExitStatus.COMPLETE
@@ -332,20 +365,23 @@ def fly(
             world.actuate(t, act.armed, act.rotor_thrusts_n, ts, substeps)
         if k < 0 or act.step is None:
             continue
-        state_log[k] = truth
+        if k != len(state_log):  # (never in a flight: one step after another)
+            logs.resize(k)
+        state_log.append(truth)
         sup = act.step.supervision
-        law_log[k] = sup.law is geometric
-        p_log[k] = sup.p
-        psi_log[k] = sup.psi
-        rotor_log[k] = vehicle.rotor_thrusts
-        if est_log is not None and flown_on is not None:
-            est_log[k] = flown_on.vector
+        law_log.append(sup.law is geometric)
+        p_log.append(sup.p)
+        psi_log.append(sup.psi)
+        rotor_log.append(vehicle.rotor_thrusts.copy())  # (the vehicle updates it in place)
+        ref = ap.last_reference.vector  # type: ignore[union-attr]
+        ref_log.append(ref)
+        if est_log is not None:
+            est_log.append(_NO_ESTIMATE if flown_on is None else flown_on.vector)
             if nees_log is not None:
-                nees_log[k] = _nees(est, truth)  # type: ignore[arg-type]
-        ref_log[k] = ap.last_reference.vector[0:3]  # type: ignore[union-attr]
+                nees_log.append(math.nan if flown_on is None else _nees(est, truth))  # type: ignore[arg-type]
         flown = k + 1
         if k % 10 == 0:
-            e = truth[0:3] - ref_log[k]
+            e = truth[0:3] - ref[0:3]
             if e.dot(e) > limit2:
                 status = ExitStatus.DIVERGED
                 break
@@ -354,15 +390,10 @@ def fly(
     else:
         if not ap.armed:
             status = ExitStatus.NOT_ARMED
+    log = logs.flight_log(flown, ts)
     wall = time.perf_counter() - wall0
     ctrl = ap.controller
 
-    sl = slice(0, flown)
-    log = FlightLog(
-        np.arange(flown) * ts, state_log[sl], ref_log[sl], rotor_log[sl], law_log[sl],
-        p_log[sl], psi_log[sl],
-        None if est_log is None else est_log[sl], None if nees_log is None else nees_log[sl],
-    )  # fmt: skip
     veh = preset.vehicle
     power = rotor_power_w(log.rotor_n, veh.yaw_coeff_m, veh.k_f)
     duration = flown * ts

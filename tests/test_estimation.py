@@ -254,3 +254,40 @@ def test_sparse_transposed_product_equals_the_dense_one(
     b = rng.normal(size=(m, k)) * (rng.random((m, k)) < density)
     assert np.array_equal(_mm_bt(a, b), _mm(a, b.T.copy()))
     assert np.allclose(_mm_bt(a, b), a @ b.T, rtol=1e-12, atol=1e-12)
+
+
+def test_estimator_step_equals_its_general_path_to_the_bit() -> None:
+    # Estimator.step inlines its usual IMU prediction and its state (a speed-up). Fed
+    # the same readings (a hover, with a repeated IMU time stamp and NaN readings), it
+    # must give the estimates of the general path, each measurement through _gather
+    # or _fuse and then state(), bit for bit.
+    rng = np.random.default_rng(7)
+    suite = SensorSuite(MEMS, rng)
+    state = hover_state(np.array([0.0, 0.0, -10.0]))
+    force = np.array([0.0, 0.0, -PAPER.vehicle.gravity_m_s2])
+    fast = Estimator(MEMS, PAPER.estimator, PAPER.vehicle.gravity_m_s2)
+    general = Estimator(MEMS, PAPER.estimator, PAPER.vehicle.gravity_m_s2)
+    seen = 0
+    for j in range(int(PAPER.estimator.align_s / 0.01) + 300):
+        t = j * 0.01
+        ms = [to_measurement(r) for r in suite.sample(t, state, force)]
+        if j % 37 == 0:
+            ms.append(ms[0])  # the same IMU sample twice: dt = 0 the second time
+        if j % 53 == 0:
+            ms.append(ms[0]._replace(z=np.full(6, np.nan)))
+        fast.push_all(ms)
+        got = fast.step(t)
+        for m in ms:  # Estimator.step before the speed-up
+            if not math.isfinite(sum(m.z.tolist())):
+                general.non_finite += 1
+            elif general.aligned:
+                general._fuse(m)
+            else:
+                general._gather(m, t)
+        want = general.state() if general.aligned else None
+        assert (got is None) == (want is None)
+        if got is not None and want is not None:
+            seen += 1
+            assert np.array_equal(got.vector, want.vector)
+            assert np.array_equal(fast.ekf.P, general.ekf.P)
+    assert seen >= 250 and fast.non_finite == general.non_finite > 0

@@ -112,3 +112,30 @@ def test_bad_choices_one_line_exit_2(args: tuple[str, ...], choices: str) -> Non
     assert "Traceback" not in out.stderr
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and choices in lines[0]
+
+
+def test_logs_keep_a_skipped_step_empty() -> None:
+    # fly's histories are appended step by step; a step that never came (none does in a
+    # flight, the guard is for safety) reads as the preallocated arrays had it: NaN
+    # state and estimate, zeros elsewhere; a repeated step is overwritten.
+    from sim.run import _Logs
+
+    logs = _Logs(estimates=True, nees=False)
+    states, refs, rotors, laws, ps, psis, ests, nees = logs.lists
+    assert nees is None
+    for k in (0, 2, 2):
+        if k != len(states):
+            logs.resize(k)
+        states.append(np.full(13, float(k)))
+        refs.append(np.arange(14.0) + k)
+        rotors.append(np.full(4, 1.0 + k))
+        laws.append(True)
+        ps.append(0.5)
+        psis.append(0.25)
+        ests.append(np.full(13, -1.0))
+    log = logs.flight_log(3, 0.01)
+    assert np.isnan(log.state[1]).all() and np.isnan(log.estimate[1]).all()  # type: ignore[index]
+    assert log.state[2].tolist() == [2.0] * 13 and log.x_ref[2].tolist() == [2.0, 3.0, 4.0]
+    assert log.rotor_n[1].tolist() == [0.0] * 4 and log.law.tolist() == [1, 0, 1]
+    assert log.p.tolist() == [0.5, 0.0, 0.5] and log.psi.tolist() == [0.25, 0.0, 0.25]
+    assert log.nees is None and log.t.tolist() == [0.0, 0.01, 0.02]

@@ -30,6 +30,9 @@ from mavcontract.presets import Preset
 
 __all__ = ["LAWS", "ControlLaw", "FlightController", "StepResult"]
 
+#: a NamedTuple built without its Python-level ``__new__`` (the same tuple, cheaper)
+_new = tuple.__new__
+
 
 class ControlLaw(Protocol):
     """What every law provides (see :class:`EulerPD`, :class:`GeometricSE3`)."""
@@ -205,7 +208,7 @@ class FlightController:
         else:  # built-in laws only: _update's and _say_fault's plain case, inlined
             self._t = t
             cmd = self.laws[self.supervisor.law].update(t, state, ref)
-        return StepResult(self.mixer.mix(cmd), cmd, out)
+        return _new(StepResult, (self.mixer.mix(cmd), cmd, out))  # StepResult(...), every step
 
     def step_fixed(self, t: float, state: State, ref: Reference, law: Law) -> StepResult:
         """One step of ``law`` alone: the supervisor is not advanced (a hold)."""

@@ -34,6 +34,9 @@ from mavcontract.trajectory import Trajectory
 
 __all__ = ["Actuation", "Autopilot", "warm_up"]
 
+#: a NamedTuple built without its Python-level ``__new__`` (the same tuple, cheaper)
+_new = tuple.__new__
+
 
 class Actuation(NamedTuple):
     """The answer to one sensor step: armed flag and rotor thrusts [N] (4,)."""
@@ -281,7 +284,7 @@ class Autopilot:
             ref = self.last_reference = self.reference(k)
             measured = None if self._exact else self._measured(k, ref)
             res = self.controller.step(k * self.ts, state, ref, measured)
-        return Actuation(True, res.rotor_thrusts_n, res)
+        return _new(Actuation, (True, res.rotor_thrusts_n, res))  # every step: no __new__
 
 
 def warm_up(preset: Preset) -> None:

@@ -65,6 +65,9 @@ __all__ = [
 ]
 
 
+#: a NamedTuple built without its Python-level ``__new__`` (the same tuple, cheaper)
+_new = tuple.__new__
+
 #: the reasons of the two pre-switch warnings (Event.reason)
 P_WARNING = "P above P_th"
 PSI_WARNING = "Psi medium"
@@ -427,7 +430,7 @@ class Supervisor:
             new.append(Event(t, kind, p, psi, tier, law, tr.reason))
             self.law = law
         if not new:
-            return SupervisorOutput(self.law, p, psi, tier, ())
+            return _new(SupervisorOutput, (self.law, p, psi, tier, ()))  # every step: no __new__
         self.events.extend(new)
         return SupervisorOutput(self.law, p, psi, tier, tuple(new))
 

@@ -329,7 +329,8 @@ def fly(
     flown = 0
     max_steps = n + int(math.ceil(4.0 * preset.estimator.align_s / ts)) + 10
     clock = time.perf_counter_ns
-    kinds, measurement = _KINDS, Measurement  # to_measurement, inlined in the loop
+    # to_measurement, inlined in the loop (tuple.__new__: without the NamedTuple's __new__)
+    kinds, measurement, new = _KINDS, Measurement, tuple.__new__
     wall0 = time.perf_counter()
     wire = _Wire(ap, world, preset, variant) if wire_codec else None
     vehicle = world.vehicle
@@ -349,7 +350,8 @@ def fly(
             if sensors_hook is not None and ap.armed:
                 readings = sensors_hook(t - (ap.t_arm or 0.0), readings)
             e0 = clock()
-            flown_on = ap.ingest(t, [measurement(kinds[r[0]], r[1], r[2], r[3]) for r in readings])
+            flown_on = ap.ingest(t, [new(measurement, (kinds[r[0]], r[1], r[2], r[3]))
+                                     for r in readings])  # fmt: skip
             est_ns += clock() - e0
         if wire is None:
             if est is None:

@@ -26,6 +26,9 @@ from mavcontract.presets import EulerGains, VehicleParams
 
 __all__ = ["EulerPD"]
 
+#: a NamedTuple built without its Python-level ``__new__`` (the same tuple, cheaper)
+_new = tuple.__new__
+
 NAME = "euler"
 
 
@@ -102,4 +105,4 @@ class EulerPD:
         """Thrust and moment for ``state`` to follow ``ref`` (``t`` [s] unused: time-invariant)."""
         out = np.empty(4)
         euler_pd_step(state.vector, ref.vector, self._k, out)
-        return Command(float(out[0]), out[1:4], NAME)
+        return _new(Command, (out.item(0), out[1:4], NAME))  # Command(...), every step

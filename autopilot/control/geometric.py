@@ -27,6 +27,9 @@ from mavcontract.presets import GeometricGains, VehicleParams
 
 __all__ = ["GeometricSE3"]
 
+#: a NamedTuple built without its Python-level ``__new__`` (the same tuple, cheaper)
+_new = tuple.__new__
+
 NAME = "geometric"
 
 
@@ -118,4 +121,4 @@ class GeometricSE3:
         """Thrust and moment for ``state`` to follow ``ref`` (``t`` [s] unused: time-invariant)."""
         out = np.empty(4)
         geometric_step(state.vector, ref.vector, self._k, out)
-        return Command(float(out[0]), out[1:4], NAME)
+        return _new(Command, (out.item(0), out[1:4], NAME))  # Command(...), every step

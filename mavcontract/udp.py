@@ -10,7 +10,10 @@ Connection strings as pymavlink spells them:
 Each datagram is parsed on its own, frame by frame, so a truncated or corrupt
 datagram costs only itself: pymavlink's stream parser would otherwise wait
 for bytes that never come and swallow the next good frames.
-Bad frames are counted, never raised. Every socket has a timeout.
+Bad frames are counted, never raised. The socket never blocks: every wait is a
+``select`` with a timeout, and a read or write is then one system call (a
+socket with a timeout would add a ``poll`` before each, and a toggle of its
+blocking mode costs two ``ioctl``; the lockstep makes several a step).
 The lockstep's HIL messages go through :mod:`mavcontract.frames` (one
 ``struct`` call a frame) unless the link is signed; all others through
 pymavlink. Every frame sent carries the next sequence number of its link
@@ -43,6 +46,7 @@ from mavcontract import frames  # noqa: E402
 __all__ = ["Endpoint", "PortInUse", "check_free", "free_port", "mavlink", "parse_url"]
 
 MAX_DATAGRAM = 65535
+MAX_DRAIN = 1000  # datagrams one drain() reads at most (a flood cannot hold it forever)
 _V1, _V2 = mavlink.PROTOCOL_MARKER_V1, mavlink.PROTOCOL_MARKER_V2
 _V1_HEADER, _V2_HEADER = 6, 10  # bytes from the start marker to the payload
 _SIGNATURE = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN  # 13 bytes after the CRC when signed
@@ -115,7 +119,7 @@ class Endpoint:
         kind, host, port = parse_url(url)
         self.kind = kind
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.settimeout(1.0)
+        self.sock.setblocking(False)
         if kind == "udpin":
             _bind(self.sock, host, port)
             self.peer: tuple[str, int] | None = None
@@ -141,8 +145,8 @@ class Endpoint:
     def write(self, buf: bytes) -> None:
         if self.peer is None:
             return
-        with contextlib.suppress(OSError):  # peer gone: UDP is lossy, the protocols retry
-            self.sock.sendto(buf, self.peer)
+        with contextlib.suppress(OSError):  # peer gone or buffer full: UDP is lossy, the
+            self.sock.sendto(buf, self.peer)  # protocols retry
 
     def pack(self, msg: Any) -> bytes:
         """The frame of ``msg`` (a :class:`mavcontract.frames.Frame` or a message built
@@ -166,13 +170,20 @@ class Endpoint:
         """Messages of the next datagram (waiting at most ``timeout_s`` in ``select``);
         [] on timeout."""
         ready, _, _ = select.select([self.sock], [], [], max(0.0, timeout_s))
-        if not ready:
-            return []
-        try:
-            data, addr = self.sock.recvfrom(MAX_DATAGRAM)
-        except (BlockingIOError, TimeoutError, ConnectionRefusedError):
-            return []
-        return self._received(data, addr)
+        return (self.recv_waiting() or []) if ready else []
+
+    def recv_waiting(self) -> list[Any] | None:
+        """Messages of the datagram waiting now (one system call); None if none waits
+        ([] is a datagram with no good frame in it)."""
+        for _ in range(2):
+            try:
+                data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+            except BlockingIOError:
+                return None
+            except ConnectionRefusedError:  # an ICMP error of an earlier send, cleared by
+                continue  # this read: what waits behind it is read next
+            return self._received(data, addr)
+        return None
 
     def _received(self, data: bytes, addr: tuple[str, int]) -> list[Any]:
         """Count a datagram, learn its sender (the peer of a ``udpin`` end), parse it."""
@@ -189,18 +200,11 @@ class Endpoint:
     def drain(self) -> list[Any]:
         """Messages of every datagram waiting now, without waiting for more."""
         out: list[Any] = []
-        self.sock.setblocking(False)
-        try:
-            while True:
-                try:
-                    data, addr = self.sock.recvfrom(MAX_DATAGRAM)
-                except BlockingIOError:
-                    break
-                except ConnectionRefusedError:  # an ICMP error of an earlier send, now cleared
-                    continue
-                out += self._received(data, addr)
-        finally:
-            self.sock.settimeout(1.0)
+        for _ in range(MAX_DRAIN):
+            got = self.recv_waiting()
+            if got is None:
+                break
+            out += got
         return out
 
     @contextlib.contextmanager

@@ -53,7 +53,9 @@ def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
             wait = min(MAX_WAIT_S, max(0.0, core.wake_at - time.monotonic()))
             out = []
             if link.sock in select.select(watched, [], [], wait)[0]:
-                for msg in link.drain():  # all that came, before the core looks at the clock
+                # one datagram a wake-up (the autopilot sends one a step): reading on
+                # until the socket is empty would cost a system call each step
+                for msg in link.recv_waiting() or ():
                     out += core.receive(msg, time.monotonic())
             out += core.tick(time.monotonic())
             if out:

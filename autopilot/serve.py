@@ -15,7 +15,6 @@ frames are signed when packed, incoming ones checked when parsed.
 
 from __future__ import annotations
 
-import contextlib
 import select
 import time
 from collections.abc import Callable, Iterator
@@ -27,6 +26,7 @@ from autopilot.link.gcs import GCS, Out
 from autopilot.link.vehicle_signing import VehicleSigning
 from autopilot.node import COMPONENT_ID, SIM, SYSTEM_ID, AutopilotNode, AutopilotOptions, _print
 from autopilot.supervisor import Law
+from mavcontract.outbox import Outbox
 from mavcontract.process import pin_to_cpu, wakers
 from mavcontract.udp import Endpoint
 
@@ -34,7 +34,6 @@ __all__ = ["AutopilotOptions", "Ports", "serve_autopilot"]
 
 STOP_POLL_S = 0.25  # the longest select wait: how soon a stop() that is only a flag is seen [s]
 GCS_BATCH = 50  # datagrams read from one ground-station socket per pass
-DATAGRAM_BYTES = 1400  # the most we put in one datagram (under a 1500-byte Ethernet MTU)
 
 
 class Ports:
@@ -46,15 +45,16 @@ class Ports:
         self.sim = Endpoint(sim_url, system_id, COMPONENT_ID) if sim_url else None
         self.gcs = [Endpoint(u, system_id, COMPONENT_ID) for u in gcs_urls]
         self._socks = ([self.sim.sock] if self.sim else []) + [ep.sock for ep in self.gcs]
+        self.outbox = Outbox()
 
-    def send(self, out: Out, requester: tuple[int, Any] | None = None) -> None:
-        """Send each (destination, message): SIM, GCS (every station, and the requester
-        if it is not its link's peer), or a peer (link index, address). What goes to one
-        address in one call leaves as one datagram (frames back to back, as PX4 sends
-        them, at most ``DATAGRAM_BYTES``): one wake-up of the receiver, not one per frame."""
-        if not out:
-            return
-        batches: dict[tuple[int, Any], list[Any]] = {}
+    def send(self, out: Out, requester: tuple[int, Any] | None = None,
+             now: float | None = None) -> None:  # fmt: skip
+        """Send each (destination, message): SIM at once; GCS (every station, and the
+        requester if it is not its link's peer) or a peer (link index, address) through
+        the :class:`~mavcontract.outbox.Outbox`, which coalesces streamed frames into
+        few datagrams. An answer (``requester`` given) leaves at once, with all that
+        was queued before it. ``now``: wall time [s] (default: the clock)."""
+        now = time.monotonic() if now is None else now
         for dest, msg in out:
             if dest is SIM:
                 if self.sim is not None:
@@ -66,19 +66,22 @@ class Ports:
                     targets.append(requester)
             else:
                 targets = [dest]
-            for target in targets:
-                if target[1] is not None:
-                    batches.setdefault(target, []).append(msg)
-        for (i, addr), msgs in batches.items():
-            ep = self.gcs[i]
-            frames = [ep.pack(m) for m in msgs]
-            start = size = 0
-            for k, frame in enumerate(frames + [b""]):
-                if k == len(frames) or (size + len(frame) > DATAGRAM_BYTES and k > start):
-                    with contextlib.suppress(OSError):  # peer gone: UDP is lossy; they retry
-                        ep.sock.sendto(b"".join(frames[start:k]), addr)
-                    start, size = k, 0
-                size += len(frame)
+            for i, addr in targets:
+                if addr is not None:
+                    ep = self.gcs[i]
+                    self.outbox.add(ep.sock, addr, ep.pack(msg), now)
+        if requester is not None:
+            self.outbox.flush()
+        else:
+            self.outbox.flush_due(now)
+
+    def next_due(self) -> float:
+        """Wall time [s] the outbox must send by."""
+        return self.outbox.next_due()
+
+    def flush(self) -> None:
+        """Send all that the outbox holds, now."""
+        self.outbox.flush()
 
     def wait(
         self, timeout_s: float, wake: tuple[Any, ...] = ()
@@ -91,13 +94,13 @@ class Ports:
             if ep.sock not in ready:
                 continue
             for _ in range(GCS_BATCH if i >= 0 else 1):  # the vehicle sends one per step
-                before = ep.datagrams_in
-                msgs = ep.recv(0.0)
-                if ep.datagrams_in == before:
-                    break  # drained (a garbage datagram must not hide the good ones)
+                msgs = ep.recv_waiting()
+                if msgs is None:
+                    break  # drained (a garbage datagram, [], must not hide the good ones)
                 yield i, ep.last_sender, msgs
 
     def close(self) -> None:
+        self.flush()
         for ep in ([self.sim] if self.sim else []) + self.gcs:
             ep.close()
 
@@ -126,17 +129,19 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
     try:
         ports.send(node.start())
         while not stop():
-            ports.send(node.tick(clock()))
+            now = clock()
+            ports.send(node.tick(now), now=now)
             signing.save()  # the time stamp, every SAVE_S
-            timeout = min(max(0.0, node.next_wake() - clock()), STOP_POLL_S)
-            for link, sender, msgs in ports.wait(timeout, stop_fds):
+            wake = min(node.next_wake(), ports.next_due())
+            for link, sender, msgs in ports.wait(min(max(0.0, wake - now), STOP_POLL_S),
+                                                 stop_fds):  # fmt: skip
                 now = clock()
                 for m in msgs:
                     if link < 0:
-                        ports.send(node.on_sim(m, now))
+                        ports.send(node.on_sim(m, now), now=now)
                     else:
                         peer = (link, sender)
-                        ports.send(node.on_gcs(m, peer, now), peer)
+                        ports.send(node.on_gcs(m, peer, now), peer, now)
     finally:
         node.close()  # the flight log of an armed vehicle, flushed and closed
         if opts.log_path is not None:

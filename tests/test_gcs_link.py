@@ -213,6 +213,7 @@ def test_long_statustext_goes_in_chunks(udp_port: int, length: int) -> None:
     link = Ports(None, opts.gcs)
     try:
         link.send(node.gcs.say(text))
+        link.flush()  # streamed text waits in the outbox for company (the loop flushes it)
         chunks = []
         while True:
             m = station.recv_match(type="STATUSTEXT", blocking=True, timeout=2.0)

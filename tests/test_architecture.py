@@ -110,3 +110,13 @@ def test_gcs_help_loads_neither_pymavlink_nor_numpy() -> None:
     loaded = _loaded(code)
     codec = ("pymavlink", "fastcrc", "numpy", "pymap3d")
     assert [m for m in loaded if m.split(".")[0] in codec] == []
+
+
+def test_the_autopilot_and_the_vehicle_start_without_scipy_stats_or_filterpy() -> None:
+    # the two SITL processes start for every flight; scipy.stats (loaded by filterpy's
+    # package) alone took about 0.8 s of the autopilot's start. filterpy checks the
+    # EKF in the tests (test_estimation), it is not needed to fly.
+    for entry in ("autopilot.serve", "sim.serve"):
+        loaded = _loaded(f"import {entry}")
+        slow = [m for m in loaded if m.split(".")[0] == "filterpy" or m.startswith("scipy.stats")]
+        assert slow == [], f"{entry} loads {sorted(slow)[:5]}"

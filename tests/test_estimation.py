@@ -9,6 +9,8 @@ import math
 import numpy as np
 import pytest
 from filterpy.kalman import ExtendedKalmanFilter
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.stats import chi2
 
 from autopilot.control.rotation import euler_to_quat, hat, quat_to_rot
@@ -236,3 +238,45 @@ def test_hot_path_updates_equal_filterpys(seed: int, sensor: str) -> None:
     assert np.abs(ours.nominal - ref.nominal).max() <= 1e-12 * np.abs(ref.nominal).max()
     assert np.abs(ours.K - ref.K).max() <= 1e-12 * np.abs(ref.K).max()
     assert not ours.x.any()
+
+
+def test_the_gates_are_scipys_chi_square_quantiles() -> None:
+    from scipy.stats import chi2
+
+    from autopilot.estimation.ekf import chi2_quantile
+
+    for p in (PAPER.estimator.gate_probability, 0.5, 0.99, 0.999999):
+        for m in (1, 3, 6):
+            assert chi2_quantile(p, m) == float(chi2.ppf(p, m))
+
+
+def test_filterpys_own_filter_has_no_attribute_ours_lacks() -> None:
+    # filterpy's predict and update run on our filter in the tests above: every
+    # attribute its constructor sets for the maths is on ours, with the same shape
+    ref = ExtendedKalmanFilter(dim_x=15, dim_z=6)
+    ours = ErrorStateEKF(MEMS, PAPER.estimator, PAPER.vehicle.gravity_m_s2)
+    for name in ("x", "P", "F", "Q", "R", "y", "z", "K", "S", "SI", "_I", "x_prior",
+                 "P_prior", "x_post", "P_post"):  # fmt: skip
+        assert np.shape(getattr(ours, name)) == np.shape(getattr(ref, name)), name
+    assert (ours.dim_x, ours.dim_z) == (ref.dim_x, ref.dim_z)
+
+
+quaternions = st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(
+    lambda v: float(np.linalg.norm(v)) > 0.1
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(a=quaternions, b=quaternions)
+def test_rotvec_between_is_scipys(a: list[float], b: list[float]) -> None:
+    from scipy.spatial.transform import Rotation
+
+    from autopilot.estimation.estimator import rotvec_between
+
+    qa, qb = np.array(a) / np.linalg.norm(a), np.array(b) / np.linalg.norm(b)
+    ours = rotvec_between(qa, qb)
+    theirs = (Rotation.from_quat(qa) * Rotation.from_quat(qb).inv()).as_rotvec()
+    if abs(np.linalg.norm(theirs) - math.pi) < 1e-6:  # half a turn: either sign is right
+        assert np.allclose(np.abs(ours), np.abs(theirs), atol=1e-9)
+    else:
+        assert np.allclose(ours, theirs, rtol=0.0, atol=1e-12)

@@ -1,8 +1,8 @@
-"""Error-state EKF on filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter`.
+"""Error-state EKF with filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter` maths.
 
-Nominal state (kept outside filterpy's ``x``): position p and velocity v
+Nominal state (kept outside the filter's ``x``): position p and velocity v
 (world NED), attitude q (body->world, scalar-last), gyro bias b_g and
-accelerometer bias b_a (body FRD). filterpy's ``x`` (15, 1) is the error
+accelerometer bias b_a (body FRD). The filter's ``x`` (15, 1) is the error
 state ``[dp, dv, dtheta, db_g, db_a]`` with the attitude error in the world
 frame (R_true = (I + [dtheta]x) R); it is zero after every update, once the
 correction has been injected into the nominal state.
@@ -25,6 +25,12 @@ The hot path (``propagate_imu``, ``update_gps/baro/mag``) runs each step as one
 compiled call with the measurement model inside it; ``predict`` and ``update``
 keep filterpy's interface, and ``tests/test_estimation.py`` checks both hot-path
 halves against filterpy's own ``predict`` and ``update`` to 1e-12.
+
+The filter holds filterpy's attributes (``x``, ``P``, ``F``, ``Q``, ``R``, ``y``,
+``S``, ``SI``, ``K``, ``z``, the priors and posteriors) without inheriting its
+class, so filterpy's own methods run on it in those tests while the autopilot
+never imports filterpy: its package loads scipy.stats (about 0.8 s of every
+autopilot start) for a log-likelihood we do not use.
 """
 
 from __future__ import annotations
@@ -34,14 +40,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 from numba import njit
-from scipy.stats import chi2
+from scipy.special import gammaincinv
 
 from autopilot.control.rotation import hat, quat_from_rotvec, quat_multiply, quat_to_rot
 from mavcontract.presets import EstimatorParams, SensorParams
 
-__all__ = ["ErrorStateEKF", "SensorStats"]
+__all__ = ["ErrorStateEKF", "SensorStats", "chi2_quantile"]
 
 DIM = 15
 P_, V_, TH_, BG_, BA_ = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15)
@@ -256,7 +261,13 @@ class SensorStats:
     resets: int = 0  # states reset to this sensor after a fusion timeout
 
 
-class ErrorStateEKF(ExtendedKalmanFilter):
+def chi2_quantile(probability: float, dof: int) -> float:
+    """The chi-square quantile: ``scipy.stats.chi2.ppf(probability, dof)``, by the
+    same formula scipy uses (without importing scipy.stats)."""
+    return float(2.0 * gammaincinv(dof / 2.0, probability))
+
+
+class ErrorStateEKF:
     """15-state error-state EKF for position, velocity, attitude and IMU biases.
 
     Parameters
@@ -271,7 +282,22 @@ class ErrorStateEKF(ExtendedKalmanFilter):
     def __init__(self, sensors: SensorParams, est: EstimatorParams, gravity_m_s2: float) -> None:
         self._q_matrix: np.ndarray | None = None
         self._q_diag = np.zeros(DIM)
-        super().__init__(dim_x=DIM, dim_z=6)
+        # filterpy's ExtendedKalmanFilter(dim_x=15, dim_z=6) attributes, as it sets them
+        self.dim_x, self.dim_z = DIM, 6
+        self.x = np.zeros((DIM, 1))
+        self.P = np.eye(DIM)
+        self.F = np.eye(DIM)
+        self.Q = np.eye(DIM)
+        self.R = np.eye(6)
+        self._I = np.eye(DIM)
+        self.y = np.zeros((6, 1))
+        self.z = np.zeros((6, 1))
+        self.K = np.zeros((DIM, 1))
+        self.S = np.zeros((6, 6))
+        self.SI = np.zeros((6, 6))
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+        self.x_post, self.P_post = self.x.copy(), self.P.copy()
+        self._mahalanobis = 0.0
         self.sp, self.ep = sensors, est
         self.g = gravity_m_s2
         #: nominal state [p(3), v(3), q(4), b_g(3), b_a(3)]; p, v, q, bg, ba are views
@@ -279,7 +305,7 @@ class ErrorStateEKF(ExtendedKalmanFilter):
         self.nominal[9] = 1.0
         self.mag_ned = np.asarray(sensors.mag_field_ned, dtype=float)
         self.stats = {k: SensorStats() for k in ("gps", "baro", "mag")}
-        self._gate = {m: float(chi2.ppf(est.gate_probability, m)) for m in (1, 3, 6)}
+        self._gate = {m: chi2_quantile(est.gate_probability, m) for m in (1, 3, 6)}
         self._r_gps = np.diag(
             [sensors.gps_pos_noise_m**2] * 2
             + [sensors.gps_alt_noise_m**2]

@@ -16,9 +16,8 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from autopilot.control.rotation import euler_to_quat
+from autopilot.control.rotation import euler_to_quat, quat_multiply
 from autopilot.control.types import State
 from autopilot.estimation.ekf import ErrorStateEKF
 from mavcontract.presets import EstimatorParams, SensorParams
@@ -68,19 +67,30 @@ def attitude_from(f: np.ndarray, m: np.ndarray, mag_ned: tuple[float, float, flo
     return euler_to_quat(roll, pitch, yaw)
 
 
+def rotvec_between(q: np.ndarray, q0: np.ndarray) -> np.ndarray:
+    """Rotation vector [rad] (world frame) of R(q) R(q0)^T, unit scalar-last quaternions
+    (scipy's ``(Rotation(q) * Rotation(q0).inv()).as_rotvec()``, without loading
+    scipy.spatial into the autopilot's start)."""
+    r = quat_multiply(q, np.array([-q0[0], -q0[1], -q0[2], q0[3]]))
+    if r[3] < 0.0:
+        r = -r  # the shorter way round
+    s = math.sqrt(r[0] ** 2 + r[1] ** 2 + r[2] ** 2)
+    return r[0:3] * (2.0 * math.atan2(s, r[3]) / s) if s > 0.0 else 2.0 * r[0:3]
+
+
 def attitude_jacobian(
     f: np.ndarray, m: np.ndarray, mag_ned: tuple[float, float, float]
 ) -> np.ndarray:
     """d(world rotation vector of :func:`attitude_from`) / d[f, m] (3, 6), central differences."""
-    q0 = Rotation.from_quat(attitude_from(f, m, mag_ned))
+    q0 = attitude_from(f, m, mag_ned)
     jac = np.zeros((3, 6))
     for i in range(6):
         step = 1e-6 * (np.linalg.norm(f) if i < 3 else np.linalg.norm(m))
         d = np.zeros(6)
         d[i] = step
-        plus = Rotation.from_quat(attitude_from(f + d[0:3], m + d[3:6], mag_ned))
-        minus = Rotation.from_quat(attitude_from(f - d[0:3], m - d[3:6], mag_ned))
-        jac[:, i] = ((plus * q0.inv()).as_rotvec() - (minus * q0.inv()).as_rotvec()) / (2 * step)
+        plus = attitude_from(f + d[0:3], m + d[3:6], mag_ned)
+        minus = attitude_from(f - d[0:3], m - d[3:6], mag_ned)
+        jac[:, i] = (rotvec_between(plus, q0) - rotvec_between(minus, q0)) / (2 * step)
     return jac
 
 

@@ -20,6 +20,7 @@ from typing import Any
 
 import click
 
+from gcs.cpus import keep_off
 from gcs.signing import SIGNING_KEY, signing_key, signing_key_file
 from gcs.sitlopts import SitlOptions, refuse_with, sitl_options
 from gcs.web import web_options
@@ -184,6 +185,7 @@ def sitl(
     signal.signal(signal.SIGTERM, _interrupt)  # SIGTERM stops as Ctrl-C does
     try:
         sitl_run.start()
+        keep_off(sitl_run.cpu)  # its telemetry work never delays a step
         click.echo(f"gcs: SITL instance {instance} (system id {sitl_run.system_id}): vehicle on "
                    f"udp 127.0.0.1:{sitl_run.sim_port}")  # fmt: skip
         if cfg.fly == "none":
@@ -268,8 +270,6 @@ def fly(
     import datetime
     import json
 
-    from gcs.fly import fly_mission
-
     if connect is not None:  # --home moves the mission to where that vehicle's home is
         refuse_with("--connect", allowed=("home",))
     name = target.upper()
@@ -297,6 +297,8 @@ def fly(
     hooks = [view.feed] if view is not None else []
     try:
         if connect is not None:
+            from gcs.fly import fly_mission
+
             summary = fly_mission(connect, plan, tlog, timeout, say, 0.0, hooks, signing_key())
         else:
             scenario = sitl.scenario
@@ -306,6 +308,8 @@ def fly(
             if signing_key_file() is not None:  # the SITL signs with the key we sign with
                 own.cfg.autopilot_args += ["--signing-key", str(signing_key_file())]
             with own.running(say, f"scenario {scen}, seed {sitl.seed}; flying {name}"):
+                from gcs.fly import fly_mission  # pymavlink loads while the SITL starts
+
                 summary = fly_mission(own.url, plan, tlog, timeout, say, STARTUP_S, hooks,
                                       signing_key())  # fmt: skip
     except BaseException:
@@ -425,6 +429,7 @@ class _OwnSitl:
         try:
             with sitl_run.supervise():
                 sitl_run.start()
+                keep_off(sitl_run.cpu)
                 say(f"SITL up (instance {self.cfg.instance}, system id {sitl_run.system_id}, "
                     f"vehicle on udp {sitl_run.sim_port}, home {self.cfg.home or 'PX4 default'}, "
                     f"{what})")  # fmt: skip

@@ -18,12 +18,13 @@ OS without CPU affinity.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["SAMPLE_S", "allowed_cpus", "choose_cpu", "idle_ticks"]
+__all__ = ["SAMPLE_S", "allowed_cpus", "choose_cpu", "idle_ticks", "keep_off"]
 
 SAMPLE_S = 0.05
 STAT = Path("/proc/stat")
@@ -73,3 +74,19 @@ def choose_cpu(choice: str, read_stat: Callable[[], str] = _read_stat) -> int | 
         return None
     idle = {c: after.get(c, 0) - before.get(c, 0) for c in cpus}
     return max(reversed(cpus), key=lambda c: idle[c])
+
+
+def keep_off(cpu: int | None) -> None:
+    """Move this process (a ``gcs`` command reading the SITL's telemetry) off the CPU
+    the SITL pair runs on, where another CPU is allowed: its work then never delays a
+    lockstep step. Call it after the children have started (they inherit the mask)."""
+    cpus = allowed_cpus()
+    if cpu is None or cpu not in cpus or len(cpus) < 2:
+        return
+    try:  # every thread (the tlog recorder, a web view): the mask is per thread
+        threads = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        threads = [0]
+    for tid in threads:
+        with contextlib.suppress(OSError):
+            os.sched_setaffinity(tid, set(cpus) - {cpu})

@@ -87,3 +87,27 @@ def test_a_cpu_not_allowed_is_a_usage_error() -> None:
                          capture_output=True, text=True, timeout=60)  # fmt: skip
     assert out.returncode == 2 and "--cpu" in out.stderr and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1, out.stderr
+
+
+@pytest.mark.skipif(len(allowed_cpus()) < 2, reason="needs two CPUs to keep one free")
+def test_keep_off_moves_every_thread_off_the_pairs_cpu() -> None:
+    # in a fresh interpreter: the mask of the test process itself stays as it is
+    code = (
+        "import os, threading\n"
+        "from gcs.cpus import allowed_cpus, keep_off\n"
+        "seen = {}\n"
+        "go = threading.Event()\n"
+        "def worker():\n"
+        "    go.wait(5)\n"
+        "    seen['thread'] = os.sched_getaffinity(0)\n"
+        "t = threading.Thread(target=worker); t.start()  # started before, as the tlog recorder\n"
+        "cpu = allowed_cpus()[-1]\n"
+        "keep_off(cpu)\n"
+        "go.set(); t.join(5)\n"
+        "assert cpu not in os.sched_getaffinity(0), os.sched_getaffinity(0)\n"
+        "assert cpu not in seen['thread'], seen\n"
+        "keep_off(None)  # the OS places the pair: nothing to keep off\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.stdout.strip() == "ok", out.stderr

@@ -209,6 +209,11 @@ class Autopilot:
         index = self.manager.setpoints.index if self.manager.mode is Mode.OFFBOARD else None
         p = index.step(t) if index is not None else None
         res = self.controller.step(t - self.t_arm, state, ref, p=p)
+        # the land detector's low-thrust test reads it next step
+        veh = self.preset.vehicle
+        self.manager.thrust_share = float(res.rotor_thrusts_n.sum()) / (
+            veh.mass_kg * veh.gravity_m_s2
+        )
         return Actuation(True, res.rotor_thrusts_n, res)
 
     def apply(self, preset: Preset, variant: Variant) -> None:

@@ -580,10 +580,16 @@ class AutopilotNode:
             self.gcs.logs.close()
 
     def _sensor_data(self, t: float) -> Out:
-        """Say which of GPS, baro and mag stopped (or resumed) reporting at sim time ``t``."""
+        """Say which of GPS, baro and mag were found stuck (or changing again) and which
+        stopped (or resumed) reporting at sim time ``t``."""
         out: Out = []
+        said: list[tuple[str, bool]] = []
+        for kind, stuck, since, text in self.ap.estimator.stuck_news():
+            self.hil.data.freeze(kind, stuck, since)
+            said.append((text, stuck))
         for kind, lost in self.hil.data.update(t, self.store.preset.safety.data_loss_s):
-            text = SensorData.text(kind, lost)
+            said.append((SensorData.text(kind, lost), lost))
+        for text, lost in said:
             out += self.gcs.say(text, M.MAV_SEVERITY_CRITICAL if lost else M.MAV_SEVERITY_INFO)
             self.echo(f"t={t:.2f} s {text}")
             self.log.events.append({"t": t, "kind": "sensor_data", "text": text})

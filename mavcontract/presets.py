@@ -290,6 +290,17 @@ class EstimatorParams:
     gps_reset_s: float = _spec(
         5.0, "s", 0.1, 60.0, "ours, as PX4 EKF2_NOAID_TOUT: GPS rejected this long -> reset to it"
     )
+    # a sensor whose reading stays the same this long while the estimate predicts it
+    # moves this much is stuck (autopilot.estimation.stuck); each change is far above
+    # what the estimate wanders at rest (cm, mrad) and what the HIL fields resolve
+    stuck_window_s: float = _spec(
+        1.0, "s", 0.1, 60.0, "ours: equal readings this long before a sensor can be stuck"
+    )
+    stuck_gps_m: float = _spec(1.0, "m", 0.01, 100.0, "ours: predicted GPS position change")
+    stuck_baro_m: float = _spec(0.5, "m", 0.01, 100.0, "ours: predicted baro altitude change")
+    stuck_mag_gauss: float = _spec(
+        0.05, "gauss", 0.001, 1.0, "ours: predicted body field change (about 13 deg of yaw)"
+    )
 
 
 @dataclass(frozen=True)

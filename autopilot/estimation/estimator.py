@@ -6,7 +6,8 @@ barometer and magnetometer are updates. Before the filter runs it aligns:
 ``align_s`` seconds of unaccelerated data (at rest, or a straight level
 run-in at constant velocity) give roll and pitch (mean specific force), yaw
 (tilt-compensated magnetometer), the gyro bias (mean rate) and position and
-velocity (GPS). A NaN or inf reading is counted and dropped, never fused.
+velocity (GPS). A NaN or inf reading is counted and dropped, never fused, and
+so is the reading of a stuck sensor (:mod:`autopilot.estimation.stuck`).
 """
 
 from __future__ import annotations
@@ -18,9 +19,10 @@ from typing import NamedTuple
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from autopilot.control.rotation import euler_to_quat
+from autopilot.control.rotation import euler_to_quat, quat_to_rot
 from autopilot.control.types import State
 from autopilot.estimation.ekf import ErrorStateEKF
+from autopilot.estimation.stuck import StuckCheck
 from mavcontract.presets import EstimatorParams, SensorParams
 
 __all__ = ["Estimator", "Kind", "Measurement", "align"]
@@ -122,6 +124,12 @@ class Estimator:
         self.aligned = False
         self._gps_rejected_since: float | None = None
         self.non_finite = 0  # readings dropped for NaN/inf (all kinds)
+        w = est.stuck_window_s
+        self.stuck = {
+            Kind.GPS: StuckCheck("GPS", w, est.stuck_gps_m, "m"),
+            Kind.BARO: StuckCheck("baro", w, est.stuck_baro_m, "m"),
+            Kind.MAG: StuckCheck("mag", w, est.stuck_mag_gauss, "G"),
+        }
 
     def push(self, m: Measurement) -> None:
         """Queue a measurement for the next :meth:`step`."""
@@ -204,6 +212,8 @@ class Estimator:
                 ekf.propagate_imu(m.z, dt, self._rate)  # also sets the rate, w_m - b_g
             else:
                 self._rate = m.z[3:6] - ekf.bg
+        elif self._stuck(m):
+            return
         elif m.kind is Kind.GPS:
             if m.fix_type >= 3:
                 self._gps_timeout(m, ekf.update_gps(m.z))
@@ -211,6 +221,31 @@ class Estimator:
             ekf.update_baro(float(m.z[0]))
         elif m.kind is Kind.MAG:
             ekf.update_mag(m.z)
+
+    def _stuck(self, m: Measurement) -> bool:
+        """Whether ``m``'s sensor is stuck: its reading is then left out, its test ratio
+        is 0 (nothing is tested) and the filter is never reset onto it."""
+        if not self.stuck[m.kind].update(m.t, m.z, lambda: self._predicted(m.kind)):
+            return False
+        self.ekf.stats[m.kind.value].test_ratio = 0.0
+        if m.kind is Kind.GPS:
+            self._gps_rejected_since = None
+        return True
+
+    def _predicted(self, kind: Kind) -> np.ndarray:
+        """What the estimate expects ``kind`` to read: GPS position NED [m], baro
+        altitude [m], mag body field [gauss]."""
+        ekf = self.ekf
+        if kind is Kind.GPS:
+            return ekf.p.copy()
+        if kind is Kind.BARO:
+            return -ekf.p[2:3]
+        return np.asarray(quat_to_rot(ekf.q).T @ ekf.mag_ned)
+
+    def stuck_news(self) -> list[tuple[str, bool, float, str]]:
+        """Sensors found stuck (True) or free again since the last call: (kind, stuck,
+        sim time [s] of the first frozen reading or of the new one, what to say)."""
+        return [(k.value, *n) for k, c in self.stuck.items() for n in c.take()]
 
     def _gps_timeout(self, m: Measurement, fused: bool) -> None:
         """Reset position and velocity to GPS once it has been rejected for

@@ -37,6 +37,7 @@ import numpy as np
 
 from autopilot.control.types import Reference, State
 from autopilot.flight.goto import GotoPlan
+from autopilot.flight.land_detector import LANDED_FOR_S, LandDetector
 from autopilot.flight.modes import Mode, Request, next_mode
 from autopilot.flight.offboard import OffboardPlan, SetpointStream
 from autopilot.flight.planner import Hold, MissionPlan, PlanError, PointToPoint, plan_mission
@@ -45,9 +46,6 @@ from autopilot.flight.sequence import Jump, OrderError, flight_order
 __all__ = ["FlightManager", "MissionStep", "StepReport"]
 
 MAX_SPEED_M_S = 20.0  # the fastest a DO_CHANGE_SPEED may ask
-LANDED_ALT_M = 0.15
-LANDED_SPEED_M_S = 0.25
-LANDED_FOR_S = 1.0
 DESCENT_M_S = 0.7
 CLIMB_M_S = 1.5
 #: acceptance radius of a waypoint whose item gives none (PX4's NAV_ACC_RAD default)
@@ -125,7 +123,9 @@ class FlightManager:
         self._t0 = 0.0
         self._targets: list[_Target] = []  # items still to reach, in order
         self._after_mission: Request | None = None
-        self._landed_since: float | None = None
+        self._land = LandDetector()
+        #: the last step's collective thrust over the weight (the core sets it)
+        self.thrust_share = 1.0
         self.home = np.zeros(3)
         self._notes: list[str] = []
 
@@ -218,13 +218,15 @@ class FlightManager:
             except PlanError:
                 self._order, self._k = kept
                 raise
-            self.mode, self._t0, self._plan, self._landed_since = mode, t, plan, None
+            self.mode, self._t0, self._plan = mode, t, plan
+            self._land.reset()
             self.mission_started, self.mission_finished, self._ground = True, False, False
             if order and k < len(order):
                 self._current = order[k].seq
             return
         self.mode, self._t0, self._targets, self._after_mission = mode, t, [], None
-        self._landed_since, self._ground = None, False
+        self._ground = False
+        self._land.reset()
         if mode is not Mode.LAND:
             self._land_k = None
         if mode is Mode.TAKEOFF:
@@ -266,7 +268,8 @@ class FlightManager:
         except PlanError as exc:
             return f"go to cannot be flown: {exc}"
         self.mode, self._t0, self._plan, self._targets = Mode.HOLD, t, plan, []
-        self._after_mission, self._landed_since = None, None
+        self._after_mission = None
+        self._land.reset()
         return None
 
     def change_speed(self, speed_m_s: float, t: float) -> str | None:
@@ -455,19 +458,19 @@ class FlightManager:
         tr = t - self._t0
         self._check_targets(tr, state, rep)
         if self.mode is Mode.LAND:
-            alt = -float(state.x[2])
-            slow = abs(float(state.v[2])) < LANDED_SPEED_M_S
-            if alt < LANDED_ALT_M and slow:
-                self._landed_since = self._landed_since if self._landed_since is not None else t
-                if t - self._landed_since >= LANDED_FOR_S:
-                    if self._mission_land and self._touchdown(t, rep):
-                        rep.mode_changed = Mode.MISSION
-                        return Reference.of(np.array(state.x)), rep
-                    self.mode, self._plan = Mode.STANDBY, None
-                    rep.mode_changed, rep.landed = Mode.STANDBY, True
+            if self._land.update(t, -float(state.x[2]), float(state.v[2]), state.w,
+                                 self.thrust_share):  # fmt: skip
+                if self._mission_land and self._touchdown(t, rep):
+                    rep.mode_changed = Mode.MISSION
                     return Reference.of(np.array(state.x)), rep
-            else:
-                self._landed_since = None
+                self.mode, self._plan = Mode.STANDBY, None
+                rep.mode_changed, rep.landed = Mode.STANDBY, True
+                return Reference.of(np.array(state.x)), rep
+            late = tr - plan.duration_s - LANDED_FOR_S
+            if late > 0.0:  # flown out, not landed: the ground is lower than estimated
+                end = plan.at(plan.duration_s).x.copy()
+                end[2] += DESCENT_M_S * late
+                return Reference.of(end), rep
         elif tr > plan.duration_s and self.mode in (Mode.TAKEOFF, Mode.MISSION, Mode.RTL):
             from_mission = self.mode is Mode.MISSION
             follow = self._after_mission if from_mission else None

@@ -7,8 +7,11 @@ for FS_DATA_LOSS_T sim seconds is lost: the autopilot says so once
 its health bit, the pre-arm checks name it, and a GPS lost in flight is the
 ``gps`` failsafe (land: without a position the vehicle can only come down
 where it is, as PX4 descends when it has no global position). A sensor that
-reports but lies (a stuck one) is the estimator's to find: its innovations
-grow and the estimator failsafe acts.
+reports but lies (a stuck one: the same reading while the vehicle moves) is
+the estimator's to find (:mod:`autopilot.estimation.stuck`); once it is
+found, :meth:`SensorData.freeze` makes it count as silent since its frozen
+value first came, so it is lost with all that follows (and back at the
+first reading that changes).
 
 Times are sim seconds (lockstep: they scale with the speed-up). No I/O.
 """
@@ -29,10 +32,21 @@ class SensorData:
     def __init__(self) -> None:
         self.last_t: dict[str, float] = {k: 0.0 for k in KINDS}  # 0: since the start
         self.lost: set[str] = set()
+        self.frozen: set[str] = set()  # stuck: their samples bring nothing new
 
     def seen(self, kind: str, t: float) -> None:
-        """A new sample of ``kind`` taken at sim time ``t`` [s]."""
-        self.last_t[kind] = t
+        """A new sample of ``kind`` taken at sim time ``t`` [s] (unless it is stuck)."""
+        if kind not in self.frozen:
+            self.last_t[kind] = t
+
+    def freeze(self, kind: str, stuck: bool, since: float) -> None:
+        """``kind`` found stuck, its value unchanged since sim time ``since`` [s] (it has
+        said nothing new since then), or (``stuck`` False) reading new values again."""
+        if stuck:
+            self.frozen.add(kind)
+            self.last_t[kind] = min(self.last_t[kind], since)
+        else:
+            self.frozen.discard(kind)
 
     def silent_s(self, kind: str, t: float) -> float:
         """Sim seconds since the last sample of ``kind`` at time ``t``."""

@@ -130,6 +130,7 @@ class Estimator:
             Kind.BARO: StuckCheck("baro", w, est.stuck_baro_m, "m"),
             Kind.MAG: StuckCheck("mag", w, est.stuck_mag_gauss, "G"),
         }
+        self._stuck_news: list[tuple[str, bool, float, str]] = []
 
     def push(self, m: Measurement) -> None:
         """Queue a measurement for the next :meth:`step`."""
@@ -225,7 +226,11 @@ class Estimator:
     def _stuck(self, m: Measurement) -> bool:
         """Whether ``m``'s sensor is stuck: its reading is then left out, its test ratio
         is 0 (nothing is tested) and the filter is never reset onto it."""
-        if not self.stuck[m.kind].update(m.t, m.z, lambda: self._predicted(m.kind)):
+        check = self.stuck[m.kind]
+        stuck = check.update(m.t, m.z, lambda: self._predicted(m.kind))
+        if check.news:
+            self._stuck_news += [(m.kind.value, *n) for n in check.take()]
+        if not stuck:
             return False
         self.ekf.stats[m.kind.value].test_ratio = 0.0
         if m.kind is Kind.GPS:
@@ -245,7 +250,10 @@ class Estimator:
     def stuck_news(self) -> list[tuple[str, bool, float, str]]:
         """Sensors found stuck (True) or free again since the last call: (kind, stuck,
         sim time [s] of the first frozen reading or of the new one, what to say)."""
-        return [(k.value, *n) for k, c in self.stuck.items() for n in c.take()]
+        if not self._stuck_news:
+            return []
+        news, self._stuck_news = self._stuck_news, []
+        return news
 
     def _gps_timeout(self, m: Measurement, fused: bool) -> None:
         """Reset position and velocity to GPS once it has been rejected for

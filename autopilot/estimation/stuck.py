@@ -54,7 +54,7 @@ class StuckCheck:
         self._z: np.ndarray | None = None  # that reading
         self._h0: np.ndarray | None = None  # the prediction when the run was first repeated
         #: (stuck, since, text) changes not yet taken by :meth:`take`
-        self._news: list[tuple[bool, float, str]] = []
+        self.news: list[tuple[bool, float, str]] = []
 
     def update(self, t: float, z: np.ndarray, predicted: Callable[[], np.ndarray]) -> bool:
         """A reading ``z`` at sim time ``t`` [s]; ``predicted()`` gives the reading the
@@ -64,7 +64,7 @@ class StuckCheck:
             self._z, self.since, self._h0 = np.array(z, dtype=float), t, None
             if self.stuck:
                 self.stuck = False
-                self._news.append((False, t, f"{self.name} reading changes again"))
+                self.news.append((False, t, f"{self.name} reading changes again"))
             return False
         if self.stuck:
             return True
@@ -79,11 +79,11 @@ class StuckCheck:
         self.stuck = True
         text = (f"{self.name} stuck: same for {t - self.since:.1f} s, "
                 f"expected {moved:.2g} {self.unit} change")  # fmt: skip
-        self._news.append((True, self.since, text))
+        self.news.append((True, self.since, text))
         return True
 
     def take(self) -> list[tuple[bool, float, str]]:
         """The changes since the last call: (stuck, sim time [s] the frozen value first
         came or the reading moved again, what to say)."""
-        news, self._news = self._news, []
+        news, self.news = self.news, []
         return news

@@ -35,6 +35,8 @@ PREARM = [
     ("2D fix only", "gps_fix", {"gps_fix": 2}, "no 3D GPS fix"),
     ("no GPS at all", "gps_fix", {"gps_fix": 0}, "no 3D GPS fix"),
     ("baro and mag stopped", "sensor_data", {"missing": ("baro", "mag")}, "no baro, mag data"),
+    ("GPS stuck, mag stopped", "sensor_data", {"missing": ("gps", "mag"), "stuck": ("gps",)},
+     "GPS stuck, no mag data"),
     ("mission invalid", "mission", {"mission_problem": "item 3: too far"}, "mission invalid"),
     ("battery under BAT_LOW_THR", "battery", {"battery": 0.1}, "battery low"),
     ("no battery status yet", "battery", {"battery": None}, "no battery status"),

@@ -14,8 +14,8 @@ so, stops fusing it and treats it as silent, as PX4 treats a failed sensor:
 - mag stuck before a turn: "mag stuck", the heading comes from the gyros
   and GPS; the turn is flown to the heading asked.
 
-After each landing the pre-arm checks name the sensor, and a restored
-sensor is taken back ("... data resumed").
+After each landing the pre-arm checks say why ("Preflight Fail: GPS
+stuck"), and a restored sensor is taken back ("... data resumed").
 """
 
 from __future__ import annotations
@@ -79,7 +79,7 @@ def _after_landing(g: Ground, unit: int, name: str, bit: int) -> None:
     """On the ground: the pre-arm checks name the stuck sensor; restored, it is back."""
     t1 = g.t_s
     assert g.command(ARM, 1) == M.MAV_RESULT_DENIED
-    g.wait(lambda: g.said(f"Preflight Fail: no {name} data", t1), 1.0, "the pre-arm reason")
+    g.wait(lambda: g.said(f"Preflight Fail: {name} stuck", t1), 1.0, "the pre-arm reason")
     assert g.command(INJECT, unit, OK, 0) == M.MAV_RESULT_ACCEPTED
     g.wait(lambda: g.said(f"{name} data resumed", t1), 3.0, f"{name} resumed")
     g.wait(lambda: _health(g, bit), 3.0, f"{name} healthy again")

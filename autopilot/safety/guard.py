@@ -88,6 +88,7 @@ class SafetyGuard:
             worst_ratio=worst_ratio(ap), ratio_limit=p.estimator.unhealthy_ratio,
             gps_fix=gps_fix, mission_problem=self.mission_problem(missions), battery=battery,
             battery_low=p.safety.bat_low, missing=missing,
+            stuck=tuple(k.value for k, c in est.stuck.items() if c.stuck),
         )  # fmt: skip
         return first_failure(state)
 

@@ -31,6 +31,7 @@ class ArmState:
     battery: float | None  # charge fraction, None if no BATTERY_STATUS yet
     battery_low: float  # BAT_LOW_THR
     missing: tuple[str, ...] = ()  # sensors that stopped reporting (sensor_data.KINDS keys)
+    stuck: tuple[str, ...] = ()  # of those, the ones found stuck (reporting a frozen value)
 
 
 def _sim_link(s: ArmState) -> str | None:
@@ -54,7 +55,9 @@ def _innovations(s: ArmState) -> str | None:
 def _sensor_data(s: ArmState) -> str | None:
     if not s.missing:
         return None
-    return "no " + ", ".join(KINDS[k] for k in s.missing) + " data"
+    stuck = [f"{KINDS[k]} stuck" for k in s.missing if k in s.stuck]
+    silent = [KINDS[k] for k in s.missing if k not in s.stuck]
+    return ", ".join(stuck + (["no " + ", ".join(silent) + " data"] if silent else []))
 
 
 def _gps(s: ArmState) -> str | None:

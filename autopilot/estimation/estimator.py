@@ -6,7 +6,8 @@ barometer and magnetometer are updates. Before the filter runs it aligns:
 ``align_s`` seconds of unaccelerated data (at rest, or a straight level
 run-in at constant velocity) give roll and pitch (mean specific force), yaw
 (tilt-compensated magnetometer), the gyro bias (mean rate) and position and
-velocity (GPS). A NaN or inf reading is counted and dropped, never fused.
+velocity (GPS). A NaN or inf reading is counted and dropped, never fused, and
+so is the reading of a stuck sensor (:mod:`autopilot.estimation.stuck`).
 """
 
 from __future__ import annotations
@@ -16,11 +17,11 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from autopilot.control.rotation import euler_to_quat
+from autopilot.control.rotation import euler_to_quat, quat_multiply, quat_to_rot
 from autopilot.control.types import State
 from autopilot.estimation.ekf import ErrorStateEKF
+from autopilot.estimation.stuck import StuckCheck
 from mavcontract.presets import EstimatorParams, SensorParams
 
 __all__ = ["Estimator", "Kind", "Measurement", "align"]
@@ -71,19 +72,30 @@ def attitude_from(f: np.ndarray, m: np.ndarray, mag_ned: tuple[float, float, flo
     return euler_to_quat(roll, pitch, yaw)
 
 
+def rotvec_between(q: np.ndarray, q0: np.ndarray) -> np.ndarray:
+    """Rotation vector [rad] (world frame) of R(q) R(q0)^T, unit scalar-last quaternions
+    (scipy's ``(Rotation(q) * Rotation(q0).inv()).as_rotvec()``, without loading
+    scipy.spatial into the autopilot's start)."""
+    r = quat_multiply(q, np.array([-q0[0], -q0[1], -q0[2], q0[3]]))
+    if r[3] < 0.0:
+        r = -r  # the shorter way round
+    s = math.sqrt(r[0] ** 2 + r[1] ** 2 + r[2] ** 2)
+    return r[0:3] * (2.0 * math.atan2(s, r[3]) / s) if s > 0.0 else 2.0 * r[0:3]
+
+
 def attitude_jacobian(
     f: np.ndarray, m: np.ndarray, mag_ned: tuple[float, float, float]
 ) -> np.ndarray:
     """d(world rotation vector of :func:`attitude_from`) / d[f, m] (3, 6), central differences."""
-    q0 = Rotation.from_quat(attitude_from(f, m, mag_ned))
+    q0 = attitude_from(f, m, mag_ned)
     jac = np.zeros((3, 6))
     for i in range(6):
         step = 1e-6 * (np.linalg.norm(f) if i < 3 else np.linalg.norm(m))
         d = np.zeros(6)
         d[i] = step
-        plus = Rotation.from_quat(attitude_from(f + d[0:3], m + d[3:6], mag_ned))
-        minus = Rotation.from_quat(attitude_from(f - d[0:3], m - d[3:6], mag_ned))
-        jac[:, i] = ((plus * q0.inv()).as_rotvec() - (minus * q0.inv()).as_rotvec()) / (2 * step)
+        plus = attitude_from(f + d[0:3], m + d[3:6], mag_ned)
+        minus = attitude_from(f - d[0:3], m - d[3:6], mag_ned)
+        jac[:, i] = (rotvec_between(plus, q0) - rotvec_between(minus, q0)) / (2 * step)
     return jac
 
 
@@ -125,6 +137,13 @@ class Estimator:
         self.aligned = False
         self._gps_rejected_since: float | None = None
         self.non_finite = 0  # readings dropped for NaN/inf (all kinds)
+        w = est.stuck_window_s
+        self.stuck = {
+            Kind.GPS: StuckCheck("GPS", w, est.stuck_gps_m, "m"),
+            Kind.BARO: StuckCheck("baro", w, est.stuck_baro_m, "m"),
+            Kind.MAG: StuckCheck("mag", w, est.stuck_mag_gauss, "G"),
+        }
+        self._stuck_news: list[tuple[str, bool, float, str]] = []
 
     def push(self, m: Measurement) -> None:
         """Queue a measurement for the next :meth:`step`."""
@@ -219,6 +238,8 @@ class Estimator:
                 ekf.propagate_imu(m.z, dt, self._rate)  # also sets the rate, w_m - b_g
             else:
                 self._rate = m.z[3:6] - ekf.bg
+        elif self._stuck(m):
+            return
         elif m.kind is Kind.GPS:
             if m.fix_type >= 3:
                 self._gps_timeout(m, ekf.update_gps(m.z))
@@ -226,6 +247,38 @@ class Estimator:
             ekf.update_baro(float(m.z[0]))
         elif m.kind is Kind.MAG:
             ekf.update_mag(m.z)
+
+    def _stuck(self, m: Measurement) -> bool:
+        """Whether ``m``'s sensor is stuck: its reading is then left out, its test ratio
+        is 0 (nothing is tested) and the filter is never reset onto it."""
+        check = self.stuck[m.kind]
+        stuck = check.update(m.t, m.z, lambda: self._predicted(m.kind))
+        if check.news:
+            self._stuck_news += [(m.kind.value, *n) for n in check.take()]
+        if not stuck:
+            return False
+        self.ekf.stats[m.kind.value].test_ratio = 0.0
+        if m.kind is Kind.GPS:
+            self._gps_rejected_since = None
+        return True
+
+    def _predicted(self, kind: Kind) -> np.ndarray:
+        """What the estimate expects ``kind`` to read: GPS position NED [m], baro
+        altitude [m], mag body field [gauss]."""
+        ekf = self.ekf
+        if kind is Kind.GPS:
+            return ekf.p.copy()
+        if kind is Kind.BARO:
+            return -ekf.p[2:3]
+        return np.asarray(quat_to_rot(ekf.q).T @ ekf.mag_ned)
+
+    def stuck_news(self) -> list[tuple[str, bool, float, str]]:
+        """Sensors found stuck (True) or free again since the last call: (kind, stuck,
+        sim time [s] of the first frozen reading or of the new one, what to say)."""
+        if not self._stuck_news:
+            return []
+        news, self._stuck_news = self._stuck_news, []
+        return news
 
     def _gps_timeout(self, m: Measurement, fused: bool) -> None:
         """Reset position and velocity to GPS once it has been rejected for

@@ -240,7 +240,9 @@ class _Logs:
 
 def _rows(rows: list[np.ndarray] | None, width: int) -> np.ndarray:
     """(len(rows), width) array of equal-length rows (also when there are none)."""
-    return np.array(rows, dtype=float).reshape(len(rows or ()), width)
+    if not rows:
+        return np.zeros((0, width))
+    return np.concatenate(rows).reshape(len(rows), width)  # (cheaper than np.array(rows))
 
 
 def to_measurement(r: Reading) -> Measurement:

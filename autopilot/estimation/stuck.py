@@ -51,7 +51,7 @@ class StuckCheck:
         self.name, self.window_s, self.change_min, self.unit = name, window_s, change_min, unit
         self.stuck = False
         self.since = math.nan  # sim time [s] of the first reading of the current run
-        self._z: np.ndarray | None = None  # that reading
+        self._z: list[float] | None = None  # that reading
         self._h0: np.ndarray | None = None  # the prediction when the run was first repeated
         #: (stuck, since, text) changes not yet taken by :meth:`take`
         self.news: list[tuple[bool, float, str]] = []
@@ -60,8 +60,9 @@ class StuckCheck:
         """A reading ``z`` at sim time ``t`` [s]; ``predicted()`` gives the reading the
         estimate expects now (called only while readings repeat). True: the sensor is
         stuck, leave this reading out."""
-        if self._z is None or not np.array_equal(z, self._z):
-            self._z, self.since, self._h0 = np.array(z, dtype=float), t, None
+        values = z.tolist()  # plain floats: their == is np.array_equal's, far cheaper here
+        if values != self._z:
+            self._z, self.since, self._h0 = values, t, None
             if self.stuck:
                 self.stuck = False
                 self.news.append((False, t, f"{self.name} reading changes again"))

@@ -118,12 +118,12 @@ class Autopilot:
             self._ref_duration = trajectory.duration_s
             seconds = trajectory.duration_s if duration_s is None else duration_s
             self.n_steps = max(1, int(round(seconds / self.ts)))
-            self.grid = trajectory.grid(np.arange(self.n_steps) * self.ts)
+            times = np.arange(self.n_steps) * self.ts  # k Ts, as float(k) * Ts
+            self.grid = trajectory.grid(times)
             self._hold = Reference.of(trajectory.sample(trajectory.duration_s).x)
             # reference(k) is the grid's sample for k below this (k Ts within the duration)
-            self._k_end = next(
-                (k for k in range(self.n_steps) if k * self.ts > self._ref_duration), self.n_steps
-            )
+            past = np.flatnonzero(times > self._ref_duration)
+            self._k_end = int(past[0]) if past.size else self.n_steps
         self.report: StepReport | None = None
         #: the reference of the last controller step (logs), whichever mode made it
         self.last_reference: Reference | None = None

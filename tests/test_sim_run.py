@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from autopilot.supervisor import Variant
 from mavcontract.presets import Preset, get_preset
@@ -139,3 +141,19 @@ def test_logs_keep_a_skipped_step_empty() -> None:
     assert log.rotor_n[1].tolist() == [0.0] * 4 and log.law.tolist() == [1, 0, 1]
     assert log.p.tolist() == [0.5, 0.0, 0.5] and log.psi.tolist() == [0.25, 0.0, 0.25]
     assert log.nees is None and log.t.tolist() == [0.0, 0.01, 0.02]
+
+
+@settings(max_examples=40, deadline=None)
+@given(name=st.sampled_from(["T1", "T2", "BRAKE"]), extra=st.floats(-1.0, 3.0))
+def test_the_reference_ends_at_the_first_step_past_its_duration(name: str, extra: float) -> None:
+    # Autopilot finds the step where the held end point takes over with one array
+    # comparison (it was a loop over the steps): the same step, k Ts > duration first.
+    from autopilot.core import Autopilot
+    from mavcontract.presets import NOISE_PRESETS
+    from mavcontract.trajectory import make_trajectory
+
+    tr = make_trajectory(name)
+    ap = Autopilot(get_preset("paper"), Variant.DUAL, tr, NOISE_PRESETS["mems"],
+                   duration_s=tr.duration_s + extra)  # fmt: skip
+    first = next((k for k in range(ap.n_steps) if k * ap.ts > tr.duration_s), ap.n_steps)
+    assert ap._k_end == first

@@ -35,6 +35,7 @@ from mavcontract.process import (
     law_options,
     run_cli,
     say_if_compiling,
+    start_up_begins,
 )
 from mavcontract.trajectory import TRAJECTORIES
 from mavcontract.udp import parse_url
@@ -193,6 +194,7 @@ def serve(
     sim_url = sim_url or f"udpout:127.0.0.1:{sim_port(instance)}"
     gcs_urls = gcs_urls or (f"udpout:127.0.0.1:{GCS_PORT}",
                             f"udpout:127.0.0.1:{api_port(instance)}")  # fmt: skip
+    start_up_begins()
     from autopilot.serve import AutopilotOptions, serve_autopilot
 
     for url, hint in [(sim_url, "--sim")] + [(u, "--gcs") for u in gcs_urls]:

@@ -27,7 +27,7 @@ from autopilot.link.vehicle_signing import VehicleSigning
 from autopilot.node import COMPONENT_ID, SIM, SYSTEM_ID, AutopilotNode, AutopilotOptions, _print
 from autopilot.supervisor import Law
 from mavcontract.outbox import Outbox
-from mavcontract.process import pin_to_cpu, wakers
+from mavcontract.process import pin_to_cpu, start_up_ends, wakers
 from mavcontract.udp import Endpoint
 
 __all__ = ["AutopilotOptions", "Ports", "serve_autopilot"]
@@ -117,6 +117,7 @@ def serve_autopilot(opts: AutopilotOptions, stop: Callable[[], bool] = lambda: F
         m, ports.gcs, ports.gcs[peer[0]]
     )
     note = pin_to_cpu(opts.cpu)  # after the start-up, which may use every CPU
+    start_up_ends()
     if note:
         echo(note)
     echo(signing.describe())

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import importlib
 import math
 import os
@@ -120,6 +121,21 @@ def pin_to_cpu(cpu: int | None) -> str | None:
     except OSError as exc:
         return f"--cpu {cpu} ignored: {exc.strerror}"
     return None
+
+
+def start_up_begins() -> None:
+    """A serve command starts: no cyclic garbage collection until :func:`start_up_ends`.
+    Its imports (numpy, scipy, numba) and kernel loads create hundreds of thousands of
+    objects that live for the whole process, and the collector would walk them again
+    and again: 0.13-0.15 s of the autopilot's 1.05 s of start-up CPU here."""
+    gc.disable()
+
+
+def start_up_ends() -> None:
+    """The start-up is over: what it made is frozen (never walked by a collection
+    again) and the collector runs as usual for what the flight makes."""
+    gc.freeze()
+    gc.enable()
 
 
 def exit_now(code: int) -> None:

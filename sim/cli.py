@@ -29,6 +29,7 @@ from mavcontract.process import (
     law_options,
     run_cli,
     say_if_compiling,
+    start_up_begins,
 )
 from mavcontract.streams import Variant
 from mavcontract.trajectory import TRAJECTORIES
@@ -372,6 +373,7 @@ def serve(
       sim serve --battery-wh 1.5                  # a pack that empties in ~15 s of hover
       sim serve --instance 1                      # a second vehicle, on UDP 4561
     """
+    start_up_begins()
     from sim.hil import ServeOptions
     from sim.serve import serve as serve_vehicle
 

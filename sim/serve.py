@@ -16,7 +16,13 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from mavcontract.process import install_signal_stop, pin_to_cpu, say_if_compiling, wakers
+from mavcontract.process import (
+    install_signal_stop,
+    pin_to_cpu,
+    say_if_compiling,
+    start_up_ends,
+    wakers,
+)
 from mavcontract.udp import Endpoint
 from sim.hil import COMPONENT_ID, ServeOptions, VehicleCore
 
@@ -42,6 +48,7 @@ def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
         say_if_compiling(_say, Path(__file__).resolve().parent)
         core = VehicleCore(opts)  # loads (or compiles) the kernels
         note = pin_to_cpu(opts.cpu)  # after the start-up, which may use every CPU
+        start_up_ends()
         if note:
             _say(note)
         host, port = link.local_address

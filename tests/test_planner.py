@@ -4,6 +4,7 @@ no overshoot (Hypothesis over random missions), speed kept on a straight line.""
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -132,19 +133,30 @@ def _check_box_and_limit(
     assert np.linalg.norm(plan.sample(t, 3), axis=1).max() <= jerk * 1.02
 
 
+def _check_speed(plan: MissionPlan, pts: np.ndarray, speeds: list[float]) -> None:
+    """Between given points i and i + 1 the reference is no faster than leg i's speed."""
+    for i in range(len(pts) - 1):
+        t = np.linspace(plan.times[i], plan.times[i + 1], 2000)
+        fastest = np.linalg.norm(plan.sample(t, 1), axis=1).max()
+        assert fastest <= speeds[i] * 1.02, f"leg {i}: {fastest:.2f} m/s, asked {speeds[i]} m/s"
+
+
 coord = st.floats(-60.0, 60.0, allow_nan=False)
 alt = st.floats(-40.0, -1.0, allow_nan=False)
 point = st.tuples(coord, coord, alt)
-
-
-@settings(max_examples=300, deadline=None)
-@given(
+#: a random mission: up to 8 points, a speed per leg [m/s], holds [s] at the inner
+#: points, the acceleration [m/s^2] and jerk [m/s^3] limits
+MISSIONS = (
     st.lists(point, min_size=2, max_size=8),
     st.lists(st.floats(0.5, 15.0), min_size=7, max_size=7),
     st.lists(st.sampled_from([0.0, 0.0, 0.0, 1.5]), min_size=8, max_size=8),
     st.floats(1.0, 10.0),
     st.sampled_from([math.inf, 30.0, 8.0]),
 )
+
+
+@settings(max_examples=300, deadline=None)
+@given(*MISSIONS)
 def test_random_missions_stay_in_the_box_within_the_limit(
     points: list[tuple[float, float, float]], speeds: list[float], holds: list[float],
     limit: float, jerk: float,
@@ -211,14 +223,18 @@ def test_a_mission_the_planner_cannot_fly_is_refused_with_its_reason() -> None:
         plan_mission([np.zeros(3), np.array([np.nan, 0.0, 0.0])], [1.0], 4.0)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known: the slowing iteration diverges on this mission "
-    "(found by Hypothesis in test_random_missions_stay_in_the_box_within_the_"
-    "limit; the vehicle refuses it with PlanError rather than flying it)",
-)
 def test_a_slow_leg_beside_a_fast_one_plans() -> None:
+    # found by Hypothesis above: the 1 m/s leg's ends were shrunk towards rest to keep
+    # it in its box while its time grew as their speeds fell, so the overshoot (end
+    # speed x leg time) never shrank and the time grew without bound (PlanError)
     pts = np.array([(0.0, 0.0, -1.0), (-2.0, 0.0, -12.0), (12.0, 0.0, -1.0),
                     (36.0, 0.0, -22.0), (52.0, 44.0, -1.0)])  # fmt: skip
-    plan = plan_mission(list(pts), [1.0, 1.0, 7.0, 9.0], 1.0)
+    speeds = [1.0, 1.0, 7.0, 9.0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # no division by zero, no NaN
+        plan = plan_mission(list(pts), speeds, 1.0)
+    assert math.isfinite(plan.duration_s)
     _check_box_and_limit(plan, pts, 1.0)
+    _check_speed(plan, pts, speeds)
+    # flown through its corners, not the stop-at-every-point plan
+    assert max(np.linalg.norm(plan.at(float(t)).x_dot) for t in plan.times[1:-1]) > 1.0

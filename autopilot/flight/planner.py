@@ -26,8 +26,10 @@ the reference never overshoots and never backs away:
   acceleration limit; the acceleration is capped there too.
 - *Leg time*: length over the speed in force where both ends were estimated
   near that speed (scaled as their speeds were lowered); else the time of a
-  smooth change between its end speeds, or, if longer, of a rest-to-rest
-  quintic peaking at the speed (or at what the limit allows on that leg).
+  smooth change between its end speeds. Either way no longer than a
+  rest-to-rest quintic peaking at the speed (or at what the limit allows on
+  that leg): ends lowered towards rest (to keep a leg in its box) must not
+  stretch the leg's time, or the overshoot (end speed x time) never shrinks.
 - *Checks*: every leg is sampled; an axis that leaves the leg's bounding
   box by more than ``BOX_TOL_M`` has its end values shrunk, a leg over the
   acceleration or the jerk limit is slowed (its time and the speed at its
@@ -310,15 +312,17 @@ def _knot_states(
     a *= np.minimum(1.0, accel / np.maximum(np.linalg.norm(a, axis=1), 1e-9))[:, None]
     v[0], a[0] = v0, a0
     # leg time: where both ends were estimated near the speed, length over speed, scaled
-    # as their speeds were; else the time of a smooth change between the end speeds,
-    # or, if longer, of a rest-to-rest quintic peaking at the speed (or at what
-    # ``accel`` allows on the leg: its peak is 5.77 L / T^2)
+    # as their speeds were; else the time of a smooth change between the end speeds;
+    # either way at most that of a rest-to-rest quintic peaking at the speed (or at
+    # what ``accel`` allows on the leg: its peak is 5.77 L / T^2). Without that bound
+    # a leg whose ends the box check shrinks towards rest gets slower as they do, so
+    # its overshoot (end speed x time) stays and its time grows without end.
     w = _along(v, legs.unit)
     near = np.minimum(ends[0], ends[1]) >= 0.5 * legs.speed
     ratio = (w[0] + w[1]) / np.maximum(ends[0] + ends[1], 1e-9)
     peak = np.minimum(legs.speed, _RAMP * np.sqrt(accel * legs.length / 5.7735)) / stretch
-    smooth = np.maximum(0.5 * (w[0] + w[1]), peak / _RAMP)
-    return v, a, legs.length / np.where(near, legs.speed * ratio, smooth)
+    mean = np.where(near, legs.speed * ratio, 0.5 * (w[0] + w[1]))
+    return v, a, legs.length / np.maximum(mean, peak / _RAMP)
 
 
 def _along(v: np.ndarray, unit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

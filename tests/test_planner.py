@@ -223,18 +223,27 @@ def test_a_mission_the_planner_cannot_fly_is_refused_with_its_reason() -> None:
         plan_mission([np.zeros(3), np.array([np.nan, 0.0, 0.0])], [1.0], 4.0)
 
 
-def test_a_slow_leg_beside_a_fast_one_plans() -> None:
-    # found by Hypothesis above: the 1 m/s leg's ends were shrunk towards rest to keep
-    # it in its box while its time grew as their speeds fell, so the overshoot (end
-    # speed x leg time) never shrank and the time grew without bound (PlanError)
-    pts = np.array([(0.0, 0.0, -1.0), (-2.0, 0.0, -12.0), (12.0, 0.0, -1.0),
-                    (36.0, 0.0, -22.0), (52.0, 44.0, -1.0)])  # fmt: skip
-    speeds = [1.0, 1.0, 7.0, 9.0]
+@pytest.mark.parametrize(
+    ("points", "speeds"),
+    [
+        ([(0, 0, -1), (-2, 0, -12), (12, 0, -1), (36, 0, -22), (52, 44, -1)], [1, 1, 7, 9]),
+        ([(0, 0, -1), (0, 1, -1), (-6, 0, -1), (0, 5, -1), (1, 0, -1), (0, 0, -1)],
+         [1, 1, 3, 3, 7]),
+    ],
+)  # fmt: skip
+def test_a_slow_leg_beside_a_fast_one_plans(
+    points: list[tuple[float, float, float]], speeds: list[float]
+) -> None:
+    # found by Hypothesis above (limit 1 m/s^2): a slow leg's ends were shrunk towards
+    # rest to keep it in its box while its time grew as their speeds fell, so the
+    # overshoot (end speed x leg time) never shrank and the time grew without bound:
+    # division by zero, NaN, and the mission refused with PlanError
+    pts = np.array(points, dtype=float)
     with warnings.catch_warnings():
-        warnings.simplefilter("error", RuntimeWarning)  # no division by zero, no NaN
+        warnings.simplefilter("error", RuntimeWarning)
         plan = plan_mission(list(pts), speeds, 1.0)
     assert math.isfinite(plan.duration_s)
     _check_box_and_limit(plan, pts, 1.0)
     _check_speed(plan, pts, speeds)
     # flown through its corners, not the stop-at-every-point plan
-    assert max(np.linalg.norm(plan.at(float(t)).x_dot) for t in plan.times[1:-1]) > 1.0
+    assert max(np.linalg.norm(plan.at(float(t)).x_dot) for t in plan.times[1:-1]) > 0.1

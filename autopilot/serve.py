@@ -44,7 +44,8 @@ class Ports:
     ) -> None:
         self.sim = Endpoint(sim_url, system_id, COMPONENT_ID) if sim_url else None
         self.gcs = [Endpoint(u, system_id, COMPONENT_ID) for u in gcs_urls]
-        self._socks = ([self.sim.sock] if self.sim else []) + [ep.sock for ep in self.gcs]
+        self._links = ([(-1, self.sim)] if self.sim else []) + list(enumerate(self.gcs))
+        self._fds = [ep.fd for _, ep in self._links]
         self.outbox = Outbox()
 
     def send(self, out: Out, requester: tuple[int, Any] | None = None,
@@ -77,7 +78,7 @@ class Ports:
 
     def next_due(self) -> float:
         """Wall time [s] the outbox must send by."""
-        return self.outbox.next_due()
+        return self.outbox.due
 
     def flush(self) -> None:
         """Send all that the outbox holds, now."""
@@ -88,10 +89,12 @@ class Ports:
     ) -> Iterator[tuple[int, Any, list[Any]]]:
         """After one select (that ``wake``'s descriptors also end): (link, sender,
         messages) per datagram; link -1 is the vehicle."""
-        ready = set(select.select([*self._socks, *wake], [], [], timeout_s)[0])
-        links = [(-1, self.sim)] if self.sim else []
-        for i, ep in links + list(enumerate(self.gcs)):
-            if ep.sock not in ready:
+        fds = self._fds if not wake else [*self._fds, *(w.fileno() for w in wake)]
+        ready = select.select(fds, [], [], timeout_s)[0]  # descriptors: no fileno() calls
+        if not ready:
+            return
+        for i, ep in self._links:
+            if ep.fd not in ready:
                 continue
             for _ in range(GCS_BATCH if i >= 0 else 1):  # the vehicle sends one per step
                 msgs = ep.recv_waiting()

@@ -23,6 +23,7 @@ pymavlink (:class:`mavcontract.udp.Endpoint` chooses).
 
 from __future__ import annotations
 
+import inspect
 import operator
 import struct
 from collections import namedtuple
@@ -32,7 +33,9 @@ from fastcrc import crc16
 from pymavlink.dialects.v20 import common as mavlink
 
 __all__ = [
+    "TELEMETRY",
     "BatteryStatus",
+    "Encoder",
     "Frame",
     "HilActuatorControls",
     "HilGps",
@@ -119,11 +122,15 @@ def _layout(pym: Any) -> type[Frame]:
     """A Frame subclass mirroring pymavlink's generated class ``pym`` (a named tuple:
     built in one call, as a step builds several)."""
     names = list(pym.fieldnames)
+    params = inspect.signature(pym.__init__).parameters.values()
+    extensions = [p.default for p in params if p.default is not inspect.Parameter.empty]
     fields = namedtuple(  # type: ignore[misc]  # noqa: PYI024 - the names come from pymavlink
-        pym.msgname, [*names, *_RECEIVED], defaults=(0, 0, 0)
+        pym.msgname, [*names, *_RECEIVED], defaults=(*extensions, 0, 0, 0)
     )
-    lengths = pym.array_lengths  # per field in wire order
-    wire = [(names.index(n), lengths[k]) for k, n in enumerate(pym.ordered_fieldnames)]
+    lengths = pym.array_lengths  # per field in wire order (a char[N] is one "Ns" item)
+    chars = {n for n, t in zip(names, pym.fieldtypes, strict=True) if t == "char"}
+    wire = [(names.index(n), 0 if n in chars else lengths[k])
+            for k, n in enumerate(pym.ordered_fieldnames)]  # fmt: skip
     order = [i for i, _ in wire]
     flat = not any(n for _, n in wire)
     attrs = {
@@ -151,6 +158,28 @@ BatteryStatus = _layout(mavlink.MAVLink_battery_status_message)
 _BY_ID: dict[int, type[Frame]] = {
     c._id: c for c in (HilSensor, HilGps, HilStateQuaternion, HilActuatorControls, BatteryStatus)
 }
+#: the streams a ground station gets at every step or many times a second (sent only:
+#: :func:`unpack` leaves them to pymavlink, which turns their char arrays into str)
+TELEMETRY: tuple[type[Frame], ...] = tuple(
+    _layout(getattr(mavlink, f"MAVLink_{name}_message"))
+    for name in ("named_value_float", "debug_vect", "attitude", "attitude_quaternion",
+                 "local_position_ned", "position_target_local_ned", "global_position_int",
+                 "vfr_hud")
+)  # fmt: skip
+
+
+class Encoder:
+    """pymavlink's message builders (``mav.heartbeat_encode(...)`` of a ``MAVLink(None)``),
+    except that those of the fast layouts and :data:`TELEMETRY` build a :class:`Frame`
+    (same arguments, same bytes once packed; a signed link still packs with pymavlink)."""
+
+    def __init__(self) -> None:
+        self._mav = mavlink.MAVLink(None)
+        for cls in (*_BY_ID.values(), *TELEMETRY):
+            setattr(self, f"{cls.pymavlink.msgname.lower()}_encode", cls)
+
+    def __getattr__(self, name: str) -> Any:  # every other builder: pymavlink's
+        return getattr(self._mav, name)
 
 
 def pack(msg: Frame, seq: int, system_id: int, component_id: int) -> bytes:

@@ -143,11 +143,9 @@ def battery_reading(msg: Any) -> BatteryReading:
 def rotor_thrusts_from_controls(controls: Any, rotor_max_thrust_n: float) -> np.ndarray:
     """Rotor thrusts [N] (4,) of HIL_ACTUATOR_CONTROLS controls[0..3], each clamped
     to [0, 1] of the maximum; NaN reads as 0."""
-    out = np.empty(4)
-    for i in range(4):
-        c = float(controls[i])
-        out[i] = (min(1.0, c) if c > 0.0 else 0.0) * rotor_max_thrust_n  # NaN > 0 is False
-    return out
+    return np.array(
+        [(c if c < 1.0 else 1.0) * rotor_max_thrust_n if c > 0.0 else 0.0 for c in controls[0:4]]
+    )  # NaN > 0 is False
 
 
 class SensorSample(NamedTuple):

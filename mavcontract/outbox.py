@@ -44,6 +44,7 @@ class Outbox:
         self.max_bytes = max_bytes
         self.hold_s = hold_s
         self._queues: dict[tuple[int, tuple[str, int]], _Queue] = {}
+        self._due = math.inf  # next_due(), kept: flush_due runs at every send
         self.datagrams = 0  # sent so far
 
     def add(self, sock: socket.socket, addr: tuple[str, int], frame: bytes, now: float) -> None:
@@ -51,11 +52,11 @@ class Outbox:
         is sent first (a frame larger than that alone goes as its own datagram)."""
         key = (sock.fileno(), addr)
         q = self._queues.get(key)
-        if q is None:
+        if q is None or q.size + len(frame) > self.max_bytes:
+            if q is not None:
+                self._send(key, q)
             q = self._queues[key] = _Queue(sock, now)
-        elif q.size + len(frame) > self.max_bytes:
-            self._send(key, q)
-            q = self._queues[key] = _Queue(sock, now)
+            self._due = min(self._due, now + self.hold_s)
         q.frames.append(frame)
         q.size += len(frame)
 
@@ -64,12 +65,22 @@ class Outbox:
         for key, q in list(self._queues.items()):
             if addr is None or key[1] == addr:
                 self._send(key, q)
+        self._due = self.next_due()
 
     def flush_due(self, now: float) -> None:
         """Send every queue whose oldest frame has waited ``hold_s``."""
+        if now < self._due:
+            return
         for key, q in list(self._queues.items()):
             if now - q.since >= self.hold_s:
                 self._send(key, q)
+        self._due = self.next_due()
+
+    @property
+    def due(self) -> float:
+        """Wall time [s] by which :meth:`flush_due` must run next (kept up to date by
+        every call; never later than :meth:`next_due`)."""
+        return self._due
 
     def next_due(self) -> float:
         """Wall time [s] the next queue falls due (inf if none waits)."""

@@ -126,6 +126,7 @@ class Endpoint:
         else:
             self.sock.bind(("127.0.0.1" if host.startswith("127.") else "0.0.0.0", 0))
             self.peer = (host, port)
+        self.fd = self.sock.fileno()  #: the descriptor, for ``select``
         self.mav = mavlink.MAVLink(self, srcSystem=system_id, srcComponent=component_id)
         self._rx = mavlink.MAVLink(None)
         self._rx.robust_parsing = True

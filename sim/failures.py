@@ -59,6 +59,7 @@ class Failures:
         self.sensors: dict[str, str] = {}
         self._frozen: dict[str, np.ndarray] = {}  # stuck sensor -> the value it repeats
         self.motors_off = np.zeros(ROTORS, dtype=bool)
+        self._any_motor_off = False  # motors_off.any(), kept: rotors() runs every step
 
     @property
     def active(self) -> bool:
@@ -78,6 +79,7 @@ class Failures:
                 return M.MAV_RESULT_DENIED, f"no rotor {n}"
             which = slice(None) if n == 0 else slice(n - 1, n)
             self.motors_off[which] = k == M.FAILURE_TYPE_OFF
+            self._any_motor_off = bool(self.motors_off.any())
             return M.MAV_RESULT_ACCEPTED, f"motor {n or 'all'} {name}"
         sensor = SENSOR_OF_UNIT.get(u)
         if sensor is None:
@@ -107,7 +109,7 @@ class Failures:
 
     def rotors(self, thrusts_n: np.ndarray) -> np.ndarray:
         """Rotor thrusts [N] (4,) with the failed motors at 0."""
-        if self.motors_off.any():
+        if self._any_motor_off:
             thrusts_n = np.where(self.motors_off, 0.0, thrusts_n)
         return thrusts_n
 

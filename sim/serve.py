@@ -55,11 +55,13 @@ def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
         speed = f"{opts.speed:g}".replace("inf", "max")
         _say(f"vehicle on {link.kind}:{host}:{port}, scenario {opts.scenario}, seed {opts.seed}, "
              f"speed {speed}; waiting for the autopilot")  # fmt: skip
-        watched = [link.sock, *wakers(stop)]  # a signal wakes the select at once
+        # descriptors, not objects (select would call each one's fileno() each time);
+        # a signal wakes the select at once
+        watched = [link.fd, *(w.fileno() for w in wakers(stop))]
         while core.exit_code is None and not stop():
             wait = min(MAX_WAIT_S, max(0.0, core.wake_at - time.monotonic()))
             out = []
-            if link.sock in select.select(watched, [], [], wait)[0]:
+            if link.fd in select.select(watched, [], [], wait)[0]:
                 # one datagram a wake-up (the autopilot sends one a step): reading on
                 # until the socket is empty would cost a system call each step
                 for msg in link.recv_waiting() or ():

@@ -39,6 +39,9 @@ def _values(cls: type[frames.Frame]) -> st.SearchStrategy:
     codes = [(int(n or 1), c) for n, c in re.findall(r"(\d*)([a-zA-Z])", cls._struct.format)]
     per_field: list[st.SearchStrategy | None] = [None] * len(cls.fieldnames)
     for (index, length), (count, code) in zip(cls._wire, codes, strict=True):
+        if code == "s":  # char[count]: one bytes item
+            per_field[index] = st.binary(max_size=count)
+            continue
         assert count == (length or 1)
         item = _scalar(code)
         per_field[index] = st.lists(item, min_size=length, max_size=length) if length else item
@@ -126,3 +129,34 @@ def test_struct_layout_is_pymavlinks() -> None:
     for cls in FAST:
         assert cls._struct.size == struct.calcsize(cls.pymavlink.unpacker.format)
         assert sorted(i for i, _ in cls._wire) == list(range(len(cls.fieldnames)))
+
+
+@settings(max_examples=80, deadline=None)
+@given(data=st.data(), seq=st.integers(0, 255), sysid=st.integers(1, 255),
+       compid=st.integers(0, 255))  # fmt: skip
+def test_telemetry_frames_are_pymavlinks_bytes(
+    data: st.DataObject, seq: int, sysid: int, compid: int
+) -> None:
+    # the streams a ground station gets many times a second: sent only, so the bytes
+    # must be pymavlink's; pymavlink's own parser reads them back to the same fields
+    cls = data.draw(st.sampled_from(frames.TELEMETRY))
+    values = data.draw(_values(cls))
+    mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    mav.seq = seq
+    ours = frames.pack(cls(*values), seq, sysid, compid)
+    assert ours == bytes(cls.pymavlink(*values).pack(mav))
+    assert frames.unpack(ours) is None  # decoding stays pymavlink's (char arrays as str)
+    back = mavlink.MAVLink(None).decode(bytearray(ours))
+    assert back.get_type() == cls.pymavlink.msgname
+
+
+def test_the_encoder_builds_frames_for_fast_layouts_and_pymavlinks_for_the_rest() -> None:
+    enc = frames.Encoder()
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    quat = enc.attitude_quaternion_encode(7, 1.0, 0.0, 0.0, 0.0, 0.1, 0.2, 0.3)  # extension
+    assert isinstance(quat, frames.Frame) and list(quat.repr_offset_q) == [0, 0, 0, 0]
+    ref = mav.attitude_quaternion_encode(7, 1.0, 0.0, 0.0, 0.0, 0.1, 0.2, 0.3)
+    assert bytes(quat.pack(mav)) == bytes(ref.pack(mav))
+    assert isinstance(enc.hil_sensor_encode(*([0] * 16)), frames.Frame)
+    beat = enc.heartbeat_encode(2, 12, 0, 0, 3)
+    assert not isinstance(beat, frames.Frame) and beat.get_type() == "HEARTBEAT"

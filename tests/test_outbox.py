@@ -68,12 +68,12 @@ def test_a_frame_waits_at_most_hold_s(pair: tuple[socket.socket, socket.socket])
     box = Outbox(hold_s=0.005)
     box.add(tx, rx.getsockname(), b"a", now=10.0)
     box.add(tx, rx.getsockname(), b"b", now=10.003)
-    assert box.next_due() == pytest.approx(10.005)
+    assert box.next_due() == box.due == pytest.approx(10.005)
     box.flush_due(10.004)  # not yet
     assert box.datagrams == 0
     box.flush_due(10.005)
     assert _received(rx) == [b"ab"]
-    assert box.next_due() == math.inf
+    assert box.next_due() == box.due == math.inf
 
 
 def test_flush_keeps_the_order_per_address(pair: tuple[socket.socket, socket.socket]) -> None:

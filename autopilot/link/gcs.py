@@ -100,6 +100,7 @@ from autopilot.link.truth import GroundTruth
 from autopilot.parameters import ParameterStore
 from autopilot.supervisor import Event, Law
 from mavcontract import __version__
+from mavcontract.frames import Encoder
 from mavcontract.geodesy import ned_to_geodetic
 from mavcontract.hil import BatteryReading
 from mavcontract.modes import decode_custom_mode, encode_custom_mode
@@ -114,7 +115,9 @@ M = mavlink
 GCS = "gcs"
 #: what a step of the protocol returns: (destination, message) pairs, in sending order
 Out = list[tuple[Any, Any]]
-_ENC = M.MAVLink(None)  # builds messages (packing is the runner's, per link)
+# builds messages (packing is the runner's, per link); the streams sent many times a
+# second as mavcontract.frames' one-struct-call layouts
+_ENC = Encoder()
 HEARTBEAT_S = 1.0  # wall seconds between HEARTBEATs
 PARAM_BURST = 10  # PARAM_VALUE per burst, over all peers asking for the list
 PARAM_BURST_S = 0.02  # wall seconds between bursts: at most 500 PARAM_VALUE/s

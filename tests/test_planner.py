@@ -247,3 +247,29 @@ def test_a_slow_leg_beside_a_fast_one_plans(
     _check_speed(plan, pts, speeds)
     # flown through its corners, not the stop-at-every-point plan
     assert max(np.linalg.norm(plan.at(float(t)).x_dot) for t in plan.times[1:-1]) > 0.1
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    p0=st.lists(st.floats(-100, 100), min_size=3, max_size=3),
+    p1=st.lists(st.floats(-100, 100), min_size=3, max_size=3),
+    speed=st.floats(0.0, 20.0),
+    t=st.floats(-5.0, 200.0),
+)
+def test_point_to_point_is_its_three_blends_to_the_bit(
+    p0: list[float], p1: list[float], speed: float, t: float
+) -> None:
+    # a landing's reference, evaluated at every step: one smooth step for the three axes
+    # must give exactly what each axis's Blend of one step gives
+    from autopilot.flight.planner import PointToPoint
+    from mavcontract.trajectory.profiles import Blend, Step
+
+    ptp = PointToPoint(np.array(p0), np.array(p1), speed)
+    ref = ptp.at(t)
+    tt = np.array([min(max(t, 0.0), ptp.duration_s + 1.0)])
+    parts = [
+        Blend(a, (Step(0.0, ptp.duration_s, b - a),)).eval(tt) for a, b in zip(p0, p1, strict=True)
+    ]
+    for got, i in ((ref.x, 0), (ref.x_dot, 1), (ref.x_ddot, 2), (ref.x_dddot, 3)):
+        want = np.array([p[i][0] for p in parts])
+        assert np.asarray(got).tobytes() == want.tobytes(), i

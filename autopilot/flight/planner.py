@@ -54,7 +54,7 @@ import numpy as np
 from scipy.interpolate import make_interp_spline
 
 from autopilot.control.types import Reference
-from mavcontract.trajectory.profiles import Blend, Step
+from mavcontract.trajectory.profiles import smoothstep
 
 __all__ = [
     "BOX_TOL_M",
@@ -104,14 +104,18 @@ class PointToPoint:
         self.p0, self.p1 = np.asarray(p0, float), np.asarray(p1, float)
         distance = float(np.linalg.norm(self.p1 - self.p0))
         self.duration_s = max(min_s, _RAMP * distance / max(speed_m_s, 0.1))
-        self._axes = [Blend(float(a), (Step(0.0, self.duration_s, float(b - a)),))
-                      for a, b in zip(self.p0, self.p1, strict=True)]  # fmt: skip
+        self._delta = self.p1 - self.p0
 
     def at(self, t: float) -> Reference:
-        tt = np.array([min(max(t, 0.0), self.duration_s + 1.0)])
-        parts = [ax.eval(tt) for ax in self._axes]
-        x, v, a, j = (np.array([p[i][0] for p in parts]) for i in range(4))
-        return Reference.of(x, v, a, j)
+        """Each axis is a :class:`~mavcontract.trajectory.profiles.Blend` of one step
+        over the same time, so one smooth step serves all three (the same operations,
+        so the same bits, as evaluating the three Blends; a landing's every step)."""
+        tau = self.duration_s
+        tt = np.array([min(max(t, 0.0), tau + 1.0)])
+        s, s1, s2, s3 = (float(k[0]) for k in smoothstep(tt / tau))
+        d = self._delta
+        return Reference.of(self.p0 + d * s, 0.0 + d * s1 / tau, 0.0 + d * s2 / tau**2,
+                            0.0 + d * s3 / tau**3)  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -11,12 +11,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Blend", "Integral", "Step"]
+__all__ = ["Blend", "Integral", "Step", "smoothstep"]
 
 Derivs = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
-def _smoothstep(u: np.ndarray) -> Derivs:
+def smoothstep(u: np.ndarray) -> Derivs:
     """S(u) = 10u^3 - 15u^4 + 6u^5 on [0, 1] (0 before, 1 after) and d/du, d2, d3."""
     inside = (u > 0.0) & (u < 1.0)
     uc = np.clip(u, 0.0, 1.0)
@@ -56,7 +56,7 @@ class Blend:
         d2 = np.zeros_like(v)
         d3 = np.zeros_like(v)
         for st in self.steps:
-            s, s1, s2, s3 = _smoothstep((t - st.start_s) / st.duration_s)
+            s, s1, s2, s3 = smoothstep((t - st.start_s) / st.duration_s)
             tau = st.duration_s
             v = v + st.delta * s
             d1 = d1 + st.delta * s1 / tau

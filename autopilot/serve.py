@@ -46,6 +46,7 @@ class Ports:
         self.gcs = [Endpoint(u, system_id, COMPONENT_ID) for u in gcs_urls]
         self._links = ([(-1, self.sim)] if self.sim else []) + list(enumerate(self.gcs))
         self._fds = [ep.fd for _, ep in self._links]
+        self._with_wake: dict[tuple[Any, ...], list[int]] = {(): self._fds}
         self.outbox = Outbox()
 
     def send(self, out: Out, requester: tuple[int, Any] | None = None,
@@ -89,8 +90,9 @@ class Ports:
     ) -> Iterator[tuple[int, Any, list[Any]]]:
         """After one select (that ``wake``'s descriptors also end): (link, sender,
         messages) per datagram; link -1 is the vehicle."""
-        fds = self._fds if not wake else [*self._fds, *(w.fileno() for w in wake)]
-        ready = select.select(fds, [], [], timeout_s)[0]  # descriptors: no fileno() calls
+        if wake not in self._with_wake:  # descriptors, found once: select then calls no
+            self._with_wake[wake] = [*self._fds, *(w.fileno() for w in wake)]  # fileno()
+        ready = select.select(self._with_wake[wake], [], [], timeout_s)[0]
         if not ready:
             return
         for i, ep in self._links:

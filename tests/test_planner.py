@@ -273,3 +273,21 @@ def test_point_to_point_is_its_three_blends_to_the_bit(
     for got, i in ((ref.x, 0), (ref.x_dot, 1), (ref.x_ddot, 2), (ref.x_dddot, 3)):
         want = np.array([p[i][0] for p in parts])
         assert np.asarray(got).tobytes() == want.tobytes(), i
+
+
+_BIT_PLAN = plan_mission(
+    [np.array(p, float) for p in ((0, 0, -5), (20, 0, -5), (20, 15, -8), (0, 15, -5))],
+    [4.0, 3.0, 5.0], 3.0, holds_s=[0.0, 2.0, 0.0, 0.0],
+)  # fmt: skip
+
+
+@settings(max_examples=300, deadline=None)
+@given(t=st.one_of(st.floats(-10.0, 120.0), st.sampled_from([0.0, -0.0, math.nan, math.inf])))
+def test_mission_plan_at_is_its_segment_search_to_the_bit(t: float) -> None:
+    # at() (every step) finds the segment in plain floats; sample() and _segment use numpy:
+    # both must give the same segment and the same bits
+    ref = _BIT_PLAN.at(t)
+    k, tt = _BIT_PLAN._segment(np.array([t]))
+    c, p = _BIT_PLAN.coeffs[k[0]], float(tt[0]) ** np.arange(6)
+    assert np.asarray(ref.x).tobytes() == (p @ c).tobytes()
+    assert np.asarray(ref.x_dot).tobytes() == ((np.arange(1.0, 6.0) * p[:5]) @ c[1:]).tobytes()

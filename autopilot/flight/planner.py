@@ -47,6 +47,7 @@ the planner never returns a reference it cannot keep.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -179,6 +180,9 @@ class MissionPlan:
     asked_m_s2: np.ndarray  # (m - 1,) peak acceleration each leg asked, unslowed
     asked_m_s3: np.ndarray  # (m - 1,) and peak jerk
 
+    def __post_init__(self) -> None:
+        self._knot_list = [float(k) for k in self.knots]  # for at(): bisect, no numpy
+
     @property
     def slowed_by(self) -> float:
         """The largest stretch of any leg (1.0: flown as asked)."""
@@ -208,8 +212,11 @@ class MissionPlan:
         return k, np.clip(t - self.knots[k], 0.0, self.knots[k + 1] - self.knots[k])
 
     def at(self, t: float) -> Reference:
-        k, tt = self._segment(np.array([t]))
-        c, p = self.coeffs[k[0]], float(tt[0]) ** np.arange(6)
+        # the segment of one time as _segment finds it, in plain floats (every step)
+        knots = self._knot_list
+        k = min(max(bisect.bisect_right(knots, t) - 1, 0), len(self.coeffs) - 1)
+        tt = min(max(t - knots[k], 0.0), knots[k + 1] - knots[k])
+        c, p = self.coeffs[k], tt ** np.arange(6)
         return Reference.of(p @ c, (_D1 * p[:5]) @ c[1:], (_D2 * p[:4]) @ c[2:],
                             (_D3 * p[:3]) @ c[3:])  # fmt: skip
 

@@ -19,6 +19,8 @@ from typing import Any
 
 from pymavlink import mavutil
 
+from mavcontract.presets import Home
+
 M = mavutil.mavlink
 STALLED_WALL_S = 60.0  # wall seconds with no new sim time: the SITL is gone
 CLOCKED = ("ATTITUDE", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "NAMED_VALUE_FLOAT")
@@ -164,3 +166,53 @@ class Ground:
         """Height above home [m] of the last ground-truth sample (NaN: none yet)."""
         with self.lock:
             return self.truth[-1][1].alt * 1e-3 - home_alt_m if self.truth else math.nan
+
+
+# -- what the failure-injection tests share (test_px4_sitl, test_stuck_sitl) -----------
+HOME = Home()  # the SITL's default home
+INJECT = M.MAV_CMD_INJECT_FAILURE
+GPS_U, BARO, MAG, MOTOR = (M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_UNIT_SENSOR_BARO,
+                           M.FAILURE_UNIT_SENSOR_MAG, M.FAILURE_UNIT_SYSTEM_MOTOR)  # fmt: skip
+CLIMB_MARGIN_M = 0.5  # how far over its height at injection the vehicle may rise (noise, lag)
+
+
+def health(g: Ground, bit: int) -> bool:
+    """The SYS_STATUS health bit ``bit`` is set in the last SYS_STATUS."""
+    s = g.last.get("SYS_STATUS")
+    return s is not None and bool(s.onboard_control_sensors_health & bit)
+
+
+def armable(g: Ground) -> bool:
+    return health(g, M.MAV_SYS_STATUS_PREARM_CHECK)
+
+
+def arm(g: Ground, within_s: float) -> None:
+    """ARM as a ground station does: again while a passing pre-arm failure refuses it
+    (the estimator's test ratio settling after a restored sensor), in autopilot time."""
+    cmd = M.MAV_CMD_COMPONENT_ARM_DISARM
+    g.wait(lambda: armable(g) and g.command(cmd, 1) == M.MAV_RESULT_ACCEPTED, within_s, "armed")
+
+
+def offset(north_m: float, east_m: float = 0.0) -> tuple[float, float]:
+    """Latitude, longitude [deg] ``north_m``, ``east_m`` from HOME."""
+    lat = HOME.lat_deg + north_m / 111_120.0
+    return lat, HOME.lon_deg + east_m / (111_120.0 * math.cos(math.radians(HOME.lat_deg)))
+
+
+def gps_fails_on_a_mission(g: Ground, kind: int, within_s: float) -> tuple[float, float, int]:
+    """Take off to 5 m on a 40 m mission north and inject GPS failure ``kind`` 5 m into
+    the leg: (autopilot time [s], true height [m], ground-truth samples so far) then."""
+    far = offset(40.0)
+    g.upload([(M.MAV_CMD_NAV_TAKEOFF, 0.0, HOME.lat_deg, HOME.lon_deg, 5.0),
+              (M.MAV_CMD_NAV_WAYPOINT, 0.0, *far, 5.0),
+              (M.MAV_CMD_NAV_LAND, 0.0, *far, 0.0)])  # fmt: skip
+    g.reached.clear()
+    arm(g, within_s)
+    assert g.command(M.MAV_CMD_MISSION_START, 0, 0) == M.MAV_RESULT_ACCEPTED
+    g.wait(lambda: 0 in g.reached, 20.0, "the takeoff item reached")
+    g.wait(lambda: g.last["LOCAL_POSITION_NED"].x > 5.0, 10.0, "5 m flown north")
+    t0, h0 = g.t_s, g.truth_alt_m(HOME.alt_m)
+    assert h0 > 4.0, h0
+    assert g.command(INJECT, GPS_U, kind, 0) == M.MAV_RESULT_ACCEPTED
+    with g.lock:
+        return t0, h0, len(g.truth)

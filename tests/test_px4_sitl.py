@@ -31,22 +31,30 @@ from dataclasses import dataclass
 from typing import Any
 
 import pytest
-from sim_ground import Ground, M
+from sim_ground import (
+    BARO,
+    CLIMB_MARGIN_M,
+    GPS_U,
+    HOME,
+    INJECT,
+    MAG,
+    MOTOR,
+    Ground,
+    M,
+    arm,
+    armable,
+    gps_fails_on_a_mission,
+    health,
+)
 
 from gcs.sitl import Sitl, SitlConfig
-from mavcontract.presets import NOISE_PRESETS, Home, get_preset
+from mavcontract.presets import NOISE_PRESETS, get_preset
 
 mavsdk = pytest.importorskip("mavsdk")
 from mavsdk.plugins.action import Action, ActionError  # noqa: E402
 from mavsdk.plugins.telemetry import FlightMode, Telemetry  # noqa: E402
 
-GPS_U, BARO, MAG, MOTOR = (M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_UNIT_SENSOR_BARO,
-                           M.FAILURE_UNIT_SENSOR_MAG, M.FAILURE_UNIT_SYSTEM_MOTOR)  # fmt: skip
 OK, OFF = M.FAILURE_TYPE_OK, M.FAILURE_TYPE_OFF
-INJECT = M.MAV_CMD_INJECT_FAILURE
-CLIMB_MARGIN_M = 0.5  # how far over its height at injection the vehicle may rise (noise, lag)
-
-HOME = Home()
 GPS = NOISE_PRESETS["mems"]  # the SITL's default --noise
 TAKEOFF_ALT = get_preset("paper").mission.takeoff_alt_m
 WAIT_PRFLT = get_preset("paper").safety.disarm_preflight_s  # COM_DISARM_PRFLT
@@ -166,37 +174,16 @@ def _failures(rig: Rig) -> Ground:
     return g
 
 
-def _health(g: Ground, bit: int) -> bool:
-    s = g.last.get("SYS_STATUS")
-    return s is not None and bool(s.onboard_control_sensors_health & bit)
-
-
-def _armable(g: Ground) -> bool:
-    return _health(g, M.MAV_SYS_STATUS_PREARM_CHECK)
-
-
-def _arm(g: Ground, within_s: float) -> None:
-    """ARM as a ground station does: again while a passing pre-arm failure refuses it
-    (the estimator's test ratio settling after a restored sensor), in autopilot time."""
-    arm = M.MAV_CMD_COMPONENT_ARM_DISARM
-    g.wait(lambda: _armable(g) and g.command(arm, 1) == M.MAV_RESULT_ACCEPTED, within_s, "armed")
-
-
-def _offset(north_m: float, east_m: float) -> tuple[float, float]:
-    lat = HOME.lat_deg + north_m / 111_120.0
-    return lat, HOME.lon_deg + east_m / (111_120.0 * math.cos(math.radians(HOME.lat_deg)))
-
-
 def test_refused_while_sys_failure_en_is_0(rig: Rig) -> None:
     g = _failures(rig)
-    g.wait(lambda: _armable(g), 30.0, "pre-arm checks passing")
+    g.wait(lambda: armable(g), 30.0, "pre-arm checks passing")
     t0 = g.t_s
     assert g.command(INJECT, GPS_U, OFF, 0) == M.MAV_RESULT_DENIED  # PX4's default: disabled
     g.wait(lambda: g.said("Failure injection disabled", t0), 1.0, "the reason")
     # nothing failed: fixes keep coming and nothing is said lost
     g.wait(lambda: g.t_s > t0 + 2.0, 3.0, "2 s of sim time")
     assert not g.said("data stopped", t0)
-    assert g.last["GPS_RAW_INT"].fix_type == 3 and _health(g, M.MAV_SYS_STATUS_SENSOR_GPS)
+    assert g.last["GPS_RAW_INT"].fix_type == 3 and health(g, M.MAV_SYS_STATUS_SENSOR_GPS)
 
 
 def test_what_the_vehicle_does_not_simulate_is_unsupported(rig: Rig) -> None:
@@ -217,11 +204,11 @@ def test_a_sensor_off_on_the_ground_is_reported_and_blocks_arming(
 ) -> None:
     g = _failures(rig)
     g.set_param("SYS_FAILURE_EN", 1, integer=True)
-    g.wait(lambda: _armable(g) and _health(g, bit), 10.0, "healthy sensors")
+    g.wait(lambda: armable(g) and health(g, bit), 10.0, "healthy sensors")
     t0 = g.t_s
     assert g.command(INJECT, unit, OFF, 0) == M.MAV_RESULT_ACCEPTED
     g.wait(lambda: g.said(f"{name} data stopped", t0), 3.0, f"{name} said stopped")
-    g.wait(lambda: not _health(g, bit) and not _armable(g), 3.0, f"{name} health bit clear")
+    g.wait(lambda: not health(g, bit) and not armable(g), 3.0, f"{name} health bit clear")
     t1 = g.t_s
     assert g.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_DENIED
     g.wait(lambda: g.said(f"Preflight Fail: no {name} data", t1), 1.0, "the pre-arm reason")
@@ -229,33 +216,20 @@ def test_a_sensor_off_on_the_ground_is_reported_and_blocks_arming(
     t2 = g.t_s
     assert g.command(INJECT, unit, OK, 0) == M.MAV_RESULT_ACCEPTED
     g.wait(lambda: g.said(f"{name} data resumed", t2), 3.0, f"{name} resumed")
-    g.wait(lambda: _health(g, bit), 3.0, f"{name} healthy again")
+    g.wait(lambda: health(g, bit), 3.0, f"{name} healthy again")
 
 
 def test_gps_off_during_a_mission_lands_without_climbing(rig: Rig) -> None:
     g = _failures(rig)
     g.set_param("SYS_FAILURE_EN", 1, integer=True)
-    g.wait(lambda: _armable(g), 10.0, "pre-arm checks passing")
-    far = _offset(40.0, 0.0)
-    g.upload([(M.MAV_CMD_NAV_TAKEOFF, 0.0, HOME.lat_deg, HOME.lon_deg, 5.0),
-              (M.MAV_CMD_NAV_WAYPOINT, 0.0, *far, 5.0),
-              (M.MAV_CMD_NAV_LAND, 0.0, *far, 0.0)])  # fmt: skip
-    g.reached.clear()
-    _arm(g, 10.0)
-    assert g.command(M.MAV_CMD_MISSION_START, 0, 0) == M.MAV_RESULT_ACCEPTED
+    g.wait(lambda: armable(g), 10.0, "pre-arm checks passing")
     # on the way to the waypoint, at the mission's height: the GPS fails
-    g.wait(lambda: 0 in g.reached, 20.0, "the takeoff item reached")
-    g.wait(lambda: g.last["LOCAL_POSITION_NED"].x > 5.0, 10.0, "5 m flown north")
-    t0, h0 = g.t_s, g.truth_alt_m(HOME.alt_m)
-    assert h0 > 4.0, h0
-    assert g.command(INJECT, GPS_U, OFF, 0) == M.MAV_RESULT_ACCEPTED
-    with g.lock:
-        n0 = len(g.truth)
+    t0, h0, n0 = gps_fails_on_a_mission(g, OFF, 10.0)
     # the autopilot says why, and lands
     g.wait(lambda: g.said("GPS data stopped", t0), 3.0, "GPS data stopped")
     g.wait(lambda: g.said("Failsafe: GPS lost", t0), 3.0, "the GPS failsafe")
     g.wait(lambda: g.said("mode land", t0), 3.0, "LAND mode")
-    g.wait(lambda: not _health(g, M.MAV_SYS_STATUS_SENSOR_GPS)
+    g.wait(lambda: not health(g, M.MAV_SYS_STATUS_SENSOR_GPS)
            and g.last["GPS_RAW_INT"].fix_type == M.GPS_FIX_TYPE_NO_GPS
            and not g.last["ESTIMATOR_STATUS"].flags & M.ESTIMATOR_POS_HORIZ_ABS, 3.0,
            "SYS_STATUS, GPS_RAW_INT and ESTIMATOR_STATUS telling the GPS is gone")  # fmt: skip
@@ -278,7 +252,7 @@ def test_gps_off_during_a_mission_lands_without_climbing(rig: Rig) -> None:
     # the GPS is back: so is the fix
     assert g.command(INJECT, GPS_U, OK, 0) == M.MAV_RESULT_ACCEPTED
     g.wait(lambda: g.said("GPS data resumed", t1), 3.0, "GPS resumed")
-    g.wait(lambda: _health(g, M.MAV_SYS_STATUS_SENSOR_GPS)
+    g.wait(lambda: health(g, M.MAV_SYS_STATUS_SENSOR_GPS)
            and g.last["GPS_RAW_INT"].fix_type == 3, 3.0, "a 3D fix again")  # fmt: skip
 
 
@@ -286,7 +260,7 @@ def test_a_motor_off_brings_the_vehicle_down(rig: Rig) -> None:
     g = _failures(rig)
     g.set_param("SYS_FAILURE_EN", 1, integer=True)
     t_arm = g.t_s
-    _arm(g, 15.0)
+    arm(g, 15.0)
     assert g.command(M.MAV_CMD_NAV_TAKEOFF) == M.MAV_RESULT_ACCEPTED
     g.wait(lambda: g.truth_alt_m(HOME.alt_m) > 2.0, 10.0, "the takeoff")
     g.wait(lambda: g.said("mode hold", t_arm), 10.0, "hold after the takeoff")

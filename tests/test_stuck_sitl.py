@@ -24,18 +24,24 @@ import math
 from collections.abc import Iterator
 
 import pytest
-from sim_ground import Ground, M
+from sim_ground import (
+    BARO,
+    CLIMB_MARGIN_M,
+    GPS_U,
+    HOME,
+    INJECT,
+    MAG,
+    Ground,
+    M,
+    arm,
+    gps_fails_on_a_mission,
+    health,
+)
 
 from gcs.sitl import Sitl, SitlConfig
-from mavcontract.presets import Home
 
-GPS_U, BARO, MAG = (M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_UNIT_SENSOR_BARO,
-                    M.FAILURE_UNIT_SENSOR_MAG)  # fmt: skip
 OK, STUCK = M.FAILURE_TYPE_OK, M.FAILURE_TYPE_STUCK
-INJECT = M.MAV_CMD_INJECT_FAILURE
 ARM = M.MAV_CMD_COMPONENT_ARM_DISARM
-CLIMB_MARGIN_M = 0.5  # how far over its height at injection the vehicle may rise (noise, lag)
-HOME = Home()
 
 
 @pytest.fixture(scope="module")
@@ -50,17 +56,6 @@ def g(free_udp_port) -> Iterator[Ground]:  # type: ignore[no-untyped-def]
             yield ground
         finally:
             ground.close()
-
-
-def _health(g: Ground, bit: int) -> bool:
-    s = g.last.get("SYS_STATUS")
-    return s is not None and bool(s.onboard_control_sensors_health & bit)
-
-
-def _arm(g: Ground, within_s: float) -> None:
-    """ARM again while a passing pre-arm failure refuses it, in autopilot time."""
-    g.wait(lambda: _health(g, M.MAV_SYS_STATUS_PREARM_CHECK)
-           and g.command(ARM, 1) == M.MAV_RESULT_ACCEPTED, within_s, "armed")  # fmt: skip
 
 
 def _heights(g: Ground, since: int) -> list[float]:
@@ -82,33 +77,16 @@ def _after_landing(g: Ground, unit: int, name: str, bit: int) -> None:
     g.wait(lambda: g.said(f"Preflight Fail: {name} stuck", t1), 1.0, "the pre-arm reason")
     assert g.command(INJECT, unit, OK, 0) == M.MAV_RESULT_ACCEPTED
     g.wait(lambda: g.said(f"{name} data resumed", t1), 3.0, f"{name} resumed")
-    g.wait(lambda: _health(g, bit), 3.0, f"{name} healthy again")
-
-
-def _offset(north_m: float) -> tuple[float, float]:
-    return HOME.lat_deg + north_m / 111_120.0, HOME.lon_deg
+    g.wait(lambda: health(g, bit), 3.0, f"{name} healthy again")
 
 
 def test_gps_stuck_during_a_mission_lands_and_disarms(g: Ground) -> None:
-    far = _offset(40.0)
-    g.upload([(M.MAV_CMD_NAV_TAKEOFF, 0.0, HOME.lat_deg, HOME.lon_deg, 5.0),
-              (M.MAV_CMD_NAV_WAYPOINT, 0.0, *far, 5.0),
-              (M.MAV_CMD_NAV_LAND, 0.0, *far, 0.0)])  # fmt: skip
-    g.reached.clear()
-    _arm(g, 30.0)
-    assert g.command(M.MAV_CMD_MISSION_START, 0, 0) == M.MAV_RESULT_ACCEPTED
-    g.wait(lambda: 0 in g.reached, 20.0, "the takeoff item reached")
-    g.wait(lambda: g.last["LOCAL_POSITION_NED"].x > 5.0, 10.0, "5 m flown north")
-    t0, h0 = g.t_s, g.truth_alt_m(HOME.alt_m)
-    assert h0 > 4.0, h0
-    assert g.command(INJECT, GPS_U, STUCK, 0) == M.MAV_RESULT_ACCEPTED
-    with g.lock:
-        n0 = len(g.truth)
+    t0, h0, n0 = gps_fails_on_a_mission(g, STUCK, 30.0)
     # the fixes keep coming, frozen: the autopilot finds it, says why and lands
     g.wait(lambda: g.said("GPS stuck", t0), 5.0, "GPS stuck")
     g.wait(lambda: g.said("Failsafe: GPS lost", t0), 3.0, "the GPS failsafe")
     g.wait(lambda: g.said("mode land", t0), 3.0, "LAND mode")
-    g.wait(lambda: not _health(g, M.MAV_SYS_STATUS_SENSOR_GPS)
+    g.wait(lambda: not health(g, M.MAV_SYS_STATUS_SENSOR_GPS)
            and not g.last["ESTIMATOR_STATUS"].flags & M.ESTIMATOR_POS_HORIZ_ABS, 3.0,
            "SYS_STATUS and ESTIMATOR_STATUS telling the GPS is not used")  # fmt: skip
     g.wait(lambda: not g.armed(), 40.0, "landed and disarmed")
@@ -129,7 +107,7 @@ def test_gps_stuck_during_a_mission_lands_and_disarms(g: Ground) -> None:
 def _take_off_and_hold(g: Ground) -> float:
     """Armed, taken off and holding: the sim time [s] the hold began."""
     t_arm = g.t_s
-    _arm(g, 30.0)
+    arm(g, 30.0)
     assert g.command(M.MAV_CMD_NAV_TAKEOFF) == M.MAV_RESULT_ACCEPTED
     g.wait(lambda: g.said("mode hold", t_arm), 20.0, "hold after the takeoff")
     return g.t_s
@@ -161,7 +139,7 @@ def test_baro_stuck_in_a_climb_flies_on_gps_height(g: Ground) -> None:
                      HOME.alt_m + target) == M.MAV_RESULT_ACCEPTED  # fmt: skip
     g.wait(lambda: g.said("baro stuck", t0), 5.0, "baro stuck")
     g.wait(lambda: g.said("baro data stopped", t0), 2.0, "baro data stopped")
-    g.wait(lambda: not _health(g, M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE), 2.0,
+    g.wait(lambda: not health(g, M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE), 2.0,
            "the baro health bit clear")  # fmt: skip
     # no failsafe: the height comes from GPS (PX4's height fallback) and the climb goes on
     t1 = g.t_s
@@ -190,7 +168,7 @@ def test_mag_stuck_in_a_turn_flies_on_the_gyros(g: Ground) -> None:
                      math.nan) == M.MAV_RESULT_ACCEPTED  # fmt: skip
     g.wait(lambda: g.said("mag stuck", t0), 5.0, "mag stuck")
     g.wait(lambda: g.said("mag data stopped", t0), 2.0, "mag data stopped")
-    g.wait(lambda: not _health(g, M.MAV_SYS_STATUS_SENSOR_3D_MAG), 2.0, "the mag health bit")
+    g.wait(lambda: not health(g, M.MAV_SYS_STATUS_SENSOR_3D_MAG), 2.0, "the mag health bit")
     t1 = g.t_s
     g.wait(lambda: g.t_s > t1 + 4.0, 6.0, "4 s more")
     assert not g.said("Failsafe", t0) and g.armed()

@@ -20,12 +20,12 @@ from typing import Any
 
 import click
 
-from gcs.cpus import keep_off
+from gcs.cpus import keep_off, sample_now
 from gcs.signing import SIGNING_KEY, signing_key, signing_key_file
 from gcs.sitlopts import SitlOptions, refuse_with, sitl_options
 from gcs.web import web_options
 from mavcontract.modes import MODES as PX4_MODES
-from mavcontract.process import LazyChoice, lazy, run_cli
+from mavcontract.process import LazyChoice, exit_now, lazy, run_cli
 
 # What a command needs is imported when it runs: `gcs --help` loads neither
 # pymavlink nor numpy (a start-up of about 0.1 s instead of 1.5 s).
@@ -267,6 +267,7 @@ def fly(
       gcs fly T1 --instance 1          # beside another SITL (instance 0)
       gcs fly T3 --web                 # and watch it in the browser
     """
+    sample_now()  # the CPU choice measures over this command's own start-up
     import datetime
     import json
 
@@ -330,7 +331,9 @@ def fly(
                    f"tlog {summary.tlog}")  # fmt: skip
     if view is not None:
         hold(view, say)
-    raise SystemExit(0 if summary.completed else 1)
+    # the tlog is closed and the SITL stopped: the interpreter's teardown (numpy,
+    # pymavlink; about 0.1 s) would save nothing more
+    exit_now(0 if summary.completed else 1)
 
 
 @cli.command()

@@ -24,7 +24,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["SAMPLE_S", "allowed_cpus", "choose_cpu", "idle_ticks", "keep_off"]
+__all__ = ["SAMPLE_S", "allowed_cpus", "choose_cpu", "idle_ticks", "keep_off", "sample_now"]
 
 SAMPLE_S = 0.05
 STAT = Path("/proc/stat")
@@ -52,10 +52,23 @@ def _read_stat() -> str:
     return STAT.read_text()
 
 
-def choose_cpu(choice: str, read_stat: Callable[[], str] = _read_stat) -> int | None:
+_early: tuple[float, str] | None = None  # (monotonic time, /proc/stat) from sample_now
+
+
+def sample_now() -> None:
+    """Read ``/proc/stat`` now, for the next ``choose_cpu("auto")`` to measure from: a
+    command that has other start-up work before it starts its SITL then does not
+    wait ``SAMPLE_S`` for the second read."""
+    global _early
+    with contextlib.suppress(OSError):
+        _early = (time.monotonic(), _read_stat())
+
+
+def choose_cpu(choice: str, read_stat: Callable[[], str] | None = None) -> int | None:
     """The CPU for both SITL processes, or None (the OS places them). ``choice``:
     ``auto``, ``any`` or a CPU number; ValueError if it names a CPU not allowed.
-    ``read_stat``: the text of ``/proc/stat`` now (tests give their own)."""
+    ``read_stat``: the text of ``/proc/stat`` now (tests give their own); by default
+    the file, measured from :func:`sample_now`'s read if one was taken."""
     cpus = allowed_cpus()
     if choice == "any" or not cpus:
         return None
@@ -67,9 +80,14 @@ def choose_cpu(choice: str, read_stat: Callable[[], str] = _read_stat) -> int | 
     if len(cpus) == 1:
         return cpus[0]
     try:
-        before = idle_ticks(read_stat())
-        time.sleep(SAMPLE_S)
-        after = idle_ticks(read_stat())
+        if read_stat is None and _early is not None:
+            since, text = _early
+            before, wait = idle_ticks(text), SAMPLE_S - (time.monotonic() - since)
+        else:
+            read_stat = read_stat or _read_stat
+            before, wait = idle_ticks(read_stat()), SAMPLE_S
+        time.sleep(max(0.0, wait))
+        after = idle_ticks((read_stat or _read_stat)())
     except OSError:
         return None
     idle = {c: after.get(c, 0) - before.get(c, 0) for c in cpus}

@@ -111,3 +111,25 @@ def test_keep_off_moves_every_thread_off_the_pairs_cpu() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.stdout.strip() == "ok", out.stderr
+
+
+def test_auto_measures_from_an_early_sample(monkeypatch: pytest.MonkeyPatch) -> None:
+    # gcs fly reads /proc/stat as it starts; the choice then reads it once more, waiting
+    # only what is left of SAMPLE_S: two reads in all, the early one first
+    from gcs import cpus
+
+    monkeypatch.setattr("gcs.cpus.allowed_cpus", lambda: [0, 1])
+    monkeypatch.setattr("gcs.cpus._early", None)
+    texts = iter(
+        [
+            "cpu0 0 0 0 100 0\ncpu1 0 0 0 100 0\n",  # at the command's start
+            "cpu0 9 0 0 100 0\ncpu1 0 0 0 109 0\n",
+        ]
+    )  # at the choice: cpu0 was busy
+    monkeypatch.setattr("gcs.cpus._read_stat", lambda: next(texts))
+    waits: list[float] = []
+    monkeypatch.setattr("gcs.cpus.time.sleep", waits.append)
+    cpus.sample_now()
+    assert cpus.choose_cpu("auto") == 1
+    assert len(waits) == 1 and 0.0 <= waits[0] <= cpus.SAMPLE_S
+    assert next(texts, None) is None  # both reads used, no third

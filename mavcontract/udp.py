@@ -195,8 +195,8 @@ class Endpoint:
         return self.parse(data)
 
     def fileno(self) -> int:
-        """The socket's descriptor, for ``select``."""
-        return self.sock.fileno()
+        """The socket's descriptor, for ``select`` (also kept as :attr:`fd`)."""
+        return self.fd
 
     def drain(self) -> list[Any]:
         """Messages of every datagram waiting now, without waiting for more."""

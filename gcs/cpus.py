@@ -79,15 +79,15 @@ def choose_cpu(choice: str, read_stat: Callable[[], str] | None = None) -> int |
         return cpu
     if len(cpus) == 1:
         return cpus[0]
+    read = read_stat or _read_stat
     try:
         if read_stat is None and _early is not None:
             since, text = _early
             before, wait = idle_ticks(text), SAMPLE_S - (time.monotonic() - since)
         else:
-            read_stat = read_stat or _read_stat
-            before, wait = idle_ticks(read_stat()), SAMPLE_S
+            before, wait = idle_ticks(read()), SAMPLE_S
         time.sleep(max(0.0, wait))
-        after = idle_ticks((read_stat or _read_stat)())
+        after = idle_ticks(read())
     except OSError:
         return None
     idle = {c: after.get(c, 0) - before.get(c, 0) for c in cpus}

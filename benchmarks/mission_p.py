@@ -6,22 +6,27 @@ vehicle's acceleration and jerk limits) plans it from the ground at home; P
 is then computed from that reference alone, sampled at the control period, as
 the supervisor computes it. Printed per mission: the plan's duration, the
 largest P and when, how long P stays above P_th, the largest acceleration and
-jerk of the reference, and what the planner said it slowed. No vehicle, no
-estimator: this is the reference, not a flight.
+jerk of the reference, the fastest any leg is flown against its set speed (the
+DO_CHANGE_SPEED speed in force for it: ``v/set``, the worst leg, 0-based among the
+legs the manager planned, the climb from the ground first), and what the planner
+said it slowed. No vehicle, no estimator: this is the reference, not a flight.
 
-    python benchmarks/mission_p.py [T2 T4 T3 BRAKE]
+    python benchmarks/mission_p.py [T1 T2 T4 T3 BRAKE]
 """
 
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 import numpy as np
 
+import autopilot.flight.manager as manager_module
 from autopilot.control.types import State
 from autopilot.core import Autopilot
 from autopilot.flight.manager import MissionStep
 from autopilot.flight.modes import Request
+from autopilot.flight.planner import MissionPlan
 from autopilot.supervisor import ProactiveIndex, Variant
 from gcs.missionfile import make_mission
 from mavcontract.geodesy import geodetic_to_ned
@@ -40,10 +45,30 @@ def steps_of(name: str, home: Home) -> list[MissionStep]:
     return out
 
 
+def fastest_over_set(plan: MissionPlan, speeds: list[float]) -> tuple[float, int]:
+    """The largest ratio of the reference's speed between given points i and i + 1
+    (sampled every 1 ms) to leg i's set speed, and that leg."""
+    ratios = []
+    for i, speed in enumerate(speeds):
+        t = np.arange(plan.times[i], plan.times[i + 1] + 1e-3, 1e-3)
+        ratios.append(np.linalg.norm(plan.sample(t, 1), axis=1).max() / speed)
+    return max(ratios), int(np.argmax(ratios))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("names", nargs="*", default=["T2", "T4", "T3", "BRAKE"])
+    ap.add_argument("names", nargs="*", default=["T1", "T2", "T4", "T3", "BRAKE"])
     args = ap.parse_args()
+    asked: list[list[float]] = []  # the leg speeds the manager plans with, as it asks
+    plan_mission = manager_module.plan_mission
+
+    def recording(
+        points: list[np.ndarray], speeds: list[float], *rest: Any, **kw: Any
+    ) -> MissionPlan:
+        asked.append(list(speeds))
+        return plan_mission(points, speeds, *rest, **kw)
+
+    manager_module.plan_mission = recording
     preset = get_preset("paper")
     home = Home()
     ts = preset.sim.ts_s
@@ -67,9 +92,11 @@ def main() -> None:
         jerk = np.linalg.norm(plan.sample(t, 3), axis=1)  # type: ignore[union-attr]
         index = ProactiveIndex(preset.supervisor, ts, preset.vehicle.gravity_m_s2)
         p = np.array([index.update(xx) for xx in x])
+        ratio, leg = fastest_over_set(plan, asked[-1])  # type: ignore[arg-type]
         print(f"{name:6s} {plan.duration_s:5.1f} s  P max {p.max():.2f} at {t[p.argmax()]:5.2f} s"  # type: ignore[union-attr]
               f"  P > P_th {np.sum(p > p_th) * ts:4.2f} s  |a| max {acc.max():4.1f} m/s^2"
-              f"  |j| max {jerk.max():5.1f} m/s^3  {'; '.join(report.notes)}")  # fmt: skip
+              f"  |j| max {jerk.max():5.1f} m/s^3  v/set {ratio:5.2f} (leg {leg})"
+              f"  {'; '.join(report.notes)}")  # fmt: skip
 
 
 if __name__ == "__main__":

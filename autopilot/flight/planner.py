@@ -59,6 +59,7 @@ from mavcontract.trajectory.profiles import smoothstep
 
 __all__ = [
     "BOX_TOL_M",
+    "ENTRY_EXCESS",
     "MAX_LEG_M",
     "Hold",
     "MissionPlan",
@@ -75,6 +76,13 @@ BOX_TOL_M = 0.25
 MAX_LEG_M = 200_000.0
 #: the slowest a leg may be flown [m/s] (below it the leg is refused: it cannot be planned)
 MIN_SPEED_M_S = 0.05
+#: how much faster [fraction] than its set speed the slower of two legs may be entered or
+#: left: a waypoint between legs of set speeds lo < hi is passed at no more than the
+#: smaller of their mean and (1 + this) x lo (see the module's *Speed changes*)
+ENTRY_EXCESS = 0.25
+#: how much faster than it may be (its set speed, or its ends' entry caps) a leg's
+#: reference may be before the planner lengthens the leg
+SPEED_TOL = 1.019
 _RAMP = 1.875  # a rest-to-rest quintic peaks at 1.875 x its mean speed
 _GRID = np.linspace(0.0, 1.0, 41)
 _ATTEMPTS = 80  # rounds of shrinking and slowing before the planner stops at every point
@@ -282,6 +290,18 @@ def _ramp_length(w0: float, w1: float, accel: float) -> float:
     return 0.75 * abs(w1 - w0) * (w0 + w1) / accel
 
 
+def _entry_caps(legs: _Legs) -> tuple[np.ndarray, np.ndarray]:
+    """The fastest [m/s] each point may be passed by the legs' set speeds (0 at a
+    stop), and the fastest each leg may be flown: its set speed, or the speed its
+    ends may be passed at if that is more (the slower leg of a speed change)."""
+    lo = np.minimum(legs.speed[:-1], legs.speed[1:])
+    hi = np.maximum(legs.speed[:-1], legs.speed[1:])
+    at_point = np.zeros(len(legs.pts))
+    at_point[1:-1] = np.minimum(hi, (1.0 + ENTRY_EXCESS) * lo)
+    at_point[legs.stop] = 0.0
+    return at_point, np.maximum.reduce([legs.speed, at_point[:-1], at_point[1:]])
+
+
 def _speed_caps(length: np.ndarray, speed: np.ndarray, accel: float) -> np.ndarray:
     """The fastest [m/s] each point may be passed, no faster than ``speed`` there, so
     that every leg can change speed within its length (forward, then backward)."""
@@ -295,14 +315,14 @@ def _speed_caps(length: np.ndarray, speed: np.ndarray, accel: float) -> np.ndarr
 
 
 def _knot_states(
-    legs: _Legs, shrink_v: np.ndarray, shrink_a: np.ndarray,
-    stretch: np.ndarray, v0: np.ndarray, a0: np.ndarray, accel: float,
+    legs: _Legs, shrink_v: np.ndarray, shrink_a: np.ndarray, stretch: np.ndarray,
+    lengthen: np.ndarray, v0: np.ndarray, a0: np.ndarray, accel: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """Velocity, acceleration (m, 3) at every point and the time (m - 1,) of every leg.
 
     ``stretch`` (per leg) slows a leg: its time, and the speed at its ends (a point
-    is passed as slowly as the slower of its legs asks); ``accel`` is what the speed
-    caps allow."""
+    is passed as slowly as the slower of its legs asks), ``lengthen`` its time only
+    (to keep it within its speed); ``accel`` is what the speed caps allow."""
     nominal = legs.length / legs.speed
     v, a = _local_derivs(legs.pts, np.concatenate([[0.0], np.cumsum(nominal)]), legs.stop)
     # an axis a leg does not move in stays still at both its ends (straight legs stay straight)
@@ -312,6 +332,12 @@ def _knot_states(
     fixed[1:] |= still
     v[fixed], a[fixed] = 0.0, 0.0
     a = _limit_accel(a, legs)
+    v[0] = v0
+    # a speed change is flown in the faster leg: a point no faster than its entry cap
+    entry = _entry_caps(legs)[0]
+    g = np.minimum(1.0, entry / np.maximum(np.linalg.norm(v, axis=1), 1e-9))
+    v *= g[:, None]
+    a *= (g**2)[:, None]
     v[0] = v0
     ends = _along(v, legs.unit)  # as estimated: the speeds the leg times are made for
     norm = np.linalg.norm(v, axis=1)
@@ -333,7 +359,7 @@ def _knot_states(
     ratio = (w[0] + w[1]) / np.maximum(ends[0] + ends[1], 1e-9)
     peak = np.minimum(legs.speed, _RAMP * np.sqrt(accel * legs.length / 5.7735)) / stretch
     mean = np.where(near, legs.speed * ratio, 0.5 * (w[0] + w[1]))
-    return v, a, legs.length / np.maximum(mean, peak / _RAMP)
+    return v, a, legs.length / np.maximum(mean, peak / _RAMP) * lengthen
 
 
 def _along(v: np.ndarray, unit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -360,32 +386,45 @@ def _peak_jerk(c: np.ndarray, T: np.ndarray) -> np.ndarray:
     return np.linalg.norm(_eval(c, _GRID[None, :] * T[:, None], 3), axis=2).max(axis=1)
 
 
+def _peak_speed(c: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """(n,) the largest speed [m/s] of each leg."""
+    return np.linalg.norm(_eval(c, _GRID[None, :] * T[:, None], 1), axis=2).max(axis=1)
+
+
 def _fit(
     legs: _Legs, max_accel: float, max_jerk: float, v0: np.ndarray, a0: np.ndarray
-) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
-    """Per-leg quintics within the box and the acceleration limit: the coefficients,
-    the leg times, and the peak acceleration and jerk each leg asked before any slowing.
-    If no such plan is found in ``_ATTEMPTS`` rounds, the vehicle stops at every point."""
+) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, np.ndarray]:
+    """Per-leg quintics within the box, the speeds and the acceleration and jerk limits:
+    the coefficients, the leg times, the peak acceleration and jerk each leg asked
+    before any slowing, and how much each leg was lengthened to keep its speed. If no
+    such plan is found in ``_ATTEMPTS`` rounds, the vehicle stops at every point."""
     m = len(legs.pts)
     shrink_v, shrink_a = np.ones((m, 3)), np.ones((m, 3))
-    stretch = np.ones(m - 1)
+    stretch, lengthen = np.ones(m - 1), np.ones(m - 1)
+    fastest = _entry_caps(legs)[1] * SPEED_TOL
     replan = bool(np.any(v0) or np.any(a0))  # the first leg starts as the vehicle flies
     p0, p1 = legs.pts[:-1], legs.pts[1:]
     plan_accel = 0.8 * max_accel  # what the speed caps plan with: a margin for the corners
-    v, a, T = _knot_states(legs, shrink_v, shrink_a, stretch, v0, a0, np.inf)
+    v, a, T = _knot_states(legs, shrink_v, shrink_a, stretch, lengthen, v0, a0, np.inf)
     c = _quintic(p0, v[:-1], a[:-1], p1, v[1:], a[1:], T)
     asked = np.stack([_peak_accel(c, T), _peak_jerk(c, T)])
     for _ in range(_ATTEMPTS):
-        v, a, T = _knot_states(legs, shrink_v, shrink_a, stretch, v0, a0, plan_accel)
+        v, a, T = _knot_states(legs, shrink_v, shrink_a, stretch, lengthen, v0, a0, plan_accel)
         c = _quintic(p0, v[:-1], a[:-1], p1, v[1:], a[1:], T)
         acc = _peak_accel(c, T)
         out = _outside_box(c, p0, p1, T)
         if replan:
             out[0] = 0.0
         jerk = _peak_jerk(c, T)
+        speed = _peak_speed(c, T)
+        if replan:
+            speed[0] = 0.0
         bad, fast, jerky = out > BOX_TOL_M, acc > max_accel, jerk > max_jerk
-        if not (bad.any() or fast.any() or jerky.any()):
-            return (c, T), asked
+        hurried = speed > fastest
+        if not (bad.any() or fast.any() or jerky.any() or hurried.any()):
+            return (c, T), asked, lengthen
+        # a leg over its speed takes longer, its ends as they are
+        lengthen[hurried] *= speed[hurried] / fastest[hurried] + 1e-3
         for k, axis in zip(*np.nonzero(bad), strict=True):
             for i in (k, k + 1):  # the ends of leg k, in that axis
                 if i == 0 and replan:
@@ -398,7 +437,7 @@ def _fit(
         # fly those legs slower: acceleration goes with 1 / time^2, jerk with 1 / time^3
         grow = np.maximum(np.sqrt(acc / max_accel), np.cbrt(jerk / max_jerk))
         stretch[fast | jerky] *= grow[fast | jerky] * 1.02
-    return _stop_at_every_point(legs, max_accel, max_jerk, v0, a0), asked
+    return _stop_at_every_point(legs, max_accel, max_jerk, v0, a0), asked, np.ones(m - 1)
 
 
 def _stop_at_every_point(
@@ -478,9 +517,9 @@ def plan_mission(
     a0 = np.zeros(3) if start_accel is None else np.asarray(start_accel, float)
     if not (np.isfinite(v0).all() and np.isfinite(a0).all()):
         raise PlanError("the start velocity or acceleration is not finite")
-    (coeffs, T), asked = _fit(legs, max_accel_m_s2, max_jerk_m_s3, v0, a0)
+    (coeffs, T), asked, lengthen = _fit(legs, max_accel_m_s2, max_jerk_m_s3, v0, a0)
     ones = np.ones((len(pts), 3))
-    _, _, T_asked = _knot_states(legs, ones, ones, np.ones(len(T)), v0, a0, np.inf)
+    _, _, T_asked = _knot_states(legs, ones, ones, np.ones(len(T)), lengthen, v0, a0, np.inf)
     # insert the holds as constant segments
     seg_c, seg_t = [], [0.0]
     times = np.zeros(len(pts))

@@ -2,14 +2,15 @@
 Hypothesis over random missions, the reference sampled densely between the
 waypoints' times.
 
-The rule (the planner's docstring states it): a speed change at a waypoint is
-flown inside the faster of its two legs, so the slower leg is entered and left at
-no more than the speed the waypoint is passed at: the mean of the two set speeds
-(a smooth speed profile sampled into short legs, each at its mean speed, as the
-dense T2/T4/BRAKE missions are), but at most ``1 + ENTRY_EXCESS`` x the slower
-set speed. So leg i may be flown no faster than the largest of its set speed and
-the speeds its two waypoints may be passed at (at rest at a stop: the start, a
-hold, the end), plus 2 %.
+The rule (the planner's docstring, *Speed changes*): a speed change at a waypoint
+is flown inside the faster of its two legs, so the slower leg is entered and left
+at no more than the speed the waypoint may be passed at: the faster set speed, but
+at most ``1 + ENTRY_EXCESS`` x the slower, and for a slower leg flown in more than
+``SAMPLE_S`` proportionally closer to its speed (the margin is for a smooth speed
+profile written as short legs, each at its mean speed, as the dense T2/T4/BRAKE
+missions are). So leg i may be flown no faster than the larger of its set speed
+and the speeds its two waypoints may be passed at (at rest at a stop: the start,
+a hold, the end), plus 2 %.
 """
 
 from __future__ import annotations
@@ -17,17 +18,21 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import assume, example, given, settings
 from test_planner import MISSIONS
 
-from autopilot.flight.planner import ENTRY_EXCESS, MissionPlan, plan_mission
+from autopilot.flight.planner import ENTRY_EXCESS, SAMPLE_S, MissionPlan, plan_mission
 
 
-def allowed_leg_speeds(speeds: np.ndarray, stop: np.ndarray) -> np.ndarray:
+def allowed_leg_speeds(pts: np.ndarray, speeds: np.ndarray, stop: np.ndarray) -> np.ndarray:
     """The fastest [m/s] each leg may be flown, by the rule above (``stop`` per point)."""
     lo, hi = np.minimum(speeds[:-1], speeds[1:]), np.maximum(speeds[:-1], speeds[1:])
+    flown_s = np.linalg.norm(np.diff(pts, axis=0), axis=1) / speeds
+    slower_s = np.where(speeds[:-1] <= speeds[1:], flown_s[:-1], flown_s[1:])
+    excess = ENTRY_EXCESS * np.minimum(1.0, SAMPLE_S / slower_s)
     at_point = np.zeros(len(speeds) + 1)
-    at_point[1:-1] = np.minimum(hi, (1.0 + ENTRY_EXCESS) * lo)
+    at_point[1:-1] = np.minimum(hi, (1.0 + excess) * lo)
     at_point[stop] = 0.0
     return np.maximum.reduce([speeds, at_point[:-1], at_point[1:]])
 
@@ -68,10 +73,23 @@ def test_no_leg_is_flown_faster_than_its_set_speed(
     assume(lengths.min() > 1e-3)  # no repeated point: each given leg is a planned leg
     plan = plan_mission(list(pts), speeds[: n - 1], limit, hold, max_jerk_m_s3=jerk)
     stop = np.array([True, *(h > 0.0 for h in hold[1:-1]), True])
-    allowed = allowed_leg_speeds(np.array(speeds[: n - 1]), stop)
+    allowed = allowed_leg_speeds(pts, np.array(speeds[: n - 1]), stop)
     fastest = fastest_per_leg(plan, n - 1)
     worst = int(np.argmax(fastest / allowed))
     assert fastest[worst] <= 1.02 * allowed[worst], (
         f"leg {worst}: {fastest[worst]:.2f} m/s, set {speeds[worst]:g} m/s, "
         f"allowed {allowed[worst]:.2f} m/s"
     )
+
+
+@pytest.mark.parametrize("after", [10.0, 1.0])
+def test_an_inspection_pass_is_flown_at_its_set_speed(after: float) -> None:
+    # 50 m at 10 m/s, a 20 m inspection pass at 1 m/s, then 50 m at `after`, on a line:
+    # the pass is flown at 1 m/s from end to end (on main: entered at 6.3 and 5.5 m/s;
+    # with only the entry caps, the spline's estimate ran backwards at the pass's end
+    # and the pass crawled to 0.03 m/s)
+    pts = [np.array([x, 0.0, -5.0]) for x in (0.0, 50.0, 70.0, 120.0)]
+    plan = plan_mission(pts, [10.0, 1.0, after], 9.3, max_jerk_m_s3=30.0)
+    t = np.linspace(plan.times[1], plan.times[2], 1000)
+    speed = np.linalg.norm(plan.sample(t, 1), axis=1)
+    assert speed.min() >= 0.95 and speed.max() <= 1.05, (speed.min(), speed.max())

@@ -20,7 +20,23 @@ the reference never overshoots and never backs away:
   spline bend the straight legs near it; an axis a leg does not move in
   (less than ``_STILL`` of its direction) has velocity and acceleration zero
   at both its ends, so a right-angle corner along the axes stops and a
-  straight leg stays straight. At a stop (the start, a hold, the end): rest.
+  straight leg stays straight. Where the spline rings so much that it runs
+  backwards along both legs of a point (a short fast leg before a long slow
+  one), the point takes the mean of the two legs' cruise velocities instead.
+  At a stop (the start, a hold, the end): rest.
+- *Speed changes*: each leg is flown at its set speed (the DO_CHANGE_SPEED
+  speed in force for it), and a change of speed at a waypoint is flown inside
+  the faster of its two legs: that leg slows down to (or speeds up from) the
+  speed the waypoint is passed at, which is at most the faster set speed and
+  at most ``1 + ENTRY_EXCESS`` (1.25) x the slower, and for a slower leg flown
+  in more than ``SAMPLE_S`` (1 s) proportionally closer to its speed (a 20 s
+  inspection pass: within 1.25 %). The margin is for a smooth speed profile
+  written as short legs, each at its mean speed (the dense T2/T4/BRAKE
+  missions, 0.5 s a leg, change speed by up to 50 % from one leg to the next,
+  and their reference passes each waypoint near the mean of the two). So no
+  leg is flown faster than the larger of its set speed and the speeds its
+  waypoints may be passed at; a leg that would be (by more than 1.9 %,
+  ``SPEED_TOL``) takes longer, its ends as they are.
 - *Speed caps*: the speed at each waypoint is lowered (forward, then
   backward) until every leg can change speed within its length at 0.8 x the
   acceleration limit; the acceleration is capped there too.
@@ -31,11 +47,12 @@ the reference never overshoots and never backs away:
   that leg): ends lowered towards rest (to keep a leg in its box) must not
   stretch the leg's time, or the overshoot (end speed x time) never shrinks.
 - *Checks*: every leg is sampled; an axis that leaves the leg's bounding
-  box by more than ``BOX_TOL_M`` has its end values shrunk, a leg over the
-  acceleration or the jerk limit is slowed (its time and the speed at its
-  ends), until none is (the jerk limit keeps the supervisor's jerk term, which
-  is computed from this reference, from spiking where a leg changes speed);
-  the plan says which legs were slowed and by how much
+  box by more than ``BOX_TOL_M`` has its end values shrunk, a leg over its
+  speed (above) is lengthened, a leg over the acceleration or the jerk limit
+  is slowed (its time and the speed at its ends), until none is (the jerk
+  limit keeps the supervisor's jerk term, which is computed from this
+  reference, from spiking where a leg changes speed); the plan says which
+  legs were slowed and by how much
   (:meth:`MissionPlan.slowed`). If that does not settle in ``_ATTEMPTS``
   rounds, the vehicle stops at every waypoint: rest-to-rest quintics, each
   monotone in every axis and within the limit, the plan that always exists.
@@ -76,10 +93,13 @@ BOX_TOL_M = 0.25
 MAX_LEG_M = 200_000.0
 #: the slowest a leg may be flown [m/s] (below it the leg is refused: it cannot be planned)
 MIN_SPEED_M_S = 0.05
-#: how much faster [fraction] than its set speed the slower of two legs may be entered or
-#: left: a waypoint between legs of set speeds lo < hi is passed at no more than the
-#: smaller of their mean and (1 + this) x lo (see the module's *Speed changes*)
+#: how much faster [fraction] than its set speed the slower of two legs may be entered
+#: or left if it is flown in at most ``SAMPLE_S`` (a longer one: this x ``SAMPLE_S`` over
+#: its time); see the module's *Speed changes*
 ENTRY_EXCESS = 0.25
+#: [s] a leg flown in this or less may be a sample of a smooth speed profile (the dense
+#: missions' legs are 0.5 s), where a waypoint is passed near the mean of its legs' speeds
+SAMPLE_S = 1.0
 #: how much faster than it may be (its set speed, or its ends' entry caps) a leg's
 #: reference may be before the planner lengthens the leg
 SPEED_TOL = 1.019
@@ -296,8 +316,11 @@ def _entry_caps(legs: _Legs) -> tuple[np.ndarray, np.ndarray]:
     ends may be passed at if that is more (the slower leg of a speed change)."""
     lo = np.minimum(legs.speed[:-1], legs.speed[1:])
     hi = np.maximum(legs.speed[:-1], legs.speed[1:])
+    t = legs.length / legs.speed
+    t_lo = np.where(legs.speed[:-1] <= legs.speed[1:], t[:-1], t[1:])  # the slower leg's
+    excess = ENTRY_EXCESS * np.minimum(1.0, SAMPLE_S / t_lo)
     at_point = np.zeros(len(legs.pts))
-    at_point[1:-1] = np.minimum(hi, (1.0 + ENTRY_EXCESS) * lo)
+    at_point[1:-1] = np.minimum(hi, (1.0 + excess) * lo)
     at_point[legs.stop] = 0.0
     return at_point, np.maximum.reduce([legs.speed, at_point[:-1], at_point[1:]])
 
@@ -325,6 +348,14 @@ def _knot_states(
     (to keep it within its speed); ``accel`` is what the speed caps allow."""
     nominal = legs.length / legs.speed
     v, a = _local_derivs(legs.pts, np.concatenate([[0.0], np.cumsum(nominal)]), legs.stop)
+    # where the spline rings so much that it runs backwards along both legs of a point
+    # (a short fast leg before a long slow one), the mean of the legs' cruise velocities
+    cruise = legs.speed[:, None] * legs.unit
+    inner = v[1:-1]
+    back = (np.einsum("ij,ij->i", inner, legs.unit[:-1]) < 0.0) & (
+        np.einsum("ij,ij->i", inner, legs.unit[1:]) < 0.0
+    )
+    inner[back] = 0.5 * (cruise[:-1] + cruise[1:])[back]  # (a stop's 0 is not backwards)
     # an axis a leg does not move in stays still at both its ends (straight legs stay straight)
     still = np.abs(legs.unit) <= _STILL
     fixed = np.zeros(v.shape, bool)

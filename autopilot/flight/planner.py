@@ -49,11 +49,13 @@ the reference never overshoots and never backs away:
 - *Checks*: every leg is sampled; an axis that leaves the leg's bounding
   box by more than ``BOX_TOL_M`` has its end values shrunk, a leg over its
   speed (above) is lengthened, a leg over the acceleration or the jerk limit
-  is slowed (its time and the speed at its ends), until none is (the jerk
-  limit keeps the supervisor's jerk term, which is computed from this
-  reference, from spiking where a leg changes speed); the plan says which
-  legs were slowed and by how much
-  (:meth:`MissionPlan.slowed`). If that does not settle in ``_ATTEMPTS``
+  is slowed (its time and the speed at its ends), until none is (a leg out of
+  its box is not lengthened for its speed: its ends are shrunk first, as a
+  longer leg would swing wider; the jerk limit keeps the supervisor's jerk
+  term, which is computed from this reference, from spiking where a leg
+  changes speed); the plan says which legs were slowed and by how much
+  (:meth:`MissionPlan.slowed`; a leg lengthened for its speed is not
+  counted as slowed). If that does not settle in ``_ATTEMPTS``
   rounds, the vehicle stops at every waypoint: rest-to-rest quintics, each
   monotone in every axis and within the limit, the plan that always exists.
 
@@ -339,13 +341,14 @@ def _speed_caps(length: np.ndarray, speed: np.ndarray, accel: float) -> np.ndarr
 
 def _knot_states(
     legs: _Legs, shrink_v: np.ndarray, shrink_a: np.ndarray, stretch: np.ndarray,
-    lengthen: np.ndarray, v0: np.ndarray, a0: np.ndarray, accel: float,
+    mean_cap: np.ndarray, v0: np.ndarray, a0: np.ndarray, accel: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """Velocity, acceleration (m, 3) at every point and the time (m - 1,) of every leg.
 
     ``stretch`` (per leg) slows a leg: its time, and the speed at its ends (a point
-    is passed as slowly as the slower of its legs asks), ``lengthen`` its time only
-    (to keep it within its speed); ``accel`` is what the speed caps allow."""
+    is passed as slowly as the slower of its legs asks), ``mean_cap`` [m/s] bounds
+    its mean speed only, not its ends (to keep it within its speed); ``accel`` is
+    what the speed caps allow."""
     nominal = legs.length / legs.speed
     v, a = _local_derivs(legs.pts, np.concatenate([[0.0], np.cumsum(nominal)]), legs.stop)
     # where the spline rings so much that it runs backwards along both legs of a point
@@ -390,7 +393,7 @@ def _knot_states(
     ratio = (w[0] + w[1]) / np.maximum(ends[0] + ends[1], 1e-9)
     peak = np.minimum(legs.speed, _RAMP * np.sqrt(accel * legs.length / 5.7735)) / stretch
     mean = np.where(near, legs.speed * ratio, 0.5 * (w[0] + w[1]))
-    return v, a, legs.length / np.maximum(mean, peak / _RAMP) * lengthen
+    return v, a, legs.length / np.minimum(np.maximum(mean, peak / _RAMP), mean_cap)
 
 
 def _along(v: np.ndarray, unit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -427,20 +430,21 @@ def _fit(
 ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, np.ndarray]:
     """Per-leg quintics within the box, the speeds and the acceleration and jerk limits:
     the coefficients, the leg times, the peak acceleration and jerk each leg asked
-    before any slowing, and how much each leg was lengthened to keep its speed. If no
-    such plan is found in ``_ATTEMPTS`` rounds, the vehicle stops at every point."""
+    before any slowing, and the mean speed [m/s] each leg was held to, to keep its
+    speed (inf: none). If no such plan is found in ``_ATTEMPTS`` rounds, the vehicle
+    stops at every point."""
     m = len(legs.pts)
     shrink_v, shrink_a = np.ones((m, 3)), np.ones((m, 3))
-    stretch, lengthen = np.ones(m - 1), np.ones(m - 1)
+    stretch, mean_cap = np.ones(m - 1), np.full(m - 1, np.inf)
     fastest = _entry_caps(legs)[1] * SPEED_TOL
     replan = bool(np.any(v0) or np.any(a0))  # the first leg starts as the vehicle flies
     p0, p1 = legs.pts[:-1], legs.pts[1:]
     plan_accel = 0.8 * max_accel  # what the speed caps plan with: a margin for the corners
-    v, a, T = _knot_states(legs, shrink_v, shrink_a, stretch, lengthen, v0, a0, np.inf)
+    v, a, T = _knot_states(legs, shrink_v, shrink_a, stretch, mean_cap, v0, a0, np.inf)
     c = _quintic(p0, v[:-1], a[:-1], p1, v[1:], a[1:], T)
     asked = np.stack([_peak_accel(c, T), _peak_jerk(c, T)])
     for _ in range(_ATTEMPTS):
-        v, a, T = _knot_states(legs, shrink_v, shrink_a, stretch, lengthen, v0, a0, plan_accel)
+        v, a, T = _knot_states(legs, shrink_v, shrink_a, stretch, mean_cap, v0, a0, plan_accel)
         c = _quintic(p0, v[:-1], a[:-1], p1, v[1:], a[1:], T)
         acc = _peak_accel(c, T)
         out = _outside_box(c, p0, p1, T)
@@ -451,11 +455,14 @@ def _fit(
         if replan:
             speed[0] = 0.0
         bad, fast, jerky = out > BOX_TOL_M, acc > max_accel, jerk > max_jerk
-        hurried = speed > fastest
+        # over its speed (a leg out of its box swings wide: its ends are shrunk first, as
+        # a longer leg would swing wider)
+        hurried = (speed > fastest) & ~bad.any(axis=1)
         if not (bad.any() or fast.any() or jerky.any() or hurried.any()):
-            return (c, T), asked, lengthen
-        # a leg over its speed takes longer, its ends as they are
-        lengthen[hurried] *= speed[hurried] / fastest[hurried] + 1e-3
+            return (c, T), asked, mean_cap
+        # a leg over its speed takes longer (a lower mean speed), its ends as they are
+        mean = legs.length / T
+        mean_cap[hurried] = mean[hurried] * fastest[hurried] / speed[hurried] * 0.999
         for k, axis in zip(*np.nonzero(bad), strict=True):
             for i in (k, k + 1):  # the ends of leg k, in that axis
                 if i == 0 and replan:
@@ -468,7 +475,7 @@ def _fit(
         # fly those legs slower: acceleration goes with 1 / time^2, jerk with 1 / time^3
         grow = np.maximum(np.sqrt(acc / max_accel), np.cbrt(jerk / max_jerk))
         stretch[fast | jerky] *= grow[fast | jerky] * 1.02
-    return _stop_at_every_point(legs, max_accel, max_jerk, v0, a0), asked, np.ones(m - 1)
+    return _stop_at_every_point(legs, max_accel, max_jerk, v0, a0), asked, mean_cap
 
 
 def _stop_at_every_point(
@@ -548,9 +555,9 @@ def plan_mission(
     a0 = np.zeros(3) if start_accel is None else np.asarray(start_accel, float)
     if not (np.isfinite(v0).all() and np.isfinite(a0).all()):
         raise PlanError("the start velocity or acceleration is not finite")
-    (coeffs, T), asked, lengthen = _fit(legs, max_accel_m_s2, max_jerk_m_s3, v0, a0)
+    (coeffs, T), asked, mean_cap = _fit(legs, max_accel_m_s2, max_jerk_m_s3, v0, a0)
     ones = np.ones((len(pts), 3))
-    _, _, T_asked = _knot_states(legs, ones, ones, np.ones(len(T)), lengthen, v0, a0, np.inf)
+    _, _, T_asked = _knot_states(legs, ones, ones, np.ones(len(T)), mean_cap, v0, a0, np.inf)
     # insert the holds as constant segments
     seg_c, seg_t = [], [0.0]
     times = np.zeros(len(pts))

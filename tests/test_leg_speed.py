@@ -81,16 +81,16 @@ def test_no_leg_is_flown_faster_than_its_set_speed(
         f"allowed {allowed[worst]:.2f} m/s"
     )
     # and kept to its speed without crawling: at most twice as long as from rest to rest
-    # within its speed and the limits, times the factor it says it slowed the leg by (a
-    # leg entered moving backwards, at a reversal, takes up to 1.5 x; a leg held to its
-    # speed while it swung out of its box once took 30 x)
+    # within its speed and the limits, times the factor it says it slowed the leg by, if
+    # over 1 (a leg entered moving backwards, at a reversal, takes up to 1.5 x; a leg
+    # held to its speed while it swung out of its box once took 30 x)
     flown_s = np.diff(plan.times) - np.array([0.0, *hold[1 : n - 1]])
     rest_to_rest_s = np.maximum.reduce([
         1.875 * lengths / np.array(speeds[: n - 1]),
         np.sqrt(5.7735 * lengths / limit),
         np.cbrt(60.0 * lengths / jerk),
     ])  # fmt: skip
-    assert (flown_s <= 2.0 * rest_to_rest_s * plan.leg_factors).all()
+    assert (flown_s <= 2.0 * rest_to_rest_s * np.maximum(plan.leg_factors, 1.0)).all()
 
 
 @pytest.mark.parametrize("after", [10.0, 1.0])

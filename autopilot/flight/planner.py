@@ -35,8 +35,8 @@ the reference never overshoots and never backs away:
   missions, 0.5 s a leg, change speed by up to 50 % from one leg to the next,
   and their reference passes each waypoint near the mean of the two). So no
   leg is flown faster than the larger of its set speed and the speeds its
-  waypoints may be passed at; a leg that would be (by more than 1.9 %,
-  ``SPEED_TOL``) takes longer, its ends as they are.
+  waypoints may be passed at; a leg that would be (by more than 1.5 %,
+  ``SPEED_TOL``) is corrected (*Checks*).
 - *Speed caps*: the speed at each waypoint is lowered (forward, then
   backward) until every leg can change speed within its length at 0.8 x the
   acceleration limit; the acceleration is capped there too.
@@ -48,16 +48,17 @@ the reference never overshoots and never backs away:
   stretch the leg's time, or the overshoot (end speed x time) never shrinks.
 - *Checks*: every leg is sampled; an axis that leaves the leg's bounding
   box by more than ``BOX_TOL_M`` has its end values shrunk, a leg over its
-  speed (above) is lengthened, a leg over the acceleration or the jerk limit
-  is slowed (its time and the speed at its ends), until none is (a leg out of
-  its box is not lengthened for its speed: its ends are shrunk first, as a
-  longer leg would swing wider; the jerk limit keeps the supervisor's jerk
-  term, which is computed from this reference, from spiking where a leg
-  changes speed); the plan says which legs were slowed and by how much
-  (:meth:`MissionPlan.slowed`; a leg lengthened for its speed is not
-  counted as slowed). If that does not settle in ``_ATTEMPTS``
-  rounds, the vehicle stops at every waypoint: rest-to-rest quintics, each
-  monotone in every axis and within the limit, the plan that always exists.
+  speed (above) has its ends' accelerations shrunk and, where its mean speed
+  is above its ends' (a hump), a lower mean (not while it is out of its
+  box: a longer leg would swing wider), a leg over the acceleration or the
+  jerk limit is slowed (its time and the speed at its ends), until none is
+  (the jerk limit keeps the supervisor's jerk term, which is computed from
+  this reference, from spiking where a leg changes speed); the plan says
+  which legs were slowed and by how much (:meth:`MissionPlan.slowed`; a leg
+  given a lower mean for its speed is not counted as slowed). If that does
+  not settle in ``_ATTEMPTS`` rounds, the vehicle stops at every waypoint:
+  rest-to-rest quintics, each monotone in every axis and within the limit,
+  the plan that always exists.
 
 What cannot be planned (a non-finite point, a leg longer than ``MAX_LEG_M``,
 a leg whose limits cannot be met) raises :class:`PlanError` with the reason:
@@ -104,7 +105,7 @@ ENTRY_EXCESS = 0.25
 SAMPLE_S = 1.0
 #: how much faster than it may be (its set speed, or its ends' entry caps) a leg's
 #: reference may be before the planner lengthens the leg
-SPEED_TOL = 1.019
+SPEED_TOL = 1.015
 _RAMP = 1.875  # a rest-to-rest quintic peaks at 1.875 x its mean speed
 _GRID = np.linspace(0.0, 1.0, 41)
 _ATTEMPTS = 80  # rounds of shrinking and slowing before the planner stops at every point
@@ -460,9 +461,14 @@ def _fit(
         hurried = (speed > fastest) & ~bad.any(axis=1)
         if not (bad.any() or fast.any() or jerky.any() or hurried.any()):
             return (c, T), asked, mean_cap
-        # a leg over its speed takes longer (a lower mean speed), its ends as they are
+        # a leg over its speed: where its mean is above its ends' (a hump), a lower mean
+        # (it takes longer), and less acceleration at its ends (the quintic overshoots
+        # their speed with it, the more the longer the leg)
         mean = legs.length / T
-        mean_cap[hurried] = mean[hurried] * fastest[hurried] / speed[hurried] * 0.999
+        hump = hurried & (mean > 0.5 * np.sum(_along(v, legs.unit), axis=0))
+        mean_cap[hump] = mean[hump] * fastest[hump] / speed[hump] * 0.999
+        for k in np.flatnonzero(hurried):
+            shrink_a[k + 1 if k == 0 and replan else k : k + 2] *= 0.7
         for k, axis in zip(*np.nonzero(bad), strict=True):
             for i in (k, k + 1):  # the ends of leg k, in that axis
                 if i == 0 and replan:

@@ -96,6 +96,7 @@ from autopilot.link.failure import FailureRelay
 from autopilot.link.fence_status import geofence_bits
 from autopilot.link.gps import RawGps
 from autopilot.link.logs import LOG_REQUESTS, LogServer
+from autopilot.link.schedule import SLACK_S, StreamSchedule
 from autopilot.link.truth import GroundTruth
 from autopilot.parameters import ParameterStore
 from autopilot.supervisor import Event, Law
@@ -288,9 +289,7 @@ class GcsLink:
         self.params = params
         self.home = home
         self.vehicle = vehicle
-        self.intervals = dict(DEFAULT_INTERVALS)
-        self._next_send: dict[int, float] = {}
-        self.next_due = -math.inf  # sim time [s] the next stream is due
+        self.streams = StreamSchedule(DEFAULT_INTERVALS)
         self._next_heartbeat = -math.inf  # wall time [s]
         home_e7 = (int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)))
         self.missions = MissionServer(home_e7, lambda: Limits.from_params(params.get),
@@ -375,9 +374,7 @@ class GcsLink:
         (EXTENDED_SYS_STATE) go out now, not at their next period, so a ground station
         never sees the vehicle disarmed yet still in the air."""
         self.next_heartbeat_now()
-        if self.intervals.get(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 0.0) > 0:
-            self._next_send[M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE] = -math.inf
-            self.next_due = -math.inf
+        self.streams.send_now(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE)
 
     def next_heartbeat_now(self) -> None:
         """Send the next HEARTBEAT at the next :meth:`tick` (the mode changed)."""
@@ -402,27 +399,13 @@ class GcsLink:
 
     def telemetry(self, t: float) -> Out:
         """Every stream due at sim time ``t`` [s]; the snapshot is built only if one is."""
-        if t + 1e-9 < self.next_due:
+        if t + SLACK_S < self.streams.next_due:
             return []
         snap = self.vehicle.snapshot()
-        out: Out = []
         if snap is None:
-            return out
-        for msg_id, interval in self.intervals.items():
-            if interval <= 0:
-                continue
-            due = self._next_send.get(msg_id, 0.0)
-            if t + 1e-9 < due:
-                continue
-            self._next_send[msg_id] = max(due + interval, t) if due > -math.inf else t + interval
-            for msg in self._stream(msg_id, snap):
-                out.append((GCS, msg))
-        self._update_due()
-        return out
-
-    def _update_due(self) -> None:
-        due = [self._next_send.get(i, -math.inf) for i, v in self.intervals.items() if v > 0]
-        self.next_due = min(due, default=math.inf)
+            return []
+        return [(GCS, msg) for msg_id in self.streams.take_due(t)
+                for msg in self._stream(msg_id, snap)]  # fmt: skip
 
     def _stream(self, msg_id: int, s: Snapshot) -> list[Any]:
         mav = _ENC
@@ -754,7 +737,7 @@ class GcsLink:
             result = self._set_interval(_whole(p[0]), p[1])
         elif cmd == M.MAV_CMD_GET_MESSAGE_INTERVAL:
             msg_id = _whole(p[0])
-            interval = self.intervals.get(msg_id)
+            interval = self.streams.intervals.get(msg_id)
             us = -1 if interval is None or interval <= 0 else min(int(interval * 1e6), 2**31 - 1)
             if 0 <= msg_id <= 0xFFFF:  # else no such message: UNSUPPORTED, nothing to pack
                 then = [_ENC.message_interval_encode(msg_id, us)]
@@ -812,7 +795,7 @@ class GcsLink:
         if msg_id == M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:  # none yet: try again later
             truth = self.truth.request()
             return (M.MAV_RESULT_ACCEPTED if truth else M.MAV_RESULT_TEMPORARILY_REJECTED), truth
-        snap = self.vehicle.snapshot() if msg_id in self.intervals else None
+        snap = self.vehicle.snapshot() if msg_id in self.streams.intervals else None
         if snap is not None:
             return M.MAV_RESULT_ACCEPTED, self._stream(msg_id, snap)
         return M.MAV_RESULT_UNSUPPORTED, []
@@ -823,13 +806,10 @@ class GcsLink:
                 M.MAV_RESULT_UNSUPPORTED if msg_id not in DEFAULT_INTERVALS else M.MAV_RESULT_DENIED
             )
         if interval_us == 0:
-            self.intervals[msg_id] = DEFAULT_INTERVALS[msg_id]
-        elif interval_us < 0:
-            self.intervals[msg_id] = -1.0
+            interval_s = DEFAULT_INTERVALS[msg_id]
         else:
-            self.intervals[msg_id] = interval_us * 1e-6
-        self._next_send.pop(msg_id, None)
-        self._update_due()
+            interval_s = -1.0 if interval_us < 0 else interval_us * 1e-6
+        self.streams.set_interval(msg_id, interval_s)
         return M.MAV_RESULT_ACCEPTED
 
 

@@ -24,6 +24,7 @@ import numpy as np
 from autopilot.control.types import Reference, State
 from autopilot.controller import FlightController, StepResult
 from autopilot.estimation.estimator import Estimator, Measurement
+from autopilot.flight.descent import DescentSpeeds
 from autopilot.flight.manager import FlightManager, StepReport
 from autopilot.flight.modes import MODE_OF_REQUEST, Mode, Request
 from autopilot.flight.offboard import SetpointStream
@@ -113,7 +114,7 @@ class Autopilot:
             )
             self.manager = FlightManager(mis.takeoff_alt_m, mis.speed_m_s, 0.5 * lateral,
                                          2.0 * preset.supervisor.jerk_limit_m_s3,
-                                         stream)  # fmt: skip
+                                         stream, DescentSpeeds.of(mis), self.ts)  # fmt: skip
         else:
             self._ref_duration = trajectory.duration_s
             seconds = trajectory.duration_s if duration_s is None else duration_s
@@ -225,6 +226,7 @@ class Autopilot:
         self.controller.retune(preset, variant)
         if self.manager is not None:
             self.manager.takeoff_alt_m = preset.mission.takeoff_alt_m
+            self.manager.descent = DescentSpeeds.of(preset.mission)
             self.manager.setpoints.loss_s = preset.safety.offboard_loss_s
             index = self.manager.setpoints.index
             if index is not None and index.prm != preset.supervisor:

@@ -375,8 +375,9 @@ class SystemParams:
 
 @dataclass(frozen=True)
 class MissionParams:
-    """Takeoff and missions: the takeoff altitude, the speed of a mission, and the distance
-    limits every upload (and the pre-arm check) holds a mission to; 0 turns a limit off."""
+    """Takeoff, missions and landing: the takeoff altitude, the speed of a mission, the
+    distance limits every upload (and the pre-arm check) holds a mission to (0 turns a
+    limit off), and the LAND descent's speeds by height, as PX4's."""
 
     # fmt: off
     takeoff_alt_m: float = _spec(2.5, "m", 0.5, 100.0, "PX4 name and default",
@@ -387,6 +388,14 @@ class MissionParams:
                                 "MIS_DIST_1WP", "mission: max distance home to first item; 0 off")
     dist_between_m: float = _spec(900.0, "m", 0.0, 1e5, "PX4 name; ours: 900 m",
                                   "MIS_DIST_WPS", "mission: max distance between items; 0 off")
+    descent_m_s: float = _spec(1.5, "m/s", 0.5, 4.0, "PX4 name and default", "MPC_Z_V_AUTO_DN",
+                               "land: descent speed above MPC_LAND_ALT1")
+    land_speed_m_s: float = _spec(0.7, "m/s", 0.3, 3.0, "PX4 name and default", "MPC_LAND_SPEED",
+                                  "land: descent speed below MPC_LAND_ALT2, to touchdown")
+    land_alt1_m: float = _spec(10.0, "m", 0.0, 122.0, "PX4 name and default", "MPC_LAND_ALT1",
+                               "land: height above home where the descent starts to slow")
+    land_alt2_m: float = _spec(5.0, "m", 0.0, 122.0, "PX4 name and default", "MPC_LAND_ALT2",
+                               "land: height above home from which MPC_LAND_SPEED holds")
     # fmt: on
 
 

@@ -15,8 +15,8 @@ vehicle is landed once, for ``LANDED_FOR_S`` sim seconds without a break:
   in the air, half the weight missing for a second would sink the vehicle at
   5 m/s, so with no vertical speed something else holds it up.
 
-The LAND reference keeps descending once it is flown out without a landing
-(:mod:`autopilot.flight.manager`), so on the ground the position loop's
+The LAND reference keeps descending at MPC_LAND_SPEED until the vehicle has
+landed (:mod:`autopilot.flight.descent`), so on the ground the position loop's
 thrust falls whatever height the estimate believes. No I/O.
 """
 

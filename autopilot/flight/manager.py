@@ -36,17 +36,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from autopilot.control.types import Reference, State
+from autopilot.flight.descent import Descent, DescentSpeeds
 from autopilot.flight.goto import GotoPlan
-from autopilot.flight.land_detector import LANDED_FOR_S, LandDetector
+from autopilot.flight.land_detector import LandDetector
 from autopilot.flight.modes import Mode, Request, next_mode
 from autopilot.flight.offboard import OffboardPlan, SetpointStream
 from autopilot.flight.planner import Hold, MissionPlan, PlanError, PointToPoint, plan_mission
 from autopilot.flight.sequence import Jump, OrderError, flight_order
+from mavcontract.presets import MissionParams, SimParams
 
 __all__ = ["FlightManager", "MissionStep", "StepReport"]
 
 MAX_SPEED_M_S = 20.0  # the fastest a DO_CHANGE_SPEED may ask
-DESCENT_M_S = 0.7
 CLIMB_M_S = 1.5
 #: acceptance radius of a waypoint whose item gives none (PX4's NAV_ACC_RAD default)
 DEFAULT_ACCEPT_M = 10.0
@@ -99,8 +100,12 @@ class FlightManager:
     def __init__(
         self, takeoff_alt_m: float, default_speed_m_s: float, max_accel_m_s2: float,
         max_jerk_m_s3: float = math.inf, setpoints: SetpointStream | None = None,
+        descent: DescentSpeeds | None = None, ts_s: float = SimParams.ts_s,
     ) -> None:  # fmt: skip
         self.takeoff_alt_m = takeoff_alt_m
+        #: LAND's descent speeds by height (PX4's parameters; their defaults if not given)
+        self.descent = DescentSpeeds.of(MissionParams()) if descent is None else descent
+        self.ts_s = ts_s  # the control step [s]: the grid LAND's descent is computed on
         self.speed = default_speed_m_s
         self.max_accel = max_accel_m_s2
         self.max_jerk = max_jerk_m_s3  # what a mission's reference may ask [m/s^3]
@@ -117,7 +122,9 @@ class FlightManager:
         self._mission_land = False  # the LAND flown is the mission's NAV_LAND
         self._current: int | None = None  # to report
         self._finished_now = False
-        self._plan: Hold | PointToPoint | MissionPlan | GotoPlan | OffboardPlan | None = None
+        self._plan: Hold | PointToPoint | Descent | MissionPlan | GotoPlan | OffboardPlan | None = (
+            None
+        )
         #: the OFFBOARD setpoints (the ground-station link pushes them)
         self.setpoints = setpoints if setpoints is not None else SetpointStream()
         self._t0 = 0.0
@@ -234,8 +241,7 @@ class FlightManager:
         elif mode is Mode.HOLD:
             self._plan = Hold(x)
         elif mode is Mode.LAND:
-            ground = np.array([x[0], x[1], 0.3])  # a little below: press into the ground
-            self._plan = PointToPoint(x, ground, DESCENT_M_S)
+            self._plan = Descent(x, self.descent, self.ts_s)
         elif mode is Mode.RTL:
             self._plan = PointToPoint(x, self._rtl_point(x), self.speed)
         elif mode is Mode.OFFBOARD:
@@ -466,11 +472,6 @@ class FlightManager:
                 self.mode, self._plan = Mode.STANDBY, None
                 rep.mode_changed, rep.landed = Mode.STANDBY, True
                 return Reference.of(np.array(state.x)), rep
-            late = tr - plan.duration_s - LANDED_FOR_S
-            if late > 0.0:  # flown out, not landed: the ground is lower than estimated
-                end = plan.at(plan.duration_s).x.copy()
-                end[2] += DESCENT_M_S * late
-                return Reference.of(end), rep
         elif tr > plan.duration_s and self.mode in (Mode.TAKEOFF, Mode.MISSION, Mode.RTL):
             from_mission = self.mode is Mode.MISSION
             follow = self._after_mission if from_mission else None

@@ -358,3 +358,26 @@ def test_a_takeoff_asked_before_arming_is_flown_on_the_arm() -> None:
     assert "mode takeoff" in b.texts()
     b.until(lambda: b.node.ap.mode is Mode.HOLD, 3000, "hold")
     assert -b.world.truth(0.0)[2] == pytest.approx(PAPER.mission.takeoff_alt_m, abs=0.3)
+
+
+def test_a_land_speed_set_by_parameter_is_the_speed_the_vehicle_lands_at() -> None:
+    """PARAM_SET MPC_LAND_SPEED reaches LAND's descent: true vertical speed near the
+    ground, after a takeoff to MIS_TAKEOFF_ALT (2.5 m, under MPC_LAND_ALT2)."""
+    b = Bench()
+    b.until(lambda: b.node.snapshot() is not None and b.node.snapshot().prearm_ok, 3000,
+            "pre-arm checks")  # fmt: skip
+    b.send(M.MAVLink_param_set_message(1, 1, b"MPC_LAND_SPEED", 0.4, M.MAV_PARAM_TYPE_REAL32))
+    assert b.command(ARM, 1) == M.MAV_RESULT_ACCEPTED
+    assert b.command(TAKEOFF) == M.MAV_RESULT_ACCEPTED
+    b.until(lambda: b.node.ap.mode is Mode.HOLD, 3000, "hold")
+    assert b.command(M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_ACCEPTED
+    speeds = []
+    for _ in range(3000):
+        b.step()
+        x = b.world.truth(0.0)
+        if 0.5 < -x[2] < 1.5:
+            speeds.append(float(x[5]))  # NED velocity down [m/s]
+        if not b.node.ap.armed:
+            break
+    assert not b.node.ap.armed  # landed and disarmed
+    assert np.median(speeds) == pytest.approx(0.4, abs=0.05)

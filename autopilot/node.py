@@ -65,7 +65,7 @@ from autopilot.flight.mission import COMPONENT_ARM_DISARM, DO_SET_ACTUATOR, rela
 from autopilot.flight.modes import Mode, Request
 from autopilot.flightlogs import LOG_DIR, FlightLogs
 from autopilot.link.failure import FailureRelay
-from autopilot.link.gcs import GCS, Checks, GcsLink, Out, Snapshot
+from autopilot.link.gcs import GCS, Checks, GcsLink, Out, Snapshot, Supervision
 from autopilot.link.hil import gps_measurement, sensor_measurements
 from autopilot.link.logs import LogServer, param_values
 from autopilot.link.offboard import OffboardLink
@@ -307,6 +307,14 @@ class AutopilotNode:
         if self._snap is None:
             self._snap = self._build_snapshot(self.act, self.last_us * 1e-6)
         return self._snap
+
+    def supervision(self) -> Supervision | None:
+        if self.act is None:
+            return None
+        if self._snap is not None:
+            s = self._snap
+            return Supervision(s.t, s.p, s.psi, s.t_flight)
+        return self._supervision_of(self.act, self.last_us * 1e-6)
 
     def arm(self, want: bool, force: bool) -> tuple[int, Texts]:
         ap, t = self.ap, self.sim_time()
@@ -657,15 +665,21 @@ class AutopilotNode:
             self.echo(f"t={notices[0].t:.2f} s mode {ap.mode.value}")
         return out
 
+    def _supervision_of(self, act: Actuation, t: float) -> Supervision:
+        ap = self.ap
+        sup = act.step.supervision if act.step is not None else None
+        # the supervisor's clock (as Autopilot.fly passes it): since arming, on the step grid
+        t_flight = None
+        if sup and ap.t_arm is not None:
+            t_flight = t - ap.t_arm if ap.manager is not None else ap.flight_step(t) * ap.ts
+        return Supervision(t, sup.p if sup else 0.0, sup.psi if sup else 0.0, t_flight)
+
     def _build_snapshot(self, act: Actuation, t: float) -> Snapshot:
         ap = self.ap
         est = ap.estimator
         sup = act.step.supervision if act.step is not None else None
         ref = ap.last_reference if sup else None
-        # the supervisor's clock (as Autopilot.fly passes it): since arming, on the step grid
-        t_flight = None
-        if sup and ap.t_arm is not None:
-            t_flight = t - ap.t_arm if ap.manager is not None else ap.flight_step(t) * ap.ts
+        t_flight = self._supervision_of(act, t).t_flight
         hil = self.hil
         missing = hil.data.missing()
         return Snapshot(

@@ -20,7 +20,7 @@ os.environ.setdefault("MAVLINK20", "1")
 import numpy as np  # noqa: E402
 
 from autopilot.flight.modes import Mode  # noqa: E402
-from autopilot.link.gcs import Checks, Snapshot  # noqa: E402
+from autopilot.link.gcs import Checks, Snapshot, Supervision  # noqa: E402
 from autopilot.node import AutopilotNode, AutopilotOptions  # noqa: E402
 from autopilot.serve import Ports  # noqa: E402
 from autopilot.supervisor import Law, Variant  # noqa: E402
@@ -53,6 +53,10 @@ class _Node(AutopilotNode):
 
     def snapshot(self) -> Snapshot:
         return _SNAPSHOT
+
+    def supervision(self) -> Supervision:
+        s = _SNAPSHOT
+        return Supervision(s.t, s.p, s.psi, s.t_flight)
 
 
 class Harness:

@@ -191,6 +191,16 @@ class Checks(NamedTuple):
 _NO_CHECKS = Checks(False, {}, False)
 
 
+class Supervision(NamedTuple):
+    """The supervisor's values of one control step, all DEBUG_VECT ``SUP`` carries: sim
+    time [s], P, Psi, and the supervisor's own time [s] (None: it did not run)."""
+
+    t: float
+    p: float
+    psi: float
+    t_flight: float | None
+
+
 @dataclass
 class Snapshot:
     """What telemetry reports at one control step (sim time ``t`` [s]). The checks
@@ -248,6 +258,11 @@ class Vehicle(Protocol):
 
     def snapshot(self) -> Snapshot | None:
         """What telemetry reports now (None before the first control step)."""
+        ...
+
+    def supervision(self) -> Supervision | None:
+        """The snapshot's supervisor values, without building a snapshot (None before
+        the first control step): most of ``gcs fly``'s steps send only those."""
         ...
 
     def arm(self, want: bool, force: bool) -> tuple[int, list[tuple[str, int]]]:
@@ -401,11 +416,15 @@ class GcsLink:
         """Every stream due at sim time ``t`` [s]; the snapshot is built only if one is."""
         if t + SLACK_S < self.streams.next_due:
             return []
-        snap = self.vehicle.snapshot()
-        if snap is None:
+        sup = self.vehicle.supervision()
+        if sup is None:
             return []
-        return [(GCS, msg) for msg_id in self.streams.take_due(t)
-                for msg in self._stream(msg_id, snap)]  # fmt: skip
+        due = self.streams.take_due(t)
+        if due == _SUPERVISOR_ONLY:
+            return [(GCS, msg) for msg in _supervisor_vect(sup)]
+        snap = self.vehicle.snapshot()
+        assert snap is not None  # as sup: a control step has run
+        return [(GCS, msg) for msg_id in due for msg in self._stream(msg_id, snap)]
 
     def _stream(self, msg_id: int, s: Snapshot) -> list[Any]:
         mav = _ENC
@@ -441,10 +460,7 @@ class GcsLink:
                 int(s.t * 1e6), flags if s.aligned else 0, r.get("gps", 0.0), r.get("gps", 0.0),
                 r.get("baro", 0.0), r.get("mag", 0.0), 0.0, 0.0, 0.0, 0.0)]  # fmt: skip
         if msg_id == M.MAVLINK_MSG_ID_DEBUG_VECT:
-            if s.t_flight is None:
-                return []
-            return [mav.debug_vect_encode(SUPERVISOR_VECT.encode(), int(s.t * 1e6), s.p, s.psi,
-                                          s.t_flight)]  # fmt: skip
+            return _supervisor_vect(Supervision(s.t, s.p, s.psi, s.t_flight))
         if msg_id == M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
             if s.reference is None:
                 return []
@@ -811,6 +827,17 @@ class GcsLink:
             interval_s = -1.0 if interval_us < 0 else interval_us * 1e-6
         self.streams.set_interval(msg_id, interval_s)
         return M.MAV_RESULT_ACCEPTED
+
+
+_SUPERVISOR_ONLY = [M.MAVLINK_MSG_ID_DEBUG_VECT]
+_SUPERVISOR_NAME = SUPERVISOR_VECT.encode()
+
+
+def _supervisor_vect(s: Supervision) -> list[Any]:
+    """DEBUG_VECT ``SUP``: x = P, y = Psi, z = supervisor time [s]; time_usec the step's."""
+    if s.t_flight is None:
+        return []
+    return [_ENC.debug_vect_encode(_SUPERVISOR_NAME, int(s.t * 1e6), s.p, s.psi, s.t_flight)]
 
 
 def _battery_status(mav: Any, b: BatteryReading) -> Any:

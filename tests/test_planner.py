@@ -285,9 +285,15 @@ _BIT_PLAN = plan_mission(
 @given(t=st.one_of(st.floats(-10.0, 120.0), st.sampled_from([0.0, -0.0, math.nan, math.inf])))
 def test_mission_plan_at_is_its_segment_search_to_the_bit(t: float) -> None:
     # at() (every step) finds the segment in plain floats; sample() and _segment use numpy:
-    # both must give the same segment and the same bits
+    # both must give the same segment and time into it (the same bits), and at()'s one
+    # product with the segment's rows must give what sample()'s Horner sums give
     ref = _BIT_PLAN.at(t)
     k, tt = _BIT_PLAN._segment(np.array([t]))
-    c, p = _BIT_PLAN.coeffs[k[0]], float(tt[0]) ** np.arange(6)
-    assert np.asarray(ref.x).tobytes() == (p @ c).tobytes()
-    assert np.asarray(ref.x_dot).tobytes() == ((np.arange(1.0, 6.0) * p[:5]) @ c[1:]).tobytes()
+    x = float(tt[0])
+    powers = np.array((1.0, x, x * x, x * x * x, (x * x) * (x * x), (x * x) * (x * x) * x))
+    assert ref.vector.tobytes() == (powers @ _BIT_PLAN._rows[k[0]]).tobytes()
+    if math.isfinite(t):
+        for order in range(4):
+            want = _BIT_PLAN.sample(np.array([t]), order)[0]
+            got = ref.vector[3 * order : 3 * order + 3]
+            assert np.allclose(got, want, rtol=1e-12, atol=1e-12), (order, got, want)

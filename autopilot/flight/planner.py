@@ -182,6 +182,7 @@ class MissionPlan:
 
     def __post_init__(self) -> None:
         self._knot_list = [float(k) for k in self.knots]  # for at(): bisect, no numpy
+        self._rows = _reference_rows(self.coeffs)
 
     @property
     def slowed_by(self) -> float:
@@ -212,13 +213,14 @@ class MissionPlan:
         return k, np.clip(t - self.knots[k], 0.0, self.knots[k + 1] - self.knots[k])
 
     def at(self, t: float) -> Reference:
-        # the segment of one time as _segment finds it, in plain floats (every step)
+        """The reference at ``t`` [s]: one product of the powers of the time into the
+        segment with the segment's rows (every control step of a mission)."""
+        # the segment of one time as _segment finds it, in plain floats
         knots = self._knot_list
         k = min(max(bisect.bisect_right(knots, t) - 1, 0), len(self.coeffs) - 1)
         tt = min(max(t - knots[k], 0.0), knots[k + 1] - knots[k])
-        c, p = self.coeffs[k], tt ** np.arange(6)
-        return Reference.of(p @ c, (_D1 * p[:5]) @ c[1:], (_D2 * p[:4]) @ c[2:],
-                            (_D3 * p[:3]) @ c[3:])  # fmt: skip
+        t2 = tt * tt
+        return Reference(np.array((1.0, tt, t2, t2 * tt, t2 * t2, t2 * t2 * tt)) @ self._rows[k])
 
     def sample(self, t: np.ndarray, order: int = 0) -> np.ndarray:
         """The ``order``-th derivative of the reference (n, 3) at times ``t`` (n,) [s]."""
@@ -226,7 +228,17 @@ class MissionPlan:
         return _eval(self.coeffs[k], tt[:, None], order)[:, 0]
 
 
-_D1, _D2, _D3 = np.arange(1.0, 6.0), np.array([2.0, 6.0, 12.0, 20.0]), np.array([6.0, 24.0, 60.0])
+def _reference_rows(coeffs: np.ndarray) -> np.ndarray:
+    """Per segment, the (6, 14) matrix that takes the powers (1, t, ..., t^5) of the time
+    into the segment to its Reference vector: position, velocity, acceleration, jerk
+    (the derivatives' coefficients, shifted down by their powers), yaw and its rate 0."""
+    n = len(coeffs)
+    rows = np.zeros((n, 6, 14))
+    for order in range(4):
+        for i in range(order, 6):  # c_i t^i contributes i!/(i-order)! c_i t^(i-order)
+            scale = math.factorial(i) // math.factorial(i - order)
+            rows[:, i - order, 3 * order : 3 * order + 3] = scale * coeffs[:, i, :]
+    return rows
 
 
 @dataclass

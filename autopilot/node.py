@@ -455,7 +455,8 @@ class AutopilotNode:
     def _loss_deadline(self) -> float:
         if self.last_us < 0:
             return math.inf  # no sensors yet: nothing to lose
-        return self._sensor_wall + sensor_loss_wall_s(self.store.get("FS_SENS_LOSS_T"), self.speed)
+        loss_s = self.store.preset.safety.sensor_loss_s
+        return self._sensor_wall + sensor_loss_wall_s(loss_s, self.speed)
 
     def _sync(self) -> None:
         """Apply changed parameters and a new mission before they are needed."""
@@ -631,7 +632,7 @@ class AutopilotNode:
         self.sensors_lost = True
         ap, gcs = self.ap, self.gcs
         t_last = self.last_us * 1e-6
-        loss_s = self.store.get("FS_SENS_LOSS_T")
+        loss_s = self.store.preset.safety.sensor_loss_s
         self.echo(f"sensor loss: no HIL_SENSOR for {loss_s:g} s after t={t_last:.2f} s")
         speed = self.speed if math.isfinite(self.speed) else 1.0
         silent = (wall - self._sensor_wall) * speed  # sim-equivalent seconds

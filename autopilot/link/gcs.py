@@ -507,10 +507,10 @@ class GcsLink:
         else:
             volts_mv, centi_a = int(round(b.voltage_v * 1000)), int(round(b.current_a * 100))
             pct = int(math.floor(b.remaining * 100))
-            low = self.params.get("BAT_LOW_THR")
+            low = self.params.preset.safety.bat_low
             health |= M.MAV_SYS_STATUS_SENSOR_BATTERY if b.remaining >= low else 0
-        fence = geofence_bits(s.state, self.params.get("GF_MAX_HOR_DIST"),
-                              self.params.get("GF_MAX_VER_DIST"))  # fmt: skip
+        safety = self.params.preset.safety
+        fence = geofence_bits(s.state, safety.fence_hor_m, safety.fence_ver_m)
         enabled = SENSORS | M.MAV_SYS_STATUS_SENSOR_BATTERY | fence[1]
         return mav.sys_status_encode(present | fence[0], enabled, health | fence[2],
                                      0, volts_mv, centi_a, pct, 0, 0, 0, 0, 0, 0)  # fmt: skip
@@ -582,7 +582,7 @@ class GcsLink:
         kind = m.get_type()
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             if m.command == M.MAV_CMD_INJECT_FAILURE and self.failures is not None:
-                enabled = self.params.get("SYS_FAILURE_EN") > 0.5
+                enabled = bool(self.params.preset.system.failure_injection)
                 now, texts = self.failures.request(m, peer, enabled, wall)
                 out += self._texts(texts) + now
             else:

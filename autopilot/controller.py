@@ -19,11 +19,12 @@ from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
 import numpy as np
+from numba import njit
 
 from autopilot.control.custom import check_command, load_law_class
-from autopilot.control.euler import EulerPD
-from autopilot.control.geometric import GeometricSE3
-from autopilot.control.mixer import Mixer
+from autopilot.control.euler import EulerPD, euler_pd_step
+from autopilot.control.geometric import GeometricSE3, geometric_step
+from autopilot.control.mixer import Mixer, mix
 from autopilot.control.types import Command, Reference, State
 from autopilot.supervisor import Event, Law, Supervisor, SupervisorOutput, Tier, Variant
 from mavcontract.presets import Preset
@@ -56,6 +57,30 @@ LAWS: Mapping[Law, LawEntry] = {
     Law.EULER: LawEntry(lambda p: EulerPD(p.euler, p.vehicle), "euler"),
     Law.GEOMETRIC: LawEntry(lambda p: GeometricSE3(p.geometric, p.vehicle), "geometric"),
 }
+
+
+_EULER = Law.EULER
+
+#: the built-in laws' codes in :func:`_law_and_mix`
+_FUSED: Mapping[type, int] = {EulerPD: 0, GeometricSE3: 1}
+
+
+@njit(cache=True)
+def _law_and_mix(
+    code: int, s: np.ndarray, r: np.ndarray, k: np.ndarray, d: float, c: float, f_max: float,
+    cmd: np.ndarray, rotors: np.ndarray,
+) -> None:  # pragma: no cover - compiled  # fmt: skip
+    """A built-in law's step and the mixer in one call: ``code`` 0 the Euler law
+    (:func:`euler_pd_step`), 1 the geometric law (:func:`geometric_step`), on a State
+    vector ``s`` (13,) and Reference vector ``r`` (14,) with the law's ``k``; writes
+    ``cmd`` = [thrust N, moment FRD (3) N m] and ``rotors`` (4,) [N] (:func:`mix` with
+    the mixer's arm ``d`` [m], yaw coefficient ``c`` [m] and ``f_max`` [N]): the
+    numbers of ``law.update`` then ``Mixer.mix``, to the bit."""
+    if code == 0:
+        euler_pd_step(s, r, k, cmd)
+    else:
+        geometric_step(s, r, k, cmd)
+    mix(cmd[0], cmd[1:4], d, c, f_max, rotors)
 
 
 class StepResult(NamedTuple):
@@ -102,6 +127,17 @@ class FlightController:
         self._last = SupervisorOutput(self.supervisor.law, 0.0, 0.0, Tier.LOW, ())
         self._t = 0.0  # time [s] of the last step
         self._unsaid: Event | None = None  # a fault the next step's output must carry
+
+    @property
+    def laws(self) -> dict[Law, ControlLaw]:
+        """The law object of each side."""
+        return self._laws
+
+    @laws.setter
+    def laws(self, built: dict[Law, ControlLaw]) -> None:
+        self._laws = built
+        # the step picks its side by identity (an Enum key hashes in Python, every step)
+        self._pair = (built[Law.EULER], built[Law.GEOMETRIC])
 
     def _build(self, preset: Preset) -> dict[Law, ControlLaw]:
         built = {law: entry.factory(preset) for law, entry in LAWS.items()}
@@ -207,7 +243,16 @@ class FlightController:
             out = self._last = self._say_fault(out)
         else:  # built-in laws only: _update's and _say_fault's plain case, inlined
             self._t = t
-            cmd = self.laws[self.supervisor.law].update(t, state, ref)
+            law = self._pair[0] if self.supervisor.law is _EULER else self._pair[1]
+            code = _FUSED.get(type(law))
+            if code is not None:  # law.update and self.mixer.mix in one compiled call
+                vec, rotors = np.empty(4), np.empty(4)
+                d, c, f_max = self.mixer.figures
+                _law_and_mix(code, state.vector, ref.vector, law.gains, d, c, f_max,  # type: ignore[attr-defined]
+                             vec, rotors)  # fmt: skip
+                cmd = _new(Command, (vec.item(0), vec[1:4], law.name))
+                return _new(StepResult, (rotors, cmd, out))
+            cmd = law.update(t, state, ref)
         return _new(StepResult, (self.mixer.mix(cmd), cmd, out))  # StepResult(...), every step
 
     def step_fixed(self, t: float, state: State, ref: Reference, law: Law) -> StepResult:

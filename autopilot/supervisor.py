@@ -67,6 +67,8 @@ __all__ = [
 
 #: a NamedTuple built without its Python-level ``__new__`` (the same tuple, cheaper)
 _new = tuple.__new__
+_EULER, _GEOMETRIC = Law.EULER, Law.GEOMETRIC
+_LOW, _MEDIUM, _HIGH = Tier.LOW, Tier.MEDIUM, Tier.HIGH
 
 #: the reasons of the two pre-switch warnings (Event.reason)
 P_WARNING = "P above P_th"
@@ -416,17 +418,18 @@ class Supervisor:
         indices ``p`` and ``psi`` at time ``t`` [s]. The thresholds act only here, so
         re-deciding logged indices with other thresholds replays a flight (what-if)."""
         p_th, p_back, psi_high, psi_med = self._c
-        # tier_of(psi, self.prm), inline: this runs every step
-        tier = Tier.HIGH if psi >= psi_high else Tier.MEDIUM if psi >= psi_med else Tier.LOW
-        p_high, psi_up = p > p_th, tier is not Tier.LOW
+        # tier_of(psi, self.prm), inline: this runs every step (the members as module
+        # globals: reading one off its Enum class costs more than the comparison)
+        tier = _HIGH if psi >= psi_high else _MEDIUM if psi >= psi_med else _LOW
+        p_high, psi_up = p > p_th, tier is not _LOW
         new: list[Event] = []
         if p_high is not self._p_was or psi_up is not self._psi_was:  # a cause came or went
             self._p_was, self._psi_was = p_high, psi_up
             self._warn(t, p, psi, tier, ((P_WARNING, p_high), (PSI_WARNING, psi_up)), new)
         mask = (p > p_th) | (p < p_back) << 1 | (psi >= psi_high) << 2 | (psi < psi_med) << 3
-        law, tr = (self._next_euler if self.law is Law.EULER else self._next_geometric)[mask]
+        law, tr = (self._next_euler if self.law is _EULER else self._next_geometric)[mask]
         if tr is not None:
-            kind = "switch" if law is Law.GEOMETRIC else "switch_back"
+            kind = "switch" if law is _GEOMETRIC else "switch_back"
             new.append(Event(t, kind, p, psi, tier, law, tr.reason))
             self.law = law
         if not new:

@@ -32,6 +32,7 @@ from numba import njit
 __all__ = ["Airframe", "Vehicle", "hover_state", "world_to_body"]
 
 STATE_SIZE = 13  # x(3) v(3) q(4, scalar-last) w(3)
+_FLOAT64 = np.dtype(np.float64)  # (the one instance numpy's float64 arrays carry)
 
 
 class Airframe(Protocol):
@@ -233,7 +234,7 @@ class Vehicle:
         force = self._zero_force if f_ext_n is None else f_ext_n
         new = np.empty(STATE_SIZE)
         old = self.state  # the kernel writes into ``new``: ``old`` stays as it was
-        if type(rotor_cmd_n) is not np.ndarray or rotor_cmd_n.dtype != np.float64:
+        if type(rotor_cmd_n) is not np.ndarray or rotor_cmd_n.dtype is not _FLOAT64:
             rotor_cmd_n = np.asarray(rotor_cmd_n, dtype=float)
         _step(
             old, self.rotor_thrusts, rotor_cmd_n, force,

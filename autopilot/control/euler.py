@@ -98,6 +98,11 @@ class EulerPD:
             ]
         )
 
+    @property
+    def gains(self) -> np.ndarray:
+        """The gain and airframe vector its kernel takes (``k`` of its step kernel)."""
+        return self._k
+
     def reset(self) -> None:
         """Nothing to clear (PD, no integrators)."""
 

@@ -114,6 +114,11 @@ class GeometricSE3:
             ]
         )
 
+    @property
+    def gains(self) -> np.ndarray:
+        """The gain and airframe vector its kernel takes (``k`` of its step kernel)."""
+        return self._k
+
     def reset(self) -> None:
         """Nothing to clear (no integral terms)."""
 

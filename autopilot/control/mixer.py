@@ -92,6 +92,8 @@ class Mixer:
         self._d = vehicle.arm_m
         self._c = vehicle.yaw_coeff_m
         self._f_max = vehicle.rotor_max_thrust_n
+        #: (arm [m], yaw coefficient [m], rotor max thrust [N]): :func:`mix`'s figures
+        self.figures = (self._d, self._c, self._f_max)
 
     def mix(self, cmd: Command) -> np.ndarray:
         """Rotor thrusts (4,) [N], each in [0, rotor_max_thrust_n]."""

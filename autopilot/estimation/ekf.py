@@ -157,6 +157,64 @@ def _propagate_cov(cov: np.ndarray, jac: np.ndarray, qdiag: np.ndarray) -> None:
 
 
 @njit(cache=True)
+def _nonzero_columns(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+    """Per row of ``a``, the columns of its non-zero entries in ascending order
+    (``cols[i, :count[i]]``), and ``count``."""
+    n, k = a.shape
+    cols = np.empty((n, k), dtype=np.int64)
+    count = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        for c in range(k):
+            if a[i, c] != 0.0:
+                cols[i, count[i]] = c
+                count[i] += 1
+    return cols, count
+
+
+@njit(cache=True)
+def _mm_bt_transposed(a: np.ndarray, b: np.ndarray, out_t: np.ndarray) -> None:  # pragma: no cover
+    """``out_t`` (m, n) = (a @ b.T).T, each entry the very sum :func:`_mm_bt` forms
+    (products of b's non-zeros, ascending c, from 0.0), with b's row j against the
+    rows of a.T held contiguous so the innermost loop runs over a's rows."""
+    n, k = a.shape
+    a_t = np.empty((k, n))
+    for i in range(n):
+        for c in range(k):
+            a_t[c, i] = a[i, c]
+    cols, count = _nonzero_columns(b)
+    out_t[:, :] = 0.0
+    for j in range(b.shape[0]):
+        for t in range(count[j]):
+            c = cols[j, t]
+            bjc = b[j, c]
+            for i in range(n):
+                out_t[j, i] += a_t[c, i] * bjc
+
+
+@njit(cache=True)
+def _joseph(
+    cov: np.ndarray, k: np.ndarray, h: np.ndarray, r: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """In place: cov <- (I - K H) cov (I - K H)^T + K R K^T, the Joseph form.
+
+    To the bit the numbers of ``_mm_bt(_mm(ikh, cov), ikh) + _mm_bt(_mm(k, r), k)``
+    with ``ikh = -_mm(k, h)`` plus 1 on the diagonal (:func:`_mm_bt_transposed` sums
+    each entry as :func:`_mm_bt` does; a * b == b * a and x + y == y + x exactly),
+    without _mm_bt's strided innermost loop or a temporary per product.
+    """
+    ikh = -_mm(k, h)
+    for i in range(DIM):
+        ikh[i, i] += 1.0
+    x_t = np.empty((DIM, DIM))
+    _mm_bt_transposed(_mm(ikh, cov), ikh, x_t)
+    y_t = np.empty((DIM, DIM))
+    _mm_bt_transposed(_mm(k, r), k, y_t)
+    for i in range(DIM):
+        for j in range(DIM):
+            cov[i, j] = x_t[j, i] + y_t[j, i]
+
+
+@njit(cache=True)
 def _update(
     cov: np.ndarray,
     x: np.ndarray,
@@ -180,10 +238,7 @@ def _update(
     if not d2 <= gate:
         return d2
     k_out[:, :] = _mm(_mm_bt(cov, h), si_out)
-    ikh = -_mm(k_out, h)
-    for i in range(DIM):
-        ikh[i, i] += 1.0
-    cov[:, :] = _mm_bt(_mm(ikh, cov), ikh) + _mm_bt(_mm(k_out, r), k_out)
+    _joseph(cov, k_out, h, r)
     dx = k_out @ y
     for i in range(DIM):
         x[i, 0] += dx[i]
@@ -221,6 +276,30 @@ def _predict(
     cov_prior[:, :] = cov
     for i in range(3):
         rate[i] = z[3 + i] - nom[10 + i]
+
+
+@njit(cache=True)
+def _predict_if_finite(
+    nom: np.ndarray,
+    jac: np.ndarray,
+    cov: np.ndarray,
+    qdiag: np.ndarray,
+    z: np.ndarray,
+    dt: float,
+    g: float,
+    cov_prior: np.ndarray,
+    rate: np.ndarray,
+) -> bool:  # pragma: no cover - compiled
+    """:func:`_predict` if the IMU sample ``z`` (6,) is finite, else nothing; whether it
+    ran. Finite means what the estimator's ``math.isfinite(sum(z.tolist()))`` means: the
+    plain sum of the six, in order from 0.0, is finite (an overflowing sum is not)."""
+    total = 0.0
+    for i in range(6):
+        total += z[i]
+    if not math.isfinite(total):
+        return False
+    _predict(nom, jac, cov, qdiag, z, dt, g, cov_prior, rate)
+    return True
 
 
 GPS, BARO, MAG = 0, 1, 2  # the ``kind`` of :func:`_fuse_kernel`
@@ -343,6 +422,8 @@ class ErrorStateEKF:
         # per sensor (S, S^-1, K, y) of its size
         self._p_prior = np.zeros((DIM, DIM))
         self._h_mag = np.zeros((3, DIM))
+        self._hat_mag = np.zeros((3, 3))  # hat(mag_ned) of the array _hat_of
+        self._hat_of: np.ndarray | None = None
         self._no_hx = np.zeros(0)  # GPS and baro form h(nominal) in the kernel
         self._fast: dict[str, tuple[np.ndarray, ...]] = {
             kind: (np.zeros((m, m)), np.zeros((m, m)), np.zeros((DIM, m)), np.zeros(m))
@@ -443,6 +524,22 @@ class ErrorStateEKF:
         self.x_prior = self.x
         self.P_prior = self._p_prior
 
+    def propagate_imu_if_finite(self, z: np.ndarray, dt: float, rate: np.ndarray) -> bool:
+        """:meth:`propagate_imu` if the sample ``z`` is finite (the plain sum of its six
+        numbers is; see :func:`_predict_if_finite`), else nothing at all; whether it ran."""
+        kept = None
+        if dt != self._q_dt:
+            kept = (self._q_diag, self._q_dt, self._q_matrix)
+            self._set_q(dt)
+        if _predict_if_finite(self.nominal, self.F, self.P, self._q_diag, z, dt, self.g,
+                              self._p_prior, rate):  # fmt: skip
+            self.x_prior = self.x
+            self.P_prior = self._p_prior
+            return True
+        if kept is not None:  # a dropped sample leaves Q as it was
+            self._q_diag, self._q_dt, self._q_matrix = kept
+        return False
+
     # -- updates ----------------------------------------------------------
     def update(
         self,
@@ -489,9 +586,12 @@ class ErrorStateEKF:
 
     def update_mag(self, m_body: np.ndarray) -> bool:
         """Body-frame magnetic field [gauss] (3,); True if fused."""
-        r = quat_to_rot(self.q)
-        self._h_mag[:, TH_] = r.T @ hat(self.mag_ned)
-        return self._fuse_fast("mag", MAG, m_body, self._h_mag, self._r_mag, r.T @ self.mag_ned)
+        r = quat_to_rot(self.nominal[6:10])
+        mag_ned = self.mag_ned
+        if self._hat_of is not mag_ned:  # hat(mag_ned), made once per field
+            self._hat_mag, self._hat_of = hat(mag_ned), mag_ned
+        self._h_mag[:, TH_] = r.T @ self._hat_mag
+        return self._fuse_fast("mag", MAG, m_body, self._h_mag, self._r_mag, r.T @ mag_ned)
 
     def _fuse_fast(self, kind: str, code: int, z: np.ndarray, h: np.ndarray, r: np.ndarray,
                    hx: np.ndarray) -> bool:  # fmt: skip

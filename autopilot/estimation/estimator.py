@@ -35,8 +35,13 @@ class Kind(enum.Enum):
     BARO = "baro"  # [altitude above home m]
     MAG = "mag"  # [body field FRD (3) gauss]
 
+    # members are singletons compared by identity: hash them so too (Enum's own
+    # __hash__ is a Python call, and the estimator keys a dict by kind per reading)
+    __hash__ = object.__hash__
 
-_IMU = Kind.IMU  # (a module global: cheaper to read per measurement than the enum's member)
+
+# (module globals: cheaper to read per measurement than the members off their Enum class)
+_IMU, _GPS, _BARO, _MAG = Kind.IMU, Kind.GPS, Kind.BARO, Kind.MAG
 
 
 class Measurement(NamedTuple):
@@ -158,6 +163,14 @@ class Estimator:
         queue, self._queue = self._queue, []
         imu, ekf = _IMU, self.ekf
         for m in queue:
+            if m.kind is imu and self.aligned and self._t_imu is not None and m.t > self._t_imu:
+                # _fuse's usual IMU case, inlined (every step has one), the finiteness
+                # test below made in the same compiled call as the prediction
+                if ekf.propagate_imu_if_finite(m.z, m.t - self._t_imu, self._rate):
+                    self._t_imu = m.t
+                else:
+                    self.non_finite += 1
+                continue
             # one NaN or inf makes the sum non-finite (plain floats: cheaper than numpy here)
             if not math.isfinite(sum(m.z.tolist())):
                 self.non_finite += 1
@@ -166,11 +179,6 @@ class Estimator:
                 continue
             if not self.aligned:
                 self._gather(m, t)
-            elif m.kind is imu and self._t_imu is not None and m.t > self._t_imu:
-                # _fuse's usual IMU case, inlined (every step has one)
-                dt = m.t - self._t_imu
-                self._t_imu = m.t
-                ekf.propagate_imu(m.z, dt, self._rate)
             else:
                 self._fuse(m)
         if not self.aligned:
@@ -231,7 +239,7 @@ class Estimator:
 
     def _fuse(self, m: Measurement) -> None:
         ekf = self.ekf
-        if m.kind is Kind.IMU:
+        if m.kind is _IMU:
             dt = m.t - self._t_imu if self._t_imu is not None else 0.0
             self._t_imu = m.t
             if dt > 0.0:
@@ -240,12 +248,12 @@ class Estimator:
                 self._rate = m.z[3:6] - ekf.bg
         elif self._stuck(m):
             return
-        elif m.kind is Kind.GPS:
+        elif m.kind is _GPS:
             if m.fix_type >= 3:
                 self._gps_timeout(m, ekf.update_gps(m.z))
-        elif m.kind is Kind.BARO:
+        elif m.kind is _BARO:
             ekf.update_baro(float(m.z[0]))
-        elif m.kind is Kind.MAG:
+        elif m.kind is _MAG:
             ekf.update_mag(m.z)
 
     def _stuck(self, m: Measurement) -> bool:
@@ -258,7 +266,7 @@ class Estimator:
         if not stuck:
             return False
         self.ekf.stats[m.kind.value].test_ratio = 0.0
-        if m.kind is Kind.GPS:
+        if m.kind is _GPS:
             self._gps_rejected_since = None
         return True
 

@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from autopilot.control.types import Reference, State
+from autopilot.control.types import Reference, State, reference_of
 from autopilot.controller import FlightController, StepResult
 from autopilot.estimation.estimator import Estimator, Measurement
 from autopilot.flight.manager import FlightManager, StepReport
@@ -245,7 +245,7 @@ class Autopilot:
 
     def reference(self, k: int) -> Reference:
         """The reference of step ``k`` (its last point held past its end)."""
-        return Reference(self.grid.vectors[k]) if k < self._k_end else self._hold
+        return reference_of(self.grid.vectors[k]) if k < self._k_end else self._hold
 
     def _measured(self, k: int, ref: Reference) -> Reference | None:
         """The reference as the supervisor measures it at step ``k`` (None: exact)."""

@@ -395,7 +395,12 @@ class Supervisor:
 
     def indices(self, t: float, state: State, ref: Reference) -> tuple[float, float]:
         """P and Psi of this step (advances the proactive layer's history)."""
-        return self.proactive.update_with_psi(t - self._t0, state, ref, self._lambda)
+        pro = self.proactive  # pro.update_with_psi(t - self._t0, state, ref, ...), inlined
+        psi = _both_indices(pro._h, pro._window, pro._c, state.vector, ref.vector,
+                            t - self._t0, self._lambda)  # fmt: skip
+        if psi != psi:
+            raise ValueError("non-finite state or reference given to the supervisor")
+        return float(pro._h[13]), float(psi)
 
     def step(self, t: float, state: State, ref: Reference) -> SupervisorOutput:
         """One step at time ``t`` [s] on the state (truth or estimate) and the reference."""

@@ -93,14 +93,18 @@ class SimulatedVehicle:
         if self.t_release is None:
             return sensors.sample(t, self.carried_state(t), self._f_level)
         vehicle = self.vehicle
-        return sensors.sample(t, vehicle.state, vehicle.specific_force(self.force(t)))
+        # self.force(t), inlined (every step)
+        force = self._zero if self.wind is None else self.wind.force(t - self.t_release)
+        return sensors.sample(t, vehicle.state, vehicle.specific_force(force))
 
     def actuate(self, t: float, armed: bool, rotor_thrusts_n: np.ndarray, dt: float,
                 substeps: int = 1) -> None:  # fmt: skip
         """Apply the autopilot's answer for the step starting at ``t`` and advance ``dt``."""
-        if not self.released:
+        if self.t_release is None:  # not self.released
             if not armed:
                 return
             self.t_release = t
             self.vehicle.state = self.carried_state(t)
-        self.vehicle.step(rotor_thrusts_n, dt, self.force(t), substeps)
+        # self.force(t), inlined (every step)
+        force = self._zero if self.wind is None else self.wind.force(t - self.t_release)
+        self.vehicle.step(rotor_thrusts_n, dt, force, substeps)

@@ -113,11 +113,8 @@ class GeometricSE3:
                 vehicle.gravity_m_s2,
             ]
         )
-
-    @property
-    def gains(self) -> np.ndarray:
-        """The gain and airframe vector its kernel takes (``k`` of its step kernel)."""
-        return self._k
+        #: the gain and airframe vector its step kernel takes (``k``)
+        self.gains = self._k
 
     def reset(self) -> None:
         """Nothing to clear (no integral terms)."""

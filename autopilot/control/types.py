@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike
 from autopilot.control.rotation import quat_to_euler
 from mavcontract.trajectory.reference import Reference
 
-__all__ = ["Command", "Reference", "State"]
+__all__ = ["Command", "Reference", "State", "reference_of", "state_of"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,6 +60,26 @@ class State:
     def of(x: ArrayLike, v: ArrayLike, q: ArrayLike, w: ArrayLike) -> State:
         """From its parts (copied into one vector)."""
         return State(np.concatenate([x, v, q, w]).astype(float))
+
+
+_object_new = object.__new__
+_set_state_vector = State.__dict__["vector"].__set__  # the slot's own setter
+_set_reference_vector = Reference.__dict__["vector"].__set__
+
+
+def state_of(vector: np.ndarray) -> State:
+    """``State(vector)`` without the frozen dataclass's Python-level ``__init__`` (the
+    same object; the hot paths build one every step). ``vector`` is not copied."""
+    s = _object_new(State)
+    _set_state_vector(s, vector)
+    return s
+
+
+def reference_of(vector: np.ndarray) -> Reference:
+    """``Reference(vector)``, built as :func:`state_of` builds a State."""
+    r = _object_new(Reference)
+    _set_reference_vector(r, vector)
+    return r
 
 
 class Command(NamedTuple):

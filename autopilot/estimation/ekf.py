@@ -53,14 +53,47 @@ P_, V_, TH_, BG_, BA_ = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), sli
 
 
 @njit(cache=True)
+def _rotvec_quat_into(p0: float, p1: float, p2: float, out: np.ndarray) -> None:  # pragma: no cover
+    """:func:`quat_from_rotvec` of [p0, p1, p2] [rad] written to ``out`` (4,): its very
+    operations on plain floats, without its temporary arrays."""
+    angle = math.sqrt(p0**2 + p1**2 + p2**2)
+    if angle < 1e-12:
+        o0, o1, o2, o3 = 0.5 * p0, 0.5 * p1, 0.5 * p2, 1.0
+    else:
+        s = math.sin(0.5 * angle) / angle
+        o0, o1, o2 = s * p0, s * p1, s * p2
+        o3 = math.cos(0.5 * angle)
+    n = math.sqrt(o0**2 + o1**2 + o2**2 + o3**2)
+    out[0], out[1], out[2], out[3] = o0 / n, o1 / n, o2 / n, o3 / n
+
+
+@njit(cache=True)
+def _quat_multiply_into(
+    ax: float, ay: float, az: float, aw: float, b: np.ndarray, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """:func:`quat_multiply` of [ax, ay, az, aw] and ``b`` written to ``out`` (4,)."""
+    bx, by, bz, bw = b[0], b[1], b[2], b[3]
+    out[0] = aw * bx + ax * bw + ay * bz - az * by
+    out[1] = aw * by - ax * bz + ay * bw + az * bx
+    out[2] = aw * bz + ax * by - ay * bx + az * bw
+    out[3] = aw * bw - ax * bx - ay * by - az * bz
+
+
+@njit(cache=True)
 def _propagate_nominal(
     nom: np.ndarray, jac: np.ndarray, f_m: np.ndarray, w_m: np.ndarray, dt: float, g: float
 ) -> None:  # pragma: no cover - compiled
     """In place: the error-state Jacobian ``jac`` at the current nominal, then the
-    nominal ``nom`` = [p, v, q, b_g, b_a] (16,) one IMU step on."""
+    nominal ``nom`` = [p, v, q, b_g, b_a] (16,) one IMU step on.
+
+    Element by element the operations of ``hat``, ``quat_from_rotvec`` and
+    ``quat_multiply`` on arrays, on plain floats instead (fewer temporaries); the
+    two rotations of the specific force stay numba's ``@`` (BLAS, as they were)."""
     q = nom[6:10]
     r = quat_to_rot(q)
-    f = f_m - nom[13:16]
+    f = np.empty(3)
+    for i in range(3):
+        f[i] = f_m[i] - nom[13 + i]
     rf = r @ f
     jac[:, :] = 0.0
     for i in range(DIM):
@@ -70,20 +103,25 @@ def _propagate_nominal(
         for j in range(3):
             jac[3 + i, 12 + j] = -r[i, j] * dt
             jac[6 + i, 9 + j] = -r[i, j] * dt
-    skew = hat(rf)
-    for i in range(3):
-        for j in range(3):
-            jac[3 + i, 6 + j] = -skew[i, j] * dt
+    # -hat(rf) dt (hat's zero diagonal included: -0.0 dt, as it was; -(-x) is x exactly)
+    jac[3, 6], jac[3, 7], jac[3, 8] = -0.0 * dt, rf[2] * dt, -rf[1] * dt
+    jac[4, 6], jac[4, 7], jac[4, 8] = -rf[2] * dt, -0.0 * dt, rf[0] * dt
+    jac[5, 6], jac[5, 7], jac[5, 8] = rf[1] * dt, -rf[0] * dt, -0.0 * dt
     # The body turns during the step: rotate the specific force with the
     # mid-step attitude (second order in w dt) rather than the starting one.
-    rot = (w_m - nom[10:13]) * dt
-    q_mid = quat_multiply(q, quat_from_rotvec(0.5 * rot))
-    a = quat_to_rot(q_mid) @ f
+    r0, r1, r2 = (w_m[0] - nom[10]) * dt, (w_m[1] - nom[11]) * dt, (w_m[2] - nom[12]) * dt
+    qx, qy, qz, qw = q[0], q[1], q[2], q[3]
+    turn, q_new = np.empty(4), np.empty(4)
+    _rotvec_quat_into(0.5 * r0, 0.5 * r1, 0.5 * r2, turn)
+    _quat_multiply_into(qx, qy, qz, qw, turn, q_new)  # the mid-step attitude
+    a = quat_to_rot(q_new) @ f
     a[2] += g
     for i in range(3):
         nom[i] += nom[3 + i] * dt + 0.5 * a[i] * dt * dt
         nom[3 + i] += a[i] * dt
-    nom[6:10] = quat_multiply(q, quat_from_rotvec(rot))
+    _rotvec_quat_into(r0, r1, r2, turn)
+    _quat_multiply_into(qx, qy, qz, qw, turn, q_new)
+    nom[6:10] = q_new
 
 
 @njit(cache=True)

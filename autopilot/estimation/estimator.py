@@ -19,7 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 from autopilot.control.rotation import euler_to_quat, quat_multiply, quat_to_rot
-from autopilot.control.types import State
+from autopilot.control.types import State, state_of
 from autopilot.estimation.ekf import ErrorStateEKF
 from autopilot.estimation.stuck import StuckCheck
 from mavcontract.presets import EstimatorParams, SensorParams
@@ -187,7 +187,7 @@ class Estimator:
         out = np.empty(13)
         out[0:10] = ekf.nominal[0:10]
         out[10:13] = self._rate
-        return State(out)
+        return state_of(out)  # State(out)
 
     def _gather(self, m: Measurement, t: float) -> None:
         if self._t_first is None:

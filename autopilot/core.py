@@ -305,7 +305,8 @@ def warm_up(preset: Preset) -> None:
     ekf.initialize(state.x, state.v, state.q, np.zeros(3), np.zeros(3), np.ones(15))
     ekf.propagate(np.array([0.0, 0.0, -preset.vehicle.gravity_m_s2]), np.zeros(3), preset.sim.ts_s)
     imu = np.array([0.0, 0.0, -preset.vehicle.gravity_m_s2, 0.0, 0.0, 0.0])
-    ekf.propagate_imu(imu, preset.sim.ts_s, np.zeros(3))  # the estimator's hot path
+    ekf.propagate_imu(imu, preset.sim.ts_s, np.zeros(3))
+    ekf.propagate_imu_if_finite(imu, preset.sim.ts_s, np.zeros(3), np.empty(13))  # Estimator.step's
     ekf.update_gps(np.concatenate([state.x, state.v]))
     ekf.update_baro(5.0)
     ekf.update_mag(np.asarray(sens.mag_field_ned))

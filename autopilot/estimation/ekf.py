@@ -327,16 +327,23 @@ def _predict_if_finite(
     g: float,
     cov_prior: np.ndarray,
     rate: np.ndarray,
+    state: np.ndarray,
 ) -> bool:  # pragma: no cover - compiled
     """:func:`_predict` if the IMU sample ``z`` (6,) is finite, else nothing; whether it
     ran. Finite means what the estimator's ``math.isfinite(sum(z.tolist()))`` means: the
-    plain sum of the six, in order from 0.0, is finite (an overflowing sum is not)."""
+    plain sum of the six, in order from 0.0, is finite (an overflowing sum is not).
+    After a prediction ``state`` (13,) holds the estimate [p, v, q (the nominal's first
+    ten), rate]."""
     total = 0.0
     for i in range(6):
         total += z[i]
     if not math.isfinite(total):
         return False
     _predict(nom, jac, cov, qdiag, z, dt, g, cov_prior, rate)
+    for i in range(10):
+        state[i] = nom[i]
+    for i in range(3):
+        state[10 + i] = rate[i]
     return True
 
 
@@ -562,15 +569,18 @@ class ErrorStateEKF:
         self.x_prior = self.x
         self.P_prior = self._p_prior
 
-    def propagate_imu_if_finite(self, z: np.ndarray, dt: float, rate: np.ndarray) -> bool:
+    def propagate_imu_if_finite(
+        self, z: np.ndarray, dt: float, rate: np.ndarray, state: np.ndarray
+    ) -> bool:
         """:meth:`propagate_imu` if the sample ``z`` is finite (the plain sum of its six
-        numbers is; see :func:`_predict_if_finite`), else nothing at all; whether it ran."""
+        numbers is; see :func:`_predict_if_finite`), else nothing at all; whether it ran.
+        After a prediction ``state`` (13,) holds [p, v, q, rate] (a State's vector)."""
         kept = None
         if dt != self._q_dt:
             kept = (self._q_diag, self._q_dt, self._q_matrix)
             self._set_q(dt)
         if _predict_if_finite(self.nominal, self.F, self.P, self._q_diag, z, dt, self.g,
-                              self._p_prior, rate):  # fmt: skip
+                              self._p_prior, rate, state):  # fmt: skip
             self.x_prior = self.x
             self.P_prior = self._p_prior
             return True

@@ -162,12 +162,14 @@ class Estimator:
         """Drain the queue; return the estimate at ``t`` [s] (``None`` until aligned)."""
         queue, self._queue = self._queue, []
         imu, ekf = _IMU, self.ekf
+        done = None  # the estimate the last prediction wrote, if nothing changed it since
         for m in queue:
             if m.kind is imu and self.aligned and self._t_imu is not None and m.t > self._t_imu:
                 # _fuse's usual IMU case, inlined (every step has one), the finiteness
-                # test below made in the same compiled call as the prediction
-                if ekf.propagate_imu_if_finite(m.z, m.t - self._t_imu, self._rate):
-                    self._t_imu = m.t
+                # test below and the estimate (self.state()) in the prediction's call
+                out = np.empty(13)
+                if ekf.propagate_imu_if_finite(m.z, m.t - self._t_imu, self._rate, out):
+                    self._t_imu, done = m.t, out
                 else:
                     self.non_finite += 1
                 continue
@@ -177,12 +179,15 @@ class Estimator:
                 if m.kind is not imu:
                     ekf.stats[m.kind.value].non_finite += 1
                 continue
+            done = None
             if not self.aligned:
                 self._gather(m, t)
             else:
                 self._fuse(m)
         if not self.aligned:
             return None
+        if done is not None:  # only the prediction since: its estimate is the state
+            return state_of(done)
         # self.state(), inlined
         out = np.empty(13)
         out[0:10] = ekf.nominal[0:10]

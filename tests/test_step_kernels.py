@@ -1,0 +1,252 @@
+"""The per-step kernels of the in-process flight against the paths they replace, to the bit.
+
+Each speed-up of the flight step (issue 15, section 5) must compute what it
+replaced, not something close: flights repeat bit for bit through it
+(``benchmarks/same_flights.py``). Each test here holds one kernel against the
+previous code, written out (compiled with numba where it was compiled, so the
+same BLAS calls are made), on inputs Hypothesis varies.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numba import njit
+
+from autopilot.control.euler import EulerPD
+from autopilot.control.geometric import GeometricSE3
+from autopilot.control.mixer import Mixer
+from autopilot.control.rotation import hat, quat_from_rotvec, quat_multiply, quat_to_rot
+from autopilot.control.types import Reference, State, reference_of, state_of
+from autopilot.controller import _law_and_mix
+from autopilot.estimation.ekf import (
+    DIM,
+    ErrorStateEKF,
+    _joseph,
+    _mm,
+    _mm_bt,
+    _propagate_nominal,
+)
+from autopilot.estimation.estimator import Estimator
+from mavcontract.presets import NOISE_PRESETS, get_preset
+from sim.run import to_measurement
+from sim.sensors import SensorSuite
+from sim.vehicle import hover_state
+
+PAPER = get_preset("paper")
+MEMS = NOISE_PRESETS["mems"]
+seeds = st.integers(0, 2**32 - 1)
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal to the bit: values (NaN where NaN) and the signs of zeros."""
+    return a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=seeds, m=st.sampled_from([1, 3, 6]), density=st.floats(0.0, 1.0))
+def test_joseph_form_equals_the_products_it_replaced(seed: int, m: int, density: float) -> None:
+    # _update's Joseph step was _mm_bt(_mm(ikh, P), ikh) + _mm_bt(_mm(K, R), K) with
+    # ikh = -_mm(K, H) + I; the kernel must give those numbers exactly, for the
+    # sensors' H (GPS [I6 0], baro one -1, mag a dense 3x3 block) and any zeros in K
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(DIM, DIM))
+    cov = a @ a.T
+    k = rng.normal(size=(DIM, m)) * (rng.random((DIM, m)) < density)
+    h = np.zeros((m, DIM))
+    if m == 6:
+        h[:, 0:6] = np.eye(6)
+    elif m == 1:
+        h[0, 2] = -1.0
+    else:
+        h[:, 6:9] = rng.normal(size=(3, 3))
+    r = np.diag(rng.uniform(0.01, 2.0, m))
+    ikh = -_mm(k, h)
+    ikh[np.arange(DIM), np.arange(DIM)] += 1.0
+    want = _mm_bt(_mm(ikh, cov), ikh) + _mm_bt(_mm(k, r), k)
+    got = cov.copy()
+    _joseph(got, k, h, r)
+    assert _same(got, want)
+
+
+@njit
+def _nominal_before(
+    nom: np.ndarray, jac: np.ndarray, f_m: np.ndarray, w_m: np.ndarray, dt: float, g: float
+) -> None:  # pragma: no cover - compiled
+    """_propagate_nominal as it was, with the rotation helpers' temporary arrays."""
+    q = nom[6:10]
+    r = quat_to_rot(q)
+    f = f_m - nom[13:16]
+    rf = r @ f
+    jac[:, :] = 0.0
+    for i in range(DIM):
+        jac[i, i] = 1.0
+    for i in range(3):
+        jac[i, 3 + i] = dt
+        for j in range(3):
+            jac[3 + i, 12 + j] = -r[i, j] * dt
+            jac[6 + i, 9 + j] = -r[i, j] * dt
+    skew = hat(rf)
+    for i in range(3):
+        for j in range(3):
+            jac[3 + i, 6 + j] = -skew[i, j] * dt
+    rot = (w_m - nom[10:13]) * dt
+    q_mid = quat_multiply(q, quat_from_rotvec(0.5 * rot))
+    a = quat_to_rot(q_mid) @ f
+    a[2] += g
+    for i in range(3):
+        nom[i] += nom[3 + i] * dt + 0.5 * a[i] * dt * dt
+        nom[3 + i] += a[i] * dt
+    nom[6:10] = quat_multiply(q, quat_from_rotvec(rot))
+
+
+@settings(max_examples=100, deadline=None)
+@given(seed=seeds, dt=st.floats(1e-4, 0.05), still=st.booleans(), tiny=st.booleans())
+def test_nominal_propagation_equals_the_array_formulas(
+    seed: int, dt: float, still: bool, tiny: bool
+) -> None:
+    # the nominal step on plain floats against the array formulas it replaced: the
+    # nominal state and the Jacobian (signed zeros included), also with no turn at all
+    # (quat_from_rotvec's small-angle branch) and a turn just above it
+    rng = np.random.default_rng(seed)
+    nom = rng.normal(size=16) * np.array([10.0] * 3 + [1.0] * 13)
+    q = rng.normal(size=4)
+    nom[6:10] = q / np.linalg.norm(q)
+    f = rng.normal(size=3) * 5.0 + [0.0, 0.0, -9.8]
+    w = rng.normal(size=3)
+    if still:
+        w = nom[10:13].copy()
+    elif tiny:
+        w = nom[10:13] + 1e-10 * rng.normal(size=3)
+    ours, before = nom.copy(), nom.copy()
+    jac_ours, jac_before = np.full((DIM, DIM), 7.0), np.full((DIM, DIM), 7.0)
+    _propagate_nominal(ours, jac_ours, f, w, dt, 9.81)
+    _nominal_before(before, jac_before, f, w, dt, 9.81)
+    assert _same(ours, before)
+    assert _same(jac_ours, jac_before)
+
+
+def _filter(rng: np.random.Generator) -> ErrorStateEKF:
+    ekf = ErrorStateEKF(MEMS, PAPER.estimator, PAPER.vehicle.gravity_m_s2)
+    q = rng.normal(size=4)
+    a = rng.normal(size=(DIM, DIM)) * 0.1
+    ekf.initialize(rng.normal(size=3), rng.normal(size=3), q / np.linalg.norm(q),
+                   0.01 * rng.normal(size=3), 0.1 * rng.normal(size=3), a @ a.T)  # fmt: skip
+    return ekf
+
+
+finite_or_not = st.one_of(
+    st.floats(-50.0, 50.0), st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e308])
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=seeds, z=st.lists(finite_or_not, min_size=6, max_size=6), dt=st.floats(1e-3, 0.02))
+def test_prediction_if_finite_is_the_prediction_or_nothing(
+    seed: int, z: list[float], dt: float
+) -> None:
+    # propagate_imu_if_finite runs propagate_imu exactly when the estimator's old test
+    # (the plain sum of the six numbers is finite: an overflowing sum is not) passed,
+    # and writes the estimate a State would hold; otherwise nothing changes, Q included
+    rng = np.random.default_rng(seed)
+    ours = _filter(rng)
+    ref = _filter(np.random.default_rng(seed))
+    ref.propagate_imu(np.zeros(6), 0.0123, np.zeros(3))  # a Q of another step, on both
+    ours.propagate_imu(np.zeros(6), 0.0123, np.zeros(3))
+    zz = np.array(z)
+    rate, rate_ref, state = np.zeros(3), np.zeros(3), np.full(13, 5.0)
+    before = (ours.nominal.copy(), ours.P.copy(), ours.Q.copy(), ours._q_dt)
+    ran = ours.propagate_imu_if_finite(zz, dt, rate, state)
+    assert ran is math.isfinite(sum(zz.tolist()))
+    if ran:
+        ref.propagate_imu(zz, dt, rate_ref)
+        assert _same(ours.nominal, ref.nominal) and _same(ours.P, ref.P)
+        assert _same(ours.P_prior, ref.P_prior) and _same(rate, rate_ref)
+        assert _same(ours.Q, ref.Q)
+        assert _same(state, np.concatenate([ours.nominal[0:10], rate]))
+    else:
+        assert _same(ours.nominal, before[0]) and _same(ours.P, before[1])
+        assert _same(ours.Q, before[2]) and ours._q_dt == before[3]
+        assert _same(state, np.full(13, 5.0)) and _same(rate, np.zeros(3))
+
+
+unit = st.floats(-1.0, 1.0)
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=seeds, law=st.sampled_from(["euler", "geometric"]), scale=st.floats(0.0, 30.0))
+def test_law_and_mixer_in_one_call_equal_update_then_mix(seed: int, law: str, scale: float) -> None:
+    # the fused kernel against law.update then Mixer.mix, on states and references far
+    # enough off (``scale``) to saturate the mixer
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=4)
+    state = State.of(scale * rng.normal(size=3), scale * rng.normal(size=3),
+                     q / np.linalg.norm(q), rng.normal(size=3))  # fmt: skip
+    ref = Reference(np.concatenate([scale * rng.normal(size=12), rng.normal(size=2)]))
+    built = (EulerPD(PAPER.euler, PAPER.vehicle) if law == "euler"
+             else GeometricSE3(PAPER.geometric, PAPER.vehicle))  # fmt: skip
+    mixer = Mixer(PAPER.vehicle)
+    cmd = built.update(0.0, state, ref)
+    want = mixer.mix(cmd)
+    vec, rotors = np.empty(4), np.empty(4)
+    _law_and_mix(0 if law == "euler" else 1, state.vector, ref.vector, built.gains,
+                 *mixer.figures, vec, rotors)  # fmt: skip
+    assert _same(rotors, want)
+    assert vec.item(0) == cmd.thrust_n and _same(vec[1:4], cmd.moment_nm)
+
+
+@settings(max_examples=50, deadline=None)
+@given(v=st.lists(st.floats(allow_nan=True), min_size=14, max_size=14))
+def test_states_and_references_built_fast_are_the_dataclasses(v: list[float]) -> None:
+    vec = np.array(v)
+    x = vec[0:13]
+    s, r = state_of(x), reference_of(vec)
+    assert type(s) is State and type(r) is Reference
+    assert s.vector is x and r.vector is vec  # not copied, as State(x) does not copy
+    assert repr(s) == repr(State(x)) and repr(r) == repr(Reference(vec))
+    for obj in (s, r):
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            obj.vector = vec  # type: ignore[misc]
+
+
+def test_estimator_step_with_non_finite_imu_samples_equals_the_general_path() -> None:
+    # Estimator.step tests an IMU sample's finiteness in the prediction's compiled call
+    # and takes the estimate that call writes. Fed NaN, inf and overflowing IMU samples
+    # at new time stamps, and steps with and without other sensors, it must give the
+    # general path's estimates (each measurement through the finiteness test, then
+    # _gather or _fuse, then state()) bit for bit, and count the same drops.
+    rng = np.random.default_rng(11)
+    suite = SensorSuite(MEMS, rng)
+    state = hover_state(np.array([0.0, 0.0, -10.0]))
+    force = np.array([0.0, 0.0, -PAPER.vehicle.gravity_m_s2])
+    fast = Estimator(MEMS, PAPER.estimator, PAPER.vehicle.gravity_m_s2)
+    general = Estimator(MEMS, PAPER.estimator, PAPER.vehicle.gravity_m_s2)
+    bad = (np.full(6, np.nan), np.array([0.0, 0.0, math.inf, 0, 0, 0]), np.full(6, 1e308))
+    seen = dropped = 0
+    for j in range(int(PAPER.estimator.align_s / 0.01) + 300):
+        t = j * 0.01
+        ms = [to_measurement(r) for r in suite.sample(t, state, force)]
+        if j % 29 == 0 and j > 0:  # the step's IMU sample spoilt, its time stamp new
+            ms[0] = ms[0]._replace(z=bad[j % 3])
+            dropped += 1
+        fast.push_all(ms)
+        got = fast.step(t)
+        for m in ms:
+            if not math.isfinite(sum(m.z.tolist())):
+                general.non_finite += 1
+            elif general.aligned:
+                general._fuse(m)
+            else:
+                general._gather(m, t)
+        want = general.state() if general.aligned else None
+        assert (got is None) == (want is None)
+        if got is not None and want is not None:
+            seen += 1
+            assert _same(got.vector, want.vector)
+            assert _same(fast.ekf.P, general.ekf.P)
+    assert seen >= 250 and fast.non_finite == general.non_finite >= dropped > 0

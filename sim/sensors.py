@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from numba import njit
 
-from sim.vehicle import world_to_body
+from sim.vehicle import Thrusting, _specific_force, specific_force_of, world_to_body
 
 if TYPE_CHECKING:
     from mavcontract.presets import SensorParams
@@ -106,6 +106,30 @@ def _walk_and_imu_at(
                   imu, out)  # fmt: skip
 
 
+@njit(cache=True)
+def _walk_and_imu_thrusting(
+    biases: np.ndarray,
+    sig: np.ndarray,
+    buf: np.ndarray,
+    i: int,
+    dt: float,
+    state: np.ndarray,
+    rotors: np.ndarray,
+    f_ext: np.ndarray,
+    mass: float,
+    g: float,
+    imu: bool,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """:func:`_walk_and_imu_at` with the specific force computed here, from the rotor
+    thrusts [N], external force [N], mass [kg] and gravity [m/s^2] (the vehicle's own
+    kernel, ``sim.vehicle._specific_force``): one call where there were two."""
+    f = np.empty(3)
+    _specific_force(state, rotors, f_ext, mass, g, f)
+    _walk_and_imu(biases, sig, buf[i : i + 7], buf[i + 7 : i + 13], dt, f, state[10:13],
+                  imu, out)  # fmt: skip
+
+
 class _Normals:
     """Standard normal numbers drawn from one generator in blocks (cheaper than
     a call per sample; the sequence is still fixed by the seed)."""
@@ -177,8 +201,11 @@ class SensorSuite:
         """True gyro bias now, FRD [rad/s]."""
         return self.biases[3:6]
 
-    def sample(self, t: float, state: np.ndarray, specific_force: np.ndarray) -> list[Reading]:
-        """Readings due at ``t`` [s] for the true ``state`` (13,) and body specific force."""
+    def sample(
+        self, t: float, state: np.ndarray, specific_force: np.ndarray | Thrusting
+    ) -> list[Reading]:
+        """Readings due at ``t`` [s] for the true ``state`` (13,) and the body specific
+        force [m/s^2] (3,), or what it is made of in flight (:class:`Thrusting`)."""
         prm, normal = self.prm, self._n.take
         dt = t - self._last_t
         if not dt > 0.0:  # max(0.0, dt), as a comparison: this runs every step
@@ -192,11 +219,19 @@ class SensorSuite:
                 clock.next_t = t + clock.period
         z = np.empty(6)
         nb = self._n
+        thrusting = type(specific_force) is Thrusting
         if nb._i + 13 <= nb._block:  # normal(7), normal(6) from one block: the kernel slices
-            _walk_and_imu_at(self.biases, self._sig, nb._buf, nb._i, dt, specific_force,
-                             state, imu_due, z)  # fmt: skip
+            if thrusting:
+                f = specific_force
+                _walk_and_imu_thrusting(self.biases, self._sig, nb._buf, nb._i, dt, state,
+                                        f[0], f[1], f[2], f[3], imu_due, z)  # fmt: skip
+            else:
+                _walk_and_imu_at(self.biases, self._sig, nb._buf, nb._i, dt, specific_force,
+                                 state, imu_due, z)  # fmt: skip
             nb._i += 13
         else:
+            if thrusting:
+                specific_force = specific_force_of(state, specific_force)  # type: ignore[arg-type]
             _walk_and_imu(self.biases, self._sig, normal(7), normal(6), dt, specific_force,
                           state[10:13], imu_due, z)  # fmt: skip
         out = [_new_reading(Reading, ("imu", t, z, 0, 0))] if imu_due else []

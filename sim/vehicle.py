@@ -24,12 +24,12 @@ This module knows only physics: it imports nothing from the autopilot.
 from __future__ import annotations
 
 import math
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 from numba import njit
 
-__all__ = ["Airframe", "Vehicle", "hover_state", "world_to_body"]
+__all__ = ["Airframe", "Thrusting", "Vehicle", "hover_state", "world_to_body"]
 
 STATE_SIZE = 13  # x(3) v(3) q(4, scalar-last) w(3)
 _FLOAT64 = np.dtype(np.float64)  # (the one instance numpy's float64 arrays carry)
@@ -178,6 +178,26 @@ def _specific_force(
         out[2] -= thrust / mass
 
 
+class Thrusting(NamedTuple):
+    """What the in-flight specific force is made of (:meth:`Vehicle.specific_force` off
+    the ground and with no touchdown this step): the rotor thrusts applied [N] (4,),
+    the external world-frame force [N] (3,), the mass [kg] and gravity [m/s^2]. A
+    sensor model given one computes the specific force in its own compiled call."""
+
+    rotors: np.ndarray
+    f_ext: np.ndarray
+    mass_kg: float
+    gravity_m_s2: float
+
+
+def specific_force_of(state: np.ndarray, thrusting: Thrusting) -> np.ndarray:
+    """The specific force [m/s^2] (3,) body FRD of ``state`` (13,) under ``thrusting``."""
+    out = np.empty(3)
+    _specific_force(state, thrusting.rotors, thrusting.f_ext, thrusting.mass_kg,
+                    thrusting.gravity_m_s2, out)  # fmt: skip
+    return out
+
+
 def hover_state(position_ned: np.ndarray | None = None) -> np.ndarray:
     """A 13-vector at rest, level, heading north, at ``position_ned`` (default origin)."""
     s = np.zeros(STATE_SIZE)
@@ -213,6 +233,7 @@ class Vehicle:
         )
         self._f_max = airframe.rotor_max_thrust_n
         self._mass, self._g = float(airframe.mass_kg), float(airframe.gravity_m_s2)
+        self.mass_kg, self.gravity_m_s2 = self._mass, self._g
         self._tau = airframe.motor_tau_s
         self.state = hover_state() if state is None else np.array(state, dtype=float)
         if self.state.shape != (STATE_SIZE,):

@@ -18,13 +18,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from sim.sensors import Reading, SensorSuite
-from sim.vehicle import Airframe, Vehicle, world_to_body
+from sim.vehicle import Airframe, Thrusting, Vehicle, world_to_body
 from sim.wind import Gust
 
 if TYPE_CHECKING:
     from mavcontract.presets import SensorParams
 
 __all__ = ["SimulatedVehicle"]
+
+_new = tuple.__new__  # a NamedTuple without its Python-level __new__ (every step)
 
 
 class SimulatedVehicle:
@@ -95,7 +97,12 @@ class SimulatedVehicle:
         vehicle = self.vehicle
         # self.force(t), inlined (every step)
         force = self._zero if self.wind is None else self.wind.force(t - self.t_release)
-        return sensors.sample(t, vehicle.state, vehicle.specific_force(force))
+        if vehicle.impact_m_s2 is not None:  # the step that touched down
+            return sensors.sample(t, vehicle.state, vehicle.specific_force(force))
+        # in flight (or resting): the sensors' kernel computes Vehicle.specific_force itself
+        thrusting = _new(Thrusting, (vehicle.rotor_thrusts, force, vehicle.mass_kg,
+                                     vehicle.gravity_m_s2))  # fmt: skip
+        return sensors.sample(t, vehicle.state, thrusting)
 
     def actuate(self, t: float, armed: bool, rotor_thrusts_n: np.ndarray, dt: float,
                 substeps: int = 1) -> None:  # fmt: skip

@@ -250,3 +250,40 @@ def test_estimator_step_with_non_finite_imu_samples_equals_the_general_path() ->
             assert _same(got.vector, want.vector)
             assert _same(fast.ekf.P, general.ekf.P)
     assert seen >= 250 and fast.non_finite == general.non_finite >= dropped > 0
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=seeds, wind=st.floats(-20.0, 20.0))
+def test_sensors_on_thrusting_read_what_they_read_on_the_specific_force(
+    seed: int, wind: float
+) -> None:
+    # SensorSuite.sample given what the specific force is made of (Thrusting: one
+    # compiled call) against the same suite given Vehicle.specific_force: the same
+    # readings and biases, step after step, across the normal-number blocks' ends
+    # (a block of 8192 serves 630 steps), in flight and resting on the ground
+    from sim.vehicle import Thrusting, Vehicle
+
+    rng = np.random.default_rng(seed)
+    ours, theirs = (
+        SensorSuite(MEMS, np.random.default_rng(seed)),
+        SensorSuite(MEMS, np.random.default_rng(seed)),
+    )
+    veh = Vehicle(PAPER.vehicle, hover_state(np.array([0.0, 0.0, -3.0])))
+    f_ext = np.array([wind, 0.0, 0.0])
+    touched = False
+    for j in range(700):
+        t = j * 0.01
+        if veh.impact_m_s2 is None:
+            th = Thrusting(veh.rotor_thrusts, f_ext, veh.mass_kg, veh.gravity_m_s2)
+            got = ours.sample(t, veh.state, th)
+        else:
+            touched = True
+            got = ours.sample(t, veh.state, veh.specific_force(f_ext))
+        want = theirs.sample(t, veh.state, veh.specific_force(f_ext))
+        assert [(r.kind, r.t) for r in got] == [(r.kind, r.t) for r in want]
+        assert all(_same(a.z, b.z) for a, b in zip(got, want, strict=True))
+        assert _same(ours.biases, theirs.biases)
+        climb = 1.2 if j < 150 else 0.6  # up, then down onto the ground
+        hover = veh.mass_kg * veh.gravity_m_s2 / 4.0
+        veh.step(np.full(4, climb * hover) + 0.01 * rng.normal(size=4), 0.01, f_ext)
+    assert touched and veh.on_ground

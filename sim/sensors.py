@@ -219,9 +219,8 @@ class SensorSuite:
                 clock.next_t = t + clock.period
         z = np.empty(6)
         nb = self._n
-        thrusting = type(specific_force) is Thrusting
         if nb._i + 13 <= nb._block:  # normal(7), normal(6) from one block: the kernel slices
-            if thrusting:
+            if isinstance(specific_force, Thrusting):
                 f = specific_force
                 _walk_and_imu_thrusting(self.biases, self._sig, nb._buf, nb._i, dt, state,
                                         f[0], f[1], f[2], f[3], imu_due, z)  # fmt: skip
@@ -230,8 +229,8 @@ class SensorSuite:
                                  state, imu_due, z)  # fmt: skip
             nb._i += 13
         else:
-            if thrusting:
-                specific_force = specific_force_of(state, specific_force)  # type: ignore[arg-type]
+            if isinstance(specific_force, Thrusting):
+                specific_force = specific_force_of(state, specific_force)
             _walk_and_imu(self.biases, self._sig, normal(7), normal(6), dt, specific_force,
                           state[10:13], imu_due, z)  # fmt: skip
         out = [_new_reading(Reading, ("imu", t, z, 0, 0))] if imu_due else []

@@ -336,6 +336,11 @@ def fly(
     wall0 = time.perf_counter()
     wire = _Wire(ap, world, preset, variant) if wire_codec else None
     vehicle = world.vehicle
+    # the methods the loop calls every step, looked up once
+    sense, ingest, ap_fly, actuate = world.sense, ap.ingest, ap.fly, world.actuate
+    log_state, log_law, log_p, log_psi = (state_log.append, law_log.append, p_log.append,
+                                          psi_log.append)  # fmt: skip
+    log_rotors, log_ref = rotor_log.append, ref_log.append
     for j in range(max_steps):
         t = j * ts
         # world.truth(t), inlined; no copy needed: each vehicle step makes a new state
@@ -348,12 +353,12 @@ def fly(
             k = ap.flight_step(j * wire.step_us * 1e-6)
             world.actuate(t, act.armed, rotors, ts, substeps)
         elif est is not None:
-            readings = world.sense(t)
+            readings = sense(t)
             if sensors_hook is not None and ap.armed:
                 readings = sensors_hook(t - (ap.t_arm or 0.0), readings)
             e0 = clock()
-            flown_on = ap.ingest(t, [new(measurement, (kinds[r[0]], r[1], r[2], r[3]))
-                                     for r in readings])  # fmt: skip
+            flown_on = ingest(t, [new(measurement, (kinds[r[0]], r[1], r[2], r[3]))
+                                  for r in readings])  # fmt: skip
             est_ns += clock() - e0
         if wire is None:
             if est is None:
@@ -361,24 +366,24 @@ def fly(
             k = -1 if ap.t_arm is None else int(round((t - ap.t_arm) / ts))  # ap.flight_step(t)
             c0 = clock()
             try:
-                act = ap.fly(t, flown_on)
+                act = ap_fly(t, flown_on)
             except ValueError:  # the state (or its estimate) is no longer finite
                 status = ExitStatus.NONFINITE
                 break
             cpu_ns += clock() - c0
-            world.actuate(t, act.armed, act.rotor_thrusts_n, ts, substeps)
+            actuate(t, act.armed, act.rotor_thrusts_n, ts, substeps)
         if k < 0 or act.step is None:
             continue
         if k != len(state_log):  # (never in a flight: one step after another)
             logs.resize(k)
-        state_log.append(truth)
+        log_state(truth)
         sup = act.step.supervision
-        law_log.append(sup.law is geometric)
-        p_log.append(sup.p)
-        psi_log.append(sup.psi)
-        rotor_log.append(vehicle.rotor_thrusts.copy())  # (the vehicle updates it in place)
+        log_law(sup.law is geometric)
+        log_p(sup.p)
+        log_psi(sup.psi)
+        log_rotors(vehicle.rotor_thrusts.copy())  # (the vehicle updates it in place)
         ref = ap.last_reference.vector  # type: ignore[union-attr]
-        ref_log.append(ref)
+        log_ref(ref)
         if est_log is not None:
             est_log.append(_NO_ESTIMATE if flown_on is None else flown_on.vector)
             if nees_log is not None:

@@ -68,19 +68,23 @@ _FUSED: Mapping[type, int] = {EulerPD: 0, GeometricSE3: 1}
 @njit(cache=True)
 def _law_and_mix(
     code: int, s: np.ndarray, r: np.ndarray, k: np.ndarray, d: float, c: float, f_max: float,
-    cmd: np.ndarray, rotors: np.ndarray,
-) -> None:  # pragma: no cover - compiled  # fmt: skip
+    moment: np.ndarray, rotors: np.ndarray,
+) -> float:  # pragma: no cover - compiled  # fmt: skip
     """A built-in law's step and the mixer in one call: ``code`` 0 the Euler law
     (:func:`euler_pd_step`), 1 the geometric law (:func:`geometric_step`), on a State
-    vector ``s`` (13,) and Reference vector ``r`` (14,) with the law's ``k``; writes
-    ``cmd`` = [thrust N, moment FRD (3) N m] and ``rotors`` (4,) [N] (:func:`mix` with
-    the mixer's arm ``d`` [m], yaw coefficient ``c`` [m] and ``f_max`` [N]): the
-    numbers of ``law.update`` then ``Mixer.mix``, to the bit."""
+    vector ``s`` (13,) and Reference vector ``r`` (14,) with the law's ``k``; returns
+    the thrust [N], writes the moment FRD [N m] to ``moment`` (3,) and the rotor
+    thrusts [N] to ``rotors`` (4,) (:func:`mix` with the mixer's arm ``d`` [m], yaw
+    coefficient ``c`` [m] and ``f_max`` [N]): the numbers of ``law.update`` then
+    ``Mixer.mix``, to the bit."""
+    cmd = np.empty(4)
     if code == 0:
         euler_pd_step(s, r, k, cmd)
     else:
         geometric_step(s, r, k, cmd)
     mix(cmd[0], cmd[1:4], d, c, f_max, rotors)
+    moment[0], moment[1], moment[2] = cmd[1], cmd[2], cmd[3]
+    return cmd[0]
 
 
 class StepResult(NamedTuple):
@@ -246,11 +250,11 @@ class FlightController:
             law = self._pair[0] if self.supervisor.law is _EULER else self._pair[1]
             code = _FUSED.get(type(law))
             if code is not None:  # law.update and self.mixer.mix in one compiled call
-                vec, rotors = np.empty(4), np.empty(4)
+                moment, rotors = np.empty(3), np.empty(4)
                 d, c, f_max = self.mixer.figures
-                _law_and_mix(code, state.vector, ref.vector, law.gains, d, c, f_max,  # type: ignore[attr-defined]
-                             vec, rotors)  # fmt: skip
-                cmd = _new(Command, (vec.item(0), vec[1:4], law.name))
+                thrust = _law_and_mix(code, state.vector, ref.vector, law.gains,  # type: ignore[attr-defined]
+                                      d, c, f_max, moment, rotors)  # fmt: skip
+                cmd = _new(Command, (thrust, moment, law.name))
                 return _new(StepResult, (rotors, cmd, out))
             cmd = law.update(t, state, ref)
         return _new(StepResult, (self.mixer.mix(cmd), cmd, out))  # StepResult(...), every step

@@ -193,11 +193,12 @@ def test_law_and_mixer_in_one_call_equal_update_then_mix(seed: int, law: str, sc
     mixer = Mixer(PAPER.vehicle)
     cmd = built.update(0.0, state, ref)
     want = mixer.mix(cmd)
-    vec, rotors = np.empty(4), np.empty(4)
-    _law_and_mix(0 if law == "euler" else 1, state.vector, ref.vector, built.gains,
-                 *mixer.figures, vec, rotors)  # fmt: skip
+    moment, rotors = np.empty(3), np.empty(4)
+    thrust = _law_and_mix(0 if law == "euler" else 1, state.vector, ref.vector, built.gains,
+                          *mixer.figures, moment, rotors)  # fmt: skip
     assert _same(rotors, want)
-    assert vec.item(0) == cmd.thrust_n and _same(vec[1:4], cmd.moment_nm)
+    assert type(thrust) is float and _same(np.array(thrust), np.array(cmd.thrust_n))
+    assert _same(moment, cmd.moment_nm)
 
 
 @settings(max_examples=50, deadline=None)

@@ -235,7 +235,9 @@ class FlightController:
         if p is not None:
             out = self.supervisor.step_given_p(t, state, ref, p)
         else:
-            out = self.supervisor.step(t, state, ref if measured is None else measured)
+            sup = self.supervisor  # sup.step(t, state, measured or ref), inlined
+            p_now, psi = sup.indices(t, state, ref if measured is None else measured)
+            out = sup.decide(t, p_now, psi)
         self._last = out
         if out.events:
             if any(e.kind == "warning" for e in out.events):

@@ -286,7 +286,9 @@ class Autopilot:
             self.last_reference = self._hold
             res = self.controller.step_fixed(k * self.ts, state, self._hold, Law.GEOMETRIC)
         else:
-            ref = self.last_reference = self.reference(k)
+            # self.reference(k), inlined
+            ref = reference_of(self.grid.vectors[k]) if k < self._k_end else self._hold
+            self.last_reference = ref
             measured = None if self._exact else self._measured(k, ref)
             res = self.controller.step(k * self.ts, state, ref, measured)
         return _new(Actuation, (True, res.rotor_thrusts_n, res))  # every step: no __new__

@@ -267,8 +267,7 @@ class Autopilot:
     def ingest(self, t: float, measurements: list[Measurement]) -> State | None:
         """Feed the estimator this step's measurements; arm if due. Returns the estimate."""
         est = self.estimator
-        est.push_all(measurements)
-        self.estimate = est.step(t)
+        self.estimate = est.step(t, measurements)  # est.push_all(measurements), est.step(t)
         if self.auto_arm and not self.armed and self.estimate is not None:
             self.arm(t)
         return self.estimate

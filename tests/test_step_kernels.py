@@ -220,7 +220,8 @@ def test_estimator_step_with_non_finite_imu_samples_equals_the_general_path() ->
     # and takes the estimate that call writes. Fed NaN, inf and overflowing IMU samples
     # at new time stamps, and steps with and without other sensors, it must give the
     # general path's estimates (each measurement through the finiteness test, then
-    # _gather or _fuse, then state()) bit for bit, and count the same drops.
+    # _gather or _fuse, then state()) bit for bit, and count the same drops, whether
+    # the readings were queued (push_all) or handed to step, or some of each.
     rng = np.random.default_rng(11)
     suite = SensorSuite(MEMS, rng)
     state = hover_state(np.array([0.0, 0.0, -10.0]))
@@ -235,8 +236,14 @@ def test_estimator_step_with_non_finite_imu_samples_equals_the_general_path() ->
         if j % 29 == 0 and j > 0:  # the step's IMU sample spoilt, its time stamp new
             ms[0] = ms[0]._replace(z=bad[j % 3])
             dropped += 1
-        fast.push_all(ms)
-        got = fast.step(t)
+        if j % 3 == 0:  # queued, then stepped
+            fast.push_all(ms)
+            got = fast.step(t)
+        elif j % 3 == 1:  # given to the step
+            got = fast.step(t, ms)
+        else:  # some queued, the rest given
+            fast.push_all(ms[:1])
+            got = fast.step(t, ms[1:])
         for m in ms:
             if not math.isfinite(sum(m.z.tolist())):
                 general.non_finite += 1

@@ -158,9 +158,12 @@ class Estimator:
         """Queue measurements, in order, for the next :meth:`step`."""
         self._queue.extend(ms)
 
-    def step(self, t: float) -> State | None:
-        """Drain the queue; return the estimate at ``t`` [s] (``None`` until aligned)."""
+    def step(self, t: float, measurements: list[Measurement] | None = None) -> State | None:
+        """Drain the queue, then ``measurements`` (as if pushed with :meth:`push_all`);
+        return the estimate at ``t`` [s] (``None`` until aligned)."""
         queue, self._queue = self._queue, []
+        if measurements:
+            queue = queue + measurements if queue else measurements
         imu, ekf = _IMU, self.ekf
         done = None  # the estimate the last prediction wrote, if nothing changed it since
         for m in queue:

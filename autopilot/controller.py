@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import NamedTuple, Protocol
 
 import numpy as np
@@ -133,13 +134,14 @@ class FlightController:
         self._unsaid: Event | None = None  # a fault the next step's output must carry
 
     @property
-    def laws(self) -> dict[Law, ControlLaw]:
-        """The law object of each side."""
-        return self._laws
+    def laws(self) -> Mapping[Law, ControlLaw]:
+        """The law object of each side (read-only: assign a whole new mapping, which
+        the step's own pair of laws follows)."""
+        return MappingProxyType(self._laws)
 
     @laws.setter
-    def laws(self, built: dict[Law, ControlLaw]) -> None:
-        self._laws = built
+    def laws(self, built: Mapping[Law, ControlLaw]) -> None:
+        self._laws = dict(built)
         # the step picks its side by identity (an Enum key hashes in Python, every step)
         self._pair = (built[Law.EULER], built[Law.GEOMETRIC])
 

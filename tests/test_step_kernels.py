@@ -295,3 +295,22 @@ def test_sensors_on_thrusting_read_what_they_read_on_the_specific_force(
         hover = veh.mass_kg * veh.gravity_m_s2 / 4.0
         veh.step(np.full(4, climb * hover) + 0.01 * rng.normal(size=4), 0.01, f_ext)
     assert touched and veh.on_ground
+
+
+def test_the_controller_flies_the_laws_it_was_given() -> None:
+    # FlightController.step picks its side's law by identity from a pair it keeps: a
+    # new mapping of laws must be what the next step flies, and the mapping it shows
+    # cannot be changed in place behind that pair's back
+    from autopilot.controller import FlightController
+    from autopilot.supervisor import Law, Variant
+
+    ctrl = FlightController(PAPER, Variant.EULER)
+    state = State.of([0.0, 0.0, -5.0], [1.0, 0.0, 0.0], [0.05, 0.0, 0.0, 1.0], [0.1, 0.0, 0.0])
+    ref = Reference.of([1.0, 0.5, -5.0], [1.0, 0.0, 0.0], [0.0, 0.5, 0.0])
+    geometric = ctrl.laws[Law.GEOMETRIC]
+    with pytest.raises(TypeError):
+        ctrl.laws[Law.EULER] = geometric  # type: ignore[index]
+    ctrl.laws = {Law.EULER: geometric, Law.GEOMETRIC: geometric}
+    got = ctrl.step(0.0, state, ref)
+    want = ctrl.mixer.mix(geometric.update(0.0, state, ref))
+    assert got.command.law == "geometric" and _same(got.rotor_thrusts_n, want)

@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from autopilot.control.types import Reference, State
+from autopilot.control.types import Reference, State, reference_of
 from autopilot.controller import FlightController, StepResult
 from autopilot.estimation.estimator import Estimator, Measurement
 from autopilot.flight.descent import DescentSpeeds
@@ -247,7 +247,7 @@ class Autopilot:
 
     def reference(self, k: int) -> Reference:
         """The reference of step ``k`` (its last point held past its end)."""
-        return Reference(self.grid.vectors[k]) if k < self._k_end else self._hold
+        return reference_of(self.grid.vectors[k]) if k < self._k_end else self._hold
 
     def _measured(self, k: int, ref: Reference) -> Reference | None:
         """The reference as the supervisor measures it at step ``k`` (None: exact)."""
@@ -269,8 +269,7 @@ class Autopilot:
     def ingest(self, t: float, measurements: list[Measurement]) -> State | None:
         """Feed the estimator this step's measurements; arm if due. Returns the estimate."""
         est = self.estimator
-        est.push_all(measurements)
-        self.estimate = est.step(t)
+        self.estimate = est.step(t, measurements)  # est.push_all(measurements), est.step(t)
         if self.auto_arm and not self.armed and self.estimate is not None:
             self.arm(t)
         return self.estimate
@@ -288,7 +287,9 @@ class Autopilot:
             self.last_reference = self._hold
             res = self.controller.step_fixed(k * self.ts, state, self._hold, Law.GEOMETRIC)
         else:
-            ref = self.last_reference = self.reference(k)
+            # self.reference(k), inlined
+            ref = reference_of(self.grid.vectors[k]) if k < self._k_end else self._hold
+            self.last_reference = ref
             measured = None if self._exact else self._measured(k, ref)
             res = self.controller.step(k * self.ts, state, ref, measured)
         return _new(Actuation, (True, res.rotor_thrusts_n, res))  # every step: no __new__
@@ -307,7 +308,8 @@ def warm_up(preset: Preset) -> None:
     ekf.initialize(state.x, state.v, state.q, np.zeros(3), np.zeros(3), np.ones(15))
     ekf.propagate(np.array([0.0, 0.0, -preset.vehicle.gravity_m_s2]), np.zeros(3), preset.sim.ts_s)
     imu = np.array([0.0, 0.0, -preset.vehicle.gravity_m_s2, 0.0, 0.0, 0.0])
-    ekf.propagate_imu(imu, preset.sim.ts_s, np.zeros(3))  # the estimator's hot path
+    ekf.propagate_imu(imu, preset.sim.ts_s, np.zeros(3))
+    ekf.propagate_imu_if_finite(imu, preset.sim.ts_s, np.zeros(3), np.empty(13))  # Estimator.step's
     ekf.update_gps(np.concatenate([state.x, state.v]))
     ekf.update_baro(5.0)
     ekf.update_mag(np.asarray(sens.mag_field_ned))

@@ -19,7 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 from autopilot.control.rotation import euler_to_quat, quat_multiply, quat_to_rot
-from autopilot.control.types import State
+from autopilot.control.types import State, state_of
 from autopilot.estimation.ekf import ErrorStateEKF
 from autopilot.estimation.stuck import StuckCheck
 from mavcontract.presets import EstimatorParams, SensorParams
@@ -35,8 +35,13 @@ class Kind(enum.Enum):
     BARO = "baro"  # [altitude above home m]
     MAG = "mag"  # [body field FRD (3) gauss]
 
+    # members are singletons compared by identity: hash them so too (Enum's own
+    # __hash__ is a Python call, and the estimator keys a dict by kind per reading)
+    __hash__ = object.__hash__
 
-_IMU = Kind.IMU  # (a module global: cheaper to read per measurement than the enum's member)
+
+# (module globals: cheaper to read per measurement than the members off their Enum class)
+_IMU, _GPS, _BARO, _MAG = Kind.IMU, Kind.GPS, Kind.BARO, Kind.MAG
 
 
 class Measurement(NamedTuple):
@@ -153,33 +158,44 @@ class Estimator:
         """Queue measurements, in order, for the next :meth:`step`."""
         self._queue.extend(ms)
 
-    def step(self, t: float) -> State | None:
-        """Drain the queue; return the estimate at ``t`` [s] (``None`` until aligned)."""
+    def step(self, t: float, measurements: list[Measurement] | None = None) -> State | None:
+        """Drain the queue, then ``measurements`` (as if pushed with :meth:`push_all`);
+        return the estimate at ``t`` [s] (``None`` until aligned)."""
         queue, self._queue = self._queue, []
+        if measurements:
+            queue = queue + measurements if queue else measurements
         imu, ekf = _IMU, self.ekf
+        done = None  # the estimate the last prediction wrote, if nothing changed it since
         for m in queue:
+            if m.kind is imu and self.aligned and self._t_imu is not None and m.t > self._t_imu:
+                # _fuse's usual IMU case, inlined (every step has one), the finiteness
+                # test below and the estimate (self.state()) in the prediction's call
+                out = np.empty(13)
+                if ekf.propagate_imu_if_finite(m.z, m.t - self._t_imu, self._rate, out):
+                    self._t_imu, done = m.t, out
+                else:
+                    self.non_finite += 1
+                continue
             # one NaN or inf makes the sum non-finite (plain floats: cheaper than numpy here)
             if not math.isfinite(sum(m.z.tolist())):
                 self.non_finite += 1
                 if m.kind is not imu:
                     ekf.stats[m.kind.value].non_finite += 1
                 continue
+            done = None
             if not self.aligned:
                 self._gather(m, t)
-            elif m.kind is imu and self._t_imu is not None and m.t > self._t_imu:
-                # _fuse's usual IMU case, inlined (every step has one)
-                dt = m.t - self._t_imu
-                self._t_imu = m.t
-                ekf.propagate_imu(m.z, dt, self._rate)
             else:
                 self._fuse(m)
         if not self.aligned:
             return None
+        if done is not None:  # only the prediction since: its estimate is the state
+            return state_of(done)
         # self.state(), inlined
         out = np.empty(13)
         out[0:10] = ekf.nominal[0:10]
         out[10:13] = self._rate
-        return State(out)
+        return state_of(out)  # State(out)
 
     def _gather(self, m: Measurement, t: float) -> None:
         if self._t_first is None:
@@ -231,7 +247,7 @@ class Estimator:
 
     def _fuse(self, m: Measurement) -> None:
         ekf = self.ekf
-        if m.kind is Kind.IMU:
+        if m.kind is _IMU:
             dt = m.t - self._t_imu if self._t_imu is not None else 0.0
             self._t_imu = m.t
             if dt > 0.0:
@@ -240,12 +256,12 @@ class Estimator:
                 self._rate = m.z[3:6] - ekf.bg
         elif self._stuck(m):
             return
-        elif m.kind is Kind.GPS:
+        elif m.kind is _GPS:
             if m.fix_type >= 3:
                 self._gps_timeout(m, ekf.update_gps(m.z))
-        elif m.kind is Kind.BARO:
+        elif m.kind is _BARO:
             ekf.update_baro(float(m.z[0]))
-        elif m.kind is Kind.MAG:
+        elif m.kind is _MAG:
             ekf.update_mag(m.z)
 
     def _stuck(self, m: Measurement) -> bool:
@@ -258,7 +274,7 @@ class Estimator:
         if not stuck:
             return False
         self.ekf.stats[m.kind.value].test_ratio = 0.0
-        if m.kind is Kind.GPS:
+        if m.kind is _GPS:
             self._gps_rejected_since = None
         return True
 

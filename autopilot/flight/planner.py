@@ -54,7 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import make_interp_spline
 
-from autopilot.control.types import Reference
+from autopilot.control.types import Reference, reference_of
 from mavcontract.trajectory.profiles import smoothstep
 
 __all__ = [
@@ -220,7 +220,7 @@ class MissionPlan:
         k = min(max(bisect.bisect_right(knots, t) - 1, 0), len(self.coeffs) - 1)
         tt = min(max(t - knots[k], 0.0), knots[k + 1] - knots[k])
         t2 = tt * tt
-        return Reference(np.array((1.0, tt, t2, t2 * tt, t2 * t2, t2 * t2 * tt)) @ self._rows[k])
+        return reference_of(np.array((1.0, tt, t2, t2 * tt, t2 * t2, t2 * t2 * tt)) @ self._rows[k])
 
     def sample(self, t: np.ndarray, order: int = 0) -> np.ndarray:
         """The ``order``-th derivative of the reference (n, 3) at times ``t`` (n,) [s]."""

@@ -26,8 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from autopilot.control.types import Reference, reference_of
 from mavcontract.presets import MissionParams
-from mavcontract.trajectory.reference import Reference
 
 __all__ = ["BELOW_GROUND_M", "OMEGA_RAD_S", "Descent", "DescentSpeeds"]
 
@@ -119,13 +119,11 @@ class Descent:
         if t >= self._end_s:
             land = self.speeds.land_m_s
             z = float(self._z[-1]) + land * (t - self._end_s)
-            return Reference.of((x, y, z), (0.0, 0.0, land))
-        s = t / self.ts_s
-        k = min(int(s), len(self._z) - 2)
-        f = s - k
-
-        def lerp(arr: np.ndarray) -> float:
-            return float(arr[k] + f * (arr[k + 1] - arr[k]))
-
-        return Reference.of((x, y, lerp(self._z)), (0.0, 0.0, lerp(self._v)),
-                            (0.0, 0.0, lerp(self._a)), (0.0, 0.0, lerp(self._j)))  # fmt: skip
+            v, a, j = land, 0.0, 0.0
+        else:
+            s = t / self.ts_s
+            k = min(int(s), len(self._z) - 2)
+            f = s - k
+            z, v, a, j = (float(arr[k] + f * (arr[k + 1] - arr[k]))
+                          for arr in (self._z, self._v, self._a, self._j))  # fmt: skip
+        return reference_of(np.array((x, y, z, 0.0, 0.0, v, 0.0, 0.0, a, 0.0, 0.0, j, 0.0, 0.0)))

@@ -16,14 +16,16 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import NamedTuple, Protocol
 
 import numpy as np
+from numba import njit
 
 from autopilot.control.custom import check_command, load_law_class
-from autopilot.control.euler import EulerPD
-from autopilot.control.geometric import GeometricSE3
-from autopilot.control.mixer import Mixer
+from autopilot.control.euler import EulerPD, euler_pd_step
+from autopilot.control.geometric import GeometricSE3, geometric_step
+from autopilot.control.mixer import Mixer, mix
 from autopilot.control.types import Command, Reference, State
 from autopilot.supervisor import Event, Law, Supervisor, SupervisorOutput, Tier, Variant
 from mavcontract.presets import Preset
@@ -56,6 +58,34 @@ LAWS: Mapping[Law, LawEntry] = {
     Law.EULER: LawEntry(lambda p: EulerPD(p.euler, p.vehicle), "euler"),
     Law.GEOMETRIC: LawEntry(lambda p: GeometricSE3(p.geometric, p.vehicle), "geometric"),
 }
+
+
+_EULER = Law.EULER
+
+#: the built-in laws' codes in :func:`_law_and_mix`
+_FUSED: Mapping[type, int] = {EulerPD: 0, GeometricSE3: 1}
+
+
+@njit(cache=True)
+def _law_and_mix(
+    code: int, s: np.ndarray, r: np.ndarray, k: np.ndarray, d: float, c: float, f_max: float,
+    moment: np.ndarray, rotors: np.ndarray,
+) -> float:  # pragma: no cover - compiled  # fmt: skip
+    """A built-in law's step and the mixer in one call: ``code`` 0 the Euler law
+    (:func:`euler_pd_step`), 1 the geometric law (:func:`geometric_step`), on a State
+    vector ``s`` (13,) and Reference vector ``r`` (14,) with the law's ``k``; returns
+    the thrust [N], writes the moment FRD [N m] to ``moment`` (3,) and the rotor
+    thrusts [N] to ``rotors`` (4,) (:func:`mix` with the mixer's arm ``d`` [m], yaw
+    coefficient ``c`` [m] and ``f_max`` [N]): the numbers of ``law.update`` then
+    ``Mixer.mix``, to the bit."""
+    cmd = np.empty(4)
+    if code == 0:
+        euler_pd_step(s, r, k, cmd)
+    else:
+        geometric_step(s, r, k, cmd)
+    mix(cmd[0], cmd[1:4], d, c, f_max, rotors)
+    moment[0], moment[1], moment[2] = cmd[1], cmd[2], cmd[3]
+    return cmd[0]
 
 
 class StepResult(NamedTuple):
@@ -102,6 +132,18 @@ class FlightController:
         self._last = SupervisorOutput(self.supervisor.law, 0.0, 0.0, Tier.LOW, ())
         self._t = 0.0  # time [s] of the last step
         self._unsaid: Event | None = None  # a fault the next step's output must carry
+
+    @property
+    def laws(self) -> Mapping[Law, ControlLaw]:
+        """The law object of each side (read-only: assign a whole new mapping, which
+        the step's own pair of laws follows)."""
+        return MappingProxyType(self._laws)
+
+    @laws.setter
+    def laws(self, built: Mapping[Law, ControlLaw]) -> None:
+        self._laws = dict(built)
+        # the step picks its side by identity (an Enum key hashes in Python, every step)
+        self._pair = (built[Law.EULER], built[Law.GEOMETRIC])
 
     def _build(self, preset: Preset) -> dict[Law, ControlLaw]:
         built = {law: entry.factory(preset) for law, entry in LAWS.items()}
@@ -195,7 +237,9 @@ class FlightController:
         if p is not None:
             out = self.supervisor.step_given_p(t, state, ref, p)
         else:
-            out = self.supervisor.step(t, state, ref if measured is None else measured)
+            sup = self.supervisor  # sup.step(t, state, measured or ref), inlined
+            p_now, psi = sup.indices(t, state, ref if measured is None else measured)
+            out = sup.decide(t, p_now, psi)
         self._last = out
         if out.events:
             if any(e.kind == "warning" for e in out.events):
@@ -207,7 +251,16 @@ class FlightController:
             out = self._last = self._say_fault(out)
         else:  # built-in laws only: _update's and _say_fault's plain case, inlined
             self._t = t
-            cmd = self.laws[self.supervisor.law].update(t, state, ref)
+            law = self._pair[0] if self.supervisor.law is _EULER else self._pair[1]
+            code = _FUSED.get(type(law))
+            if code is not None:  # law.update and self.mixer.mix in one compiled call
+                moment, rotors = np.empty(3), np.empty(4)
+                d, c, f_max = self.mixer.figures
+                thrust = _law_and_mix(code, state.vector, ref.vector, law.gains,  # type: ignore[attr-defined]
+                                      d, c, f_max, moment, rotors)  # fmt: skip
+                cmd = _new(Command, (thrust, moment, law.name))
+                return _new(StepResult, (rotors, cmd, out))
+            cmd = law.update(t, state, ref)
         return _new(StepResult, (self.mixer.mix(cmd), cmd, out))  # StepResult(...), every step
 
     def step_fixed(self, t: float, state: State, ref: Reference, law: Law) -> StepResult:

@@ -21,9 +21,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from autopilot.control.types import Reference, State
+from autopilot.control.types import Reference, State, reference_of
 from autopilot.controller import FlightController, StepResult
 from autopilot.estimation.estimator import Estimator, Measurement
+from autopilot.flight.descent import DescentSpeeds
 from autopilot.flight.manager import FlightManager, StepReport
 from autopilot.flight.modes import MODE_OF_REQUEST, Mode, Request
 from autopilot.flight.offboard import SetpointStream
@@ -113,7 +114,7 @@ class Autopilot:
             )
             self.manager = FlightManager(mis.takeoff_alt_m, mis.speed_m_s, 0.5 * lateral,
                                          2.0 * preset.supervisor.jerk_limit_m_s3,
-                                         stream)  # fmt: skip
+                                         stream, DescentSpeeds.of(mis), self.ts)  # fmt: skip
         else:
             self._ref_duration = trajectory.duration_s
             seconds = trajectory.duration_s if duration_s is None else duration_s
@@ -225,6 +226,7 @@ class Autopilot:
         self.controller.retune(preset, variant)
         if self.manager is not None:
             self.manager.takeoff_alt_m = preset.mission.takeoff_alt_m
+            self.manager.descent = DescentSpeeds.of(preset.mission)
             self.manager.setpoints.loss_s = preset.safety.offboard_loss_s
             index = self.manager.setpoints.index
             if index is not None and index.prm != preset.supervisor:
@@ -245,7 +247,7 @@ class Autopilot:
 
     def reference(self, k: int) -> Reference:
         """The reference of step ``k`` (its last point held past its end)."""
-        return Reference(self.grid.vectors[k]) if k < self._k_end else self._hold
+        return reference_of(self.grid.vectors[k]) if k < self._k_end else self._hold
 
     def _measured(self, k: int, ref: Reference) -> Reference | None:
         """The reference as the supervisor measures it at step ``k`` (None: exact)."""
@@ -267,8 +269,7 @@ class Autopilot:
     def ingest(self, t: float, measurements: list[Measurement]) -> State | None:
         """Feed the estimator this step's measurements; arm if due. Returns the estimate."""
         est = self.estimator
-        est.push_all(measurements)
-        self.estimate = est.step(t)
+        self.estimate = est.step(t, measurements)  # est.push_all(measurements), est.step(t)
         if self.auto_arm and not self.armed and self.estimate is not None:
             self.arm(t)
         return self.estimate
@@ -286,7 +287,9 @@ class Autopilot:
             self.last_reference = self._hold
             res = self.controller.step_fixed(k * self.ts, state, self._hold, Law.GEOMETRIC)
         else:
-            ref = self.last_reference = self.reference(k)
+            # self.reference(k), inlined
+            ref = reference_of(self.grid.vectors[k]) if k < self._k_end else self._hold
+            self.last_reference = ref
             measured = None if self._exact else self._measured(k, ref)
             res = self.controller.step(k * self.ts, state, ref, measured)
         return _new(Actuation, (True, res.rotor_thrusts_n, res))  # every step: no __new__
@@ -305,7 +308,8 @@ def warm_up(preset: Preset) -> None:
     ekf.initialize(state.x, state.v, state.q, np.zeros(3), np.zeros(3), np.ones(15))
     ekf.propagate(np.array([0.0, 0.0, -preset.vehicle.gravity_m_s2]), np.zeros(3), preset.sim.ts_s)
     imu = np.array([0.0, 0.0, -preset.vehicle.gravity_m_s2, 0.0, 0.0, 0.0])
-    ekf.propagate_imu(imu, preset.sim.ts_s, np.zeros(3))  # the estimator's hot path
+    ekf.propagate_imu(imu, preset.sim.ts_s, np.zeros(3))
+    ekf.propagate_imu_if_finite(imu, preset.sim.ts_s, np.zeros(3), np.empty(13))  # Estimator.step's
     ekf.update_gps(np.concatenate([state.x, state.v]))
     ekf.update_baro(5.0)
     ekf.update_mag(np.asarray(sens.mag_field_ned))

@@ -97,6 +97,8 @@ class EulerPD:
                 vehicle.gravity_m_s2,
             ]
         )
+        #: the gain and airframe vector its step kernel takes (``k``)
+        self.gains = self._k
 
     def reset(self) -> None:
         """Nothing to clear (PD, no integrators)."""

@@ -113,6 +113,8 @@ class GeometricSE3:
                 vehicle.gravity_m_s2,
             ]
         )
+        #: the gain and airframe vector its step kernel takes (``k``)
+        self.gains = self._k
 
     def reset(self) -> None:
         """Nothing to clear (no integral terms)."""

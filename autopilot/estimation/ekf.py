@@ -53,14 +53,47 @@ P_, V_, TH_, BG_, BA_ = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), sli
 
 
 @njit(cache=True)
+def _rotvec_quat_into(p0: float, p1: float, p2: float, out: np.ndarray) -> None:  # pragma: no cover
+    """:func:`quat_from_rotvec` of [p0, p1, p2] [rad] written to ``out`` (4,): its very
+    operations on plain floats, without its temporary arrays."""
+    angle = math.sqrt(p0**2 + p1**2 + p2**2)
+    if angle < 1e-12:
+        o0, o1, o2, o3 = 0.5 * p0, 0.5 * p1, 0.5 * p2, 1.0
+    else:
+        s = math.sin(0.5 * angle) / angle
+        o0, o1, o2 = s * p0, s * p1, s * p2
+        o3 = math.cos(0.5 * angle)
+    n = math.sqrt(o0**2 + o1**2 + o2**2 + o3**2)
+    out[0], out[1], out[2], out[3] = o0 / n, o1 / n, o2 / n, o3 / n
+
+
+@njit(cache=True)
+def _quat_multiply_into(
+    ax: float, ay: float, az: float, aw: float, b: np.ndarray, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """:func:`quat_multiply` of [ax, ay, az, aw] and ``b`` written to ``out`` (4,)."""
+    bx, by, bz, bw = b[0], b[1], b[2], b[3]
+    out[0] = aw * bx + ax * bw + ay * bz - az * by
+    out[1] = aw * by - ax * bz + ay * bw + az * bx
+    out[2] = aw * bz + ax * by - ay * bx + az * bw
+    out[3] = aw * bw - ax * bx - ay * by - az * bz
+
+
+@njit(cache=True)
 def _propagate_nominal(
     nom: np.ndarray, jac: np.ndarray, f_m: np.ndarray, w_m: np.ndarray, dt: float, g: float
 ) -> None:  # pragma: no cover - compiled
     """In place: the error-state Jacobian ``jac`` at the current nominal, then the
-    nominal ``nom`` = [p, v, q, b_g, b_a] (16,) one IMU step on."""
+    nominal ``nom`` = [p, v, q, b_g, b_a] (16,) one IMU step on.
+
+    Element by element the operations of ``hat``, ``quat_from_rotvec`` and
+    ``quat_multiply`` on arrays, on plain floats instead (fewer temporaries); the
+    two rotations of the specific force stay numba's ``@`` (BLAS, as they were)."""
     q = nom[6:10]
     r = quat_to_rot(q)
-    f = f_m - nom[13:16]
+    f = np.empty(3)
+    for i in range(3):
+        f[i] = f_m[i] - nom[13 + i]
     rf = r @ f
     jac[:, :] = 0.0
     for i in range(DIM):
@@ -70,20 +103,25 @@ def _propagate_nominal(
         for j in range(3):
             jac[3 + i, 12 + j] = -r[i, j] * dt
             jac[6 + i, 9 + j] = -r[i, j] * dt
-    skew = hat(rf)
-    for i in range(3):
-        for j in range(3):
-            jac[3 + i, 6 + j] = -skew[i, j] * dt
+    # -hat(rf) dt (hat's zero diagonal included: -0.0 dt, as it was; -(-x) is x exactly)
+    jac[3, 6], jac[3, 7], jac[3, 8] = -0.0 * dt, rf[2] * dt, -rf[1] * dt
+    jac[4, 6], jac[4, 7], jac[4, 8] = -rf[2] * dt, -0.0 * dt, rf[0] * dt
+    jac[5, 6], jac[5, 7], jac[5, 8] = rf[1] * dt, -rf[0] * dt, -0.0 * dt
     # The body turns during the step: rotate the specific force with the
     # mid-step attitude (second order in w dt) rather than the starting one.
-    rot = (w_m - nom[10:13]) * dt
-    q_mid = quat_multiply(q, quat_from_rotvec(0.5 * rot))
-    a = quat_to_rot(q_mid) @ f
+    r0, r1, r2 = (w_m[0] - nom[10]) * dt, (w_m[1] - nom[11]) * dt, (w_m[2] - nom[12]) * dt
+    qx, qy, qz, qw = q[0], q[1], q[2], q[3]
+    turn, q_new = np.empty(4), np.empty(4)
+    _rotvec_quat_into(0.5 * r0, 0.5 * r1, 0.5 * r2, turn)
+    _quat_multiply_into(qx, qy, qz, qw, turn, q_new)  # the mid-step attitude
+    a = quat_to_rot(q_new) @ f
     a[2] += g
     for i in range(3):
         nom[i] += nom[3 + i] * dt + 0.5 * a[i] * dt * dt
         nom[3 + i] += a[i] * dt
-    nom[6:10] = quat_multiply(q, quat_from_rotvec(rot))
+    _rotvec_quat_into(r0, r1, r2, turn)
+    _quat_multiply_into(qx, qy, qz, qw, turn, q_new)
+    nom[6:10] = q_new
 
 
 @njit(cache=True)
@@ -157,6 +195,64 @@ def _propagate_cov(cov: np.ndarray, jac: np.ndarray, qdiag: np.ndarray) -> None:
 
 
 @njit(cache=True)
+def _nonzero_columns(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+    """Per row of ``a``, the columns of its non-zero entries in ascending order
+    (``cols[i, :count[i]]``), and ``count``."""
+    n, k = a.shape
+    cols = np.empty((n, k), dtype=np.int64)
+    count = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        for c in range(k):
+            if a[i, c] != 0.0:
+                cols[i, count[i]] = c
+                count[i] += 1
+    return cols, count
+
+
+@njit(cache=True)
+def _mm_bt_transposed(a: np.ndarray, b: np.ndarray, out_t: np.ndarray) -> None:  # pragma: no cover
+    """``out_t`` (m, n) = (a @ b.T).T, each entry the very sum :func:`_mm_bt` forms
+    (products of b's non-zeros, ascending c, from 0.0), with b's row j against the
+    rows of a.T held contiguous so the innermost loop runs over a's rows."""
+    n, k = a.shape
+    a_t = np.empty((k, n))
+    for i in range(n):
+        for c in range(k):
+            a_t[c, i] = a[i, c]
+    cols, count = _nonzero_columns(b)
+    out_t[:, :] = 0.0
+    for j in range(b.shape[0]):
+        for t in range(count[j]):
+            c = cols[j, t]
+            bjc = b[j, c]
+            for i in range(n):
+                out_t[j, i] += a_t[c, i] * bjc
+
+
+@njit(cache=True)
+def _joseph(
+    cov: np.ndarray, k: np.ndarray, h: np.ndarray, r: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """In place: cov <- (I - K H) cov (I - K H)^T + K R K^T, the Joseph form.
+
+    To the bit the numbers of ``_mm_bt(_mm(ikh, cov), ikh) + _mm_bt(_mm(k, r), k)``
+    with ``ikh = -_mm(k, h)`` plus 1 on the diagonal (:func:`_mm_bt_transposed` sums
+    each entry as :func:`_mm_bt` does; a * b == b * a and x + y == y + x exactly),
+    without _mm_bt's strided innermost loop or a temporary per product.
+    """
+    ikh = -_mm(k, h)
+    for i in range(DIM):
+        ikh[i, i] += 1.0
+    x_t = np.empty((DIM, DIM))
+    _mm_bt_transposed(_mm(ikh, cov), ikh, x_t)
+    y_t = np.empty((DIM, DIM))
+    _mm_bt_transposed(_mm(k, r), k, y_t)
+    for i in range(DIM):
+        for j in range(DIM):
+            cov[i, j] = x_t[j, i] + y_t[j, i]
+
+
+@njit(cache=True)
 def _update(
     cov: np.ndarray,
     x: np.ndarray,
@@ -180,10 +276,7 @@ def _update(
     if not d2 <= gate:
         return d2
     k_out[:, :] = _mm(_mm_bt(cov, h), si_out)
-    ikh = -_mm(k_out, h)
-    for i in range(DIM):
-        ikh[i, i] += 1.0
-    cov[:, :] = _mm_bt(_mm(ikh, cov), ikh) + _mm_bt(_mm(k_out, r), k_out)
+    _joseph(cov, k_out, h, r)
     dx = k_out @ y
     for i in range(DIM):
         x[i, 0] += dx[i]
@@ -221,6 +314,37 @@ def _predict(
     cov_prior[:, :] = cov
     for i in range(3):
         rate[i] = z[3 + i] - nom[10 + i]
+
+
+@njit(cache=True)
+def _predict_if_finite(
+    nom: np.ndarray,
+    jac: np.ndarray,
+    cov: np.ndarray,
+    qdiag: np.ndarray,
+    z: np.ndarray,
+    dt: float,
+    g: float,
+    cov_prior: np.ndarray,
+    rate: np.ndarray,
+    state: np.ndarray,
+) -> bool:  # pragma: no cover - compiled
+    """:func:`_predict` if the IMU sample ``z`` (6,) is finite, else nothing; whether it
+    ran. Finite means what the estimator's ``math.isfinite(sum(z.tolist()))`` means: the
+    plain sum of the six, in order from 0.0, is finite (an overflowing sum is not).
+    After a prediction ``state`` (13,) holds the estimate [p, v, q (the nominal's first
+    ten), rate]."""
+    total = 0.0
+    for i in range(6):
+        total += z[i]
+    if not math.isfinite(total):
+        return False
+    _predict(nom, jac, cov, qdiag, z, dt, g, cov_prior, rate)
+    for i in range(10):
+        state[i] = nom[i]
+    for i in range(3):
+        state[10 + i] = rate[i]
+    return True
 
 
 GPS, BARO, MAG = 0, 1, 2  # the ``kind`` of :func:`_fuse_kernel`
@@ -343,6 +467,8 @@ class ErrorStateEKF:
         # per sensor (S, S^-1, K, y) of its size
         self._p_prior = np.zeros((DIM, DIM))
         self._h_mag = np.zeros((3, DIM))
+        self._hat_mag = np.zeros((3, 3))  # hat(mag_ned) of the array _hat_of
+        self._hat_of: np.ndarray | None = None
         self._no_hx = np.zeros(0)  # GPS and baro form h(nominal) in the kernel
         self._fast: dict[str, tuple[np.ndarray, ...]] = {
             kind: (np.zeros((m, m)), np.zeros((m, m)), np.zeros((DIM, m)), np.zeros(m))
@@ -443,6 +569,25 @@ class ErrorStateEKF:
         self.x_prior = self.x
         self.P_prior = self._p_prior
 
+    def propagate_imu_if_finite(
+        self, z: np.ndarray, dt: float, rate: np.ndarray, state: np.ndarray
+    ) -> bool:
+        """:meth:`propagate_imu` if the sample ``z`` is finite (the plain sum of its six
+        numbers is; see :func:`_predict_if_finite`), else nothing at all; whether it ran.
+        After a prediction ``state`` (13,) holds [p, v, q, rate] (a State's vector)."""
+        kept = None
+        if dt != self._q_dt:
+            kept = (self._q_diag, self._q_dt, self._q_matrix)
+            self._set_q(dt)
+        if _predict_if_finite(self.nominal, self.F, self.P, self._q_diag, z, dt, self.g,
+                              self._p_prior, rate, state):  # fmt: skip
+            self.x_prior = self.x
+            self.P_prior = self._p_prior
+            return True
+        if kept is not None:  # a dropped sample leaves Q as it was
+            self._q_diag, self._q_dt, self._q_matrix = kept
+        return False
+
     # -- updates ----------------------------------------------------------
     def update(
         self,
@@ -489,9 +634,12 @@ class ErrorStateEKF:
 
     def update_mag(self, m_body: np.ndarray) -> bool:
         """Body-frame magnetic field [gauss] (3,); True if fused."""
-        r = quat_to_rot(self.q)
-        self._h_mag[:, TH_] = r.T @ hat(self.mag_ned)
-        return self._fuse_fast("mag", MAG, m_body, self._h_mag, self._r_mag, r.T @ self.mag_ned)
+        r = quat_to_rot(self.nominal[6:10])
+        mag_ned = self.mag_ned
+        if self._hat_of is not mag_ned:  # hat(mag_ned), made once per field
+            self._hat_mag, self._hat_of = hat(mag_ned), mag_ned
+        self._h_mag[:, TH_] = r.T @ self._hat_mag
+        return self._fuse_fast("mag", MAG, m_body, self._h_mag, self._r_mag, r.T @ mag_ned)
 
     def _fuse_fast(self, kind: str, code: int, z: np.ndarray, h: np.ndarray, r: np.ndarray,
                    hx: np.ndarray) -> bool:  # fmt: skip

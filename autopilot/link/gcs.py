@@ -96,6 +96,7 @@ from autopilot.link.failure import FailureRelay
 from autopilot.link.fence_status import geofence_bits
 from autopilot.link.gps import RawGps
 from autopilot.link.logs import LOG_REQUESTS, LogServer
+from autopilot.link.schedule import SLACK_S, StreamSchedule
 from autopilot.link.truth import GroundTruth
 from autopilot.parameters import ParameterStore
 from autopilot.supervisor import Event, Law
@@ -190,6 +191,16 @@ class Checks(NamedTuple):
 _NO_CHECKS = Checks(False, {}, False)
 
 
+class Supervision(NamedTuple):
+    """The supervisor's values of one control step, all DEBUG_VECT ``SUP`` carries: sim
+    time [s], P, Psi, and the supervisor's own time [s] (None: it did not run)."""
+
+    t: float
+    p: float
+    psi: float
+    t_flight: float | None
+
+
 @dataclass
 class Snapshot:
     """What telemetry reports at one control step (sim time ``t`` [s]). The checks
@@ -249,6 +260,11 @@ class Vehicle(Protocol):
         """What telemetry reports now (None before the first control step)."""
         ...
 
+    def supervision(self) -> Supervision | None:
+        """The snapshot's supervisor values, without building a snapshot (None before
+        the first control step): most of ``gcs fly``'s steps send only those."""
+        ...
+
     def arm(self, want: bool, force: bool) -> tuple[int, list[tuple[str, int]]]:
         """ARM_DISARM: (MAV_RESULT, STATUSTEXTs as (text, severity))."""
         ...
@@ -288,9 +304,7 @@ class GcsLink:
         self.params = params
         self.home = home
         self.vehicle = vehicle
-        self.intervals = dict(DEFAULT_INTERVALS)
-        self._next_send: dict[int, float] = {}
-        self.next_due = -math.inf  # sim time [s] the next stream is due
+        self.streams = StreamSchedule(DEFAULT_INTERVALS)
         self._next_heartbeat = -math.inf  # wall time [s]
         home_e7 = (int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)))
         self.missions = MissionServer(home_e7, lambda: Limits.from_params(params.get),
@@ -375,9 +389,7 @@ class GcsLink:
         (EXTENDED_SYS_STATE) go out now, not at their next period, so a ground station
         never sees the vehicle disarmed yet still in the air."""
         self.next_heartbeat_now()
-        if self.intervals.get(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 0.0) > 0:
-            self._next_send[M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE] = -math.inf
-            self.next_due = -math.inf
+        self.streams.send_now(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE)
 
     def next_heartbeat_now(self) -> None:
         """Send the next HEARTBEAT at the next :meth:`tick` (the mode changed)."""
@@ -402,27 +414,17 @@ class GcsLink:
 
     def telemetry(self, t: float) -> Out:
         """Every stream due at sim time ``t`` [s]; the snapshot is built only if one is."""
-        if t + 1e-9 < self.next_due:
+        if t + SLACK_S < self.streams.next_due:
             return []
+        sup = self.vehicle.supervision()
+        if sup is None:
+            return []
+        due = self.streams.take_due(t)
+        if due == _SUPERVISOR_ONLY:
+            return [(GCS, msg) for msg in _supervisor_vect(sup)]
         snap = self.vehicle.snapshot()
-        out: Out = []
-        if snap is None:
-            return out
-        for msg_id, interval in self.intervals.items():
-            if interval <= 0:
-                continue
-            due = self._next_send.get(msg_id, 0.0)
-            if t + 1e-9 < due:
-                continue
-            self._next_send[msg_id] = max(due + interval, t) if due > -math.inf else t + interval
-            for msg in self._stream(msg_id, snap):
-                out.append((GCS, msg))
-        self._update_due()
-        return out
-
-    def _update_due(self) -> None:
-        due = [self._next_send.get(i, -math.inf) for i, v in self.intervals.items() if v > 0]
-        self.next_due = min(due, default=math.inf)
+        assert snap is not None  # as sup: a control step has run
+        return [(GCS, msg) for msg_id in due for msg in self._stream(msg_id, snap)]
 
     def _stream(self, msg_id: int, s: Snapshot) -> list[Any]:
         mav = _ENC
@@ -458,10 +460,7 @@ class GcsLink:
                 int(s.t * 1e6), flags if s.aligned else 0, r.get("gps", 0.0), r.get("gps", 0.0),
                 r.get("baro", 0.0), r.get("mag", 0.0), 0.0, 0.0, 0.0, 0.0)]  # fmt: skip
         if msg_id == M.MAVLINK_MSG_ID_DEBUG_VECT:
-            if s.t_flight is None:
-                return []
-            return [mav.debug_vect_encode(SUPERVISOR_VECT.encode(), int(s.t * 1e6), s.p, s.psi,
-                                          s.t_flight)]  # fmt: skip
+            return _supervisor_vect(Supervision(s.t, s.p, s.psi, s.t_flight))
         if msg_id == M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
             if s.reference is None:
                 return []
@@ -508,10 +507,10 @@ class GcsLink:
         else:
             volts_mv, centi_a = int(round(b.voltage_v * 1000)), int(round(b.current_a * 100))
             pct = int(math.floor(b.remaining * 100))
-            low = self.params.get("BAT_LOW_THR")
+            low = self.params.preset.safety.bat_low
             health |= M.MAV_SYS_STATUS_SENSOR_BATTERY if b.remaining >= low else 0
-        fence = geofence_bits(s.state, self.params.get("GF_MAX_HOR_DIST"),
-                              self.params.get("GF_MAX_VER_DIST"))  # fmt: skip
+        safety = self.params.preset.safety
+        fence = geofence_bits(s.state, safety.fence_hor_m, safety.fence_ver_m)
         enabled = SENSORS | M.MAV_SYS_STATUS_SENSOR_BATTERY | fence[1]
         return mav.sys_status_encode(present | fence[0], enabled, health | fence[2],
                                      0, volts_mv, centi_a, pct, 0, 0, 0, 0, 0, 0)  # fmt: skip
@@ -583,7 +582,7 @@ class GcsLink:
         kind = m.get_type()
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             if m.command == M.MAV_CMD_INJECT_FAILURE and self.failures is not None:
-                enabled = self.params.get("SYS_FAILURE_EN") > 0.5
+                enabled = bool(self.params.preset.system.failure_injection)
                 now, texts = self.failures.request(m, peer, enabled, wall)
                 out += self._texts(texts) + now
             else:
@@ -754,7 +753,7 @@ class GcsLink:
             result = self._set_interval(_whole(p[0]), p[1])
         elif cmd == M.MAV_CMD_GET_MESSAGE_INTERVAL:
             msg_id = _whole(p[0])
-            interval = self.intervals.get(msg_id)
+            interval = self.streams.intervals.get(msg_id)
             us = -1 if interval is None or interval <= 0 else min(int(interval * 1e6), 2**31 - 1)
             if 0 <= msg_id <= 0xFFFF:  # else no such message: UNSUPPORTED, nothing to pack
                 then = [_ENC.message_interval_encode(msg_id, us)]
@@ -812,7 +811,7 @@ class GcsLink:
         if msg_id == M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:  # none yet: try again later
             truth = self.truth.request()
             return (M.MAV_RESULT_ACCEPTED if truth else M.MAV_RESULT_TEMPORARILY_REJECTED), truth
-        snap = self.vehicle.snapshot() if msg_id in self.intervals else None
+        snap = self.vehicle.snapshot() if msg_id in self.streams.intervals else None
         if snap is not None:
             return M.MAV_RESULT_ACCEPTED, self._stream(msg_id, snap)
         return M.MAV_RESULT_UNSUPPORTED, []
@@ -823,14 +822,22 @@ class GcsLink:
                 M.MAV_RESULT_UNSUPPORTED if msg_id not in DEFAULT_INTERVALS else M.MAV_RESULT_DENIED
             )
         if interval_us == 0:
-            self.intervals[msg_id] = DEFAULT_INTERVALS[msg_id]
-        elif interval_us < 0:
-            self.intervals[msg_id] = -1.0
+            interval_s = DEFAULT_INTERVALS[msg_id]
         else:
-            self.intervals[msg_id] = interval_us * 1e-6
-        self._next_send.pop(msg_id, None)
-        self._update_due()
+            interval_s = -1.0 if interval_us < 0 else interval_us * 1e-6
+        self.streams.set_interval(msg_id, interval_s)
         return M.MAV_RESULT_ACCEPTED
+
+
+_SUPERVISOR_ONLY = [M.MAVLINK_MSG_ID_DEBUG_VECT]
+_SUPERVISOR_NAME = SUPERVISOR_VECT.encode()
+
+
+def _supervisor_vect(s: Supervision) -> list[Any]:
+    """DEBUG_VECT ``SUP``: x = P, y = Psi, z = supervisor time [s]; time_usec the step's."""
+    if s.t_flight is None:
+        return []
+    return [_ENC.debug_vect_encode(_SUPERVISOR_NAME, int(s.t * 1e6), s.p, s.psi, s.t_flight)]
 
 
 def _battery_status(mav: Any, b: BatteryReading) -> Any:

@@ -274,6 +274,14 @@ class Autopilot:
             self.arm(t)
         return self.estimate
 
+    def ingest_imu(self, t: float, t_imu: float, z: np.ndarray) -> State | None:
+        """:meth:`ingest` of a step whose one measurement is an IMU sample ``z``
+        (f_m(3) m/s^2, w_m(3) rad/s, FRD) taken at ``t_imu`` [s] (most steps)."""
+        self.estimate = self.estimator.step_imu(t, t_imu, z)
+        if self.auto_arm and not self.armed and self.estimate is not None:
+            self.arm(t)
+        return self.estimate
+
     def fly(self, t: float, state: State | None) -> Actuation:
         """Run the controller on ``state`` (estimate, or truth in truth-fed studies)."""
         if not self.armed or state is None:

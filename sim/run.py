@@ -338,6 +338,7 @@ def fly(
     vehicle = world.vehicle
     # the methods the loop calls every step, looked up once
     sense, ingest, ap_fly, actuate = world.sense, ap.ingest, ap.fly, world.actuate
+    ingest_imu = ap.ingest_imu
     log_state, log_law, log_p, log_psi = (state_log.append, law_log.append, p_log.append,
                                           psi_log.append)  # fmt: skip
     log_rotors, log_ref = rotor_log.append, ref_log.append
@@ -357,8 +358,11 @@ def fly(
             if sensors_hook is not None and ap.armed:
                 readings = sensors_hook(t - (ap.t_arm or 0.0), readings)
             e0 = clock()
-            flown_on = ingest(t, [new(measurement, (kinds[r[0]], r[1], r[2], r[3]))
-                                  for r in readings])  # fmt: skip
+            if len(readings) == 1 and readings[0][0] == "imu":  # most steps: the IMU alone
+                flown_on = ingest_imu(t, readings[0][1], readings[0][2])
+            else:
+                flown_on = ingest(t, [new(measurement, (kinds[r[0]], r[1], r[2], r[3]))
+                                      for r in readings])  # fmt: skip
             est_ns += clock() - e0
         if wire is None:
             if est is None:

@@ -398,3 +398,44 @@ def test_the_controller_step_in_one_call_equals_the_general_path() -> None:
     kinds = {e.kind for e in fast.supervisor.events}
     assert events > 0 and {"switch", "switch_back"} <= kinds
     assert [e.kind for e in fast.supervisor.events] == [e.kind for e in slow.supervisor.events]
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=seeds, spoil=st.integers(2, 40), stale=st.integers(2, 40), queue=st.integers(2, 40))
+def test_estimator_step_on_an_imu_sample_alone_equals_step(
+    seed: int, spoil: int, stale: int, queue: int
+) -> None:
+    # Estimator.step_imu(t, t_imu, z) against step(t, [Measurement(IMU, t_imu, z, 0)])
+    # through alignment and flight: NaN, inf or overflowing samples, stale time stamps
+    # (not after the last sample's), and measurements left queued before the step
+    rng = np.random.default_rng(seed)
+    suite = SensorSuite(MEMS, rng)
+    state = hover_state(np.array([0.0, 0.0, -10.0]))
+    force = np.array([0.0, 0.0, -PAPER.vehicle.gravity_m_s2])
+    fast = Estimator(MEMS, PAPER.estimator, PAPER.vehicle.gravity_m_s2)
+    general = Estimator(MEMS, PAPER.estimator, PAPER.vehicle.gravity_m_s2)
+    bad = (np.full(6, np.nan), np.array([0.0, 0.0, math.inf, 0, 0, 0]), np.full(6, 1e308))
+    alone = 0
+    for j in range(int(PAPER.estimator.align_s / 0.01) + 120):
+        t = j * 0.01
+        ms = [to_measurement(r) for r in suite.sample(t, state, force)]
+        if j % queue == 0 and len(ms) > 1:  # the slower sensors queued before the step
+            fast.push_all(ms[1:])
+            general.push_all(ms[1:])
+            ms = ms[:1]
+        if len(ms) != 1:
+            got, want = fast.step(t, ms), general.step(t, ms)
+        else:
+            m = ms[0]
+            if j % spoil == 0:
+                m = m._replace(z=bad[j % 3])
+            if j % stale == 0:
+                m = m._replace(t=m.t - 0.02 * (j % 2))  # repeated or older
+            alone += 1
+            got, want = fast.step_imu(t, m.t, m.z), general.step(t, [m])
+        assert (got is None) == (want is None)
+        if got is not None and want is not None:
+            assert _same(got.vector, want.vector)
+        assert _same(fast.ekf.P, general.ekf.P) and _same(fast.ekf.nominal, general.ekf.nominal)
+        assert fast.non_finite == general.non_finite and fast._t_imu == general._t_imu
+    assert alone > 100 and fast.aligned

@@ -42,6 +42,7 @@ class Kind(enum.Enum):
 
 # (module globals: cheaper to read per measurement than the members off their Enum class)
 _IMU, _GPS, _BARO, _MAG = Kind.IMU, Kind.GPS, Kind.BARO, Kind.MAG
+_new_measurement = tuple.__new__  # Measurement(...) without its Python-level __new__
 
 
 class Measurement(NamedTuple):
@@ -196,6 +197,21 @@ class Estimator:
         out[0:10] = ekf.nominal[0:10]
         out[10:13] = self._rate
         return state_of(out)  # State(out)
+
+    def step_imu(self, t: float, t_imu: float, z: np.ndarray) -> State | None:
+        """:meth:`step` with this step's one measurement an IMU sample ``z`` = [f_m(3)
+        m/s^2, w_m(3) rad/s] (FRD) taken at ``t_imu`` [s]: ``step(t, [Measurement(IMU,
+        t_imu, z, 0)])`` without the Measurement (most steps of a flight)."""
+        if self._queue or not self.aligned or self._t_imu is None or not t_imu > self._t_imu:
+            return self.step(t, [_new_measurement(Measurement, (_IMU, t_imu, z, 0))])
+        out = np.empty(13)
+        if self.ekf.propagate_imu_if_finite(z, t_imu - self._t_imu, self._rate, out):
+            self._t_imu = t_imu
+            return state_of(out)
+        self.non_finite += 1
+        out[0:10] = self.ekf.nominal[0:10]  # self.state(), inlined
+        out[10:13] = self._rate
+        return state_of(out)
 
     def _gather(self, m: Measurement, t: float) -> None:
         if self._t_first is None:

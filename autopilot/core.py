@@ -23,7 +23,7 @@ import numpy as np
 
 from autopilot.control.types import Reference, State, reference_of
 from autopilot.controller import FlightController, StepResult
-from autopilot.estimation.estimator import Estimator, Measurement
+from autopilot.estimation.estimator import Estimator, Measurement, rotvec_between
 from autopilot.flight.descent import DescentSpeeds
 from autopilot.flight.manager import FlightManager, StepReport
 from autopilot.flight.modes import MODE_OF_REQUEST, Mode, Request
@@ -321,3 +321,4 @@ def warm_up(preset: Preset) -> None:
     ekf.update_gps(np.concatenate([state.x, state.v]))
     ekf.update_baro(5.0)
     ekf.update_mag(np.asarray(sens.mag_field_ned))
+    rotvec_between(state.q, state.q)  # the alignment's (quat_multiply, from Python)

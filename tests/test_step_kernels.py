@@ -439,3 +439,31 @@ def test_estimator_step_on_an_imu_sample_alone_equals_step(
         assert _same(fast.ekf.P, general.ekf.P) and _same(fast.ekf.nominal, general.ekf.nominal)
         assert fast.non_finite == general.non_finite and fast._t_imu == general._t_imu
     assert alone > 100 and fast.aligned
+
+
+def test_warm_up_loads_every_kernel_an_ekf_flight_calls() -> None:
+    # after warm_up no compiled function of the autopilot gains a signature in a flight
+    # on the EKF (through alignment and the switched laws): nothing waits for the JIT
+    import sys
+
+    from numba.core.registry import CPUDispatcher
+
+    from autopilot.core import warm_up
+    from autopilot.supervisor import Variant
+    from sim.run import fly
+
+    def signatures() -> dict[str, int]:
+        return {
+            f"{name}.{key}": len(value.signatures)
+            for name, module in list(sys.modules.items())
+            if name.startswith("autopilot")
+            for key, value in list(vars(module).items())
+            if isinstance(value, CPUDispatcher)
+        }
+
+    warm_up(PAPER)
+    before = signatures()
+    fly("T2", Variant.DUAL, PAPER, seed=0, estimator="ekf", duration_s=3.0)
+    after = signatures()
+    assert {k: v for k, v in after.items() if v != before.get(k, 0)} == {}
+    assert before["autopilot.controller._indices_law_and_mix"] == 1

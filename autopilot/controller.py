@@ -27,15 +27,7 @@ from autopilot.control.euler import EulerPD, euler_pd_step
 from autopilot.control.geometric import GeometricSE3, geometric_step
 from autopilot.control.mixer import Mixer, mix
 from autopilot.control.types import Command, Reference, State
-from autopilot.supervisor import (
-    Event,
-    Law,
-    Supervisor,
-    SupervisorOutput,
-    Tier,
-    Variant,
-    _both_indices,
-)
+from autopilot.supervisor import Event, Law, Supervisor, SupervisorOutput, Tier, Variant
 from mavcontract.presets import Preset
 
 __all__ = ["LAWS", "ControlLaw", "FlightController", "StepResult"]
@@ -94,26 +86,6 @@ def _law_and_mix(
     mix(cmd[0], cmd[1:4], d, c, f_max, rotors)
     moment[0], moment[1], moment[2] = cmd[1], cmd[2], cmd[3]
     return cmd[0]
-
-
-@njit(cache=True)
-def _indices_law_and_mix(
-    h: np.ndarray, window: np.ndarray, c_sup: np.ndarray, s: np.ndarray, r_sup: np.ndarray,
-    t_rel: float, decay_lambda: float, code: int, r: np.ndarray, k: np.ndarray, d: float,
-    c: float, f_max: float, moment: np.ndarray, rotors: np.ndarray,
-) -> tuple[float, float]:  # pragma: no cover - compiled  # fmt: skip
-    """The supervisor's indices (:func:`autopilot.supervisor._both_indices` on the State
-    vector ``s`` (13,) and the reference the supervisor measures, ``r_sup`` (14,)) and
-    then a built-in law with the mixer (:func:`_law_and_mix` on ``s`` and the
-    reference ``r`` (14,)) in one call. Returns (Psi [-], thrust [N]); P is left in
-    ``h[13]``. If Psi is NaN (a NaN or inf in ``s`` or ``r_sup``) the history is
-    untouched, the law does not run and the thrust is NaN. The law is the one in
-    charge before the supervisor decides: the caller keeps its numbers only if the
-    decision changed nothing."""
-    psi = _both_indices(h, window, c_sup, s, r_sup, t_rel, decay_lambda)
-    if psi != psi:
-        return psi, np.nan
-    return psi, _law_and_mix(code, s, r, k, d, c, f_max, moment, rotors)
 
 
 class StepResult(NamedTuple):
@@ -261,30 +233,11 @@ class FlightController:
             first): nothing non-finite reaches a law or the supervisor's
             history; the caller holds its last command or fails safe.
         """
-        sup = self.supervisor
-        before = sup.law
-        # the law in charge before the decision, flown in the indices' call
-        ahead = self._pair[0] if before is _EULER else self._pair[1]
+        before = self.supervisor.law
         if p is not None:
-            out = sup.step_given_p(t, state, ref, p)
-        elif not self._classes and type(ahead) in _FUSED:
-            # sup.step(t, state, measured or ref) and the law with the mixer, one call
-            pro, moment, rotors = sup.proactive, np.empty(3), np.empty(4)
-            d, c, f_max = self.mixer.figures
-            psi, thrust = _indices_law_and_mix(
-                pro._h, pro._window, pro._c, state.vector,
-                (ref if measured is None else measured).vector, t - sup._t0, sup._lambda,
-                _FUSED[type(ahead)], ref.vector, ahead.gains,  # type: ignore[attr-defined]
-                d, c, f_max, moment, rotors,
-            )  # fmt: skip
-            if psi != psi:  # (Supervisor.indices' test)
-                raise ValueError("non-finite state or reference given to the supervisor")
-            out = sup.decide(t, float(pro._h[13]), psi)
-            if not out.events:  # nothing changed: the law flown is the one in charge
-                self._last, self._t = out, t
-                cmd = _new(Command, (thrust, moment, ahead.name))
-                return _new(StepResult, (rotors, cmd, out))
-        else:  # sup.step(t, state, measured or ref), inlined
+            out = self.supervisor.step_given_p(t, state, ref, p)
+        else:
+            sup = self.supervisor  # sup.step(t, state, measured or ref), inlined
             p_now, psi = sup.indices(t, state, ref if measured is None else measured)
             out = sup.decide(t, p_now, psi)
         self._last = out

@@ -23,7 +23,7 @@ from autopilot.control.geometric import GeometricSE3
 from autopilot.control.mixer import Mixer
 from autopilot.control.rotation import hat, quat_from_rotvec, quat_multiply, quat_to_rot
 from autopilot.control.types import Reference, State, reference_of, state_of
-from autopilot.controller import _indices_law_and_mix, _law_and_mix
+from autopilot.controller import _law_and_mix
 from autopilot.estimation.ekf import (
     DIM,
     ErrorStateEKF,
@@ -201,50 +201,6 @@ def test_law_and_mixer_in_one_call_equal_update_then_mix(seed: int, law: str, sc
     assert _same(moment, cmd.moment_nm)
 
 
-@settings(max_examples=150, deadline=None)
-@given(seed=seeds, law=st.sampled_from(["euler", "geometric"]), scale=st.floats(0.0, 30.0),
-       bad=st.sampled_from([None, "state", "measured"]), steps=st.integers(1, 6))  # fmt: skip
-def test_indices_law_and_mixer_in_one_call_equal_the_two_calls(
-    seed: int, law: str, scale: float, bad: str | None, steps: int
-) -> None:
-    # the supervisor's indices then the law with the mixer, against _both_indices then
-    # _law_and_mix, over a few steps (the history fills) and with a NaN or inf in the
-    # state or in the reference the supervisor measures (nothing changes then)
-    from autopilot.supervisor import Supervisor, Variant, _both_indices
-
-    rng = np.random.default_rng(seed)
-    built = (EulerPD(PAPER.euler, PAPER.vehicle) if law == "euler"
-             else GeometricSE3(PAPER.geometric, PAPER.vehicle))  # fmt: skip
-    mixer = Mixer(PAPER.vehicle)
-    sup = Supervisor(PAPER.supervisor, Variant.DUAL, PAPER.sim.ts_s, PAPER.vehicle.gravity_m_s2)
-    pro = sup.proactive
-    h_a, w_a, h_b, w_b = pro._h.copy(), pro._window.copy(), pro._h.copy(), pro._window.copy()
-    for i in range(steps):
-        q = rng.normal(size=4)
-        s = State.of(scale * rng.normal(size=3), scale * rng.normal(size=3),
-                     q / np.linalg.norm(q), rng.normal(size=3)).vector  # fmt: skip
-        r = np.concatenate([scale * rng.normal(size=12), rng.normal(size=2)])
-        r_sup = r + rng.normal(size=14) * 0.01
-        if bad is not None and i == steps - 1:
-            (s if bad == "state" else r_sup)[rng.integers(0, 13)] = rng.choice([np.nan, np.inf])
-        t_rel = 0.01 * i
-        want_psi = _both_indices(h_a, w_a, pro._c, s, r_sup, t_rel, sup._lambda)
-        want_m, want_r = np.empty(3), np.empty(4)
-        want_thrust = math.nan
-        if want_psi == want_psi:
-            want_thrust = _law_and_mix(0 if law == "euler" else 1, s, r, built.gains,
-                                       *mixer.figures, want_m, want_r)  # fmt: skip
-        moment, rotors = np.empty(3), np.empty(4)
-        psi, thrust = _indices_law_and_mix(h_b, w_b, pro._c, s, r_sup, t_rel, sup._lambda,
-                                           0 if law == "euler" else 1, r, built.gains,
-                                           *mixer.figures, moment, rotors)  # fmt: skip
-        assert _same(np.array(psi), np.array(want_psi))
-        assert _same(np.array(thrust), np.array(want_thrust))
-        assert _same(h_b, h_a) and _same(w_b, w_a)
-        if want_psi == want_psi:
-            assert _same(moment, want_m) and _same(rotors, want_r)
-
-
 @settings(max_examples=50, deadline=None)
 @given(v=st.lists(st.floats(allow_nan=True), min_size=14, max_size=14))
 def test_states_and_references_built_fast_are_the_dataclasses(v: list[float]) -> None:
@@ -360,46 +316,6 @@ def test_the_controller_flies_the_laws_it_was_given() -> None:
     assert got.command.law == "geometric" and _same(got.rotor_thrusts_n, want)
 
 
-def test_the_controller_step_in_one_call_equals_the_general_path() -> None:
-    # FlightController.step flies the law in charge in the supervisor's call and keeps
-    # it only if the decision raised no event; against a controller whose laws the
-    # fused kernels do not know (subclasses: sup.indices, decide, law.update, mix), on
-    # steps that switch both ways: the same rotors, commands and decisions, to the bit
-    from autopilot.controller import FlightController
-    from autopilot.supervisor import Law, Variant
-
-    class Euler(EulerPD):
-        pass
-
-    class Geometric(GeometricSE3):
-        pass
-
-    fast, slow = FlightController(PAPER, Variant.DUAL), FlightController(PAPER, Variant.DUAL)
-    slow.laws = {Law.EULER: Euler(PAPER.euler, PAPER.vehicle),
-                 Law.GEOMETRIC: Geometric(PAPER.geometric, PAPER.vehicle)}  # fmt: skip
-    rng = np.random.default_rng(7)
-    events = 0
-    for k in range(400):
-        t = 0.01 * k
-        wild = (k // 40) % 2 == 1  # calm and wild stretches: switches and switches back
-        w = 8.0 if wild else 0.0
-        a = 6.0 * math.sin(0.5 * t) if not wild else 6.0 * math.sin(40.0 * t)
-        state = State.of([a, 0.0, -5.0], [1.0, 0.0, 0.0],
-                         quat_from_rotvec(np.array([0.3 * w / 8.0, 0.0, 0.0])),
-                         w * rng.normal(size=3))  # fmt: skip
-        ref = Reference.of([a + rng.normal(0.0, 0.5 if wild else 0.0), 0.0, -5.0],
-                           [1.0, 0.0, 0.0], [0.0, 0.0, 0.0])  # fmt: skip
-        got, want = fast.step(t, state, ref), slow.step(t, state, ref)
-        assert _same(got.rotor_thrusts_n, want.rotor_thrusts_n)
-        assert _same(np.array([got.command.thrust_n]), np.array([want.command.thrust_n]))
-        assert _same(got.command.moment_nm, want.command.moment_nm)
-        assert got.command.law == want.command.law and got.supervision == want.supervision
-        events += len(got.supervision.events)
-    kinds = {e.kind for e in fast.supervisor.events}
-    assert events > 0 and {"switch", "switch_back"} <= kinds
-    assert [e.kind for e in fast.supervisor.events] == [e.kind for e in slow.supervisor.events]
-
-
 @settings(max_examples=15, deadline=None)
 @given(seed=seeds, spoil=st.integers(2, 40), stale=st.integers(2, 40), queue=st.integers(2, 40))
 def test_estimator_step_on_an_imu_sample_alone_equals_step(
@@ -466,4 +382,4 @@ def test_warm_up_loads_every_kernel_an_ekf_flight_calls() -> None:
     fly("T2", Variant.DUAL, PAPER, seed=0, estimator="ekf", duration_s=3.0)
     after = signatures()
     assert {k: v for k, v in after.items() if v != before.get(k, 0)} == {}
-    assert before["autopilot.controller._indices_law_and_mix"] == 1
+    assert before["autopilot.controller._law_and_mix"] == 1

@@ -23,7 +23,7 @@ import numpy as np
 
 from autopilot.control.types import Reference, State, reference_of
 from autopilot.controller import FlightController, StepResult
-from autopilot.estimation.estimator import Estimator, Measurement
+from autopilot.estimation.estimator import Estimator, Measurement, rotvec_between
 from autopilot.flight.descent import DescentSpeeds
 from autopilot.flight.manager import FlightManager, StepReport
 from autopilot.flight.modes import MODE_OF_REQUEST, Mode, Request
@@ -274,6 +274,14 @@ class Autopilot:
             self.arm(t)
         return self.estimate
 
+    def ingest_imu(self, t: float, t_imu: float, z: np.ndarray) -> State | None:
+        """:meth:`ingest` of a step whose one measurement is an IMU sample ``z``
+        (f_m(3) m/s^2, w_m(3) rad/s, FRD) taken at ``t_imu`` [s] (most steps)."""
+        self.estimate = self.estimator.step_imu(t, t_imu, z)
+        if self.auto_arm and not self.armed and self.estimate is not None:
+            self.arm(t)
+        return self.estimate
+
     def fly(self, t: float, state: State | None) -> Actuation:
         """Run the controller on ``state`` (estimate, or truth in truth-fed studies)."""
         if not self.armed or state is None:
@@ -313,3 +321,4 @@ def warm_up(preset: Preset) -> None:
     ekf.update_gps(np.concatenate([state.x, state.v]))
     ekf.update_baro(5.0)
     ekf.update_mag(np.asarray(sens.mag_field_ned))
+    rotvec_between(state.q, state.q)  # the alignment's (quat_multiply, from Python)

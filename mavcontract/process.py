@@ -6,6 +6,7 @@ import gc
 import importlib
 import math
 import os
+import re
 import signal
 import sys
 from collections.abc import Callable, Sequence
@@ -248,6 +249,9 @@ def law_options(default: str = "switched") -> Callable[[Any], Any]:
     return decorate
 
 
+_CACHED_KERNEL = re.compile(r"^\s*@njit\(cache=True", re.MULTILINE)
+
+
 def kernels_cold(*packages: Path) -> bool:
     """True if a numba kernel (``@njit(cache=True)``) in these package directories has
     no cache index newer than its source, so its first call compiles it.
@@ -258,7 +262,8 @@ def kernels_cold(*packages: Path) -> bool:
     cache_dir = os.environ.get("NUMBA_CACHE_DIR")
     for pkg in packages:
         for src in pkg.rglob("*.py"):
-            if "@njit(cache=True)" not in src.read_text(encoding="utf-8", errors="replace"):
+            text = src.read_text(encoding="utf-8", errors="replace")
+            if not _CACHED_KERNEL.search(text):  # a decorator line, not a mention in a docstring
                 continue
             pattern = f"{src.stem}.*.nbi"
             index = (Path(cache_dir).rglob(pattern) if cache_dir

@@ -16,6 +16,8 @@ def _package(tmp: Path) -> Path:
     pkg = tmp / "pkg"
     pkg.mkdir()
     (pkg / "plain.py").write_text("X = 1\n")  # no kernel: never cold
+    # a mention in a docstring is no kernel either (mavcontract/process.py has one)
+    (pkg / "mention.py").write_text('"""Kernels are ``@njit(cache=True)``."""\n')
     (pkg / "kern.py").write_text(KERNEL)
     return pkg
 

@@ -108,9 +108,14 @@ def _to_msg(seq: int, it: FileItem) -> Any:
     )  # fmt: skip
 
 
+def mission_item_messages(items: list[FileItem]) -> list[Any]:
+    """``items`` as the MISSION_ITEM_INT messages an upload sends (seq = index)."""
+    return [_to_msg(i, it) for i, it in enumerate(items)]
+
+
 def upload_mission(conn: Any, items: list[FileItem], timeout_s: float = 10.0) -> None:
     """Upload ``items``; raises :class:`LinkError` with the vehicle's MISSION_ACK reason."""
-    msgs = [_to_msg(i, it) for i, it in enumerate(items)]
+    msgs = mission_item_messages(items)
     target = conn.target_system, conn.target_component or 1
     conn.mav.mission_count_send(*target, len(msgs), 0)
     last = sent = time.monotonic()

@@ -680,18 +680,18 @@ class AutopilotNode:
         est = ap.estimator
         sup = act.step.supervision if act.step is not None else None
         ref = ap.last_reference if sup else None
-        t_flight = self._supervision_of(act, t).t_flight
+        values = self._supervision_of(act, t)
         hil = self.hil
         missing = hil.data.missing()
         return Snapshot(
             t=t, armed=ap.armed, flying=ap.armed,
             done=ap.flight_done, state=None if ap.estimate is None else ap.estimate.vector,
             aligned=est.aligned,
-            p=sup.p if sup else 0.0, psi=sup.psi if sup else 0.0,
+            p=values.p, psi=values.psi,
             law=sup.law if sup else ap.controller.supervisor.law,
             tier=int(sup.tier) if sup else 0, gps_fix=self._gps_fix(), satellites=hil.satellites,
             mode=ap.mode,
-            reference=None if ref is None else ref.vector, t_flight=t_flight,
+            reference=None if ref is None else ref.vector, t_flight=values.t_flight,
             energy_j=self.energy_j,
             battery=hil.battery, missing=missing,
             rotors=tuple((act.rotor_thrusts_n / hil.f_max).tolist()),

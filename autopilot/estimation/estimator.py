@@ -192,11 +192,7 @@ class Estimator:
             return None
         if done is not None:  # only the prediction since: its estimate is the state
             return state_of(done)
-        # self.state(), inlined
-        out = np.empty(13)
-        out[0:10] = ekf.nominal[0:10]
-        out[10:13] = self._rate
-        return state_of(out)  # State(out)
+        return self.state()
 
     def step_imu(self, t: float, t_imu: float, z: np.ndarray) -> State | None:
         """:meth:`step` with this step's one measurement an IMU sample ``z`` = [f_m(3)
@@ -209,9 +205,7 @@ class Estimator:
             self._t_imu = t_imu
             return state_of(out)
         self.non_finite += 1
-        out[0:10] = self.ekf.nominal[0:10]  # self.state(), inlined
-        out[10:13] = self._rate
-        return state_of(out)
+        return self.state()
 
     def _gather(self, m: Measurement, t: float) -> None:
         if self._t_first is None:
@@ -329,7 +323,7 @@ class Estimator:
         out = np.empty(13)
         out[0:10] = self.ekf.nominal[0:10]
         out[10:13] = self._rate
-        return State(out)
+        return state_of(out)  # State(out), without the frozen dataclass's __init__
 
     @property
     def converged(self) -> bool:

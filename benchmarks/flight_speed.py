@@ -17,6 +17,9 @@ ratio this tree / the other.
 
     python benchmarks/flight_speed.py --base /work/campaign-base [--runs 5] [--flights 5]
     python benchmarks/flight_speed.py --base ../old --campaign --runs 3
+
+A base from before the contract package (``autopilot.params``, e.g. 22d1c61,
+where issue 15 quoted its figures) works too.
 """
 
 from __future__ import annotations
@@ -33,7 +36,10 @@ HERE = Path(__file__).resolve().parent.parent
 
 _RUN = r"""
 import json, statistics, sys, time
-from mavcontract.presets import get_preset
+try:
+    from mavcontract.presets import get_preset
+except ImportError:  # a tree from before the contract package (e.g. 22d1c61, issue 15's figures)
+    from autopilot.params import get_preset
 from sim.run import fly
 from autopilot.supervisor import Variant
 flights, campaign, seeds, workers = (int(a) for a in sys.argv[1:5])

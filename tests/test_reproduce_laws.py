@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -65,3 +66,25 @@ def test_the_sweep_flies_a_users_law_beside_the_pure_ones(tmp_path: Path) -> Non
     assert list(rows["law"]) == ["euler", "geometric", EXAMPLE]
     assert (rows["exit_status"] == "complete").all()
     assert (tmp_path / "figures" / "fig_sweep_pareto.png").stat().st_size > 5_000
+
+
+def test_results_elsewhere_leave_the_committed_report_alone(tmp_path: Path) -> None:
+    """``sweep`` (and ``all``) refresh the default report as a side effect only from the
+    committed results' directory: a user's ``--out`` elsewhere needs ``--report``."""
+    blank = "intro\n<!-- generated: sweep -->\nOLD BLOCK\n<!-- end: sweep -->\n"
+    report = tmp_path / "REPRODUCTION.md"  # the default report, in the working directory
+    report.write_text(blank)
+    args = [*SIM, "reproduce", "sweep", "--seeds", "1", "--family", "BRAKE", "--level", "0.7",
+            "--no-sensitivity", "--workers", "0", "--out", "mine", "--quiet"]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    run = subprocess.run(args, cwd=tmp_path, env=env, capture_output=True, text=True,
+                         timeout=300, check=False)  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert (tmp_path / "mine" / "sweep.csv").is_file()
+    assert report.read_text() == blank
+    assert "REPRODUCTION.md not refreshed: the results are in mine" in run.stderr
+    asked = subprocess.run([*args, "--report", "REPRODUCTION.md"], cwd=tmp_path, env=env,
+                           capture_output=True, text=True, timeout=300, check=False)  # fmt: skip
+    assert asked.returncode == 0, asked.stderr
+    text = report.read_text()
+    assert "--family BRAKE --level 0.7` (7 flights" in text and "OLD BLOCK" not in text

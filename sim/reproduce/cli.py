@@ -17,6 +17,9 @@ if TYPE_CHECKING:
 __all__ = ["reproduce"]
 
 T = TypeVar("T")
+#: where the committed results live: the only results a side-effect refresh of the
+#: default report may read (``all`` and ``sweep`` elsewhere leave REPRODUCTION.md alone)
+COMMITTED = Path("docs/reproduction")
 TARGETS = ("table6", "table8", "table9", "atrest", "sweep", "figures", "report", "all")
 
 
@@ -58,7 +61,7 @@ TARGETS = ("table6", "table8", "table9", "atrest", "sweep", "figures", "report",
 @click.option(
     "--out",
     type=click.Path(file_okay=False, path_type=Path),
-    default=Path("docs/reproduction"),
+    default=COMMITTED,
     show_default=True,
     help="Directory for the CSVs, JSON summaries, traces and figures.",
 )
@@ -68,7 +71,8 @@ TARGETS = ("table6", "table8", "table9", "atrest", "sweep", "figures", "report",
     type=click.Path(dir_okay=False, path_type=Path),
     default=Path("REPRODUCTION.md"),
     show_default=True,
-    help="The report whose generated tables 'report' and 'all' refresh.",
+    help="The report whose generated tables 'report', 'all' and 'sweep' refresh. 'all' and "
+    "'sweep' refresh the default one only when --out is the default (the committed results).",
 )
 @click.option(
     "--law",
@@ -131,12 +135,15 @@ def reproduce(
       sim reproduce figures --out docs/reproduction    # redraw from existing CSVs
       sim reproduce table8 --law examples.my_law:MyLaw --law switched --out my_results
       sim reproduce sweep --seeds 10                   # where switching pays (CSV, PNG, report)
-      sim reproduce sweep --seeds 1 --family BRAKE --level 0.7 --no-sensitivity
+      sim reproduce sweep --seeds 1 --family BRAKE --level 0.7 --no-sensitivity --out /tmp/b
     """
     from sim.reproduce.campaign import dask_client, git_commit
     from sim.reproduce.tables import CAMPAIGNS, LAW_CAMPAIGNS
 
     target = target.lower()
+    report: Path | None = report_path
+    if target in ("all", "sweep"):
+        report = _side_report(report_path, out)
     tables = list(CAMPAIGNS) if target == "all" else [target] if target in CAMPAIGNS else []
     law_kw = _law_options([*tables, target], laws, euler_law, geometric_law)
     commit = git_commit()
@@ -153,26 +160,26 @@ def reproduce(
                 specs = [_with_sides(s, euler_law, geometric_law) for s in specs]
                 _run_table(table, specs, client, out, commit, quiet)
     if target == "sweep":
-        _sweep(seeds, presets, estimator, scheduler, workers, out, report_path, commit, quiet,
+        _sweep(seeds, presets, estimator, scheduler, workers, out, report, commit, quiet,
                families, levels, no_sensitivity, laws, euler_law, geometric_law)  # fmt: skip
     if target in ("figures", "all"):
         from sim.reproduce.figures import draw_all
 
         for path in _need_results(out, draw_all):
             click.echo(f"figure {path}")
-    if target in ("report", "all"):
+    if target in ("report", "all") and report is not None:
         from sim.reproduce.report import refresh
 
-        if not report_path.is_file():
-            raise click.ClickException(f"{report_path}: no such report to refresh")
+        if not report.is_file():
+            raise click.ClickException(f"{report}: no such report to refresh")
 
-        changed = _need_results(out, lambda o: refresh(report_path, o))
-        click.echo(f"report {report_path}: {changed} generated block(s) refreshed")
+        changed = _need_results(out, lambda o: refresh(report, o))
+        click.echo(f"report {report}: {changed} generated block(s) refreshed")
 
 
 def _sweep(
     seeds: int, presets: tuple[str, ...], estimator: str, scheduler: str | None,
-    workers: int | None, out: Path, report_path: Path, commit: str, quiet: bool,
+    workers: int | None, out: Path, report_path: Path | None, commit: str, quiet: bool,
     families: tuple[str, ...], levels: tuple[float, ...], no_sensitivity: bool,
     laws: tuple[str, ...] = (), euler_law: str | None = None, geometric_law: str | None = None,
 ) -> None:  # fmt: skip
@@ -197,10 +204,22 @@ def _sweep(
             _run_table("sensitivity", sens, client, out, commit, quiet)
     for path in sweep.draw_sweep(out):
         click.echo(f"figure {path}")
-    if report_path.is_file():
+    if report_path is not None and report_path.is_file():
         names = ("sweep",) if no_sensitivity else ("sweep", "sensitivity")
         changed = refresh(report_path, out, names)
         click.echo(f"report {report_path}: {changed} generated block(s) refreshed")
+
+
+def _side_report(report_path: Path, out: Path) -> Path | None:
+    """The report ``all`` or ``sweep`` may refresh as a side effect: ``--report`` if
+    given, else the default only for results written to the committed directory
+    (None: no report). A user's results elsewhere never overwrite the committed one."""
+    source = click.get_current_context().get_parameter_source("report_path")
+    if source is not click.core.ParameterSource.DEFAULT or out.resolve() == COMMITTED.resolve():
+        return report_path
+    click.echo(f"{report_path} not refreshed: the results are in {out}, not {COMMITTED} "
+               "(--report FILE refreshes a report of your own from them)", err=True)  # fmt: skip
+    return None
 
 
 def _law_options(

@@ -244,3 +244,17 @@ def test_cli_table9_figures_and_bad_input(tmp_path: Path) -> None:
     assert missing.returncode == 1
     assert "Traceback" not in missing.stderr and "not found" in missing.stderr
     assert report.read_text() == "<!-- generated: table9 -->\n<!-- end: table9 -->\n"  # untouched
+
+
+def test_the_committed_report_is_what_its_generator_renders() -> None:
+    """Every generated block of REPRODUCTION.md equals what ``sim reproduce report``
+    renders from the committed results now: a change to the code or a CSV that moves a
+    number fails here until the report is refreshed (no block is hand-edited or stale)."""
+    from sim.reproduce.report import _BLOCK, BLOCKS, render
+
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "REPRODUCTION.md").read_text()
+    committed = {m.group(2): m.group(3) for m in _BLOCK.finditer(text)}
+    assert set(BLOCKS) <= set(committed)  # every block the generator knows is in the report
+    for name in BLOCKS:
+        assert render(name, root / "docs" / "reproduction") == committed[name], name

@@ -2,13 +2,25 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
+import pandas as pd
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mavcontract.presets import get_preset
 from sim.battery import Battery
-from sim.reproduce.power import adjustment_rate_hz, hover_endurance_min, mean_power_w
+from sim.reproduce.power import (
+    LAWS,
+    PATHS,
+    adjustment_rate_hz,
+    hover_endurance_min,
+    mean_power_w,
+    measure,
+    power_block,
+    save,
+)
 
 
 def test_adjustment_rate_counts_steps_over_the_threshold() -> None:
@@ -49,3 +61,19 @@ def test_hover_endurance_empties_the_pack_in_simulation() -> None:
     bat.drain(hover, 2.0, armed=True)
     assert bat.remaining == 0.0
     assert np.isclose(bat.power_w, power)
+
+
+def test_the_block_is_rendered_from_the_flights_csv(tmp_path: Path) -> None:
+    rows = measure(1)
+    assert len(rows) == len(PATHS) * len(LAWS)
+    assert all(r["power_w"] >= hover_endurance_min()[0] * 0.99 for r in rows)
+    save(tmp_path, rows, "abc1234")
+    block = power_block(tmp_path)
+    assert "means over seeds 0-0" in block and "(18 flights, commit abc1234)" in block
+    t2 = next(r for r in rows if r["trajectory"] == "T2" and r["law"] == "geometric")
+    assert f"| T2 | geometric | {t2['power_w']:.0f} | {t2['energy_kj']:.2f} |" in block
+    # the block reads the file, not the flights: a changed row changes the table
+    frame = pd.read_csv(tmp_path / "power.csv")
+    frame.loc[(frame["trajectory"] == "T2") & (frame["law"] == "geometric"), "power_w"] = 999.0
+    frame.to_csv(tmp_path / "power.csv", index=False)
+    assert "| T2 | geometric | 999 |" in power_block(tmp_path)

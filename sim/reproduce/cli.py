@@ -20,7 +20,7 @@ T = TypeVar("T")
 #: where the committed results live: the only results a side-effect refresh of the
 #: default report may read (``all`` and ``sweep`` elsewhere leave REPRODUCTION.md alone)
 COMMITTED = Path("docs/reproduction")
-TARGETS = ("table6", "table8", "table9", "atrest", "sweep", "figures", "report", "all")
+TARGETS = ("table6", "table8", "table9", "atrest", "sweep", "power", "figures", "report", "all")
 
 
 @click.command()
@@ -123,6 +123,10 @@ def reproduce(
 ) -> None:
     """Run the paper's campaigns (Tables 6, 8, 9), draw its figures, refresh REPRODUCTION.md.
 
+    Targets: table6, table8, table9, atrest (Table 8 started at rest), sweep (where
+    switching pays), power (endurance and motor adjustment rate), figures, report
+    (refresh the report's generated blocks from OUT), all (everything but sweep).
+
     Each flight is an independent Dask task; the same seeds give the same
     numbers (timing columns aside). Results: OUT/<table>.csv (one row per
     flight), OUT/<table>_summary.json, OUT/figures/*.png.
@@ -159,6 +163,8 @@ def reproduce(
                 specs = [s for p in chosen for s in CAMPAIGNS[table](seeds, p, estimator, **kw)]
                 specs = [_with_sides(s, euler_law, geometric_law) for s in specs]
                 _run_table(table, specs, client, out, commit, quiet)
+    if target in ("power", "all"):
+        _power(seeds, out, commit)
     if target == "sweep":
         _sweep(seeds, presets, estimator, scheduler, workers, out, report, commit, quiet,
                families, levels, no_sensitivity, laws, euler_law, geometric_law)  # fmt: skip
@@ -208,6 +214,17 @@ def _sweep(
         names = ("sweep",) if no_sensitivity else ("sweep", "sensitivity")
         changed = refresh(report_path, out, names)
         click.echo(f"report {report_path}: {changed} generated block(s) refreshed")
+
+
+def _power(seeds: int, out: Path, commit: str) -> None:
+    """Endurance and motor adjustment rate: every Table 8 path x law x seed, paper preset,
+    EKF, in this process (``seeds`` x 18 short flights)."""
+    from sim.reproduce import power
+
+    t0 = time.perf_counter()
+    rows = power.measure(seeds)
+    path = power.save(out, rows, commit)
+    click.echo(f"power: {len(rows)} flights in {time.perf_counter() - t0:.1f} s; written {path}")
 
 
 def _side_report(report_path: Path, out: Path) -> Path | None:

@@ -15,20 +15,32 @@ preset, EKF, the Table 8 laws):
   second flown; thresholds 1 % and 5 % of the rotor's maximum thrust
   (0.2 N and 1 N on the Table 5 airframe). The largest possible rate is the
   control rate, 100 Hz.
+
+``sim reproduce power`` flies them (every path x law x seed) into ``power.csv``;
+REPRODUCTION.md's block is rendered from that file, as the tables are from theirs.
 """
 
 from __future__ import annotations
 
-import statistics
-from dataclasses import dataclass
+import os
+from pathlib import Path
+from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from mavcontract.presets import get_preset
 from sim.battery import Battery
 from sim.reproduce import paper
 
-__all__ = ["THRESHOLDS", "PowerFigures", "adjustment_rate_hz", "hover_endurance_min", "measure"]
+__all__ = [
+    "THRESHOLDS",
+    "adjustment_rate_hz",
+    "hover_endurance_min",
+    "measure",
+    "power_block",
+    "save",
+]
 
 THRESHOLDS = (0.01, 0.05)  # of the rotor's maximum thrust
 PATHS = ("T1", "T2", "T3", "T4", "T1F", "T3F")
@@ -63,55 +75,50 @@ def hover_endurance_min() -> tuple[float, float]:
     return power, bat.capacity_j / power / 60.0
 
 
-@dataclass(frozen=True)
-class PowerFigures:
-    """Means over seeds of one path flown by one law."""
-
-    path: str
-    law: str
-    flights: int
-    completed: int
-    duration_s: float
-    power_w: float
-    energy_kj: float
-    endurance_min: float
-    rates_hz: tuple[float, ...]  # per THRESHOLDS
+#: the columns of ``power.csv`` (one row per flight), after which ``git_commit``
+COLUMNS = ("trajectory", "law", "seed", "exit_status", "duration_s", "power_w", "energy_kj",
+           *(f"rate_{100 * t:g}pct_hz" for t in THRESHOLDS))  # fmt: skip
 
 
-def measure(seeds: int = 3) -> list[PowerFigures]:
-    """Fly every path x law over ``seeds`` seeds (paper preset, EKF) and measure."""
+def measure(seeds: int) -> list[dict[str, Any]]:
+    """Fly every path x law over seeds 0..``seeds - 1`` (paper preset, EKF); one row of
+    :data:`COLUMNS` per flight (``sim reproduce power`` writes them to ``power.csv``)."""
     from autopilot.supervisor import Variant
-    from sim.run import ExitStatus, fly
+    from sim.run import fly
 
     preset = get_preset("paper")
     f_max, ts = preset.vehicle.rotor_max_thrust_n, preset.sim.ts_s
-    capacity_j = _battery().capacity_j
-    out = []
+    rows = []
     for path in PATHS:
         for law in LAWS:
-            runs = [fly(path, Variant(law), preset, seed=s, estimator="ekf") for s in range(seeds)]
-            power = [mean_power_w(r.log.rotor_n) for r in runs]
-            rates = [
-                statistics.mean(adjustment_rate_hz(r.log.rotor_n, ts, th * f_max) for r in runs)
-                for th in THRESHOLDS
-            ]
-            p = statistics.mean(power)
-            out.append(
-                PowerFigures(
-                    path, law, len(runs),
-                    sum(r.exit_status is ExitStatus.COMPLETE for r in runs),
-                    statistics.mean(r.duration_s for r in runs), p,
-                    statistics.mean(pw * r.duration_s for pw, r in zip(power, runs, strict=True))
-                    / 1e3,
-                    capacity_j / p / 60.0, tuple(rates),
-                )
-            )  # fmt: skip
-    return out
+            for seed in range(seeds):
+                r = fly(path, Variant(law), preset, seed=seed, estimator="ekf")
+                power = mean_power_w(r.log.rotor_n)
+                rates = [adjustment_rate_hz(r.log.rotor_n, ts, th * f_max) for th in THRESHOLDS]
+                values = (path, law, seed, r.exit_status.name.lower(), r.duration_s, power,
+                          power * r.duration_s / 1e3, *rates)  # fmt: skip
+                rows.append(dict(zip(COLUMNS, values, strict=True)))
+    return rows
 
 
-def power_block(seeds: int = 3) -> str:
-    """REPRODUCTION.md's endurance and motor-adjustment table."""
+def save(out: Path, rows: list[dict[str, Any]], commit: str) -> Path:
+    """Write ``rows`` (of :func:`measure`) to ``out/power.csv`` with their commit."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "power.csv"
+    tmp = path.with_name(path.name + ".tmp")
+    pd.DataFrame([{**r, "git_commit": commit} for r in rows]).to_csv(
+        tmp, index=False, float_format="%.6g"
+    )
+    os.replace(tmp, path)
+    return path
+
+
+def power_block(out: Path) -> str:
+    """REPRODUCTION.md's endurance and motor-adjustment table, from ``out/power.csv``:
+    means over seeds per path and law; endurance the full pack at the mean power."""
+    rows = pd.read_csv(out / "power.csv")
     prm = get_preset("paper").battery
+    capacity_j = _battery().capacity_j
     hover_w, hover_min = hover_endurance_min()
     (e0, e1), (m0, m1) = paper.ENDURANCE_MIN, paper.MOTOR_ADJUSTMENT_HZ
     th = " | ".join(f"motor changes > {100 * t:g} % f_max [Hz]" for t in THRESHOLDS)
@@ -122,18 +129,26 @@ def power_block(seeds: int = 3) -> str:
         f"| {m0:g} -> {m1[0]:g}-{m1[1]:g} |" + " |" * (len(THRESHOLDS) - 1),
         f"| hover | - | {hover_w:.0f} | | {hover_min:.1f} |" + " |" * len(THRESHOLDS),
     ]
-    for f in measure(seeds):
-        done = "" if f.completed == f.flights else f" ({f.completed}/{f.flights} completed)"
-        rates = " | ".join(f"{r:.1f}" for r in f.rates_hz)
-        lines.append(
-            f"| {f.path}{done} | {f.law} | {f.power_w:.0f} | {f.energy_kj:.2f} | "
-            f"{f.endurance_min:.2f} | {rates} |"
-        )
+    for path in PATHS:
+        for law in LAWS:
+            runs = rows[(rows["trajectory"] == path) & (rows["law"] == law)]
+            if runs.empty:
+                continue
+            completed = int((runs["exit_status"] == "complete").sum())
+            done = "" if completed == len(runs) else f" ({completed}/{len(runs)} completed)"
+            p = float(runs["power_w"].mean())
+            rates = " | ".join(f"{runs[f'rate_{100 * t:g}pct_hz'].mean():.1f}" for t in THRESHOLDS)
+            lines.append(
+                f"| {path}{done} | {law} | {p:.0f} | {runs['energy_kj'].mean():.2f} | "
+                f"{capacity_j / p / 60.0:.2f} | {rates} |"
+            )
+    seeds = rows["seed"].nunique()
+    commit = ", ".join(sorted(set(rows["git_commit"].astype(str))))
     return (
         "\n".join(lines)
         + f"\n\nPack {prm.capacity_wh:g} Wh ({prm.cells}S), rotor radius {prm.rotor_radius_m:g} m, "
         f"figure of merit {prm.figure_of_merit:g}, avionics {prm.avionics_w:g} W "
-        "(`BatteryParams`); means over seeds 0-"
-        f"{seeds - 1}, paper preset, EKF.\n\n_Made by `sim reproduce report` "
-        f"({len(PATHS) * len(LAWS) * seeds} flights, flown by `sim.reproduce.power`)._\n"
+        f"(`BatteryParams`); means over seeds 0-{seeds - 1}, paper preset, EKF.\n\n"
+        f"_Made by `sim reproduce power --seeds {seeds}` ({len(rows)} flights, "
+        f"commit {commit})._\n"
     )

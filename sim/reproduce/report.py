@@ -377,7 +377,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "atrest": atrest_block,
     "brake-psi": brake_psi_block,
     "calibration-path": calibration_path_block,
-    "power": lambda out: _power().power_block(),
+    "power": lambda out: _power().power_block(out),
     "sweep": lambda out: _sweep().sweep_block(out),
     "sensitivity": lambda out: _sweep().sensitivity_block(out),
 }

@@ -241,19 +241,22 @@ def energy_bound_block(out: Path) -> str:
 
 
 def atrest_block(out: Path) -> str:
-    """T2/T4 RMSE started on the path (table8) and at rest (atrest), beside the paper."""
+    """T2/T4 RMSE started on the path (table8) and at rest (atrest), beside the paper's,
+    and how many times ours from rest the paper's is (below 1: ours is larger)."""
     rest = summarise("atrest", load_rows(out, "atrest")).set_index(["preset", "trajectory", "law"])
     on = summarise("table8", load_rows(out, "table8")).set_index(["preset", "trajectory", "law"])
     lines = [
         "| preset | path | law | RMSE on the path [m] | RMSE from rest [m] | energy from rest [kJ] "
-        "| paper RMSE [m] |",
-        "|---|---|---|---|---|---|---|",
+        "| paper RMSE [m] | paper / from rest |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for preset, traj, law in rest.index:
         key = (preset, traj, law)
         theirs = paper.TABLE8["rmse_m"].get(traj)
         idx = ("euler", "geometric", "switched").index(law) if law in LAW_NAMES else -1
-        ref = f"{theirs[idx][0]:.2f} ± {theirs[idx][1]:.2f}" if theirs and 0 <= idx < 3 else "-"
+        known = bool(theirs) and 0 <= idx < 3
+        ref = f"{theirs[idx][0]:.2f} ± {theirs[idx][1]:.2f}" if known else "-"
+        ratio = f"{theirs[idx][0] / rest.loc[key, 'rmse_m_mean']:.2f}" if known else "-"
         on_path = (
             _pm(on.loc[key, "rmse_m_mean"], on.loc[key, "rmse_m_std"], 3) if key in on.index
             else "-"
@@ -261,7 +264,8 @@ def atrest_block(out: Path) -> str:
         lines.append(
             f"| {preset} | {traj} | {LAW_NAMES.get(law, law)} | {on_path} | "
             f"{_pm(rest.loc[key, 'rmse_m_mean'], rest.loc[key, 'rmse_m_std'], 3)} | "
-            f"{_pm(rest.loc[key, 'energy_kj_mean'], rest.loc[key, 'energy_kj_std'], 2)} | {ref} |"
+            f"{_pm(rest.loc[key, 'energy_kj_mean'], rest.loc[key, 'energy_kj_std'], 2)} | {ref} | "
+            f"{ratio} |"
         )
     return "\n".join(lines) + "\n" + _made_by(load_rows(out, "atrest"), "atrest")
 

@@ -15,15 +15,24 @@ interleaved pairs, one ratio per pair, median and spread of the ratios.
 
     python benchmarks/step_cost.py [--repeats 15] [--flights 5] [--pairs 301]
     python benchmarks/step_cost.py --laws-only --pairs 1001
+    python benchmarks/step_cost.py --laws-only --pairs 1001 --runs 3 --save FILE
+
+``--save docs/reproduction/step_cost.json`` writes what REPRODUCTION.md's CPU block
+is made from (``sim reproduce report``).
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime
+import json
+import os
+import platform
 import statistics
 import time
 import timeit
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -89,41 +98,68 @@ def measure(repeats: int, number: int = 2000) -> dict[str, float]:
 
 def law_ratio(pairs: int, number: int = 500) -> dict[str, float]:
     """Geometric / Euler cost of the pure laws (no supervisor, no mixer): ``pairs``
-    interleaved (Euler, geometric) timings of ``number`` calls each, in alternating
-    order; the median, quartiles and extremes of the per-pair ratio, and the median
-    microseconds per call of each law. Timed on this thread's CPU clock, so the
-    time other processes hold the core is not counted (on a shared 2-core machine
-    wall-clock pairs spread over 0.1-50x)."""
+    interleaved (Euler, geometric, supervisor) timings of ``number`` calls each, the
+    order rotating; the median, quartiles and extremes of the per-pair ratio, the
+    median microseconds per call of each, and the supervisor's median ratio to the
+    Euler law. Timed on this thread's CPU clock, so the time other processes hold the
+    core is not counted (on a shared 2-core machine wall-clock pairs spread over
+    0.1-50x)."""
     pieces = _pieces()
-    euler, geometric = pieces["euler law"], pieces["geometric law"]
-    us_e: list[float] = []
-    us_g: list[float] = []
+    timed = (pieces["euler law"], pieces["geometric law"], pieces["supervisor"])
+    us: tuple[list[float], ...] = ([], [], [])
     ratios: list[float] = []
     for i in range(pairs):
-        order = ((euler, us_e), (geometric, us_g))
-        for fn, store in order if i % 2 == 0 else order[::-1]:
-            store.append(timeit.timeit(fn, number=number, timer=time.thread_time) / number * 1e6)
-        ratios.append(us_g[-1] / us_e[-1])
+        for j in range(3):
+            k = (i + j) % 3
+            us[k].append(timeit.timeit(timed[k], number=number, timer=time.thread_time)
+                         / number * 1e6)  # fmt: skip
+        ratios.append(us[1][-1] / us[0][-1])
     q1, med, q3 = np.percentile(ratios, [25, 50, 75])
     return {
-        "euler_us": statistics.median(us_e),
-        "geometric_us": statistics.median(us_g),
+        "euler_us": statistics.median(us[0]),
+        "geometric_us": statistics.median(us[1]),
+        "supervisor_us": statistics.median(us[2]),
         "ratio_median": float(med),
         "ratio_q1": float(q1),
         "ratio_q3": float(q3),
         "ratio_min": min(ratios),
         "ratio_max": max(ratios),
+        "supervisor_ratio_median": statistics.median(
+            s / e for s, e in zip(us[2], us[0], strict=True)
+        ),
     }
 
 
-def print_law_ratio(pairs: int) -> None:
-    r = law_ratio(pairs)
+def print_law_ratio(r: dict[str, float], pairs: int) -> None:
     print(f"pure laws, no supervisor: {pairs} interleaved pairs of 500 calls each, thread CPU time")
     print(f"  euler law      median {r['euler_us']:6.2f} us/call")
     print(f"  geometric law  median {r['geometric_us']:6.2f} us/call")
+    print(f"  supervisor     median {r['supervisor_us']:6.2f} us/call "
+          f"({r['supervisor_ratio_median']:.2f}x the euler law)")  # fmt: skip
     print(f"  geometric / euler  median {r['ratio_median']:.2f}x, quartiles "
           f"{r['ratio_q1']:.2f}-{r['ratio_q3']:.2f}x, range {r['ratio_min']:.2f}-"
           f"{r['ratio_max']:.2f}x   (paper Table 8 CPU: 1297 / 266 = 4.88x)")  # fmt: skip
+
+
+def save_law_ratios(path: Path, runs: list[dict[str, float]], pairs: int) -> None:
+    """The pure-law runs as JSON, with what ran them (REPRODUCTION.md's CPU block reads it)."""
+    from sim.reproduce.campaign import git_commit
+
+    record = {
+        "command": f"python benchmarks/step_cost.py --laws-only --pairs {pairs} "
+        f"--runs {len(runs)} --save {path}",
+        "pairs": pairs,
+        "calls_per_timing": 500,
+        "commit": git_commit(),
+        "date": datetime.date.today().isoformat(),
+        "cpus": os.cpu_count(),
+        "load_average_1min": round(os.getloadavg()[0], 2),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "runs": [{k: round(v, 4) for k, v in r.items()} for r in runs],
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(record, indent=1) + "\n")
 
 
 def realtime_factors(flights: int) -> dict[str, float]:
@@ -145,8 +181,18 @@ def main() -> None:
     ap.add_argument("--flights", type=int, default=5)
     ap.add_argument("--pairs", type=int, default=301, help="pairs for the pure-law ratio")
     ap.add_argument("--laws-only", action="store_true", help="only the pure-law ratio")
+    ap.add_argument("--runs", type=int, default=1, help="times to measure the pure-law ratio")
+    ap.add_argument("--save", type=Path, default=None, metavar="FILE",
+                    help="write the pure-law runs as JSON (docs/reproduction/step_cost.json "
+                    "is what REPRODUCTION.md's CPU block is made from)")  # fmt: skip
     args = ap.parse_args()
-    print_law_ratio(args.pairs)
+    runs = []
+    for _ in range(args.runs):
+        runs.append(law_ratio(args.pairs))
+        print_law_ratio(runs[-1], args.pairs)
+    if args.save is not None:
+        save_law_ratios(args.save, runs, args.pairs)
+        print(f"written {args.save}")
     if args.laws_only:
         return
     us = measure(args.repeats)

@@ -8,6 +8,7 @@ Every block ends with the command that made it and the commit it ran at.
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from collections.abc import Callable
@@ -369,6 +370,35 @@ def calibration_path_block(out: Path) -> str:
     return "\n".join(lines) + "\n\n_Made by `sim reproduce report` from Sec. 4.1's formulas._\n"
 
 
+def step_cost_block(out: Path) -> str:
+    """The pure laws' cost per call and their ratio, from ``out/step_cost.json``
+    (``benchmarks/step_cost.py --laws-only --save``), beside the paper's CPU ratios."""
+    record = json.loads((out / "step_cost.json").read_text())
+    theirs = paper.TABLE8["cpu_ms"]
+    low = min(g[0] / e[0] for e, g, _ in theirs.values())
+    high = max(g[0] / e[0] for e, g, _ in theirs.values())
+    lines = [
+        "| run | Euler [us/call] | geometric [us/call] | geometric / Euler, median (quartiles) "
+        "| supervisor [us/call] | supervisor / Euler |",
+        "|---|---|---|---|---|---|",
+    ]
+    for i, r in enumerate(record["runs"], 1):
+        lines.append(
+            f"| {i} | {r['euler_us']:.2f} | {r['geometric_us']:.2f} | "
+            f"**{r['ratio_median']:.2f}x** ({r['ratio_q1']:.2f}-{r['ratio_q3']:.2f}x) | "
+            f"{r['supervisor_us']:.2f} | {r['supervisor_ratio_median']:.2f}x |"
+        )
+    lines.append(f"| paper (Table 8 CPU, geometric / Euler) | | | {low:.2f}-{high:.2f}x | | |")
+    return (
+        "\n".join(lines)
+        + f"\n\n{record['pairs']} interleaved timings of {record['calls_per_timing']} calls "
+        "each per run (Euler, geometric, supervisor, the order rotating), on the thread's CPU "
+        "clock; one state and reference (T2 at 3 s, paper preset).\n\n"
+        f"_Made by `{record['command']}` (commit {record['commit']}, {record['date']}, "
+        f"{record['cpus']} CPUs, load average {record['load_average_1min']:g})._\n"
+    )
+
+
 BLOCKS: dict[str, Callable[[Path], str]] = {
     "method": method_block,
     "table7": table7_block,
@@ -382,6 +412,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "brake-psi": brake_psi_block,
     "calibration-path": calibration_path_block,
     "power": lambda out: _power().power_block(out),
+    "step-cost": step_cost_block,
     "sweep": lambda out: _sweep().sweep_block(out),
     "sensitivity": lambda out: _sweep().sensitivity_block(out),
 }

@@ -258,3 +258,21 @@ def test_the_committed_report_is_what_its_generator_renders() -> None:
     assert set(BLOCKS) <= set(committed)  # every block the generator knows is in the report
     for name in BLOCKS:
         assert render(name, root / "docs" / "reproduction") == committed[name], name
+
+
+def test_the_cpu_block_reads_what_the_step_cost_benchmark_saves(tmp_path: Path) -> None:
+    from sim.reproduce.report import step_cost_block
+
+    root = Path(__file__).resolve().parents[1]
+    saved = tmp_path / "step_cost.json"
+    run = subprocess.run(
+        [sys.executable, str(root / "benchmarks" / "step_cost.py"), "--laws-only", "--pairs", "5",
+         "--runs", "2", "--save", str(saved)],
+        cwd=root, capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    block = step_cost_block(tmp_path)
+    rows = [line for line in block.splitlines() if line.startswith(("| 1 |", "| 2 |"))]
+    assert len(rows) == 2 and all(line.count("|") == 7 for line in rows)
+    assert "| paper (Table 8 CPU, geometric / Euler) | | | 4.74-4.89x |" in block
+    assert "--laws-only --pairs 5 --runs 2 --save" in block and "5 interleaved timings" in block

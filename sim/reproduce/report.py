@@ -255,9 +255,9 @@ def atrest_block(out: Path) -> str:
         key = (preset, traj, law)
         theirs = paper.TABLE8["rmse_m"].get(traj)
         idx = ("euler", "geometric", "switched").index(law) if law in LAW_NAMES else -1
-        known = bool(theirs) and 0 <= idx < 3
-        ref = f"{theirs[idx][0]:.2f} ± {theirs[idx][1]:.2f}" if known else "-"
-        ratio = f"{theirs[idx][0] / rest.loc[key, 'rmse_m_mean']:.2f}" if known else "-"
+        mean_std = theirs[idx] if theirs and 0 <= idx < 3 else None
+        ref = "-" if mean_std is None else f"{mean_std[0]:.2f} ± {mean_std[1]:.2f}"
+        ratio = "-" if mean_std is None else f"{mean_std[0] / rest.loc[key, 'rmse_m_mean']:.2f}"
         on_path = (
             _pm(on.loc[key, "rmse_m_mean"], on.loc[key, "rmse_m_std"], 3) if key in on.index
             else "-"

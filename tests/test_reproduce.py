@@ -276,3 +276,19 @@ def test_the_cpu_block_reads_what_the_step_cost_benchmark_saves(tmp_path: Path) 
     assert len(rows) == 2 and all(line.count("|") == 7 for line in rows)
     assert "| paper (Table 8 CPU, geometric / Euler) | | | 4.74-4.89x |" in block
     assert "--laws-only --pairs 5 --runs 2 --save" in block and "5 interleaved timings" in block
+
+
+def test_figures_from_the_committed_csvs_alone(tmp_path: Path) -> None:
+    """A fresh clone has the CSVs but not the traces (.gitignore): ``figures`` draws
+    what they allow and names what it left out and the command that makes it."""
+    root = Path(__file__).resolve().parents[1]
+    for csv in ("table6.csv", "table8.csv", "table9.csv"):
+        (tmp_path / csv).write_bytes((root / "docs" / "reproduction" / csv).read_bytes())
+    run = subprocess.run([*SIM, "reproduce", "figures", "--out", str(tmp_path)], cwd=root,
+                         capture_output=True, text=True, timeout=300, check=False)  # fmt: skip
+    assert run.returncode == 0 and "Traceback" not in run.stderr, run.stderr
+    for name in ("fig9_rmse", "fig10_energy", "fig14_brake_comparison", "fig_table6_p_th_sweep"):
+        assert (tmp_path / "figures" / f"{name}.png").stat().st_size > 10_000
+    needs = f"it needs {tmp_path / 'table8_traces.npz'} (`sim reproduce table8 --out {tmp_path}`"
+    assert f"figure fig6 not drawn: {needs}" in run.stderr
+    assert "figure fig12 not drawn" in run.stderr and "figure fig9 not drawn" not in run.stderr

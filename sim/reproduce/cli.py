@@ -171,8 +171,13 @@ def reproduce(
     if target in ("figures", "all"):
         from sim.reproduce.figures import draw_all
 
-        for path in _need_results(out, draw_all):
+        written, skipped = _need_results(out, draw_all)
+        for path in written:
             click.echo(f"figure {path}")
+        for name, needs in skipped.items():
+            table = needs.split("_")[0].split(".")[0]
+            click.echo(f"figure {name} not drawn: it needs {out / needs} "
+                       f"(`sim reproduce {table} --out {out}` makes it)", err=True)  # fmt: skip
     if target in ("report", "all") and report is not None:
         from sim.reproduce.report import refresh
 

@@ -382,30 +382,38 @@ def fig_table6(out: Path, dest: Path) -> Path:
     return _save(fig, dest / "fig_table6_p_th_sweep.png")
 
 
-#: figure -> (the table it needs, how to draw it)
+#: figure -> (the result file it needs under OUT, how to draw it). The traces (the
+#: seed-0 histories) are not committed (``.gitignore``): a fresh clone draws the
+#: figures its CSVs allow, and ``sim reproduce table8``/``table9`` make the rest.
 FIGURES: dict[str, tuple[str | None, Callable[[Path, Path], Path]]] = {
     "fig5": (None, fig5_indices),
-    "fig6": ("table8", fig6_confirmation),
-    "fig8": ("table8", fig8_tracks),
-    "fig9": ("table8", fig9_rmse),
-    "fig9c": ("table8", fig9c_cpu),
-    "fig10": ("table8", fig10_energy),
-    "fig10box": ("table8", fig10_rmse_box),
-    "fig11": ("table8", fig11_timeline),
-    "fig12": ("table9", fig12_height_error),
-    "fig13": ("table9", fig13_warning_timing),
-    "fig14": ("table9", fig14_comparison),
-    "table6": ("table6", fig_table6),
+    "fig6": ("table8_traces.npz", fig6_confirmation),
+    "fig8": ("table8_traces.npz", fig8_tracks),
+    "fig9": ("table8.csv", fig9_rmse),
+    "fig9c": ("table8.csv", fig9c_cpu),
+    "fig10": ("table8.csv", fig10_energy),
+    "fig10box": ("table8.csv", fig10_rmse_box),
+    "fig11": ("table8_traces.npz", fig11_timeline),
+    "fig12": ("table9_traces.npz", fig12_height_error),
+    "fig13": ("table9_traces.npz", fig13_warning_timing),
+    "fig14": ("table9.csv", fig14_comparison),
+    "table6": ("table6.csv", fig_table6),
 }
 
 
-def draw_all(out: Path) -> list[Path]:
-    """Every figure whose campaign is in ``out``; written to ``out/figures``."""
+def draw_all(out: Path) -> tuple[list[Path], dict[str, str]]:
+    """Every figure whose results are in ``out``, written to ``out/figures``; and the
+    figures left out, each with the file it needs."""
     dest = out / "figures"
-    written = []
-    for needs, draw in FIGURES.values():
-        if needs is None or (out / f"{needs}.csv").exists():
+    written, skipped = [], {}
+    for name, (needs, draw) in FIGURES.items():
+        if needs is None or (out / needs).exists():
             written.append(draw(out, dest))
-    if (out / "table8.csv").exists() and "tuned" in set(pd.read_csv(out / "table8.csv")["preset"]):
+        else:
+            skipped[name] = needs
+    tuned = (out / "table8.csv").exists() and "tuned" in set(
+        pd.read_csv(out / "table8.csv")["preset"]
+    )
+    if tuned and (out / "table8_traces.npz").exists():
         written.append(fig8_tracks(out, dest, "tuned"))
-    return written
+    return written, skipped

@@ -350,7 +350,10 @@ def _fig_pareto(s: pd.DataFrame, out: Path) -> Path:
                 ax.set_ylabel("energy [kJ]")
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="upper center", ncol=len(labels), fontsize=7)
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    fig.text(0.5, 0.005, "large markers joined by the grey line: the Pareto front of the "
+             "panel; black edge: beats both pure laws on mean RMSE and mean energy",
+             ha="center", va="bottom", fontsize=7)  # fmt: skip
+    fig.tight_layout(rect=(0, 0.02, 1, 0.95))
     return _save(fig, out / "figures" / "fig_sweep_pareto.png")
 
 

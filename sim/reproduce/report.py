@@ -114,8 +114,10 @@ def table8_block(out: Path, preset: str) -> str:
 def table6_block(out: Path) -> str:
     rows = load_rows(out, "table6")
     s = summarise("table6", rows)
+    per_flight = rows["false_switches"] / (rows["duration_s"] / 60.0)
+    spread = per_flight.groupby([rows["preset"], rows["law"], rows["p_th"]]).std()
     lines = [
-        "| P_th | rule | false switches [1/min] | delay [ms] (± over seeds) | missed | score S "
+        "| P_th | rule | false switches [1/min] | delay [ms] | missed | score S "
         "| paper (false/min, ms, S) |",
         "|---|---|---|---|---|---|---|",
     ]
@@ -124,12 +126,19 @@ def table6_block(out: Path) -> str:
         ref = f"{theirs[0]:g}, {theirs[1]:g}, {theirs[2]:g}" if theirs else ""
         if r["law"] != "switched":  # the paper's rows are its proposed (dual) method
             ref = ""
+        false_rate = _pm(r["false_per_min"], float(spread[(r["preset"], r["law"], r["p_th"])]), 2)
         lines.append(
-            f"| {r['p_th']:.2f} | {LAW_NAMES[r['law']]} | {_num(r['false_per_min'], 2)} | "
+            f"| {r['p_th']:.2f} | {LAW_NAMES[r['law']]} | {false_rate} | "
             f"{_pm(r['delay_ms'], r['delay_ms_std'], 0)} | {int(r['missed'])} | "
             f"{_num(r['score'], 2)} | {ref} |"
         )
-    return "\n".join(lines) + "\n" + _made_by(rows, "table6")
+    note = (
+        "\n\n± : standard deviation over the seeds (the false-switch rate per flight; 0.00 "
+        "where every seed gives the same count). Missed: critical intervals of all seeds "
+        "together. S has no spread: Table 6's formula scores the pooled rate and mean "
+        "delay of each row against the whole column."
+    )
+    return "\n".join(lines) + note + "\n" + _made_by(rows, "table6")
 
 
 def table9_block(out: Path) -> str:
@@ -151,6 +160,9 @@ def table9_block(out: Path) -> str:
         "|---" * (len(laws) + 2) + "|",
     ]
     claims = paper.TABLE9_CLAIMS
+    # the false share per flight, over the seeds (flights with no switch have no share)
+    share = 100.0 * rows["false_switches"] / rows["switches_up"].where(rows["switches_up"] > 0)
+    s["false_percent_std"] = share.groupby(rows["law"]).std()
     for col, label, digits in cols:
         std = "switches_std" if col == "switches_mean" else f"{col}_std"
         ours = [
@@ -160,6 +172,8 @@ def table9_block(out: Path) -> str:
             for law in laws
         ]
         lines.append(f"| {label} | {' | '.join(ours)} | {claims.get(col, '')} |")
+    lines += ["", "± : standard deviation over the seeds (0 where every seed agrees); missed: "
+              "the critical intervals of all seeds together."]  # fmt: skip
     for test in _false_switch_tests(rows, laws):
         lines += ["", test]
     return "\n".join(lines) + "\n" + _made_by(rows, "table9")

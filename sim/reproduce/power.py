@@ -38,6 +38,7 @@ __all__ = [
     "adjustment_rate_hz",
     "hover_endurance_min",
     "measure",
+    "pack_energy_j",
     "power_block",
     "save",
 ]
@@ -58,6 +59,11 @@ def adjustment_rate_hz(rotor_n: np.ndarray, dt_s: float, step_n: float) -> float
 
 def _battery() -> Battery:
     return Battery(get_preset("paper").battery)
+
+
+def pack_energy_j() -> float:
+    """The full pack's energy [J] (the paper preset's battery)."""
+    return float(_battery().capacity_j)
 
 
 def mean_power_w(rotor_n: np.ndarray) -> float:
@@ -118,7 +124,7 @@ def power_block(out: Path) -> str:
     means over seeds per path and law; endurance the full pack at the mean power."""
     rows = pd.read_csv(out / "power.csv")
     prm = get_preset("paper").battery
-    capacity_j = _battery().capacity_j
+    capacity_j = pack_energy_j()
     hover_w, hover_min = hover_endurance_min()
     (e0, e1), (m0, m1) = paper.ENDURANCE_MIN, paper.MOTOR_ADJUSTMENT_HZ
     th = " | ".join(f"motor changes > {100 * t:g} % f_max [Hz]" for t in THRESHOLDS)

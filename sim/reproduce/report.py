@@ -427,6 +427,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "calibration-path": calibration_path_block,
     "power": lambda out: _power().power_block(out),
     "step-cost": step_cost_block,
+    "claims": lambda out: _claims().claims_block(out),
     "sweep": lambda out: _sweep().sweep_block(out),
     "sensitivity": lambda out: _sweep().sensitivity_block(out),
 }
@@ -436,6 +437,12 @@ def _sweep() -> Any:
     from sim.reproduce import sweep
 
     return sweep
+
+
+def _claims() -> Any:
+    from sim.reproduce import claims
+
+    return claims
 
 
 def _power() -> Any:

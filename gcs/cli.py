@@ -308,7 +308,8 @@ def fly(
                            **sitl.config(plan.home))  # fmt: skip
             if signing_key_file() is not None:  # the SITL signs with the key we sign with
                 own.cfg.autopilot_args += ["--signing-key", str(signing_key_file())]
-            with own.running(say, f"scenario {scen}, seed {sitl.seed}; flying {name}"):
+            what = f"scenario {scen}, seed {sitl.seed}, law {sitl.law_label}; flying {name}"
+            with own.running(say, what):
                 from gcs.fly import fly_mission  # pymavlink loads while the SITL starts
 
                 summary = fly_mission(own.url, plan, tlog, timeout, say, STARTUP_S, hooks,

@@ -28,6 +28,7 @@ from pymavlink import mavutil
 from gcs.flightlog import FlightRecord, event_line, is_switch_event
 from gcs.link import LinkError, connect, upload_mission
 from gcs.missionfile import MissionFile
+from gcs.statustext import StatusTexts
 from gcs.tlog import record
 from mavcontract.presets import get_preset
 from mavcontract.streams import SUPERVISOR_VECT, law_name, tier_name
@@ -169,6 +170,7 @@ class _Watch:
         self.mission_complete = False  # MISSION_CURRENT said COMPLETE (a lost ITEM_REACHED is ok)
         self.armed_seen = False
         self.done = False
+        self.texts = StatusTexts()  # long texts come in chunks
 
     def on(self, m: Any) -> None:
         kind, s = m.get_type(), self.s
@@ -182,7 +184,9 @@ class _Watch:
             if m.seq not in s.reached:
                 s.reached.append(m.seq)
         elif kind == "STATUSTEXT":
-            self._text(m.text)
+            text = self.texts.add(m)
+            if text is not None:
+                self._text(text)
         elif kind == "HEARTBEAT" and m.get_srcComponent() == 1:
             self._heartbeat(m)
 

@@ -19,6 +19,7 @@ from typing import Any
 
 import click
 
+from mavcontract.lawspec import VARIANTS, law_label
 from mavcontract.process import INSTANCE, SEED, SPEED, HomeType, LazyChoice, law_options
 
 __all__ = ["NOISE", "PRESET", "SCENARIO", "SitlOptions", "refuse_with", "sitl_options"]
@@ -88,6 +89,12 @@ class SitlOptions:
     def pace(self) -> str:
         """``--speed`` as the child processes take it."""
         return "max" if math.isinf(self.speed) else repr(self.speed)
+
+    @property
+    def law_label(self) -> str:
+        """The laws flown, as results name them (``switched[geometric=a:A]``...)."""
+        law = self.law.lower() if self.law.lower() in VARIANTS else self.law
+        return law_label(law, self.euler_law, self.geometric_law)
 
     @property
     def side_laws(self) -> list[str]:

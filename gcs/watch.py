@@ -18,6 +18,7 @@ from typing import Any
 
 from gcs.commands import armed, mode_name
 from gcs.link import LinkError, target
+from gcs.statustext import StatusTexts
 from mavcontract.streams import law_name, tier_name
 
 __all__ = ["Telemetry", "watch"]
@@ -35,6 +36,7 @@ class Telemetry:
     lon_deg: float | None = None
     alt_m: float | None = None  # above home
     values: dict[str, float] = field(default_factory=dict)  # NAMED_VALUE_FLOAT by name
+    texts: StatusTexts = field(default_factory=StatusTexts)  # long texts' chunks rejoined
 
     def rows(self) -> list[tuple[str, str]]:
         """(label, text) of every field, for either view."""
@@ -67,7 +69,8 @@ def _update(t: Telemetry, m: Any, vehicle: tuple[int, int]) -> list[str]:
     if m.get_srcSystem() != vehicle[0]:
         return []
     if kind == "STATUSTEXT":
-        return [f"vehicle: {m.text}"]
+        text = t.texts.add(m)
+        return [] if text is None else [f"vehicle: {text}"]
     if kind == "HEARTBEAT":
         if m.get_srcComponent() != vehicle[1]:
             return []

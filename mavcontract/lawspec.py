@@ -14,7 +14,14 @@ from importlib import metadata
 
 from mavcontract.streams import Variant
 
-__all__ = ["ENTRY_POINT_GROUP", "SPEC", "VARIANTS", "form_error", "installed_laws"]
+__all__ = [
+    "ENTRY_POINT_GROUP",
+    "SPEC",
+    "VARIANTS",
+    "form_error",
+    "installed_laws",
+    "law_label",
+]
 
 ENTRY_POINT_GROUP = "dualswitch.laws"
 #: ``package.module:Class`` (the attribute may be dotted: ``module:Outer.Inner``)
@@ -39,3 +46,11 @@ def form_error(value: str, variant_allowed: bool = True) -> str | None:
         f"{value!r} is not a law: give {what}package.module:Class, or an entry point of "
         f"{ENTRY_POINT_GROUP} ({', '.join(sorted(installed_laws())) or 'none installed'})"
     )
+
+
+def law_label(law: str, euler_law: str | None = None, geometric_law: str | None = None) -> str:
+    """How results and ground tools name a choice of laws: ``law`` (a variant or a
+    law flown alone), or ``rule[euler=a:A,geometric=b:B]`` with the sides replaced."""
+    sides = [f"{n}={spec}" for n, spec in (("euler", euler_law), ("geometric", geometric_law))
+             if spec]  # fmt: skip
+    return f"{law}[{','.join(sides)}]" if sides else law

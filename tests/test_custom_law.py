@@ -155,6 +155,25 @@ def test_gcs_checks_the_form_only() -> None:
     assert side.returncode == 2  # a side takes a class, not a variant
 
 
+def test_gcs_fly_flies_a_users_law_and_shows_its_fault_whole(tmp_path: Path) -> None:
+    """``gcs fly --law module:Class``: the SITL it starts flies that law (it faults at
+    1 s, so the vehicle's STATUSTEXT proves it ran), the Euler law finishes the
+    mission, and the fault's long text reaches the user in one line."""
+    out = subprocess.run(
+        [sys.executable, "-m", "gcs.cli", "fly", "T2", "--law", "law_samples:Raises", "--json",
+         "--tlog", str(tmp_path / "t2.tlog")],
+        cwd=HERE, capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert json.loads(out.stdout.strip().splitlines()[-1])["completed"]
+    assert "law law_samples:Raises; flying T2" in out.stderr
+    fault = [line for line in out.stderr.splitlines() if "law fault" in line]
+    assert len(fault) == 1, out.stderr[-3000:]  # one line, not its 50-byte chunks
+    assert fault[0].startswith("vehicle: law fault t=1.0")  # (the arm's sim time varies)
+    assert fault[0].endswith("s, Euler law flies: law_samples:Raises update(): RuntimeError: "
+                             "my law broke")  # fmt: skip
+
+
 def test_gcs_passes_the_law_to_autopilot_serve() -> None:
     from gcs.sitlopts import SitlOptions
 

@@ -37,7 +37,7 @@ import numpy as np
 
 from autopilot.control.types import Command
 from autopilot.supervisor import Law, Variant
-from mavcontract.lawspec import ENTRY_POINT_GROUP, VARIANTS, installed_laws
+from mavcontract.lawspec import ENTRY_POINT_GROUP, VARIANTS, installed_laws, law_label
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -171,10 +171,7 @@ class LawChoice:
         ``switched[euler=a:A,geometric=b:B]``."""
         if self.variant is Variant.EULER and self.euler and not self.geometric:
             return self.euler
-        if not self.custom:
-            return self.variant.value
-        sides = ",".join(f"{law.value}={spec}" for law, spec in self.custom.items())
-        return f"{self.variant.value}[{sides}]"
+        return law_label(self.variant.value, self.euler, self.geometric)
 
     def load(self) -> dict[Law, type]:
         """Import every replaced side (``LawSpecError`` if one cannot be)."""

@@ -184,7 +184,8 @@ def reproduce(
         if not report.is_file():
             raise click.ClickException(f"{report}: no such report to refresh")
 
-        changed = _need_results(out, lambda o: refresh(report, o))
+        changed = _need_results(out, lambda o: refresh(report, o),
+                                f"; {report} is left as it was")  # fmt: skip
         click.echo(f"report {report}: {changed} generated block(s) refreshed")
 
 
@@ -292,13 +293,19 @@ def _run_table(
     )
 
 
-def _need_results(out: Path, action: Callable[[Path], T]) -> T:
+def _need_results(out: Path, action: Callable[[Path], T], unreadable: str = "") -> T:
+    """``action(out)``; a missing or unreadable result file is one line, exit 1
+    (``unreadable``: what to add then)."""
+    from sim.reproduce.report import ResultsError
+
     try:
         return action(out)
     except FileNotFoundError as exc:
         raise click.ClickException(
             f"{exc.filename or exc}: not found; run `sim reproduce all --out {out}` first"
         ) from None
+    except ResultsError as exc:
+        raise click.ClickException(f"{exc}{unreadable}") from None
 
 
 def _progress(total: int) -> Callable[[int, int], None]:

@@ -408,12 +408,26 @@ def draw_all(out: Path) -> tuple[list[Path], dict[str, str]]:
     written, skipped = [], {}
     for name, (needs, draw) in FIGURES.items():
         if needs is None or (out / needs).exists():
-            written.append(draw(out, dest))
+            written.append(_drawn(name, draw, out, dest))
         else:
             skipped[name] = needs
     tuned = (out / "table8.csv").exists() and "tuned" in set(
         pd.read_csv(out / "table8.csv")["preset"]
     )
     if tuned and (out / "table8_traces.npz").exists():
-        written.append(fig8_tracks(out, dest, "tuned"))
+        written.append(_drawn("fig8", lambda o, d: fig8_tracks(o, d, "tuned"), out, dest))
     return written, skipped
+
+
+def _drawn(name: str, draw: Callable[[Path, Path], Path], out: Path, dest: Path) -> Path:
+    """``draw(out, dest)``; a result file it cannot read is a ``ResultsError`` naming it."""
+    from sim.reproduce.report import ResultsError
+
+    try:
+        return draw(out, dest)
+    except FileNotFoundError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any unreadable file: say which figure, and why
+        plt.close("all")
+        raise ResultsError(f"{out}: figure {name} cannot be drawn from its results "
+                           f"({type(exc).__name__}: {exc})") from exc  # fmt: skip

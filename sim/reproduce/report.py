@@ -21,7 +21,7 @@ from sim.reproduce import paper
 from sim.reproduce.store import load_rows
 from sim.reproduce.tables import summarise
 
-__all__ = ["BLOCKS", "refresh", "render"]
+__all__ = ["BLOCKS", "ResultsError", "refresh", "render"]
 
 LAW_NAMES = {
     "euler": "Euler PD",
@@ -454,8 +454,21 @@ def _power() -> Any:
 _BLOCK = re.compile(r"(<!-- generated: ([\w-]+) -->\n)(.*?)(<!-- end: \2 -->)", re.DOTALL)
 
 
+class ResultsError(Exception):
+    """A result file under ``out`` is not what ``sim reproduce`` writes (the block it
+    feeds cannot be made from it)."""
+
+
 def render(name: str, out: Path) -> str:
-    return BLOCKS[name](out)
+    """Block ``name`` made from the results in ``out`` (``FileNotFoundError`` if one it
+    reads is missing, :class:`ResultsError` if one cannot be read as a result)."""
+    try:
+        return BLOCKS[name](out)
+    except FileNotFoundError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any unreadable file: say which block, and why
+        raise ResultsError(f"{out}: the {name!r} block cannot be made from its results "
+                           f"({type(exc).__name__}: {exc})") from exc  # fmt: skip
 
 
 def refresh(report: Path, out: Path, names: tuple[str, ...] | None = None) -> int:

@@ -52,6 +52,16 @@ def test_sim_run_cli_flies_the_example_from_a_fresh_directory(tmp_path: Path) ->
     assert s["law_fault"] is None and s["rmse_m"] < 0.3
 
 
+def test_the_readmes_command_flies_the_example_from_the_checkout() -> None:
+    """``sim run T2 --law examples.my_law:MyLaw``, as the README gives it (EKF on)."""
+    out = subprocess.run([*SIM, "run", "T2", "--law", EXAMPLE, "--json"], cwd=ROOT,
+                         capture_output=True, text=True, timeout=300, check=False)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    s = json.loads(out.stdout)
+    assert (s["law"], s["estimator"], s["exit_status"]) == (EXAMPLE, "ekf", "complete")
+    assert s["law_fault"] is None and s["rmse_m"] < 0.3
+
+
 def test_either_side_of_the_switched_pair_is_replaced(paper: Preset) -> None:
     spec = "law_samples:CountingGeometric"
     law_samples.CountingGeometric.updates = 0

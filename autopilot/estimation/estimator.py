@@ -13,6 +13,7 @@ so is the reading of a stuck sensor (:mod:`autopilot.estimation.stuck`).
 from __future__ import annotations
 
 import enum
+import functools
 import math
 from typing import NamedTuple
 
@@ -149,6 +150,8 @@ class Estimator:
             Kind.BARO: StuckCheck("baro", w, est.stuck_baro_m, "m"),
             Kind.MAG: StuckCheck("mag", w, est.stuck_mag_gauss, "G"),
         }
+        # each kind's _predicted, made once (not a new lambda per reading)
+        self._predict = {k: functools.partial(self._predicted, k) for k in self.stuck}
         self._stuck_news: list[tuple[str, bool, float, str]] = []
 
     def push(self, m: Measurement) -> None:
@@ -178,7 +181,8 @@ class Estimator:
                     self.non_finite += 1
                 continue
             # one NaN or inf makes the sum non-finite (plain floats: cheaper than numpy here)
-            if not math.isfinite(sum(m.z.tolist())):
+            values = m.z.tolist()
+            if not math.isfinite(sum(values)):
                 self.non_finite += 1
                 if m.kind is not imu:
                     ekf.stats[m.kind.value].non_finite += 1
@@ -186,8 +190,10 @@ class Estimator:
             done = None
             if not self.aligned:
                 self._gather(m, t)
-            else:
+            elif m.kind is imu:
                 self._fuse(m)
+            else:  # _fuse's aiding case, on the plain floats already made
+                self._fuse_aiding(m, values)
         if not self.aligned:
             return None
         if done is not None:  # only the prediction since: its estimate is the state
@@ -256,35 +262,44 @@ class Estimator:
         return cov
 
     def _fuse(self, m: Measurement) -> None:
-        ekf = self.ekf
         if m.kind is _IMU:
+            ekf = self.ekf
             dt = m.t - self._t_imu if self._t_imu is not None else 0.0
             self._t_imu = m.t
             if dt > 0.0:
                 ekf.propagate_imu(m.z, dt, self._rate)  # also sets the rate, w_m - b_g
             else:
                 self._rate = m.z[3:6] - ekf.bg
-        elif self._stuck(m):
+        else:
+            self._fuse_aiding(m, m.z.tolist())
+
+    def _fuse_aiding(self, m: Measurement, values: list[float]) -> None:
+        """Fuse a GPS, baro or mag reading ``m`` unless its sensor is stuck; ``values``
+        is ``m.z.tolist()``."""
+        if self._stuck(m, values):
             return
-        elif m.kind is _GPS:
+        kind, ekf = m.kind, self.ekf
+        if kind is _GPS:
             if m.fix_type >= 3:
                 self._gps_timeout(m, ekf.update_gps(m.z))
-        elif m.kind is _BARO:
-            ekf.update_baro(float(m.z[0]))
-        elif m.kind is _MAG:
+        elif kind is _BARO:
+            ekf.update_baro(values[0])  # (float(m.z[0]))
+        elif kind is _MAG:
             ekf.update_mag(m.z)
 
-    def _stuck(self, m: Measurement) -> bool:
-        """Whether ``m``'s sensor is stuck: its reading is then left out, its test ratio
-        is 0 (nothing is tested) and the filter is never reset onto it."""
-        check = self.stuck[m.kind]
-        stuck = check.update(m.t, m.z, lambda: self._predicted(m.kind))
+    def _stuck(self, m: Measurement, values: list[float]) -> bool:
+        """Whether ``m``'s sensor is stuck (``values`` is ``m.z.tolist()``): its reading
+        is then left out, its test ratio is 0 (nothing is tested) and the filter is
+        never reset onto it."""
+        kind = m.kind
+        check = self.stuck[kind]
+        stuck = check.update_values(m.t, values, self._predict[kind])
         if check.news:
-            self._stuck_news += [(m.kind.value, *n) for n in check.take()]
+            self._stuck_news += [(kind.value, *n) for n in check.take()]
         if not stuck:
             return False
-        self.ekf.stats[m.kind.value].test_ratio = 0.0
-        if m.kind is _GPS:
+        self.ekf.stats[kind.value].test_ratio = 0.0
+        if kind is _GPS:
             self._gps_rejected_since = None
         return True
 

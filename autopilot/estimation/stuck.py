@@ -60,7 +60,13 @@ class StuckCheck:
         """A reading ``z`` at sim time ``t`` [s]; ``predicted()`` gives the reading the
         estimate expects now (called only while readings repeat). True: the sensor is
         stuck, leave this reading out."""
-        values = z.tolist()  # plain floats: their == is np.array_equal's, far cheaper here
+        # plain floats: their == is np.array_equal's, far cheaper here
+        return self.update_values(t, z.tolist(), predicted)
+
+    def update_values(
+        self, t: float, values: list[float], predicted: Callable[[], np.ndarray]
+    ) -> bool:
+        """:meth:`update` of a reading given as ``z.tolist()`` (its plain floats)."""
         if values != self._z:
             self._z, self.since, self._h0 = values, t, None
             if self.stuck:

@@ -27,10 +27,12 @@ from autopilot.controller import _law_and_mix
 from autopilot.estimation.ekf import (
     DIM,
     ErrorStateEKF,
+    _inject,
     _joseph,
     _mm,
     _mm_bt,
     _propagate_nominal,
+    _update,
 )
 from autopilot.estimation.estimator import Estimator
 from mavcontract.presets import NOISE_PRESETS, get_preset
@@ -72,6 +74,90 @@ def test_joseph_form_equals_the_products_it_replaced(seed: int, m: int, density:
     got = cov.copy()
     _joseph(got, k, h, r)
     assert _same(got, want)
+
+
+@njit
+def _update_before(
+    cov: np.ndarray,
+    x: np.ndarray,
+    h: np.ndarray,
+    r: np.ndarray,
+    y: np.ndarray,
+    gate: float,
+    s_out: np.ndarray,
+    si_out: np.ndarray,
+    k_out: np.ndarray,
+) -> float:  # pragma: no cover - compiled
+    """_update and _inject as they were, on _mm's and _inv's new arrays."""
+    s_out[:, :] = _mm_bt(_mm(h, cov), h) + r
+    n = s_out.shape[0]
+    a, inv = s_out.copy(), np.eye(n)
+    for c in range(n):  # _inv, as it was
+        piv = c
+        for i in range(c + 1, n):
+            if abs(a[i, c]) > abs(a[piv, c]):
+                piv = i
+        if piv != c:
+            for j in range(n):
+                a[c, j], a[piv, j] = a[piv, j], a[c, j]
+                inv[c, j], inv[piv, j] = inv[piv, j], inv[c, j]
+        d = a[c, c]
+        for j in range(n):
+            a[c, j] /= d
+            inv[c, j] /= d
+        for i in range(n):
+            if i != c and a[i, c] != 0.0:
+                f = a[i, c]
+                for j in range(n):
+                    a[i, j] -= f * a[c, j]
+                    inv[i, j] -= f * inv[c, j]
+    si_out[:, :] = inv
+    d2 = float(y @ (si_out @ y))
+    if not d2 <= gate:
+        return d2
+    k_out[:, :] = _mm(_mm_bt(cov, h), si_out)
+    _joseph(cov, k_out, h, r)
+    dx = k_out @ y
+    for i in range(DIM):
+        x[i, 0] += dx[i]
+    return d2
+
+
+@njit
+def _inject_before(nom: np.ndarray, x: np.ndarray) -> None:  # pragma: no cover - compiled
+    for i in range(6):
+        nom[i] += x[i, 0]
+    nom[6:10] = quat_multiply(quat_from_rotvec(x[6:9, 0].copy()), nom[6:10].copy())
+    for i in range(6):
+        nom[10 + i] += x[9 + i, 0]
+    x[:, 0] = 0.0
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=seeds, m=st.sampled_from([1, 3, 6]), gate=st.sampled_from([-1.0, math.inf]),
+       tiny=st.booleans())  # fmt: skip
+def test_update_and_injection_equal_the_code_they_replaced(
+    seed: int, m: int, gate: float, tiny: bool
+) -> None:
+    # _update and _inject write their products into work arrays (and the injected
+    # turn on plain floats) rather than making new ones: the same numbers, to the bit
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(DIM, DIM))
+    h = np.zeros((m, DIM))
+    h[:, rng.permutation(DIM)[0:m]] = rng.normal(size=(m, m))
+    r = np.diag(rng.uniform(0.01, 2.0, m))
+    y = rng.normal(size=m)
+    nom = rng.normal(size=16)
+    nom[6:10] /= np.linalg.norm(nom[6:10])
+    got = [a @ a.T, rng.normal(size=(DIM, 1)) * (1e-13 if tiny else 0.1), nom]
+    want = [v.copy() for v in got]
+    outs = [[np.zeros((m, m)), np.zeros((m, m)), np.zeros((DIM, m))] for _ in range(2)]
+    d2 = _update(got[0], got[1], h, r, y, gate, *outs[0])
+    assert d2 == _update_before(want[0], want[1], h, r, y, gate, *outs[1])
+    _inject(got[2], got[1])
+    _inject_before(want[2], want[1])
+    for g, w in zip(got + outs[0], want + outs[1], strict=True):
+        assert _same(g, w)
 
 
 @njit

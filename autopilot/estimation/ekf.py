@@ -43,7 +43,7 @@ import numpy as np
 from numba import njit
 from scipy.special import gammaincinv
 
-from autopilot.control.rotation import hat, quat_from_rotvec, quat_multiply, quat_to_rot
+from autopilot.control.rotation import hat, quat_to_rot
 from mavcontract.presets import EstimatorParams, SensorParams
 
 __all__ = ["ErrorStateEKF", "SensorStats", "chi2_quantile"]
@@ -128,16 +128,23 @@ def _propagate_nominal(
 def _mm(a: np.ndarray, b: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
     """a @ b by loops, skipping zeros of ``a``: for these small, sparse matrices
     it beats a BLAS call, whose set-up alone costs more than the arithmetic."""
+    out = np.empty((a.shape[0], b.shape[1]))
+    _mm_into(a, b, out)
+    return out
+
+
+@njit(cache=True)
+def _mm_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
+    """:func:`_mm` written to ``out`` (n, m) instead of a new array."""
     n, k = a.shape
     m = b.shape[1]
-    out = np.zeros((n, m))
+    out[:, :] = 0.0
     for i in range(n):
         for c in range(k):
             aic = a[i, c]
             if aic != 0.0:
                 for j in range(m):
                     out[i, j] += aic * b[c, j]
-    return out
 
 
 @njit(cache=True)
@@ -146,24 +153,41 @@ def _mm_bt(a: np.ndarray, b: np.ndarray) -> np.ndarray:  # pragma: no cover - co
     and with b's sparsity (the Jacobians F, H and I - K H) rather than a's. Each
     out[i, j] sums its products in the same order (ascending c) as :func:`_mm`; only
     exact-zero products are left out where :func:`_mm` left out others."""
+    out = np.empty((a.shape[0], b.shape[0]))
+    _mm_bt_into(a, b, out)
+    return out
+
+
+@njit(cache=True)
+def _mm_bt_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
+    """:func:`_mm_bt` written to ``out`` (n, m) instead of a new array."""
     n, k = a.shape
     m = b.shape[0]
-    out = np.zeros((n, m))
+    out[:, :] = 0.0
     for j in range(m):
         for c in range(k):
             bjc = b[j, c]
             if bjc != 0.0:
                 for i in range(n):
                     out[i, j] += a[i, c] * bjc
-    return out
 
 
 @njit(cache=True)
 def _inv(s: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
     """Inverse of a small symmetric positive-definite matrix (Gauss-Jordan, pivoting)."""
+    inv = np.empty(s.shape)
+    _inv_into(s, inv)
+    return inv
+
+
+@njit(cache=True)
+def _inv_into(s: np.ndarray, inv: np.ndarray) -> None:  # pragma: no cover - compiled
+    """:func:`_inv` written to ``inv`` (n, n) instead of a new array."""
     n = s.shape[0]
     a = s.copy()
-    inv = np.eye(n)
+    inv[:, :] = 0.0
+    for i in range(n):
+        inv[i, i] = 1.0
     for c in range(n):
         piv = c
         for r in range(c + 1, n):
@@ -183,7 +207,6 @@ def _inv(s: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
                 for j in range(n):
                     a[r, j] -= f * a[c, j]
                     inv[r, j] -= f * inv[c, j]
-    return inv
 
 
 @njit(cache=True)
@@ -200,13 +223,23 @@ def _nonzero_columns(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma:
     (``cols[i, :count[i]]``), and ``count``."""
     n, k = a.shape
     cols = np.empty((n, k), dtype=np.int64)
-    count = np.zeros(n, dtype=np.int64)
+    count = np.empty(n, dtype=np.int64)
+    _nonzero_columns_into(a, cols, count)
+    return cols, count
+
+
+@njit(cache=True)
+def _nonzero_columns_into(
+    a: np.ndarray, cols: np.ndarray, count: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """:func:`_nonzero_columns` written to ``cols`` (at least a's shape) and ``count``."""
+    n, k = a.shape
+    count[:] = 0
     for i in range(n):
         for c in range(k):
             if a[i, c] != 0.0:
                 cols[i, count[i]] = c
                 count[i] += 1
-    return cols, count
 
 
 @njit(cache=True)
@@ -215,11 +248,26 @@ def _mm_bt_transposed(a: np.ndarray, b: np.ndarray, out_t: np.ndarray) -> None: 
     (products of b's non-zeros, ascending c, from 0.0), with b's row j against the
     rows of a.T held contiguous so the innermost loop runs over a's rows."""
     n, k = a.shape
-    a_t = np.empty((k, n))
+    cols = np.empty(b.shape, dtype=np.int64)
+    _mm_bt_transposed_into(a, b, out_t, np.empty((k, n)), cols, np.empty(b.shape[0], np.int64))
+
+
+@njit(cache=True)
+def _mm_bt_transposed_into(
+    a: np.ndarray,
+    b: np.ndarray,
+    out_t: np.ndarray,
+    a_t: np.ndarray,
+    cols: np.ndarray,
+    count: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """:func:`_mm_bt_transposed` with its work arrays given: ``a_t`` (k, n) for a.T,
+    ``cols`` and ``count`` for :func:`_nonzero_columns_into` of ``b``."""
+    n, k = a.shape
     for i in range(n):
         for c in range(k):
             a_t[c, i] = a[i, c]
-    cols, count = _nonzero_columns(b)
+    _nonzero_columns_into(b, cols, count)
     out_t[:, :] = 0.0
     for j in range(b.shape[0]):
         for t in range(count[j]):
@@ -238,15 +286,25 @@ def _joseph(
     To the bit the numbers of ``_mm_bt(_mm(ikh, cov), ikh) + _mm_bt(_mm(k, r), k)``
     with ``ikh = -_mm(k, h)`` plus 1 on the diagonal (:func:`_mm_bt_transposed` sums
     each entry as :func:`_mm_bt` does; a * b == b * a and x + y == y + x exactly),
-    without _mm_bt's strided innermost loop or a temporary per product.
+    without _mm_bt's strided innermost loop or a temporary per product (one work
+    block holds them all).
     """
-    ikh = -_mm(k, h)
+    m = h.shape[0]
+    work = np.empty((5, DIM, DIM))
+    ikh, prod, a_t, x_t, y_t = work[0], work[1], work[2], work[3], work[4]
+    cols = np.empty((DIM, DIM), dtype=np.int64)
+    count = np.empty(DIM, dtype=np.int64)
+    _mm_into(k, h, ikh)
+    for i in range(DIM):
+        for j in range(DIM):
+            ikh[i, j] = -ikh[i, j]
     for i in range(DIM):
         ikh[i, i] += 1.0
-    x_t = np.empty((DIM, DIM))
-    _mm_bt_transposed(_mm(ikh, cov), ikh, x_t)
-    y_t = np.empty((DIM, DIM))
-    _mm_bt_transposed(_mm(k, r), k, y_t)
+    _mm_into(ikh, cov, prod)
+    _mm_bt_transposed_into(prod, ikh, x_t, a_t, cols, count)
+    kr = np.empty((DIM, m))
+    _mm_into(k, r, kr)
+    _mm_bt_transposed_into(kr, k, y_t, np.empty((m, DIM)), cols, count)
     for i in range(DIM):
         for j in range(DIM):
             cov[i, j] = x_t[j, i] + y_t[j, i]
@@ -270,12 +328,20 @@ def _update(
     K = P H^T S^-1 to ``k_out``, x += K y and the Joseph form
     P <- (I-KH) P (I-KH)^T + K R K^T; otherwise P and x are left untouched.
     """
-    s_out[:, :] = _mm_bt(_mm(h, cov), h) + r
-    si_out[:, :] = _inv(s_out)
+    m = h.shape[0]
+    hp = np.empty((m, DIM))
+    _mm_into(h, cov, hp)
+    _mm_bt_into(hp, h, s_out)
+    for i in range(m):
+        for j in range(m):
+            s_out[i, j] += r[i, j]
+    _inv_into(s_out, si_out)
     d2 = float(y @ (si_out @ y))
     if not d2 <= gate:
         return d2
-    k_out[:, :] = _mm(_mm_bt(cov, h), si_out)
+    pht = np.empty((DIM, m))
+    _mm_bt_into(cov, h, pht)
+    _mm_into(pht, si_out, k_out)
     _joseph(cov, k_out, h, r)
     dx = k_out @ y
     for i in range(DIM):
@@ -288,7 +354,9 @@ def _inject(nom: np.ndarray, x: np.ndarray) -> None:  # pragma: no cover - compi
     """Move the error estimate ``x`` (15, 1) into the nominal state and zero it."""
     for i in range(6):
         nom[i] += x[i, 0]
-    nom[6:10] = quat_multiply(quat_from_rotvec(x[6:9, 0].copy()), nom[6:10].copy())
+    turn = np.empty(4)  # quat_from_rotvec(x[6:9]) (x) q, on plain floats
+    _rotvec_quat_into(x[6, 0], x[7, 0], x[8, 0], turn)
+    _quat_multiply_into(turn[0], turn[1], turn[2], turn[3], nom[6:10], nom[6:10])
     for i in range(6):
         nom[10 + i] += x[9 + i, 0]
     x[:, 0] = 0.0

@@ -31,6 +31,7 @@ from autopilot.estimation.ekf import (
     _joseph,
     _mm,
     _mm_bt,
+    _propagate_cov,
     _propagate_nominal,
     _update,
 )
@@ -158,6 +159,21 @@ def test_update_and_injection_equal_the_code_they_replaced(
     _inject_before(want[2], want[1])
     for g, w in zip(got + outs[0], want + outs[1], strict=True):
         assert _same(g, w)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=seeds, density=st.floats(0.0, 1.0))
+def test_covariance_propagation_equals_the_products_it_replaced(seed: int, density: float) -> None:
+    # _propagate_cov writes F P F^T into P itself rather than a new array copied there
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(DIM, DIM))
+    jac = np.eye(DIM) + rng.normal(size=(DIM, DIM)) * (rng.random((DIM, DIM)) < density)
+    qdiag = rng.uniform(0.0, 1e-3, DIM)
+    got = a @ a.T
+    want = _mm_bt(_mm(jac, got), jac)
+    want[np.arange(DIM), np.arange(DIM)] += qdiag
+    _propagate_cov(got, jac, qdiag)
+    assert _same(got, want)
 
 
 @njit

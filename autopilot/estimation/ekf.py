@@ -212,7 +212,7 @@ def _inv_into(s: np.ndarray, inv: np.ndarray) -> None:  # pragma: no cover - com
 @njit(cache=True)
 def _propagate_cov(cov: np.ndarray, jac: np.ndarray, qdiag: np.ndarray) -> None:  # pragma: no cover
     """In place: cov = F cov F^T + diag(qdiag)."""
-    cov[:, :] = _mm_bt(_mm(jac, cov), jac)
+    _mm_bt_into(_mm(jac, cov), jac, cov)  # (F cov is a new array: cov may be overwritten)
     for i in range(DIM):
         cov[i, i] += qdiag[i]
 

@@ -592,11 +592,14 @@ class ErrorStateEKF:
         self.P_prior = self.P.copy()
 
     def _set_q(self, dt: float) -> None:
-        """Q for an IMU step of ``dt`` [s]: its diagonal, for the kernels. The IMU's
-        time stamps are multiples of its period, so dt changes by an ulp about every
-        other step: this runs that often, so each dt's diagonal is computed once and
-        kept (a flight sees a handful), and the matrix :attr:`Q` is built only when
-        it is read."""
+        """Q for an IMU step of ``dt`` [s]: its diagonal (:meth:`_q_for`), for the
+        kernels; the matrix :attr:`Q` is built only when it is read."""
+        self._q_diag, self._q_dt, self._q_matrix = self._q_for(dt), dt, None
+
+    def _q_for(self, dt: float) -> np.ndarray:
+        """Q's diagonal (15,) for an IMU step of ``dt`` [s]. The IMU's time stamps are
+        multiples of its period, so dt changes by an ulp on most steps: each dt's
+        diagonal is computed once and kept (a flight sees a handful)."""
         qd = self._q_by_dt.get(dt)
         if qd is None:
             sp = self.sp
@@ -607,9 +610,7 @@ class ErrorStateEKF:
             qd[BA_] = sp.accel_bias_walk**2 * dt
             if len(self._q_by_dt) < 64:  # an irregular IMU clock must not grow it forever
                 self._q_by_dt[dt] = qd
-        self._q_diag = qd
-        self._q_dt = dt
-        self._q_matrix = None
+        return qd
 
     @property
     def Q(self) -> np.ndarray:  # noqa: N802 - filterpy's name
@@ -643,18 +644,16 @@ class ErrorStateEKF:
         """:meth:`propagate_imu` if the sample ``z`` is finite (the plain sum of its six
         numbers is; see :func:`_predict_if_finite`), else nothing at all; whether it ran.
         After a prediction ``state`` (13,) holds [p, v, q, rate] (a State's vector)."""
-        kept = None
-        if dt != self._q_dt:
-            kept = (self._q_diag, self._q_dt, self._q_matrix)
-            self._set_q(dt)
-        if _predict_if_finite(self.nominal, self.F, self.P, self._q_diag, z, dt, self.g,
-                              self._p_prior, rate, state):  # fmt: skip
-            self.x_prior = self.x
-            self.P_prior = self._p_prior
-            return True
-        if kept is not None:  # a dropped sample leaves Q as it was
-            self._q_diag, self._q_dt, self._q_matrix = kept
-        return False
+        same_q = dt == self._q_dt
+        qd = self._q_diag if same_q else self._q_for(dt)
+        if not _predict_if_finite(self.nominal, self.F, self.P, qd, z, dt, self.g,
+                                  self._p_prior, rate, state):  # fmt: skip
+            return False  # a dropped sample leaves Q as it was
+        if not same_q:  # _set_q(dt), with the diagonal already found
+            self._q_diag, self._q_dt, self._q_matrix = qd, dt, None
+        self.x_prior = self.x
+        self.P_prior = self._p_prior
+        return True
 
     # -- updates ----------------------------------------------------------
     def update(

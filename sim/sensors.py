@@ -243,13 +243,18 @@ class SensorSuite:
         while queue and queue[0][0] <= t - prm.gps_latency_s + 1e-9:
             t_fix, z = queue.popleft()
             if self.gps_enabled:
-                out.append(Reading("gps", t_fix, z, 3, prm.gps_satellites))
+                out.append(_new_reading(Reading, ("gps", t_fix, z, 3, prm.gps_satellites)))
         if t + 1e-9 < self._baro.next_t and t + 1e-9 < self._mag.next_t:
             return out
         if self._baro.due(t):
-            alt = -state[2] + self.biases[6] + prm.baro_noise_m * normal(1)[0]
-            out.append(Reading("baro", t, np.array([alt])))
+            if nb._i < nb._block:  # normal(1)[0], without the one-number slice
+                noise = nb._buf[nb._i]
+                nb._i += 1
+            else:
+                noise = normal(1)[0]
+            alt = -state[2] + self.biases[6] + prm.baro_noise_m * noise
+            out.append(_new_reading(Reading, ("baro", t, np.array([alt]), 0, 0)))
         if self._mag.due(t):
             m = world_to_body(state[6:10]) @ self._mag_ned + prm.mag_noise_gauss * normal(3)
-            out.append(Reading("mag", t, m))
+            out.append(_new_reading(Reading, ("mag", t, m, 0, 0)))
         return out

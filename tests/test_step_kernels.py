@@ -38,8 +38,8 @@ from autopilot.estimation.ekf import (
 from autopilot.estimation.estimator import Estimator
 from mavcontract.presets import NOISE_PRESETS, get_preset
 from sim.run import to_measurement
-from sim.sensors import SensorSuite
-from sim.vehicle import hover_state
+from sim.sensors import Reading, SensorSuite, _Normals
+from sim.vehicle import hover_state, world_to_body
 
 PAPER = get_preset("paper")
 MEMS = NOISE_PRESETS["mems"]
@@ -315,6 +315,44 @@ def test_states_and_references_built_fast_are_the_dataclasses(v: list[float]) ->
     for obj in (s, r):
         with pytest.raises(dataclasses.FrozenInstanceError):
             obj.vector = vec  # type: ignore[misc]
+
+
+def _slow_sensors_before(suite: SensorSuite, t: float, state: np.ndarray) -> list[Reading]:
+    """SensorSuite.sample's barometer and magnetometer as they were (Reading(...) and
+    normal(1)[0]), on a suite whose IMU and GPS have just been sampled at ``t``."""
+    prm, normal, out = suite.prm, suite._n.take, []
+    if suite._baro.due(t):
+        alt = -state[2] + suite.biases[6] + prm.baro_noise_m * normal(1)[0]
+        out.append(Reading("baro", t, np.array([alt])))
+    if suite._mag.due(t):
+        m = world_to_body(state[6:10]) @ suite._mag_ned + prm.mag_noise_gauss * normal(3)
+        out.append(Reading("mag", t, m))
+    return out
+
+
+@pytest.mark.parametrize("block", [14, 16, 8192])
+def test_baro_and_mag_readings_are_those_of_the_code_they_replaced(block: int) -> None:
+    # sample() takes the barometer's noise number straight from the block of normals
+    # and builds its Readings without the NamedTuple's __new__: the same readings, and
+    # the same numbers left for the next draws (small blocks: refills at every place)
+    new, old = (SensorSuite(MEMS, np.random.default_rng(5)) for _ in range(2))
+    new._n, old._n = (_Normals(np.random.default_rng(6), block) for _ in range(2))
+    state = hover_state(np.array([1.0, 2.0, -10.0]))
+    state[6:10] = np.array([0.1, -0.2, 0.3, 0.9]) / np.linalg.norm([0.1, -0.2, 0.3, 0.9])
+    force = np.array([0.0, 0.0, -PAPER.vehicle.gravity_m_s2])
+    kinds = set()
+    for j in range(300):
+        t = j * 0.01
+        got = new.sample(t, state, force)
+        clocks = (old._baro.next_t, old._mag.next_t)
+        old._baro.next_t = old._mag.next_t = math.inf  # its IMU and GPS alone first
+        want = old.sample(t, state, force)
+        old._baro.next_t, old._mag.next_t = clocks
+        want += _slow_sensors_before(old, t, state)
+        assert [r[0:2] + r[3:5] for r in got] == [r[0:2] + r[3:5] for r in want]
+        assert all(type(g) is Reading and _same(g.z, w.z) for g, w in zip(got, want, strict=True))
+        kinds |= {r.kind for r in got}
+    assert kinds == {"imu", "gps", "baro", "mag"} and new._n._i == old._n._i
 
 
 def test_estimator_step_with_non_finite_imu_samples_equals_the_general_path() -> None:

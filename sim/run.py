@@ -205,6 +205,7 @@ class _Wire:
 
 _KINDS = {k.value: k for k in Kind}
 _NO_ESTIMATE = np.full(13, np.nan)
+_RUN_IN = np.empty(0)  # fly()'s truth on a run-in step until something reads it
 
 
 class _Logs:
@@ -346,7 +347,12 @@ def fly(
         t = j * ts
         # world.truth(t), inlined; no copy needed: each vehicle step makes a new state
         # array (sim.vehicle.Vehicle.step) and nothing writes into an old one
-        truth = vehicle.state if world.t_release is not None else world.carried_state(t)
+        if world.t_release is not None:
+            truth = vehicle.state
+        elif est is None or wire is not None:
+            truth = world.carried_state(t)
+        else:  # an EKF run-in step: only its log reads the carried state (made below)
+            truth = _RUN_IN
         if wire is not None:
             c0 = clock()
             act, rotors, flown_on = wire.step(j, t, truth)
@@ -380,6 +386,8 @@ def fly(
             continue
         if k != len(state_log):  # (never in a flight: one step after another)
             logs.resize(k)
+        if truth is _RUN_IN:  # the step that armed: the state it started from
+            truth = world.carried_state(t)
         log_state(truth)
         sup = act.step.supervision
         log_law(sup.law is geometric)

@@ -74,7 +74,8 @@ class SimulatedVehicle:
     def carried_state(self, t: float) -> np.ndarray:
         """The run-in state at sensor time ``t`` [s]."""
         s = self.start.copy()
-        s[0:3] = self.start[0:3] + self.start[3:6] * (t - self.run_in_s)
+        p = s[0:3]
+        p += s[3:6] * (t - self.run_in_s)  # p + v dt, in place (every step of the run-in)
         return s
 
     def truth(self, t: float) -> np.ndarray:

@@ -40,6 +40,7 @@ from mavcontract.presets import NOISE_PRESETS, get_preset
 from sim.run import to_measurement
 from sim.sensors import Reading, SensorSuite, _Normals
 from sim.vehicle import hover_state, world_to_body
+from sim.world import SimulatedVehicle
 
 PAPER = get_preset("paper")
 MEMS = NOISE_PRESETS["mems"]
@@ -353,6 +354,17 @@ def test_baro_and_mag_readings_are_those_of_the_code_they_replaced(block: int) -
         assert all(type(g) is Reading and _same(g.z, w.z) for g, w in zip(got, want, strict=True))
         kinds |= {r.kind for r in got}
     assert kinds == {"imu", "gps", "baro", "mag"} and new._n._i == old._n._i
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=seeds, t=st.floats(-5.0, 60.0))
+def test_the_carried_state_is_the_run_in_formula(seed: int, t: float) -> None:
+    # carried_state adds v dt to the position in place: the numbers of p + v dt
+    rng = np.random.default_rng(seed)
+    world = SimulatedVehicle(PAPER.vehicle, rng.normal(size=13) * 10.0, None, rng, 2.0, None)
+    want = world.start.copy()
+    want[0:3] = world.start[0:3] + world.start[3:6] * (t - world.run_in_s)
+    assert _same(world.carried_state(t), want)
 
 
 def test_estimator_step_with_non_finite_imu_samples_equals_the_general_path() -> None:

@@ -27,16 +27,20 @@ from autopilot.controller import _law_and_mix
 from autopilot.estimation.ekf import (
     DIM,
     ErrorStateEKF,
+    _inject,
     _joseph,
     _mm,
     _mm_bt,
+    _propagate_cov,
     _propagate_nominal,
+    _update,
 )
 from autopilot.estimation.estimator import Estimator
 from mavcontract.presets import NOISE_PRESETS, get_preset
 from sim.run import to_measurement
-from sim.sensors import SensorSuite
-from sim.vehicle import hover_state
+from sim.sensors import Reading, SensorSuite, _Normals
+from sim.vehicle import hover_state, world_to_body
+from sim.world import SimulatedVehicle
 
 PAPER = get_preset("paper")
 MEMS = NOISE_PRESETS["mems"]
@@ -71,6 +75,105 @@ def test_joseph_form_equals_the_products_it_replaced(seed: int, m: int, density:
     want = _mm_bt(_mm(ikh, cov), ikh) + _mm_bt(_mm(k, r), k)
     got = cov.copy()
     _joseph(got, k, h, r)
+    assert _same(got, want)
+
+
+@njit
+def _update_before(
+    cov: np.ndarray,
+    x: np.ndarray,
+    h: np.ndarray,
+    r: np.ndarray,
+    y: np.ndarray,
+    gate: float,
+    s_out: np.ndarray,
+    si_out: np.ndarray,
+    k_out: np.ndarray,
+) -> float:  # pragma: no cover - compiled
+    """_update and _inject as they were, on _mm's and _inv's new arrays."""
+    s_out[:, :] = _mm_bt(_mm(h, cov), h) + r
+    n = s_out.shape[0]
+    a, inv = s_out.copy(), np.eye(n)
+    for c in range(n):  # _inv, as it was
+        piv = c
+        for i in range(c + 1, n):
+            if abs(a[i, c]) > abs(a[piv, c]):
+                piv = i
+        if piv != c:
+            for j in range(n):
+                a[c, j], a[piv, j] = a[piv, j], a[c, j]
+                inv[c, j], inv[piv, j] = inv[piv, j], inv[c, j]
+        d = a[c, c]
+        for j in range(n):
+            a[c, j] /= d
+            inv[c, j] /= d
+        for i in range(n):
+            if i != c and a[i, c] != 0.0:
+                f = a[i, c]
+                for j in range(n):
+                    a[i, j] -= f * a[c, j]
+                    inv[i, j] -= f * inv[c, j]
+    si_out[:, :] = inv
+    d2 = float(y @ (si_out @ y))
+    if not d2 <= gate:
+        return d2
+    k_out[:, :] = _mm(_mm_bt(cov, h), si_out)
+    _joseph(cov, k_out, h, r)
+    dx = k_out @ y
+    for i in range(DIM):
+        x[i, 0] += dx[i]
+    return d2
+
+
+@njit
+def _inject_before(nom: np.ndarray, x: np.ndarray) -> None:  # pragma: no cover - compiled
+    for i in range(6):
+        nom[i] += x[i, 0]
+    nom[6:10] = quat_multiply(quat_from_rotvec(x[6:9, 0].copy()), nom[6:10].copy())
+    for i in range(6):
+        nom[10 + i] += x[9 + i, 0]
+    x[:, 0] = 0.0
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=seeds, m=st.sampled_from([1, 3, 6]), gate=st.sampled_from([-1.0, math.inf]),
+       tiny=st.booleans())  # fmt: skip
+def test_update_and_injection_equal_the_code_they_replaced(
+    seed: int, m: int, gate: float, tiny: bool
+) -> None:
+    # _update and _inject write their products into work arrays (and the injected
+    # turn on plain floats) rather than making new ones: the same numbers, to the bit
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(DIM, DIM))
+    h = np.zeros((m, DIM))
+    h[:, rng.permutation(DIM)[0:m]] = rng.normal(size=(m, m))
+    r = np.diag(rng.uniform(0.01, 2.0, m))
+    y = rng.normal(size=m)
+    nom = rng.normal(size=16)
+    nom[6:10] /= np.linalg.norm(nom[6:10])
+    got = [a @ a.T, rng.normal(size=(DIM, 1)) * (1e-13 if tiny else 0.1), nom]
+    want = [v.copy() for v in got]
+    outs = [[np.zeros((m, m)), np.zeros((m, m)), np.zeros((DIM, m))] for _ in range(2)]
+    d2 = _update(got[0], got[1], h, r, y, gate, *outs[0])
+    assert d2 == _update_before(want[0], want[1], h, r, y, gate, *outs[1])
+    _inject(got[2], got[1])
+    _inject_before(want[2], want[1])
+    for g, w in zip(got + outs[0], want + outs[1], strict=True):
+        assert _same(g, w)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=seeds, density=st.floats(0.0, 1.0))
+def test_covariance_propagation_equals_the_products_it_replaced(seed: int, density: float) -> None:
+    # _propagate_cov writes F P F^T into P itself rather than a new array copied there
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(DIM, DIM))
+    jac = np.eye(DIM) + rng.normal(size=(DIM, DIM)) * (rng.random((DIM, DIM)) < density)
+    qdiag = rng.uniform(0.0, 1e-3, DIM)
+    got = a @ a.T
+    want = _mm_bt(_mm(jac, got), jac)
+    want[np.arange(DIM), np.arange(DIM)] += qdiag
+    _propagate_cov(got, jac, qdiag)
     assert _same(got, want)
 
 
@@ -213,6 +316,55 @@ def test_states_and_references_built_fast_are_the_dataclasses(v: list[float]) ->
     for obj in (s, r):
         with pytest.raises(dataclasses.FrozenInstanceError):
             obj.vector = vec  # type: ignore[misc]
+
+
+def _slow_sensors_before(suite: SensorSuite, t: float, state: np.ndarray) -> list[Reading]:
+    """SensorSuite.sample's barometer and magnetometer as they were (Reading(...) and
+    normal(1)[0]), on a suite whose IMU and GPS have just been sampled at ``t``."""
+    prm, normal, out = suite.prm, suite._n.take, []
+    if suite._baro.due(t):
+        alt = -state[2] + suite.biases[6] + prm.baro_noise_m * normal(1)[0]
+        out.append(Reading("baro", t, np.array([alt])))
+    if suite._mag.due(t):
+        m = world_to_body(state[6:10]) @ suite._mag_ned + prm.mag_noise_gauss * normal(3)
+        out.append(Reading("mag", t, m))
+    return out
+
+
+@pytest.mark.parametrize("block", [14, 16, 8192])
+def test_baro_and_mag_readings_are_those_of_the_code_they_replaced(block: int) -> None:
+    # sample() takes the barometer's noise number straight from the block of normals
+    # and builds its Readings without the NamedTuple's __new__: the same readings, and
+    # the same numbers left for the next draws (small blocks: refills at every place)
+    new, old = (SensorSuite(MEMS, np.random.default_rng(5)) for _ in range(2))
+    new._n, old._n = (_Normals(np.random.default_rng(6), block) for _ in range(2))
+    state = hover_state(np.array([1.0, 2.0, -10.0]))
+    state[6:10] = np.array([0.1, -0.2, 0.3, 0.9]) / np.linalg.norm([0.1, -0.2, 0.3, 0.9])
+    force = np.array([0.0, 0.0, -PAPER.vehicle.gravity_m_s2])
+    kinds = set()
+    for j in range(300):
+        t = j * 0.01
+        got = new.sample(t, state, force)
+        clocks = (old._baro.next_t, old._mag.next_t)
+        old._baro.next_t = old._mag.next_t = math.inf  # its IMU and GPS alone first
+        want = old.sample(t, state, force)
+        old._baro.next_t, old._mag.next_t = clocks
+        want += _slow_sensors_before(old, t, state)
+        assert [r[0:2] + r[3:5] for r in got] == [r[0:2] + r[3:5] for r in want]
+        assert all(type(g) is Reading and _same(g.z, w.z) for g, w in zip(got, want, strict=True))
+        kinds |= {r.kind for r in got}
+    assert kinds == {"imu", "gps", "baro", "mag"} and new._n._i == old._n._i
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=seeds, t=st.floats(-5.0, 60.0))
+def test_the_carried_state_is_the_run_in_formula(seed: int, t: float) -> None:
+    # carried_state adds v dt to the position in place: the numbers of p + v dt
+    rng = np.random.default_rng(seed)
+    world = SimulatedVehicle(PAPER.vehicle, rng.normal(size=13) * 10.0, None, rng, 2.0, None)
+    want = world.start.copy()
+    want[0:3] = world.start[0:3] + world.start[3:6] * (t - world.run_in_s)
+    assert _same(world.carried_state(t), want)
 
 
 def test_estimator_step_with_non_finite_imu_samples_equals_the_general_path() -> None:

@@ -157,3 +157,17 @@ def test_the_reference_ends_at_the_first_step_past_its_duration(name: str, extra
                    duration_s=tr.duration_s + extra)  # fmt: skip
     first = next((k for k in range(ap.n_steps) if k * ap.ts > tr.duration_s), ap.n_steps)
     assert ap._k_end == first
+
+
+@given(st.lists(st.lists(st.floats(allow_nan=True), min_size=3, max_size=3), max_size=20),
+       st.booleans())  # fmt: skip
+def test_log_rows_join_as_concatenate_does(values: list[list[float]], strided: bool) -> None:
+    from sim.run import _rows
+
+    rows = [np.array(v) for v in values]
+    if strided:  # views with a stride of two: no contiguous bytes, concatenate's way
+        rows = [np.repeat(r, 2)[::2] for r in rows]
+    got = _rows(rows, 3)
+    want = np.concatenate(rows).reshape(len(rows), 3) if rows else np.zeros((0, 3))
+    assert got.shape == want.shape and got.tobytes() == want.tobytes()
+    got[...] = 0.0  # the histories are writable arrays, as before

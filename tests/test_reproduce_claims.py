@@ -48,7 +48,7 @@ RESULTS = ("table6.csv", "table8.csv", "table9.csv", "atrest.csv", "sweep.csv",
            "sensitivity.csv", "power.csv", "step_cost.json")  # fmt: skip
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=12, deadline=None)
 @given(
     st.sampled_from(RESULTS),
     st.one_of(

@@ -77,3 +77,12 @@ def test_the_block_is_rendered_from_the_flights_csv(tmp_path: Path) -> None:
     frame.loc[(frame["trajectory"] == "T2") & (frame["law"] == "geometric"), "power_w"] = 999.0
     frame.to_csv(tmp_path / "power.csv", index=False)
     assert "| T2 | geometric | 999 |" in power_block(tmp_path)
+
+
+def test_the_block_says_which_preset_and_estimator_flew(tmp_path: Path) -> None:
+    rows = [r for r in measure(1, "tuned", "truth") if r["trajectory"] == "T2"]
+    assert {(r["preset"], r["estimator"]) for r in rows} == {("tuned", "truth")}
+    save(tmp_path, rows, "abc1234")
+    block = power_block(tmp_path)
+    assert "means over seeds 0-0, tuned preset, true state." in block
+    assert "`sim reproduce power --seeds 1 --preset tuned --estimator truth`" in block

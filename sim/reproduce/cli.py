@@ -145,6 +145,8 @@ def reproduce(
     from sim.reproduce.tables import CAMPAIGNS, LAW_CAMPAIGNS
 
     target = target.lower()
+    if target == "power" and len(presets) > 1:
+        raise click.UsageError("power flies one preset: give --preset once")
     report: Path | None = report_path
     if target in ("all", "sweep"):
         report = _side_report(report_path, out)
@@ -164,7 +166,7 @@ def reproduce(
                 specs = [_with_sides(s, euler_law, geometric_law) for s in specs]
                 _run_table(table, specs, client, out, commit, quiet)
     if target in ("power", "all"):
-        _power(seeds, out, commit)
+        _power(seeds, presets, estimator, out, commit)
     if target == "sweep":
         _sweep(seeds, presets, estimator, scheduler, workers, out, report, commit, quiet,
                families, levels, no_sensitivity, laws, euler_law, geometric_law)  # fmt: skip
@@ -222,13 +224,13 @@ def _sweep(
         click.echo(f"report {report_path}: {changed} generated block(s) refreshed")
 
 
-def _power(seeds: int, out: Path, commit: str) -> None:
-    """Endurance and motor adjustment rate: every Table 8 path x law x seed, paper preset,
-    EKF, in this process (``seeds`` x 18 short flights)."""
+def _power(seeds: int, presets: tuple[str, ...], estimator: str, out: Path, commit: str) -> None:
+    """Endurance and motor adjustment rate: every Table 8 path x law x seed under the
+    one ``--preset`` given (else paper), in this process (``seeds`` x 18 short flights)."""
     from sim.reproduce import power
 
     t0 = time.perf_counter()
-    rows = power.measure(seeds)
+    rows = power.measure(seeds, presets[0] if len(presets) == 1 else "paper", estimator)
     path = power.save(out, rows, commit)
     click.echo(f"power: {len(rows)} flights in {time.perf_counter() - t0:.1f} s; written {path}")
 

@@ -82,27 +82,28 @@ def hover_endurance_min() -> tuple[float, float]:
 
 
 #: the columns of ``power.csv`` (one row per flight), after which ``git_commit``
-COLUMNS = ("trajectory", "law", "seed", "exit_status", "duration_s", "power_w", "energy_kj",
-           *(f"rate_{100 * t:g}pct_hz" for t in THRESHOLDS))  # fmt: skip
+COLUMNS = ("trajectory", "law", "preset", "estimator", "seed", "exit_status", "duration_s",
+           "power_w", "energy_kj", *(f"rate_{100 * t:g}pct_hz" for t in THRESHOLDS))  # fmt: skip
 
 
-def measure(seeds: int) -> list[dict[str, Any]]:
-    """Fly every path x law over seeds 0..``seeds - 1`` (paper preset, EKF); one row of
-    :data:`COLUMNS` per flight (``sim reproduce power`` writes them to ``power.csv``)."""
+def measure(seeds: int, preset: str = "paper", estimator: str = "ekf") -> list[dict[str, Any]]:
+    """Fly every path x law over seeds 0..``seeds - 1`` under ``preset`` on ``estimator``
+    ("ekf" or "truth"); one row of :data:`COLUMNS` per flight (``sim reproduce power``
+    writes them to ``power.csv``). The presets share one airframe and battery."""
     from autopilot.supervisor import Variant
     from sim.run import fly
 
-    preset = get_preset("paper")
-    f_max, ts = preset.vehicle.rotor_max_thrust_n, preset.sim.ts_s
+    prm = get_preset(preset)
+    f_max, ts = prm.vehicle.rotor_max_thrust_n, prm.sim.ts_s
     rows = []
     for path in PATHS:
         for law in LAWS:
             for seed in range(seeds):
-                r = fly(path, Variant(law), preset, seed=seed, estimator="ekf")
+                r = fly(path, Variant(law), prm, seed=seed, estimator=estimator)
                 power = mean_power_w(r.log.rotor_n)
                 rates = [adjustment_rate_hz(r.log.rotor_n, ts, th * f_max) for th in THRESHOLDS]
-                values = (path, law, seed, r.exit_status.name.lower(), r.duration_s, power,
-                          power * r.duration_s / 1e3, *rates)  # fmt: skip
+                values = (path, law, preset, estimator, seed, r.exit_status.name.lower(),
+                          r.duration_s, power, power * r.duration_s / 1e3, *rates)  # fmt: skip
                 rows.append(dict(zip(COLUMNS, values, strict=True)))
     return rows
 
@@ -150,11 +151,18 @@ def power_block(out: Path) -> str:
             )
     seeds = rows["seed"].nunique()
     commit = ", ".join(sorted(set(rows["git_commit"].astype(str))))
+    presets = sorted(set(rows["preset"].astype(str)))
+    estimators = sorted(set(rows["estimator"].astype(str)))
+    flags = "".join(f" --preset {p}" for p in presets if presets != ["paper"])
+    flags += "" if estimators == ["ekf"] else " --estimator truth"
+    flown = f"{', '.join(presets)} preset, " + ", ".join(
+        "EKF" if e == "ekf" else "true state" for e in estimators
+    )
     return (
         "\n".join(lines)
         + f"\n\nPack {prm.capacity_wh:g} Wh ({prm.cells}S), rotor radius {prm.rotor_radius_m:g} m, "
         f"figure of merit {prm.figure_of_merit:g}, avionics {prm.avionics_w:g} W "
-        f"(`BatteryParams`); means over seeds 0-{seeds - 1}, paper preset, EKF.\n\n"
-        f"_Made by `sim reproduce power --seeds {seeds}` ({len(rows)} flights, "
+        f"(`BatteryParams`); means over seeds 0-{seeds - 1}, {flown}.\n\n"
+        f"_Made by `sim reproduce power --seeds {seeds}{flags}` ({len(rows)} flights, "
         f"commit {commit})._\n"
     )

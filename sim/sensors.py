@@ -147,6 +147,15 @@ class _Normals:
         self._i += n
         return out
 
+    def one(self) -> float:
+        """``take(1)[0]``, without the one-number slice."""
+        if self._i + 1 > self._block:
+            self._buf = self._rng.standard_normal(self._block)
+            self._i = 0
+        value = self._buf[self._i]
+        self._i += 1
+        return float(value)
+
 
 class SensorSuite:
     """All four sensors of one vehicle.
@@ -247,12 +256,7 @@ class SensorSuite:
         if t + 1e-9 < self._baro.next_t and t + 1e-9 < self._mag.next_t:
             return out
         if self._baro.due(t):
-            if nb._i < nb._block:  # normal(1)[0], without the one-number slice
-                noise = nb._buf[nb._i]
-                nb._i += 1
-            else:
-                noise = normal(1)[0]
-            alt = -state[2] + self.biases[6] + prm.baro_noise_m * noise
+            alt = -state[2] + self.biases[6] + prm.baro_noise_m * nb.one()
             out.append(_new_reading(Reading, ("baro", t, np.array([alt]), 0, 0)))
         if self._mag.due(t):
             m = world_to_body(state[6:10]) @ self._mag_ned + prm.mag_noise_gauss * normal(3)

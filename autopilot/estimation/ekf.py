@@ -173,16 +173,9 @@ def _mm_bt_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pragm
 
 
 @njit(cache=True)
-def _inv(s: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
-    """Inverse of a small symmetric positive-definite matrix (Gauss-Jordan, pivoting)."""
-    inv = np.empty(s.shape)
-    _inv_into(s, inv)
-    return inv
-
-
-@njit(cache=True)
 def _inv_into(s: np.ndarray, inv: np.ndarray) -> None:  # pragma: no cover - compiled
-    """:func:`_inv` written to ``inv`` (n, n) instead of a new array."""
+    """The inverse of a small symmetric positive-definite matrix ``s`` (Gauss-Jordan,
+    pivoting), written to ``inv`` (n, n)."""
     n = s.shape[0]
     a = s.copy()
     inv[:, :] = 0.0
@@ -218,21 +211,11 @@ def _propagate_cov(cov: np.ndarray, jac: np.ndarray, qdiag: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def _nonzero_columns(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
-    """Per row of ``a``, the columns of its non-zero entries in ascending order
-    (``cols[i, :count[i]]``), and ``count``."""
-    n, k = a.shape
-    cols = np.empty((n, k), dtype=np.int64)
-    count = np.empty(n, dtype=np.int64)
-    _nonzero_columns_into(a, cols, count)
-    return cols, count
-
-
-@njit(cache=True)
 def _nonzero_columns_into(
     a: np.ndarray, cols: np.ndarray, count: np.ndarray
 ) -> None:  # pragma: no cover - compiled
-    """:func:`_nonzero_columns` written to ``cols`` (at least a's shape) and ``count``."""
+    """Per row of ``a``, the columns of its non-zero entries in ascending order, to
+    ``cols[i, :count[i]]`` (``cols`` at least a's shape)."""
     n, k = a.shape
     count[:] = 0
     for i in range(n):
@@ -240,16 +223,6 @@ def _nonzero_columns_into(
             if a[i, c] != 0.0:
                 cols[i, count[i]] = c
                 count[i] += 1
-
-
-@njit(cache=True)
-def _mm_bt_transposed(a: np.ndarray, b: np.ndarray, out_t: np.ndarray) -> None:  # pragma: no cover
-    """``out_t`` (m, n) = (a @ b.T).T, each entry the very sum :func:`_mm_bt` forms
-    (products of b's non-zeros, ascending c, from 0.0), with b's row j against the
-    rows of a.T held contiguous so the innermost loop runs over a's rows."""
-    n, k = a.shape
-    cols = np.empty(b.shape, dtype=np.int64)
-    _mm_bt_transposed_into(a, b, out_t, np.empty((k, n)), cols, np.empty(b.shape[0], np.int64))
 
 
 @njit(cache=True)
@@ -261,8 +234,11 @@ def _mm_bt_transposed_into(
     cols: np.ndarray,
     count: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    """:func:`_mm_bt_transposed` with its work arrays given: ``a_t`` (k, n) for a.T,
-    ``cols`` and ``count`` for :func:`_nonzero_columns_into` of ``b``."""
+    """``out_t`` (m, n) = (a @ b.T).T, each entry the very sum :func:`_mm_bt` forms
+    (products of b's non-zeros, ascending c, from 0.0), with b's row j against the
+    rows of a.T held contiguous so the innermost loop runs over a's rows. Work
+    arrays: ``a_t`` (k, n) for a.T, ``cols`` and ``count`` for
+    :func:`_nonzero_columns_into` of ``b``."""
     n, k = a.shape
     for i in range(n):
         for c in range(k):
@@ -284,7 +260,7 @@ def _joseph(
     """In place: cov <- (I - K H) cov (I - K H)^T + K R K^T, the Joseph form.
 
     To the bit the numbers of ``_mm_bt(_mm(ikh, cov), ikh) + _mm_bt(_mm(k, r), k)``
-    with ``ikh = -_mm(k, h)`` plus 1 on the diagonal (:func:`_mm_bt_transposed` sums
+    with ``ikh = -_mm(k, h)`` plus 1 on the diagonal (:func:`_mm_bt_transposed_into` sums
     each entry as :func:`_mm_bt` does; a * b == b * a and x + y == y + x exactly),
     without _mm_bt's strided innermost loop or a temporary per product (one work
     block holds them all).
@@ -591,10 +567,11 @@ class ErrorStateEKF:
         self.x_prior = self.x
         self.P_prior = self.P.copy()
 
-    def _set_q(self, dt: float) -> None:
-        """Q for an IMU step of ``dt`` [s]: its diagonal (:meth:`_q_for`), for the
-        kernels; the matrix :attr:`Q` is built only when it is read."""
-        self._q_diag, self._q_dt, self._q_matrix = self._q_for(dt), dt, None
+    def _set_q(self, dt: float, diag: np.ndarray | None = None) -> None:
+        """Q for an IMU step of ``dt`` [s]: its diagonal (``diag`` if already found by
+        :meth:`_q_for`), for the kernels; the matrix :attr:`Q` is built only when read."""
+        qd = self._q_for(dt) if diag is None else diag
+        self._q_diag, self._q_dt, self._q_matrix = qd, dt, None
 
     def _q_for(self, dt: float) -> np.ndarray:
         """Q's diagonal (15,) for an IMU step of ``dt`` [s]. The IMU's time stamps are
@@ -649,8 +626,8 @@ class ErrorStateEKF:
         if not _predict_if_finite(self.nominal, self.F, self.P, qd, z, dt, self.g,
                                   self._p_prior, rate, state):  # fmt: skip
             return False  # a dropped sample leaves Q as it was
-        if not same_q:  # _set_q(dt), with the diagonal already found
-            self._q_diag, self._q_dt, self._q_matrix = qd, dt, None
+        if not same_q:
+            self._set_q(dt, qd)
         self.x_prior = self.x
         self.P_prior = self._p_prior
         return True

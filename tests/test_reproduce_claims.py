@@ -14,7 +14,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sim.reproduce.claims import claims_block, max_p
-from sim.reproduce.report import BLOCKS, ResultsError, render
+from sim.reproduce.report import BLOCKS, render
+from sim.reproduce.store import ResultsError
 
 COMMITTED = Path(__file__).resolve().parents[1] / "docs" / "reproduction"
 

@@ -18,7 +18,7 @@ from autopilot.supervisor import ProactiveIndex
 from mavcontract.presets import get_preset
 from mavcontract.trajectory import make_trajectory
 from sim.reproduce import paper
-from sim.reproduce.power import hover_endurance_min, pack_energy_j
+from sim.reproduce.power import endurance_min, hover_endurance_min
 from sim.reproduce.store import load_rows
 from sim.reproduce.tables import summarise
 
@@ -118,7 +118,7 @@ def _switching_rows(m: pd.DataFrame, out: Path) -> list[tuple[str, str, str]]:
 def _power_rows(out: Path) -> list[tuple[str, str, str]]:
     rows = pd.read_csv(out / "power.csv")
     by = rows.groupby(["trajectory", "law"])
-    minutes = pack_energy_j() / by["power_w"].mean() / 60.0
+    minutes = by["power_w"].mean().map(endurance_min)
     paths = rows["trajectory"].unique()
     gap = max(abs(minutes[(p, "switched")] - minutes[(p, "geometric")]) for p in paths)
     gain = max(minutes[(p, "switched")] / minutes[(p, "geometric")] for p in paths)

@@ -298,7 +298,7 @@ def _run_table(
 def _need_results(out: Path, action: Callable[[Path], T], unreadable: str = "") -> T:
     """``action(out)``; a missing or unreadable result file is one line, exit 1
     (``unreadable``: what to add then)."""
-    from sim.reproduce.report import ResultsError
+    from sim.reproduce.store import ResultsError
 
     try:
         return action(out)

@@ -24,7 +24,7 @@ from mavcontract.presets import get_preset  # noqa: E402
 from mavcontract.trajectory import make_trajectory  # noqa: E402
 from sim.reproduce import paper  # noqa: E402
 from sim.reproduce.definitions import critical_intervals  # noqa: E402
-from sim.reproduce.store import Trace, load_rows, load_traces  # noqa: E402
+from sim.reproduce.store import ResultsError, Trace, from_results, load_rows, load_traces  # noqa: E402
 
 __all__ = ["FIGURES", "draw_all"]
 
@@ -421,13 +421,8 @@ def draw_all(out: Path) -> tuple[list[Path], dict[str, str]]:
 
 def _drawn(name: str, draw: Callable[[Path, Path], Path], out: Path, dest: Path) -> Path:
     """``draw(out, dest)``; a result file it cannot read is a ``ResultsError`` naming it."""
-    from sim.reproduce.report import ResultsError
-
     try:
-        return draw(out, dest)
-    except FileNotFoundError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - any unreadable file: say which figure, and why
+        return from_results(f"figure {name} cannot be drawn", out, lambda: draw(out, dest))
+    except ResultsError:
         plt.close("all")
-        raise ResultsError(f"{out}: figure {name} cannot be drawn from its results "
-                           f"({type(exc).__name__}: {exc})") from exc  # fmt: skip
+        raise

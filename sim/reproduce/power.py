@@ -37,8 +37,8 @@ __all__ = [
     "THRESHOLDS",
     "adjustment_rate_hz",
     "hover_endurance_min",
+    "endurance_min",
     "measure",
-    "pack_energy_j",
     "power_block",
     "save",
 ]
@@ -61,9 +61,10 @@ def _battery() -> Battery:
     return Battery(get_preset("paper").battery)
 
 
-def pack_energy_j() -> float:
-    """The full pack's energy [J] (the paper preset's battery)."""
-    return float(_battery().capacity_j)
+def endurance_min(power_w: float) -> float:
+    """Minutes [min] the full pack (the presets' battery) lasts at a mean electrical
+    power ``power_w`` [W]."""
+    return float(_battery().capacity_j) / power_w / 60.0
 
 
 def mean_power_w(rotor_n: np.ndarray) -> float:
@@ -78,7 +79,7 @@ def hover_endurance_min() -> tuple[float, float]:
     veh = get_preset("paper").vehicle
     bat = _battery()
     power = bat.rotor_power_w(np.full(4, veh.hover_thrust_n / 4.0)) + bat.prm.avionics_w
-    return power, bat.capacity_j / power / 60.0
+    return power, endurance_min(power)
 
 
 #: the columns of ``power.csv`` (one row per flight), after which ``git_commit``
@@ -125,7 +126,6 @@ def power_block(out: Path) -> str:
     means over seeds per path and law; endurance the full pack at the mean power."""
     rows = pd.read_csv(out / "power.csv")
     prm = get_preset("paper").battery
-    capacity_j = pack_energy_j()
     hover_w, hover_min = hover_endurance_min()
     (e0, e1), (m0, m1) = paper.ENDURANCE_MIN, paper.MOTOR_ADJUSTMENT_HZ
     th = " | ".join(f"motor changes > {100 * t:g} % f_max [Hz]" for t in THRESHOLDS)
@@ -147,7 +147,7 @@ def power_block(out: Path) -> str:
             rates = " | ".join(f"{runs[f'rate_{100 * t:g}pct_hz'].mean():.1f}" for t in THRESHOLDS)
             lines.append(
                 f"| {path}{done} | {law} | {p:.0f} | {runs['energy_kj'].mean():.2f} | "
-                f"{capacity_j / p / 60.0:.2f} | {rates} |"
+                f"{endurance_min(p):.2f} | {rates} |"
             )
     seeds = rows["seed"].nunique()
     commit = ", ".join(sorted(set(rows["git_commit"].astype(str))))

@@ -18,10 +18,10 @@ from typing import Any
 import pandas as pd
 
 from sim.reproduce import paper
-from sim.reproduce.store import load_rows
+from sim.reproduce.store import from_results, load_rows
 from sim.reproduce.tables import summarise
 
-__all__ = ["BLOCKS", "ResultsError", "refresh", "render"]
+__all__ = ["BLOCKS", "refresh", "render"]
 
 LAW_NAMES = {
     "euler": "Euler PD",
@@ -454,21 +454,10 @@ def _power() -> Any:
 _BLOCK = re.compile(r"(<!-- generated: ([\w-]+) -->\n)(.*?)(<!-- end: \2 -->)", re.DOTALL)
 
 
-class ResultsError(Exception):
-    """A result file under ``out`` is not what ``sim reproduce`` writes (the block it
-    feeds cannot be made from it)."""
-
-
 def render(name: str, out: Path) -> str:
     """Block ``name`` made from the results in ``out`` (``FileNotFoundError`` if one it
     reads is missing, :class:`ResultsError` if one cannot be read as a result)."""
-    try:
-        return BLOCKS[name](out)
-    except FileNotFoundError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - any unreadable file: say which block, and why
-        raise ResultsError(f"{out}: the {name!r} block cannot be made from its results "
-                           f"({type(exc).__name__}: {exc})") from exc  # fmt: skip
+    return from_results(f"the {name!r} block cannot be made", out, lambda: BLOCKS[name](out))
 
 
 def refresh(report: Path, out: Path, names: tuple[str, ...] | None = None) -> int:

@@ -11,15 +11,35 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import pandas as pd
 
-__all__ = ["Trace", "load_rows", "load_traces", "save_table"]
+__all__ = ["ResultsError", "Trace", "from_results", "load_rows", "load_traces", "save_table"]
 
 Trace = dict[str, Any]
+T = TypeVar("T")
+
+
+class ResultsError(Exception):
+    """A result file under OUT is not what ``sim reproduce`` writes (what it feeds, a
+    report block or a figure, cannot be made from it)."""
+
+
+def from_results(what: str, out: Path, make: Callable[[], T]) -> T:
+    """``make()``, which reads results under ``out``: a missing file stays
+    ``FileNotFoundError``; any other failure is a :class:`ResultsError` saying ``what``
+    (e.g. "the 'power' block cannot be made") and why."""
+    try:
+        return make()
+    except FileNotFoundError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any unreadable file: say what, and why
+        raise ResultsError(f"{out}: {what} from its results ({type(exc).__name__}: {exc})"
+                           ) from exc  # fmt: skip
 
 
 def _atomic_write(path: Path, write: Any) -> None:

@@ -18,7 +18,7 @@ from autopilot.supervisor import ProactiveIndex
 from mavcontract.presets import get_preset
 from mavcontract.trajectory import make_trajectory
 from sim.reproduce import paper
-from sim.reproduce.power import endurance_min, hover_endurance_min
+from sim.reproduce.power import THRESHOLDS, endurance_min, hover_endurance_min, rate_column
 from sim.reproduce.store import load_rows
 from sim.reproduce.tables import summarise
 
@@ -118,19 +118,19 @@ def _switching_rows(m: pd.DataFrame, out: Path) -> list[tuple[str, str, str]]:
 def _power_rows(out: Path) -> list[tuple[str, str, str]]:
     rows = pd.read_csv(out / "power.csv")
     by = rows.groupby(["trajectory", "law"])
-    minutes = by["power_w"].mean().map(endurance_min)
+    power = by["power_w"].mean()
+    minutes = power.map(endurance_min)
     paths = rows["trajectory"].unique()
     gap = max(abs(minutes[(p, "switched")] - minutes[(p, "geometric")]) for p in paths)
     gain = max(minutes[(p, "switched")] / minutes[(p, "geometric")] for p in paths)
     (before, after) = paper.ENDURANCE_MIN
-    rate = by["rate_1pct_hz"].mean()
+    rate = by[rate_column(THRESHOLDS[0])].mean()
 
     def pair(law: str, paths: tuple[str, str]) -> float:
         return float(np.mean([rate[(p, law)] for p in paths]))
 
     gentle, turns = ("T2", "T4"), ("T1F", "T3F")
     fewer = pair("switched", turns) < pair("geometric", turns)
-    power = by["power_w"].mean()
     saves = all(power[(p, "switched")] < power[(p, "geometric")] for p in turns)
     return [
         ("endurance 29 -> 42 min (Sec. 5)",
@@ -138,8 +138,9 @@ def _power_rows(out: Path) -> list[tuple[str, str, str]]:
          f"{hover_endurance_min()[1]:.1f} min in hover)",
          "yes" if gain >= after / before else "no"),
         ("motor adjustments 50 Hz (geometric) -> 18-22 Hz",
-         f"1 % threshold: geometric {pair('geometric', gentle):.0f} Hz (T2/T4), "
-         f"{pair('geometric', turns):.0f} Hz (T1F/T3F); switched {pair('switched', gentle):.0f} "
+         f"{100 * THRESHOLDS[0]:g} % threshold: geometric {pair('geometric', gentle):.0f} Hz "
+         f"(T2/T4), {pair('geometric', turns):.0f} Hz (T1F/T3F); switched "
+         f"{pair('switched', gentle):.0f} "
          f"and {pair('switched', turns):.0f} Hz",
          ("direction yes" if fewer else "direction no")
          + ("" if saves else ", with no energy gain")),

@@ -40,6 +40,7 @@ __all__ = [
     "endurance_min",
     "measure",
     "power_block",
+    "rate_column",
     "save",
 ]
 
@@ -82,9 +83,14 @@ def hover_endurance_min() -> tuple[float, float]:
     return power, endurance_min(power)
 
 
+def rate_column(threshold: float) -> str:
+    """The ``power.csv`` column of the motor adjustment rate at ``threshold`` (of f_max)."""
+    return f"rate_{100 * threshold:g}pct_hz"
+
+
 #: the columns of ``power.csv`` (one row per flight), after which ``git_commit``
 COLUMNS = ("trajectory", "law", "preset", "estimator", "seed", "exit_status", "duration_s",
-           "power_w", "energy_kj", *(f"rate_{100 * t:g}pct_hz" for t in THRESHOLDS))  # fmt: skip
+           "power_w", "energy_kj", *map(rate_column, THRESHOLDS))  # fmt: skip
 
 
 def measure(seeds: int, preset: str = "paper", estimator: str = "ekf") -> list[dict[str, Any]]:
@@ -144,7 +150,7 @@ def power_block(out: Path) -> str:
             completed = int((runs["exit_status"] == "complete").sum())
             done = "" if completed == len(runs) else f" ({completed}/{len(runs)} completed)"
             p = float(runs["power_w"].mean())
-            rates = " | ".join(f"{runs[f'rate_{100 * t:g}pct_hz'].mean():.1f}" for t in THRESHOLDS)
+            rates = " | ".join(f"{runs[rate_column(t)].mean():.1f}" for t in THRESHOLDS)
             lines.append(
                 f"| {path}{done} | {law} | {p:.0f} | {runs['energy_kj'].mean():.2f} | "
                 f"{endurance_min(p):.2f} | {rates} |"

@@ -14,12 +14,13 @@ import argparse
 import os
 import statistics
 import time
+from typing import Any
 
 from sim.reproduce.campaign import dask_client, run_campaign
 from sim.reproduce.tables import table8
 
 
-def timed(specs: list, workers: int) -> float:  # type: ignore[type-arg]
+def timed(specs: list[Any], workers: int) -> float:
     t0 = time.perf_counter()
     with dask_client(workers=workers) as client:
         rows = run_campaign(specs, client)

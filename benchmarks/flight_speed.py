@@ -76,14 +76,14 @@ LABELS = {
 }
 
 
-def one_run(tree: Path, flights: int, campaign: bool, seeds: int, workers: int) -> dict:  # type: ignore[type-arg]
+def one_run(tree: Path, flights: int, campaign: bool, seeds: int, workers: int) -> dict[str, float]:
     """One fresh interpreter on ``tree``; its figures."""
     env = dict(os.environ, PYTHONPATH=str(tree))
     args = [str(flights), str(int(campaign)), str(seeds), str(workers)]
     proc = subprocess.run([sys.executable, "-c", _RUN, *args], cwd=tree, env=env,
                           capture_output=True, text=True, timeout=600, check=True)  # fmt: skip
     line = next(x for x in proc.stdout.splitlines() if x.startswith("RESULT "))
-    return json.loads(line[len("RESULT ") :])  # type: ignore[no-any-return]
+    return json.loads(line[len("RESULT ") :])
 
 
 def main() -> None:
@@ -96,7 +96,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 2)
     args = ap.parse_args()
     trees = {"this": HERE, "base": args.base.resolve()}
-    got: dict[str, list[dict]] = {k: [] for k in trees}  # type: ignore[type-arg]
+    got: dict[str, list[dict[str, float]]] = {k: [] for k in trees}
     for i in range(args.runs):
         for name in trees if i % 2 == 0 else list(trees)[::-1]:
             got[name].append(one_run(trees[name], args.flights, args.campaign, args.seeds,

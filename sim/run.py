@@ -352,6 +352,11 @@ def fly(
     # the methods the loop calls every step, looked up once
     sense, ingest, ap_fly, actuate = world.sense, ap.ingest, ap.fly, world.actuate
     ingest_imu = ap.ingest_imu
+    # the vehicle's step and the next step's IMU sample in one call (most steps): the
+    # readings of a hooked flight go through the hook, one at a time, instead
+    imu_ahead = world.actuate_then_imu if est is not None and sensors_hook is None else None
+    z_next: np.ndarray | None = None  # this step's IMU sample, taken by the last imu_ahead
+    readings: list[Reading] = []
     log_state, log_law, log_p, log_psi = (state_log.append, law_log.append, p_log.append,
                                           psi_log.append)  # fmt: skip
     log_rotors, log_ref = rotor_log.append, ref_log.append
@@ -372,11 +377,14 @@ def fly(
             k = ap.flight_step(j * wire.step_us * 1e-6)
             world.actuate(t, act.armed, rotors, ts, substeps)
         elif est is not None:
-            readings = sense(t)
-            if sensors_hook is not None and ap.armed:
-                readings = sensors_hook(t - (ap.t_arm or 0.0), readings)
+            if z_next is None:
+                readings = sense(t)
+                if sensors_hook is not None and ap.armed:
+                    readings = sensors_hook(t - (ap.t_arm or 0.0), readings)
             e0 = clock()
-            if len(readings) == 1 and readings[0][0] == "imu":  # most steps: the IMU alone
+            if z_next is not None:  # sense(t) was this IMU sample alone, taken ahead
+                flown_on = ingest_imu(t, t, z_next)
+            elif len(readings) == 1 and readings[0][0] == "imu":  # most other steps
                 flown_on = ingest_imu(t, readings[0][1], readings[0][2])
             else:
                 flown_on = ingest(t, [new(measurement, (kinds[r[0]], r[1], r[2], r[3]))
@@ -393,7 +401,10 @@ def fly(
                 status = ExitStatus.NONFINITE
                 break
             cpu_ns += clock() - c0
-            actuate(t, act.armed, act.rotor_thrusts_n, ts, substeps)
+            if imu_ahead is None:
+                actuate(t, act.armed, act.rotor_thrusts_n, ts, substeps)
+            else:
+                z_next = imu_ahead(t, act.armed, act.rotor_thrusts_n, ts, substeps, (j + 1) * ts)
         if k < 0 or act.step is None:
             continue
         if k != len(state_log):  # (never in a flight: one step after another)

@@ -210,6 +210,40 @@ class SensorSuite:
         """True gyro bias now, FRD [rad/s]."""
         return self.biases[3:6]
 
+    def imu_alone(self, t: float) -> tuple[float, int] | None:
+        """If the readings due at ``t`` [s] are the IMU sample alone (most steps of a
+        flight), and the noise block holds its 13 numbers: the sample's bias-walk step
+        dt [s] and where its numbers start in :meth:`noise_block`, for a caller that
+        runs :func:`_walk_and_imu_thrusting` itself (then :meth:`took_imu`). Else
+        None. Changes nothing: the comparisons of :meth:`sample`, made ahead."""
+        if t + 1e-9 < self._imu.next_t or t + 1e-9 >= self._gps.next_t:
+            return None  # no IMU sample, or a GPS fix is taken
+        if t + 1e-9 >= self._baro.next_t or t + 1e-9 >= self._mag.next_t:
+            return None
+        queue = self._gps_queue
+        if queue and queue[0][0] <= t - self.prm.gps_latency_s + 1e-9:
+            return None  # a fix comes out of the latency queue
+        nb = self._n
+        if nb._i + 13 > nb._block:
+            return None
+        dt = t - self._last_t
+        return (dt if dt > 0.0 else 0.0), nb._i
+
+    def noise_block(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The arrays :func:`_walk_and_imu_thrusting` reads and walks: the biases (walked
+        in place), the noise figures, and the current block of normal numbers."""
+        return self.biases, self._sig, self._n._buf
+
+    def took_imu(self, t: float) -> None:
+        """Book the IMU sample at ``t`` [s] whose numbers :meth:`imu_alone` placed, as
+        :meth:`sample` books its own (the clock, the block's position, the time)."""
+        self._last_t = t
+        clock = self._imu
+        clock.next_t += clock.period
+        if clock.next_t <= t:
+            clock.next_t = t + clock.period
+        self._n._i += 13
+
     def sample(
         self, t: float, state: np.ndarray, specific_force: np.ndarray | Thrusting
     ) -> list[Reading]:

@@ -198,6 +198,13 @@ def specific_force_of(state: np.ndarray, thrusting: Thrusting) -> np.ndarray:
     return out
 
 
+def as_float_array(values: np.ndarray) -> np.ndarray:
+    """``values`` as a float64 array: itself if it is one (the hot path's case)."""
+    if type(values) is not np.ndarray or values.dtype is not _FLOAT64:
+        return np.asarray(values, dtype=float)
+    return values
+
+
 def hover_state(position_ned: np.ndarray | None = None) -> np.ndarray:
     """A 13-vector at rest, level, heading north, at ``position_ned`` (default origin)."""
     s = np.zeros(STATE_SIZE)
@@ -240,6 +247,9 @@ class Vehicle:
             raise ValueError(f"state must have {STATE_SIZE} elements, got {self.state.shape}")
         self.rotor_thrusts = np.zeros(4)
         self._zero_force = np.zeros(3)
+        #: what :func:`_step` takes beside the state and forces: ([m, jx, jy, jz, d, c, g],
+        #: f_max [N], motor tau [s]) (``sim.world`` calls it with the sensors' kernel)
+        self.figures = (self._p, self._f_max, self._tau)
         #: the touchdown deceleration [m/s^2, NED] of the last step (None: no touchdown)
         self.impact_m_s2: np.ndarray | None = None
 
@@ -255,12 +265,16 @@ class Vehicle:
         force = self._zero_force if f_ext_n is None else f_ext_n
         new = np.empty(STATE_SIZE)
         old = self.state  # the kernel writes into ``new``: ``old`` stays as it was
-        if type(rotor_cmd_n) is not np.ndarray or rotor_cmd_n.dtype is not _FLOAT64:
-            rotor_cmd_n = np.asarray(rotor_cmd_n, dtype=float)
         _step(
-            old, self.rotor_thrusts, rotor_cmd_n, force,
+            old, self.rotor_thrusts, as_float_array(rotor_cmd_n), force,
             self._p, dt, substeps, self._f_max, self._tau, new,
         )  # fmt: skip
+        self.stepped(old, new, dt)
+        return new
+
+    def stepped(self, old: np.ndarray, new: np.ndarray, dt: float) -> None:
+        """Take ``new`` (13,), which :func:`_step` made from ``old`` over ``dt`` [s], as the
+        state (the end of :meth:`step`, also for a caller that ran the kernel itself)."""
         self.state = new
         # a touchdown stops the vehicle within this step: the ground's impulse is an
         # acceleration (world NED) an accelerometer feels once, as a real one does.
@@ -268,7 +282,6 @@ class Vehicle:
         self.impact_m_s2 = None
         if new[2] >= 0.0 and self.on_ground and not (old[2] >= 0.0 and not old[3:6].any()):
             self.impact_m_s2 = -old[3:6] / dt
-        return new
 
     @property
     def on_ground(self) -> bool:

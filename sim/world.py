@@ -16,9 +16,18 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba import njit
 
-from sim.sensors import Reading, SensorSuite
-from sim.vehicle import Airframe, Thrusting, Vehicle, world_to_body
+from sim.sensors import Reading, SensorSuite, _walk_and_imu_thrusting
+from sim.vehicle import (
+    STATE_SIZE,
+    Airframe,
+    Thrusting,
+    Vehicle,
+    _step,
+    as_float_array,
+    world_to_body,
+)
 from sim.wind import Gust
 
 if TYPE_CHECKING:
@@ -27,6 +36,26 @@ if TYPE_CHECKING:
 __all__ = ["SimulatedVehicle"]
 
 _new = tuple.__new__  # a NamedTuple without its Python-level __new__ (every step)
+
+
+@njit(cache=True)
+def _step_and_imu(
+    old: np.ndarray, f_actual: np.ndarray, f_cmd: np.ndarray, f_ext: np.ndarray,
+    p: np.ndarray, dt: float, substeps: int, f_max: float, tau: float, new: np.ndarray,
+    biases: np.ndarray, sig: np.ndarray, buf: np.ndarray, i: int, dt_walk: float,
+    f_ext_next: np.ndarray, mass: float, g: float, z: np.ndarray,
+) -> bool:  # pragma: no cover - compiled  # fmt: skip
+    """The vehicle's step (:func:`sim.vehicle._step`, ``old`` to ``new``), then the IMU
+    sample of the next step (:func:`sim.sensors._walk_and_imu_thrusting` on ``new``) to
+    ``z``, in one call. A step that ends at or below the ground plane (z >= 0) stops
+    before the sample: the touchdown check is :meth:`Vehicle.stepped`'s, and the
+    sensors then read the impact (False; nothing sensed)."""
+    _step(old, f_actual, f_cmd, f_ext, p, dt, substeps, f_max, tau, new)
+    if new[2] >= 0.0:
+        return False
+    _walk_and_imu_thrusting(biases, sig, buf, i, dt_walk, new, f_actual, f_ext_next, mass, g,
+                            True, z)  # fmt: skip
+    return True
 
 
 class SimulatedVehicle:
@@ -116,3 +145,33 @@ class SimulatedVehicle:
         # self.force(t), inlined (every step)
         force = self._zero if self.wind is None else self.wind.force(t - self.t_release)
         self.vehicle.step(rotor_thrusts_n, dt, force, substeps)
+
+    def actuate_then_imu(self, t: float, armed: bool, rotor_thrusts_n: np.ndarray, dt: float,
+                         substeps: int, t_next: float) -> np.ndarray | None:  # fmt: skip
+        """:meth:`actuate`, then :meth:`sense` at ``t_next`` [s] if its readings are the IMU
+        sample alone (most steps of a flight): that sample [f_m(3) m/s^2, w_m(3) rad/s]
+        FRD, made in one compiled call with the step. None when ``t_next`` has other
+        readings, the vehicle is not released, or it reached the ground: nothing was
+        sensed then, and :meth:`sense` at ``t_next`` gives the readings."""
+        sensors, t0 = self.sensors, self.t_release
+        due = None if sensors is None or t0 is None else sensors.imu_alone(t_next)
+        if due is None or sensors is None or t0 is None:
+            self.actuate(t, armed, rotor_thrusts_n, dt, substeps)
+            return None
+        dt_walk, i = due
+        wind, vehicle = self.wind, self.vehicle
+        # self.force(t) and self.force(t_next), inlined
+        force = self._zero if wind is None else wind.force(t - t0)
+        force_next = self._zero if wind is None else wind.force(t_next - t0)
+        biases, sig, buf = sensors.noise_block()
+        p, f_max, tau = vehicle.figures
+        old, new, z = vehicle.state, np.empty(STATE_SIZE), np.empty(6)
+        mass, g = vehicle.mass_kg, vehicle.gravity_m_s2
+        sensed = _step_and_imu(old, vehicle.rotor_thrusts, as_float_array(rotor_thrusts_n),
+                               force, p, dt, substeps, f_max, tau, new, biases, sig, buf, i,
+                               dt_walk, force_next, mass, g, z)  # fmt: skip
+        vehicle.stepped(old, new, dt)
+        if not sensed:
+            return None
+        sensors.took_imu(t_next)
+        return z

@@ -449,6 +449,50 @@ def test_sensors_on_thrusting_read_what_they_read_on_the_specific_force(
     assert touched and veh.on_ground
 
 
+@settings(max_examples=15, deadline=None)
+@given(seed=seeds, latency=st.sampled_from([0.0, 0.03, 0.1]), gust=st.booleans())
+def test_the_step_with_the_next_imu_sample_equals_actuate_then_sense(
+    seed: int, latency: float, gust: bool
+) -> None:
+    # SimulatedVehicle.actuate_then_imu (the vehicle's step and the next IMU sample in
+    # one compiled call) against actuate, then sense: the same states, rotor thrusts,
+    # touchdown, readings and sensor biases, step after step through the run-in, the
+    # release, a gust, a GPS latency queue, the noise blocks' ends and a fall onto the
+    # ground. Where it senses nothing, sense gives the step's readings.
+    from sim.wind import T3_GUST
+
+    prm = dataclasses.replace(MEMS, gps_latency_s=latency)
+    start = hover_state(np.array([0.0, 0.0, -2.0]))
+    start[3] = 1.0
+    worlds = [SimulatedVehicle(PAPER.vehicle, start, prm, np.random.default_rng(seed), 1.0,
+                               T3_GUST if gust else None) for _ in range(2)]  # fmt: skip
+    ours, theirs = worlds
+    rng = np.random.default_rng([seed, 7])
+    hover = PAPER.vehicle.mass_kg * PAPER.vehicle.gravity_m_s2 / 4.0
+    z_next, ahead, blocks = None, 0, 0
+    for j in range(1100):
+        t, t_next = j * 0.01, (j + 1) * 0.01
+        want = theirs.sense(t)
+        if z_next is None:
+            got = ours.sense(t)
+        else:
+            ahead += 1
+            got = [Reading("imu", t, z_next)]
+        assert [(r.kind, r.t) for r in got] == [(r.kind, r.t) for r in want]
+        assert all(_same(a.z, b.z) for a, b in zip(got, want, strict=True))
+        assert _same(ours.sensors.biases, theirs.sensors.biases)  # type: ignore[union-attr]
+        blocks += ours.sensors._n._i < 13  # type: ignore[union-attr]  # a new block began
+        climb = 1.1 if j < 500 else 0.3  # released at 1 s, up, then down onto the ground
+        rotors = np.full(4, climb * hover) + 0.02 * rng.normal(size=4)
+        armed = j >= 100
+        theirs.actuate(t, armed, rotors, 0.01)
+        z_next = ours.actuate_then_imu(t, armed, rotors, 0.01, 1, t_next)
+        a, b = ours.vehicle, theirs.vehicle
+        assert _same(a.state, b.state) and _same(a.rotor_thrusts, b.rotor_thrusts)
+        assert (a.impact_m_s2 is None) == (b.impact_m_s2 is None)
+    assert ours.vehicle.on_ground and ahead > 400 and blocks >= 1
+
+
 def test_the_controller_flies_the_laws_it_was_given() -> None:
     # FlightController.step picks its side's law by identity from a pair it keeps: a
     # new mapping of laws must be what the next step flies, and the mapping it shows

@@ -25,6 +25,7 @@ import numpy as np
 
 from autopilot.control.custom import LawChoice
 from autopilot.control.types import State
+from autopilot.controller import _FUSED
 from autopilot.core import Actuation, Autopilot, warm_up
 from autopilot.estimation.estimator import Estimator, Kind, Measurement
 from autopilot.supervisor import Event, Law, Variant
@@ -35,6 +36,7 @@ from sim.metrics import hover_power_w, rmse, rotor_power_w
 from sim.sensors import Reading
 from sim.start import release_state
 from sim.wind import Gust, wind_for
+from sim import stretch
 from sim.world import SimulatedVehicle
 
 __all__ = ["ExitStatus", "FlightLog", "FlightResult", "fly"]
@@ -360,7 +362,43 @@ def fly(
     log_state, log_law, log_p, log_psi = (state_log.append, law_log.append, p_log.append,
                                           psi_log.append)  # fmt: skip
     log_rotors, log_ref = rotor_log.append, ref_log.append
-    for j in range(max_steps):
+    # PROTOTYPE: runs of IMU-only steps in one compiled call (sim.stretch)
+    st = None
+    if (stretch.ENABLED and est is not None and wire is None and sensors_hook is None
+            and nees_log is None and ap.manager is None and ap._exact
+            and not ap.controller._classes
+            and all(type(law) in _FUSED for law in ap.controller._pair)):  # fmt: skip
+        st = stretch.Stretcher(world, ap, substeps, max_steps, n,
+                               (state_log, ref_log, rotor_log, law_log, p_log, psi_log, est_log))
+    queue = est._queue if est is not None else None
+    jn = 0  # the next step
+    while True:
+        if jn >= max_steps:
+            if not ap.armed:
+                status = ExitStatus.NOT_ARMED
+            break
+        resumed, act_k = 0, None
+        if (st is not None and z_next is not None and not st.off and ap.armed
+                and world.t_release is not None and not queue):  # fmt: skip
+            m, resumed, z_next, act_k = st.run(jn, z_next)
+            cpu_ns += int(st.n[stretch.I_CTRL_NS])
+            est_ns += int(st.n[stretch.I_EST_NS])
+            if m:
+                k = st.k_last
+                flown = k + 1
+                if k % 10 == 0:
+                    truth, ref = state_log[-1], ref_log[-1]
+                    e = truth[0:3] - ref[0:3]
+                    if e.dot(e) > limit2:
+                        status = ExitStatus.DIVERGED
+                        break
+                if flown >= n:
+                    break
+                jn += m
+                if not resumed:
+                    continue  # the next step: the kernel again, or the normal path
+        j = jn
+        jn += 1
         t = j * ts
         # world.truth(t), inlined; no copy needed: each vehicle step makes a new state
         # array (sim.vehicle.Vehicle.step) and nothing writes into an old one
@@ -376,6 +414,8 @@ def fly(
             cpu_ns += clock() - c0
             k = ap.flight_step(j * wire.step_us * 1e-6)
             world.actuate(t, act.armed, rotors, ts, substeps)
+        elif est is not None and resumed:  # its prediction made by the stretch kernel
+            flown_on = ap.estimate
         elif est is not None:
             if z_next is None:
                 readings = sense(t)
@@ -394,13 +434,16 @@ def fly(
             if est is None:
                 flown_on = State(truth)
             k = -1 if ap.t_arm is None else int(round((t - ap.t_arm) / ts))  # ap.flight_step(t)
-            c0 = clock()
-            try:
-                act = ap_fly(t, flown_on)
-            except ValueError:  # the state (or its estimate) is no longer finite
-                status = ExitStatus.NONFINITE
-                break
-            cpu_ns += clock() - c0
+            if act_k is not None:  # its controller run by the stretch kernel
+                act = act_k
+            else:
+                c0 = clock()
+                try:
+                    act = ap_fly(t, flown_on)
+                except ValueError:  # the state (or its estimate) is no longer finite
+                    status = ExitStatus.NONFINITE
+                    break
+                cpu_ns += clock() - c0
             if imu_ahead is None:
                 actuate(t, act.armed, act.rotor_thrusts_n, ts, substeps)
             else:
@@ -431,9 +474,6 @@ def fly(
                 break
         if flown >= n:
             break
-    else:
-        if not ap.armed:
-            status = ExitStatus.NOT_ARMED
     log = logs.flight_log(flown, ts)
     wall = time.perf_counter() - wall0
     ctrl = ap.controller

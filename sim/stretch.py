@@ -1,0 +1,392 @@
+"""PROTOTYPE (measurement branch): consecutive IMU-only EKF steps of ``fly()`` in one
+compiled call.
+
+:func:`_stretch` runs steps j0, j0+1, ... of an in-process EKF flight as the loop of
+:func:`sim.run.fly` would (estimator prediction, supervisor indices, law and mixer,
+vehicle step and the next step's IMU sample), calling the very kernels the Python
+path calls, and returns at the first step it cannot do exactly as Python would:
+
+- kind 0: stopped at the start of step j0 + m (nothing of it done);
+- kind 1: step j0 + m's prediction done (its estimate in ``ebuf[j0 + m]``), the
+  controller part left to Python (a warning cause came or went, a law transition,
+  or a non-finite index: the supervisor's history is restored);
+- kind 2: step j0 + m's prediction and controller done, the vehicle step left to
+  Python (it would touch down; the rotor thrusts are restored).
+
+Steps j0 .. j0+m-1 are complete; their log rows are in the buffers. :func:`commit`
+puts every Python object back as the normal path leaves it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, types
+
+from autopilot.control.types import reference_of, state_of
+from autopilot.controller import _FUSED, _law_and_mix
+from autopilot.estimation.ekf import _predict_if_finite
+from autopilot.supervisor import _both_indices, _HIGH, _LOW, _MEDIUM, SupervisorOutput, Law
+from sim.sensors import _walk_and_imu_thrusting
+from sim.vehicle import _step
+
+#: fly() uses the stretch kernel when True (A/B switch of the prototype)
+ENABLED = True
+#: stop reasons counted per kernel call when a dict is put here (diagnostics)
+STOPS: dict[str, int] | None = None
+
+REASONS = ("max_steps", "k_end", "t_imu", "q_miss", "nonfinite_imu", "psi_nan",
+           "warning_cause", "transition", "touchdown", "next_not_imu_alone",
+           "div_check", "flown_n")  # fmt: skip
+
+_clock_gettime = types.ExternalFunction("clock_gettime", types.int32(types.int32, types.voidptr))
+_MONOTONIC = 1
+
+# f (float64 scalars, in/out)
+F_TS, F_TARM, F_TIMU, F_QDT, F_G, F_T0, F_LAM, F_PTH, F_PBACK, F_PSIH, F_PSIM = range(11)
+F_D, F_C, F_FMAX, F_VFMAX, F_TAU, F_MASS, F_VG, F_TREL, F_WAMP, F_WFREQ, F_WPH = range(11, 22)
+F_IMUN, F_IMUP, F_GPSN, F_BARON, F_MAGN, F_QFRONT, F_LAT, F_LASTT, F_THRUST = range(22, 31)
+# n (int64, in/out)
+I_BI, I_BSIZE, I_NSTEPS, I_KEND, I_CODE, I_LAW, I_PWAS, I_PSIWAS, I_SUB, I_WIND = range(10)
+I_J0, I_JMAX, I_N, I_KIND, I_M, I_QIDX, I_HASZ, I_REASON, I_KLAST, I_CTRL_NS, I_EST_NS = range(
+    10, 21
+)
+
+
+@njit(cache=True)
+def _now(tsp: np.ndarray) -> int:  # pragma: no cover - compiled
+    _clock_gettime(_MONOTONIC, tsp.ctypes)
+    return tsp[0] * 1000000000 + tsp[1]
+
+
+@njit(cache=True)
+def _gust(f: np.ndarray, tt: float, axis: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
+    """sim.wind.Gust.force(tt), its operations in its order."""
+    s = math.sin(2.0 * math.pi * f[F_WFREQ] * tt + f[F_WPH])
+    a = f[F_WAMP] * s
+    for i in range(3):
+        out[i] = a * axis[i]
+
+
+@njit(cache=True)
+def _stretch(
+    f: np.ndarray, n: np.ndarray, nom: np.ndarray, jac: np.ndarray, cov: np.ndarray,
+    pprior: np.ndarray, rate: np.ndarray, qcur: np.ndarray, qdts: np.ndarray,
+    qdiags: np.ndarray, h: np.ndarray, window: np.ndarray, supc: np.ndarray,
+    gains: np.ndarray, trans: np.ndarray, grid: np.ndarray, biases: np.ndarray,
+    sig: np.ndarray, buf: np.ndarray, vp: np.ndarray, f_actual: np.ndarray,
+    axis: np.ndarray, state0: np.ndarray, z: np.ndarray, tbuf: np.ndarray,
+    ebuf: np.ndarray, rbuf: np.ndarray, pbuf: np.ndarray, psibuf: np.ndarray,
+    cmd: np.ndarray, moment: np.ndarray, tsp: np.ndarray,
+) -> None:  # pragma: no cover - compiled  # fmt: skip
+    ts = f[F_TS]
+    j = n[I_J0]
+    m = 0
+    kind = 0
+    reason = 0
+    q_dt = f[F_QDT]
+    qd = qcur
+    qidx = -1
+    h_save = np.empty(h.size)
+    w_save = np.empty(window.size)
+    fa_save = np.empty(4)
+    force = np.zeros(3)
+    force_next = np.zeros(3)
+    code = n[I_CODE]
+    law = n[I_LAW]
+    has_wind = n[I_WIND] != 0
+    ctrl_ns = 0
+    est_ns = 0
+    while True:
+        if j >= n[I_JMAX]:
+            reason = 0
+            break
+        t = j * ts
+        k = int(np.rint((t - f[F_TARM]) / ts))
+        if k >= n[I_NSTEPS] or k >= n[I_KEND]:
+            reason = 1
+            break
+        t_imu = f[F_TIMU]
+        if not t > t_imu:
+            reason = 2
+            break
+        dt = t - t_imu
+        if dt == q_dt:
+            qstep = qd
+            idx = -2
+        else:
+            idx = -1
+            for i in range(qdts.size):
+                if qdts[i] == dt:
+                    idx = i
+                    break
+            if idx < 0:
+                reason = 3
+                break
+            qstep = qdiags[idx]
+        est = ebuf[j]
+        c0 = _now(tsp)
+        ok = _predict_if_finite(nom, jac, cov, qstep, z, dt, f[F_G], pprior, rate, est)
+        est_ns += _now(tsp) - c0
+        if not ok:
+            reason = 4
+            break
+        if idx >= 0:
+            q_dt, qd, qidx = dt, qstep, idx
+        f[F_TIMU] = t
+        # -- the controller (Autopilot.fly -> FlightController.step), stops are kind 1
+        c0 = _now(tsp)
+        tc = k * ts
+        ref = grid[k]
+        h_save[:] = h
+        w_save[:] = window
+        psi = _both_indices(h, window, supc, est, ref, tc - f[F_T0], f[F_LAM])
+        if psi != psi:
+            kind, reason = 1, 5
+            ctrl_ns += _now(tsp) - c0
+            break
+        p = h[13]
+        p_high = 1 if p > f[F_PTH] else 0
+        up = 1 if (psi >= f[F_PSIH] or psi >= f[F_PSIM]) else 0
+        if p_high != n[I_PWAS] or up != n[I_PSIWAS]:
+            h[:] = h_save
+            window[:] = w_save
+            kind, reason = 1, 6
+            ctrl_ns += _now(tsp) - c0
+            break
+        mask = ((1 if p > f[F_PTH] else 0) | (1 if p < f[F_PBACK] else 0) << 1
+                | (1 if psi >= f[F_PSIH] else 0) << 2 | (1 if psi < f[F_PSIM] else 0) << 3)
+        if trans[law, mask] != 0:
+            h[:] = h_save
+            window[:] = w_save
+            kind, reason = 1, 7
+            ctrl_ns += _now(tsp) - c0
+            break
+        thrust = _law_and_mix(code, est, ref, gains, f[F_D], f[F_C], f[F_FMAX], moment, cmd)
+        ctrl_ns += _now(tsp) - c0
+        pbuf[j] = p
+        psibuf[j] = psi
+        # -- the vehicle (SimulatedVehicle.actuate_then_imu), a touchdown is kind 2
+        old = state0 if m == 0 else tbuf[j]
+        new = tbuf[j + 1]
+        fa_save[:] = f_actual
+        if has_wind:
+            _gust(f, t - f[F_TREL], axis, force)
+        _step(old, f_actual, cmd, force, vp, ts, n[I_SUB], f[F_VFMAX], f[F_TAU], new)
+        if new[2] >= 0.0:
+            f_actual[:] = fa_save
+            kind, reason = 2, 8
+            f[F_THRUST] = thrust
+            break
+        tn = (j + 1) * ts
+        e = tn + 1e-9
+        alone = not (e < f[F_IMUN] or e >= f[F_GPSN] or e >= f[F_BARON] or e >= f[F_MAGN]
+                     or f[F_QFRONT] <= tn - f[F_LAT] + 1e-9 or n[I_BI] + 13 > n[I_BSIZE])
+        if alone:
+            dtw = tn - f[F_LASTT]
+            if not dtw > 0.0:
+                dtw = 0.0
+            if has_wind:
+                _gust(f, tn - f[F_TREL], axis, force_next)
+            _walk_and_imu_thrusting(biases, sig, buf, n[I_BI], dtw, new, f_actual, force_next,
+                                    f[F_MASS], f[F_VG], True, z)
+            f[F_LASTT] = tn
+            nt = f[F_IMUN] + f[F_IMUP]
+            if nt <= tn:
+                nt = tn + f[F_IMUP]
+            f[F_IMUN] = nt
+            n[I_BI] += 13
+        rbuf[j, :] = f_actual
+        m += 1
+        j += 1
+        n[I_KLAST] = k
+        if not alone:
+            reason = 9
+            break
+        if k % 10 == 0:
+            reason = 10
+            break
+        if k + 1 >= n[I_N]:
+            reason = 11
+            break
+    n[I_KIND] = kind
+    n[I_M] = m
+    n[I_REASON] = reason
+    n[I_QIDX] = qidx
+    n[I_HASZ] = 1 if (kind == 0 and reason != 9) else 0
+    n[I_CTRL_NS] = ctrl_ns
+    n[I_EST_NS] = est_ns
+    f[F_QDT] = q_dt
+
+
+def tables(sup: object) -> np.ndarray:
+    """(2, 16) int64: 1 where decide's compiled tables take a transition (row 0 Euler)."""
+    out = np.zeros((2, 16), dtype=np.int64)
+    for row, table in enumerate((sup._next_euler, sup._next_geometric)):  # type: ignore[attr-defined]
+        for mask, (_law, tr) in enumerate(table):
+            out[row, mask] = tr is not None
+    return out
+
+
+def fused_code(ctrl: object) -> int | None:
+    """The _FUSED code of the law in charge (None: not a built-in law)."""
+    sup = ctrl.supervisor  # type: ignore[attr-defined]
+    pair = ctrl._pair  # type: ignore[attr-defined]
+    law = pair[0] if sup.law is Law.EULER else pair[1]
+    return _FUSED.get(type(law))
+
+
+def tier_of_psi(psi: float, c: tuple[float, float, float, float]) -> object:
+    return _HIGH if psi >= c[2] else _MEDIUM if psi >= c[3] else _LOW
+
+
+__all__ = ["ENABLED", "REASONS", "STOPS", "_stretch", "fused_code", "reference_of",
+           "state_of", "tables", "tier_of_psi", "SupervisorOutput"]  # fmt: skip
+
+
+_INF = math.inf
+
+
+class Stretcher:
+    """One flight's buffers and the packing of its objects for :func:`_stretch`."""
+
+    def __init__(self, world: object, ap: object, substeps: int, max_steps: int, n: int,
+                 logs: tuple) -> None:  # type: ignore[type-arg]  # fmt: skip
+        self.world, self.ap = world, ap
+        veh, sens = world.vehicle, world.sensors  # type: ignore[attr-defined]
+        est = ap.estimator  # type: ignore[attr-defined]
+        ctrl = ap.controller  # type: ignore[attr-defined]
+        sup = ctrl.supervisor
+        self.est, self.ekf, self.ctrl, self.sup, self.sens, self.veh = (
+            est, est.ekf, ctrl, sup, sens, veh)
+        self.logs = logs
+        self.f = f = np.zeros(32)
+        self.n = nn = np.zeros(24, dtype=np.int64)
+        self.ts = f[F_TS] = ap.ts  # type: ignore[attr-defined]
+        f[F_G] = est.ekf.g
+        f[F_LAM] = sup._lambda
+        self.c = sup._c
+        f[F_PTH], f[F_PBACK], f[F_PSIH], f[F_PSIM] = sup._c
+        f[F_D], f[F_C], f[F_FMAX] = ctrl.mixer.figures
+        self.vp, f[F_VFMAX], f[F_TAU] = veh.figures
+        f[F_MASS], f[F_VG] = veh.mass_kg, veh.gravity_m_s2
+        wind = world.wind  # type: ignore[attr-defined]
+        nn[I_WIND] = wind is not None
+        self.axis = np.zeros(3)
+        if wind is not None:
+            f[F_WAMP], f[F_WFREQ], f[F_WPH] = wind.amplitude_n, wind.frequency_hz, wind.phase_rad
+            self.axis = wind._axis
+        f[F_IMUP] = sens._imu.period
+        f[F_LAT] = sens.prm.gps_latency_s
+        nn[I_BSIZE] = sens._n._block
+        nn[I_NSTEPS], nn[I_KEND] = ap.n_steps, ap._k_end  # type: ignore[attr-defined]
+        nn[I_SUB], nn[I_JMAX], nn[I_N] = substeps, max_steps, n
+        self.trans = tables(sup)
+        self.grid = ap.grid.vectors  # type: ignore[attr-defined]
+        rows = max_steps + 2
+        self.tbuf, self.ebuf = np.zeros((rows, 13)), np.zeros((rows, 13))
+        self.rbuf, self.pbuf, self.psibuf = np.zeros((rows, 4)), np.zeros(rows), np.zeros(rows)
+        self.cmd, self.moment, self.tsp = np.empty(4), np.empty(3), np.zeros(2, dtype=np.int64)
+        self.z = np.empty(6)
+        self._qn = -1
+        self.qdts, self.qdiags = np.zeros(0), np.zeros((0, 15))
+        self.off = False  # past the reference's end: no more stretches
+        self.k_last = -1
+
+    def run(self, j: int, z_next: np.ndarray) -> tuple[int, int, np.ndarray | None, object]:
+        """Steps from j on; (m complete steps, kind, the next z or None, the kind-2
+        Actuation or None). Commits every object and the m steps' log rows."""
+        from autopilot.controller import StepResult
+        from autopilot.control.types import Command
+        from autopilot.core import Actuation
+
+        f, nn, ap, est, ekf, sup, sens, veh, ctrl = (self.f, self.n, self.ap, self.est,
+            self.ekf, self.sup, self.sens, self.veh, self.ctrl)  # fmt: skip
+        world = self.world
+        f[F_TARM] = ap.t_arm
+        f[F_TIMU] = est._t_imu
+        f[F_QDT] = ekf._q_dt
+        f[F_T0] = sup._t0
+        f[F_TREL] = world.t_release
+        f[F_IMUN] = sens._imu.next_t
+        f[F_GPSN] = sens._gps.next_t
+        f[F_BARON] = sens._baro.next_t
+        f[F_MAGN] = sens._mag.next_t
+        queue = sens._gps_queue
+        f[F_QFRONT] = queue[0][0] if queue else _INF
+        f[F_LASTT] = sens._last_t
+        nn[I_BI] = sens._n._i
+        geo = sup.law is not Law.EULER
+        law = ctrl._pair[1 if geo else 0]
+        nn[I_CODE] = _FUSED[type(law)]
+        nn[I_LAW] = geo
+        nn[I_PWAS], nn[I_PSIWAS] = sup._p_was, sup._psi_was
+        nn[I_J0] = j
+        qd = ekf._q_by_dt
+        if len(qd) != self._qn:
+            self._qn = len(qd)
+            self.qdts = np.array(list(qd.keys()), dtype=float)
+            self.qdiags = (np.array(list(qd.values())) if qd else np.zeros((0, 15)))
+        self.z[:] = z_next
+        state0 = veh.state
+        pro = sup.proactive
+        _stretch(f, nn, ekf.nominal, ekf.F, ekf.P, ekf._p_prior, est._rate, ekf._q_diag,
+                 self.qdts, self.qdiags, pro._h, pro._window, pro._c, law.gains, self.trans,
+                 self.grid, sens.biases, sens._sig, sens._n._buf, self.vp, veh.rotor_thrusts,
+                 self.axis, state0, self.z, self.tbuf, self.ebuf, self.rbuf, self.pbuf,
+                 self.psibuf, self.cmd, self.moment, self.tsp)  # fmt: skip
+        m, kind = int(nn[I_M]), int(nn[I_KIND])
+        if STOPS is not None:
+            r = REASONS[nn[I_REASON]]
+            STOPS[r] = STOPS.get(r, 0) + 1
+        if nn[I_REASON] <= 1 and m == 0 and kind == 0:
+            self.off = True
+        # sensors (unchanged numbers where nothing was sensed)
+        sens._last_t = float(f[F_LASTT])
+        sens._imu.next_t = float(f[F_IMUN])
+        sens._n._i = int(nn[I_BI])
+        ts = self.ts
+        if m:
+            k_last = self.k_last = int(nn[I_KLAST])
+            k0 = k_last - m + 1
+            state_log, ref_log, rotor_log, law_log, p_log, psi_log, est_log = self.logs
+            state_log.append(state0)
+            state_log.extend(self.tbuf[j + 1 : j + m])
+            ref_log.extend(self.grid[k0 : k_last + 1])
+            rotor_log.extend(self.rbuf[j : j + m])
+            law_log.extend([geo] * m)
+            p_log.extend(self.pbuf[j : j + m].tolist())
+            psi_log.extend(self.psibuf[j : j + m].tolist())
+            est_log.extend(self.ebuf[j : j + m])
+            veh.state = self.tbuf[j + m]
+            veh.impact_m_s2 = None
+            ap.last_reference = reference_of(self.grid[k_last])
+            ap._last_k = k_last
+            ctrl._t = k_last * ts
+            p, psi = float(self.pbuf[j + m - 1]), float(self.psibuf[j + m - 1])
+            ctrl._last = SupervisorOutput(sup.law, p, psi, tier_of_psi(psi, self.c), ())
+        if m or kind:
+            est._t_imu = float(f[F_TIMU])
+            if nn[I_QIDX] >= 0:
+                dt = float(f[F_QDT])
+                ekf._set_q(dt, qd[dt])
+            ekf.x_prior = ekf.x
+            ekf.P_prior = ekf._p_prior
+            ap.estimate = state_of(self.ebuf[j + m])  if kind else state_of(self.ebuf[j + m - 1])
+        act = None
+        if kind == 2:  # the controller of step j + m done: Autopilot.fly's and step's ends
+            jj = j + m
+            t = jj * ts
+            k = int(round((t - ap.t_arm) / ts))
+            ap._last_k = k
+            ap.last_reference = reference_of(self.grid[k])
+            ctrl._t = k * ts
+            p, psi = float(self.pbuf[jj]), float(self.psibuf[jj])
+            out = SupervisorOutput(sup.law, p, psi, tier_of_psi(psi, self.c), ())
+            ctrl._last = out
+            rotors = self.cmd.copy()
+            cmd = Command(float(f[F_THRUST]), self.moment.copy(), law.name)
+            act = Actuation(True, rotors, StepResult(rotors, cmd, out))
+        z = self.z.copy() if nn[I_HASZ] else None
+        return m, kind, z, act

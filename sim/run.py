@@ -217,6 +217,7 @@ class _Logs:
         self.lists: tuple[Any, ...] = (
             [], [], [], [], [], [], [] if estimates else None, [] if nees else None,
         )  # fmt: skip
+        self.blocks = False  # PROTOTYPE: some entries of the row logs are blocks of rows
 
     def resize(self, k: int) -> None:
         """Make step ``k`` the next entry: a step skipped gets the empty rows the
@@ -230,18 +231,23 @@ class _Logs:
 
     def flight_log(self, flown: int, ts: float) -> FlightLog:
         """The histories of the first ``flown`` steps as arrays."""
+        # (PROTOTYPE: the stretch kernel appends blocks of rows, so the row logs are
+        # taken whole: they hold exactly the flown steps' rows)
+        cut = None if self.blocks else flown
         states, refs, rotors, laws, ps, psis, ests, nees = (
-            None if log is None else log[:flown] for log in self.lists
+            None if log is None else log[:cut] if i in (0, 1, 2, 6) else log[:flown]
+            for i, log in enumerate(self.lists)
         )
         return FlightLog(
-            np.arange(flown) * ts, _rows(states, 13), _rows(refs, 14)[:, 0:3], _rows(rotors, 4),
+            np.arange(flown) * ts, _rows(states, 13, flown), _rows(refs, 14, flown)[:, 0:3],
+            _rows(rotors, 4, flown),
             np.array(laws, dtype=np.int8), np.array(ps, dtype=float), np.array(psis, dtype=float),
-            None if ests is None else _rows(ests, 13),
+            None if ests is None else _rows(ests, 13, flown),
             None if nees is None else np.array(nees, dtype=float),
         )  # fmt: skip
 
 
-def _rows(rows: list[np.ndarray] | None, width: int) -> np.ndarray:
+def _rows(rows: list[np.ndarray] | None, width: int, count: int | None = None) -> np.ndarray:
     """(len(rows), width) array of equal-length float rows (also when there are none).
 
     The rows' bytes are joined (the flight's rows are C-contiguous float64 arrays:
@@ -251,13 +257,14 @@ def _rows(rows: list[np.ndarray] | None, width: int) -> np.ndarray:
     """
     if not rows:
         return np.zeros((0, width))
+    count = len(rows) if count is None else count  # (blocks of rows: ``count`` rows in all)
     try:
         data = bytearray(b"".join(rows))  # type: ignore[arg-type]
     except (BufferError, TypeError):  # a strided row: no contiguous bytes to join
         data = bytearray()
-    if len(data) != len(rows) * width * 8:
-        return np.concatenate(rows).reshape(len(rows), width)
-    return np.frombuffer(data, dtype=np.float64).reshape(len(rows), width)
+    if len(data) != count * width * 8:
+        return np.concatenate([r.reshape(-1) for r in rows]).reshape(count, width)
+    return np.frombuffer(data, dtype=np.float64).reshape(count, width)
 
 
 def to_measurement(r: Reading) -> Measurement:
@@ -368,6 +375,7 @@ def fly(
             and nees_log is None and ap.manager is None and ap._exact
             and not ap.controller._classes
             and all(type(law) in _FUSED for law in ap.controller._pair)):  # fmt: skip
+        logs.blocks = True
         st = stretch.Stretcher(world, ap, substeps, max_steps, n,
                                (state_log, ref_log, rotor_log, law_log, p_log, psi_log, est_log))
     queue = est._queue if est is not None else None
@@ -387,7 +395,9 @@ def fly(
                 k = st.k_last
                 flown = k + 1
                 if k % 10 == 0:
-                    truth, ref = state_log[-1], ref_log[-1]
+                    truth, ref = state_log[-1], st.grid[k]
+                    if truth.ndim == 2:  # a block of rows: its last
+                        truth = truth[-1]
                     e = truth[0:3] - ref[0:3]
                     if e.dot(e) > limit2:
                         status = ExitStatus.DIVERGED
@@ -450,7 +460,7 @@ def fly(
                 z_next = imu_ahead(t, act.armed, act.rotor_thrusts_n, ts, substeps, (j + 1) * ts)
         if k < 0 or act.step is None:
             continue
-        if k != len(state_log):  # (never in a flight: one step after another)
+        if k != len(p_log):  # (never in a flight: one step after another)
             logs.resize(k)
         if truth is _RUN_IN:  # the step that armed: the state it started from
             truth = world.carried_state(t)

@@ -25,7 +25,9 @@ import numpy as np
 from numba import njit, types
 
 from autopilot.control.types import reference_of, state_of
-from autopilot.controller import _FUSED, _law_and_mix
+from autopilot.control.types import Command
+from autopilot.controller import _FUSED, StepResult, _law_and_mix
+from autopilot.core import Actuation
 from autopilot.estimation.ekf import _predict_if_finite
 from autopilot.supervisor import _both_indices, _HIGH, _LOW, _MEDIUM, SupervisorOutput, Law
 from sim.sensors import _walk_and_imu_thrusting
@@ -297,10 +299,6 @@ class Stretcher:
     def run(self, j: int, z_next: np.ndarray) -> tuple[int, int, np.ndarray | None, object]:
         """Steps from j on; (m complete steps, kind, the next z or None, the kind-2
         Actuation or None). Commits every object and the m steps' log rows."""
-        from autopilot.controller import StepResult
-        from autopilot.control.types import Command
-        from autopilot.core import Actuation
-
         f, nn, ap, est, ekf, sup, sens, veh, ctrl = (self.f, self.n, self.ap, self.est,
             self.ekf, self.sup, self.sens, self.veh, self.ctrl)  # fmt: skip
         world = self.world
@@ -351,14 +349,16 @@ class Stretcher:
             k_last = self.k_last = int(nn[I_KLAST])
             k0 = k_last - m + 1
             state_log, ref_log, rotor_log, law_log, p_log, psi_log, est_log = self.logs
+            # blocks of rows (sim.run._Logs.blocks): one entry per call
             state_log.append(state0)
-            state_log.extend(self.tbuf[j + 1 : j + m])
-            ref_log.extend(self.grid[k0 : k_last + 1])
-            rotor_log.extend(self.rbuf[j : j + m])
+            if m > 1:
+                state_log.append(self.tbuf[j + 1 : j + m])
+            ref_log.append(self.grid[k0 : k_last + 1])
+            rotor_log.append(self.rbuf[j : j + m])
             law_log.extend([geo] * m)
             p_log.extend(self.pbuf[j : j + m].tolist())
             psi_log.extend(self.psibuf[j : j + m].tolist())
-            est_log.extend(self.ebuf[j : j + m])
+            est_log.append(self.ebuf[j : j + m])
             veh.state = self.tbuf[j + m]
             veh.impact_m_s2 = None
             ap.last_reference = reference_of(self.grid[k_last])

@@ -149,6 +149,56 @@ def _compile(
     return {(law, m): next_law(table, law, Condition(m)) for law in Law for m in range(n)}
 
 
+#: :func:`decide_core`'s tier numbers (0 LOW, 1 MEDIUM, 2 HIGH) and law numbers (0, 1)
+TIERS = (_LOW, _MEDIUM, _HIGH)
+LAWS = (_EULER, _GEOMETRIC)
+#: :func:`decide_core`'s answer: bits 0-1 the tier, then these flags, bits 8-11 the mask
+D_CHANGED, D_P_HIGH, D_PSI_UP, D_TRANSITION, D_GEOMETRIC = 4, 8, 16, 32, 64
+
+
+def law_table(compiled: Mapping[tuple[Law, int], tuple[Law, Transition | None]]) -> np.ndarray:
+    """(2, 16) int64 of a compiled table (:func:`_compile`) for :func:`decide_core`: the
+    law number a transition leads to from law row, condition mask column; -1: stay."""
+    out = np.full((2, 1 << len(_BITS)), -1, dtype=np.int64)
+    for row, law in enumerate(LAWS):
+        for mask in range(out.shape[1]):
+            target, tr = compiled[law, mask]
+            if tr is not None:
+                out[row, mask] = LAWS.index(target)
+    return out
+
+
+@njit(cache=True)
+def decide_core(
+    c: np.ndarray, p: float, psi: float, law: int, p_was: bool, psi_was: bool, table: np.ndarray
+) -> int:  # pragma: no cover - compiled
+    """The decisions of :meth:`Supervisor.decide` (and of the compiled flight stretch,
+    ``sim.stretch``) from this step's ``p`` and ``psi``, the thresholds ``c`` = [P_th,
+    hysteresis P_th, psi_high, psi_medium], the law in charge (0 Euler, 1 geometric),
+    last step's warning causes and the :func:`law_table`. One int: bits 0-1 the tier
+    (:data:`TIERS`), D_CHANGED a cause came or went, D_P_HIGH and D_PSI_UP the causes
+    now, D_TRANSITION a transition taken (D_GEOMETRIC: to the geometric law), bits 8-11
+    the condition mask (order of ``_BITS``)."""
+    tier = 2 if psi >= c[2] else 1 if psi >= c[3] else 0
+    p_high = p > c[0]
+    psi_up = tier != 0
+    mask = ((1 if p_high else 0) | (1 if p < c[1] else 0) << 1
+            | (1 if psi >= c[2] else 0) << 2 | (1 if psi < c[3] else 0) << 3)  # fmt: skip
+    out = tier | mask << 8
+    if p_high != p_was or psi_up != psi_was:
+        out |= D_CHANGED
+    if p_high:
+        out |= D_P_HIGH
+    if psi_up:
+        out |= D_PSI_UP
+    target = table[law, mask]
+    if target >= 0:
+        out |= D_TRANSITION
+        if target == 1:
+            out |= D_GEOMETRIC
+    return out
+
+
 def _mask(p: float, psi: float, p_th: float, p_back: float, psi_high: float, psi_med: float) -> int:
     """The condition bits (order of ``_BITS``) of indices ``p`` and ``psi``."""
     return (p > p_th) | (p < p_back) << 1 | (psi >= psi_high) << 2 | (psi < psi_med) << 3
@@ -370,6 +420,8 @@ class Supervisor:
         n = 1 << len(_BITS)
         self._next_euler = [self._compiled[Law.EULER, m] for m in range(n)]
         self._next_geometric = [self._compiled[Law.GEOMETRIC, m] for m in range(n)]
+        self._c_array = np.array(self._c)  # decide_core's thresholds
+        self._law_table = law_table(self._compiled)
         self._switching = self._table[Law.EULER] != ()
         self._lambda = prm.decay_lambda
 
@@ -422,20 +474,19 @@ class Supervisor:
         """The switching half of :meth:`step`: warnings and the law, from this step's
         indices ``p`` and ``psi`` at time ``t`` [s]. The thresholds act only here, so
         re-deciding logged indices with other thresholds replays a flight (what-if)."""
-        p_th, p_back, psi_high, psi_med = self._c
-        # tier_of(psi, self.prm), inline: this runs every step (the members as module
-        # globals: reading one off its Enum class costs more than the comparison)
-        tier = _HIGH if psi >= psi_high else _MEDIUM if psi >= psi_med else _LOW
-        p_high, psi_up = p > p_th, tier is not _LOW
+        geo = 0 if self.law is _EULER else 1
+        code = decide_core(self._c_array, p, psi, geo, self._p_was, self._psi_was,
+                           self._law_table)  # fmt: skip
+        tier = TIERS[code & 3]
         new: list[Event] = []
-        if p_high is not self._p_was or psi_up is not self._psi_was:  # a cause came or went
+        if code & D_CHANGED:  # a cause came or went
+            p_high, psi_up = code & D_P_HIGH != 0, code & D_PSI_UP != 0
             self._p_was, self._psi_was = p_high, psi_up
             self._warn(t, p, psi, tier, ((P_WARNING, p_high), (PSI_WARNING, psi_up)), new)
-        mask = (p > p_th) | (p < p_back) << 1 | (psi >= psi_high) << 2 | (psi < psi_med) << 3
-        law, tr = (self._next_euler if self.law is _EULER else self._next_geometric)[mask]
-        if tr is not None:
+        if code & D_TRANSITION:
+            law, tr = (self._next_geometric if geo else self._next_euler)[code >> 8]
             kind = "switch" if law is _GEOMETRIC else "switch_back"
-            new.append(Event(t, kind, p, psi, tier, law, tr.reason))
+            new.append(Event(t, kind, p, psi, tier, law, tr.reason))  # type: ignore[union-attr]
             self.law = law
         if not new:
             return _new(SupervisorOutput, (self.law, p, psi, tier, ()))  # every step: no __new__

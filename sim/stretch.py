@@ -20,21 +20,30 @@ puts every Python object back as the normal path leaves it.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 from numba import njit, types
 
-from autopilot.control.types import reference_of, state_of
-from autopilot.control.types import Command
+from autopilot.control.types import Command, reference_of, state_of
 from autopilot.controller import _FUSED, StepResult, _law_and_mix
 from autopilot.core import Actuation
 from autopilot.estimation.ekf import _predict_if_finite
-from autopilot.supervisor import _both_indices, _HIGH, _LOW, _MEDIUM, SupervisorOutput, Law
+from autopilot.supervisor import (
+    D_CHANGED,
+    D_TRANSITION,
+    TIERS,
+    Law,
+    SupervisorOutput,
+    _both_indices,
+    decide_core,
+)
 from sim.sensors import _walk_and_imu_thrusting
 from sim.vehicle import _step
 
-#: fly() uses the stretch kernel when True (A/B switch of the prototype)
-ENABLED = True
+#: fly() uses the stretch kernel when True (A/B switch of the prototype; SIM_STRETCH=0 in
+#: the environment starts it False, for benchmarks that time the Python path)
+ENABLED = os.environ.get("SIM_STRETCH", "1") != "0"
 #: stop reasons counted per kernel call when a dict is put here (diagnostics)
 STOPS: dict[str, int] | None = None
 
@@ -80,7 +89,7 @@ def _stretch(
     sig: np.ndarray, buf: np.ndarray, vp: np.ndarray, f_actual: np.ndarray,
     axis: np.ndarray, state0: np.ndarray, z: np.ndarray, tbuf: np.ndarray,
     ebuf: np.ndarray, rbuf: np.ndarray, pbuf: np.ndarray, psibuf: np.ndarray,
-    cmd: np.ndarray, moment: np.ndarray, tsp: np.ndarray,
+    cmd: np.ndarray, moment: np.ndarray, tsp: np.ndarray, dc: np.ndarray, tierbuf: np.ndarray,
 ) -> None:  # pragma: no cover - compiled  # fmt: skip
     ts = f[F_TS]
     j = n[I_J0]
@@ -149,22 +158,20 @@ def _stretch(
             ctrl_ns += _now(tsp) - c0
             break
         p = h[13]
-        p_high = 1 if p > f[F_PTH] else 0
-        up = 1 if (psi >= f[F_PSIH] or psi >= f[F_PSIM]) else 0
-        if p_high != n[I_PWAS] or up != n[I_PSIWAS]:
+        dcode = decide_core(dc, p, psi, law, n[I_PWAS] != 0, n[I_PSIWAS] != 0, trans)
+        if dcode & D_CHANGED:
             h[:] = h_save
             window[:] = w_save
             kind, reason = 1, 6
             ctrl_ns += _now(tsp) - c0
             break
-        mask = ((1 if p > f[F_PTH] else 0) | (1 if p < f[F_PBACK] else 0) << 1
-                | (1 if psi >= f[F_PSIH] else 0) << 2 | (1 if psi < f[F_PSIM] else 0) << 3)
-        if trans[law, mask] != 0:
+        if dcode & D_TRANSITION:
             h[:] = h_save
             window[:] = w_save
             kind, reason = 1, 7
             ctrl_ns += _now(tsp) - c0
             break
+        tierbuf[j] = dcode & 3
         thrust = _law_and_mix(code, est, ref, gains, f[F_D], f[F_C], f[F_FMAX], moment, cmd)
         ctrl_ns += _now(tsp) - c0
         pbuf[j] = p
@@ -183,16 +190,34 @@ def _stretch(
             break
         tn = (j + 1) * ts
         e = tn + 1e-9
-        alone = not (e < f[F_IMUN] or e >= f[F_GPSN] or e >= f[F_BARON] or e >= f[F_MAGN]
-                     or f[F_QFRONT] <= tn - f[F_LAT] + 1e-9 or n[I_BI] + 13 > n[I_BSIZE])
+        alone = not (
+            e < f[F_IMUN]
+            or e >= f[F_GPSN]
+            or e >= f[F_BARON]
+            or e >= f[F_MAGN]
+            or f[F_QFRONT] <= tn - f[F_LAT] + 1e-9
+            or n[I_BI] + 13 > n[I_BSIZE]
+        )
         if alone:
             dtw = tn - f[F_LASTT]
             if not dtw > 0.0:
                 dtw = 0.0
             if has_wind:
                 _gust(f, tn - f[F_TREL], axis, force_next)
-            _walk_and_imu_thrusting(biases, sig, buf, n[I_BI], dtw, new, f_actual, force_next,
-                                    f[F_MASS], f[F_VG], True, z)
+            _walk_and_imu_thrusting(
+                biases,
+                sig,
+                buf,
+                n[I_BI],
+                dtw,
+                new,
+                f_actual,
+                force_next,
+                f[F_MASS],
+                f[F_VG],
+                True,
+                z,
+            )
             f[F_LASTT] = tn
             nt = f[F_IMUN] + f[F_IMUP]
             if nt <= tn:
@@ -222,15 +247,6 @@ def _stretch(
     f[F_QDT] = q_dt
 
 
-def tables(sup: object) -> np.ndarray:
-    """(2, 16) int64: 1 where decide's compiled tables take a transition (row 0 Euler)."""
-    out = np.zeros((2, 16), dtype=np.int64)
-    for row, table in enumerate((sup._next_euler, sup._next_geometric)):  # type: ignore[attr-defined]
-        for mask, (_law, tr) in enumerate(table):
-            out[row, mask] = tr is not None
-    return out
-
-
 def fused_code(ctrl: object) -> int | None:
     """The _FUSED code of the law in charge (None: not a built-in law)."""
     sup = ctrl.supervisor  # type: ignore[attr-defined]
@@ -239,12 +255,8 @@ def fused_code(ctrl: object) -> int | None:
     return _FUSED.get(type(law))
 
 
-def tier_of_psi(psi: float, c: tuple[float, float, float, float]) -> object:
-    return _HIGH if psi >= c[2] else _MEDIUM if psi >= c[3] else _LOW
-
-
 __all__ = ["ENABLED", "REASONS", "STOPS", "_stretch", "fused_code", "reference_of",
-           "state_of", "tables", "tier_of_psi", "SupervisorOutput"]  # fmt: skip
+           "state_of", "SupervisorOutput"]  # fmt: skip
 
 
 _INF = math.inf
@@ -261,15 +273,19 @@ class Stretcher:
         ctrl = ap.controller  # type: ignore[attr-defined]
         sup = ctrl.supervisor
         self.est, self.ekf, self.ctrl, self.sup, self.sens, self.veh = (
-            est, est.ekf, ctrl, sup, sens, veh)
+            est,
+            est.ekf,
+            ctrl,
+            sup,
+            sens,
+            veh,
+        )
         self.logs = logs
         self.f = f = np.zeros(32)
         self.n = nn = np.zeros(24, dtype=np.int64)
         self.ts = f[F_TS] = ap.ts  # type: ignore[attr-defined]
         f[F_G] = est.ekf.g
         f[F_LAM] = sup._lambda
-        self.c = sup._c
-        f[F_PTH], f[F_PBACK], f[F_PSIH], f[F_PSIM] = sup._c
         f[F_D], f[F_C], f[F_FMAX] = ctrl.mixer.figures
         self.vp, f[F_VFMAX], f[F_TAU] = veh.figures
         f[F_MASS], f[F_VG] = veh.mass_kg, veh.gravity_m_s2
@@ -284,11 +300,13 @@ class Stretcher:
         nn[I_BSIZE] = sens._n._block
         nn[I_NSTEPS], nn[I_KEND] = ap.n_steps, ap._k_end  # type: ignore[attr-defined]
         nn[I_SUB], nn[I_JMAX], nn[I_N] = substeps, max_steps, n
-        self.trans = tables(sup)
+        self.trans = sup._law_table
+        self.dc = sup._c_array
         self.grid = ap.grid.vectors  # type: ignore[attr-defined]
         rows = max_steps + 2
         self.tbuf, self.ebuf = np.zeros((rows, 13)), np.zeros((rows, 13))
         self.rbuf, self.pbuf, self.psibuf = np.zeros((rows, 4)), np.zeros(rows), np.zeros(rows)
+        self.tierbuf = np.zeros(rows, dtype=np.int64)
         self.cmd, self.moment, self.tsp = np.empty(4), np.empty(3), np.zeros(2, dtype=np.int64)
         self.z = np.empty(6)
         self._qn = -1
@@ -325,7 +343,7 @@ class Stretcher:
         if len(qd) != self._qn:
             self._qn = len(qd)
             self.qdts = np.array(list(qd.keys()), dtype=float)
-            self.qdiags = (np.array(list(qd.values())) if qd else np.zeros((0, 15)))
+            self.qdiags = np.array(list(qd.values())) if qd else np.zeros((0, 15))
         self.z[:] = z_next
         state0 = veh.state
         pro = sup.proactive
@@ -333,7 +351,7 @@ class Stretcher:
                  self.qdts, self.qdiags, pro._h, pro._window, pro._c, law.gains, self.trans,
                  self.grid, sens.biases, sens._sig, sens._n._buf, self.vp, veh.rotor_thrusts,
                  self.axis, state0, self.z, self.tbuf, self.ebuf, self.rbuf, self.pbuf,
-                 self.psibuf, self.cmd, self.moment, self.tsp)  # fmt: skip
+                 self.psibuf, self.cmd, self.moment, self.tsp, self.dc, self.tierbuf)  # fmt: skip
         m, kind = int(nn[I_M]), int(nn[I_KIND])
         if STOPS is not None:
             r = REASONS[nn[I_REASON]]
@@ -365,7 +383,7 @@ class Stretcher:
             ap._last_k = k_last
             ctrl._t = k_last * ts
             p, psi = float(self.pbuf[j + m - 1]), float(self.psibuf[j + m - 1])
-            ctrl._last = SupervisorOutput(sup.law, p, psi, tier_of_psi(psi, self.c), ())
+            ctrl._last = SupervisorOutput(sup.law, p, psi, TIERS[self.tierbuf[j + m - 1]], ())
         if m or kind:
             est._t_imu = float(f[F_TIMU])
             if nn[I_QIDX] >= 0:
@@ -373,7 +391,7 @@ class Stretcher:
                 ekf._set_q(dt, qd[dt])
             ekf.x_prior = ekf.x
             ekf.P_prior = ekf._p_prior
-            ap.estimate = state_of(self.ebuf[j + m])  if kind else state_of(self.ebuf[j + m - 1])
+            ap.estimate = state_of(self.ebuf[j + m]) if kind else state_of(self.ebuf[j + m - 1])
         act = None
         if kind == 2:  # the controller of step j + m done: Autopilot.fly's and step's ends
             jj = j + m
@@ -383,7 +401,7 @@ class Stretcher:
             ap.last_reference = reference_of(self.grid[k])
             ctrl._t = k * ts
             p, psi = float(self.pbuf[jj]), float(self.psibuf[jj])
-            out = SupervisorOutput(sup.law, p, psi, tier_of_psi(psi, self.c), ())
+            out = SupervisorOutput(sup.law, p, psi, TIERS[self.tierbuf[jj]], ())
             ctrl._last = out
             rotors = self.cmd.copy()
             cmd = Command(float(f[F_THRUST]), self.moment.copy(), law.name)

@@ -20,6 +20,7 @@ from collections.abc import Mapping
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from autopilot.control.types import Reference, State, reference_of
 from autopilot.controller import FlightController, StepResult
@@ -33,7 +34,41 @@ from autopilot.supervisor import Law, Variant
 from mavcontract.presets import NOISE_PRESETS, Preset, SensorParams
 from mavcontract.trajectory import Trajectory
 
-__all__ = ["Actuation", "Autopilot", "warm_up"]
+__all__ = [
+    "REF_DONE",
+    "REF_GRID",
+    "REF_HOLD",
+    "Actuation",
+    "Autopilot",
+    "reference_step",
+    "warm_up",
+]
+
+#: :func:`reference_step`'s answer beside k: the grid's sample k, the reference's end
+#: held (k past its duration), or the reference complete (its end held by the
+#: geometric law, no switching)
+REF_GRID, REF_HOLD, REF_DONE = 0, 1, 2
+
+
+@njit(cache=True)
+def reference_step(
+    t: float, t_arm: float, ts: float, n_steps: int, k_end: int
+) -> tuple[int, int]:  # pragma: no cover - compiled
+    """The reference step k of sensor time ``t`` [s] for a flight armed at ``t_arm`` [s]
+    with step ``ts`` [s], ``n_steps`` steps of reference whose grid holds the samples
+    below ``k_end``; and which reference that step flies (REF_GRID, REF_HOLD, REF_DONE).
+    :meth:`Autopilot.fly`'s (and the compiled flight stretch's, ``sim.stretch``)."""
+    k = int(np.rint((t - t_arm) / ts))
+    return k, which_reference(k, n_steps, k_end)
+
+
+@njit(cache=True)
+def which_reference(k: int, n_steps: int, k_end: int) -> int:  # pragma: no cover - compiled
+    """Which reference step ``k`` flies (:func:`reference_step`)."""
+    if k >= n_steps:
+        return REF_DONE
+    return REF_GRID if k < k_end else REF_HOLD
+
 
 #: a NamedTuple built without its Python-level ``__new__`` (the same tuple, cheaper)
 _new = tuple.__new__
@@ -96,7 +131,7 @@ class Autopilot:
         self.trajectory = trajectory
         #: with no named reference, flight modes (takeoff, mission, land...) decide what to fly
         self.manager: FlightManager | None = None
-        self.n_steps = 0
+        self.n_steps = self._k_end = 0
         self._ref_duration = 0.0
         if trajectory is None:
             veh = preset.vehicle
@@ -238,7 +273,8 @@ class Autopilot:
         """Index of the reference sample for sensor time ``t`` (-1 before arming)."""
         if self.t_arm is None:
             return -1
-        return int(round((t - self.t_arm) / self.ts))
+        k: int = reference_step(t, self.t_arm, self.ts, self.n_steps, self._k_end)[0]
+        return k
 
     @property
     def flight_done(self) -> bool:
@@ -247,7 +283,8 @@ class Autopilot:
 
     def reference(self, k: int) -> Reference:
         """The reference of step ``k`` (its last point held past its end)."""
-        return reference_of(self.grid.vectors[k]) if k < self._k_end else self._hold
+        grid = which_reference(k, self.n_steps, self._k_end) == REF_GRID
+        return reference_of(self.grid.vectors[k]) if grid else self._hold
 
     def _measured(self, k: int, ref: Reference) -> Reference | None:
         """The reference as the supervisor measures it at step ``k`` (None: exact)."""
@@ -288,15 +325,15 @@ class Autopilot:
             return Actuation(self.armed, self._zero, None)
         if self.manager is not None:
             return self._fly_modes(t, state)
-        # self.flight_step(t), inlined (armed, so t_arm is set)
-        k = int(round((t - self.t_arm) / self.ts))  # type: ignore[operator]
+        # self.flight_step(t) and which reference (armed, so t_arm is set)
+        k, which = reference_step(t, self.t_arm, self.ts, self.n_steps, self._k_end)  # type: ignore[arg-type]
         self._last_k = k
-        if k >= self.n_steps:  # reference complete: hold its end, no more switching
+        if which == REF_DONE:  # reference complete: hold its end, no more switching
             self.last_reference = self._hold
             res = self.controller.step_fixed(k * self.ts, state, self._hold, Law.GEOMETRIC)
         else:
             # self.reference(k), inlined
-            ref = reference_of(self.grid.vectors[k]) if k < self._k_end else self._hold
+            ref = reference_of(self.grid.vectors[k]) if which == REF_GRID else self._hold
             self.last_reference = ref
             measured = None if self._exact else self._measured(k, ref)
             res = self.controller.step(k * self.ts, state, ref, measured)
@@ -318,6 +355,8 @@ def warm_up(preset: Preset) -> None:
     imu = np.array([0.0, 0.0, -preset.vehicle.gravity_m_s2, 0.0, 0.0, 0.0])
     ekf.propagate_imu(imu, preset.sim.ts_s, np.zeros(3))
     ekf.propagate_imu_if_finite(imu, preset.sim.ts_s, np.zeros(3), np.empty(13))  # Estimator.step's
+    ekf.propagate_imu_if_finite(imu, 2.0 * preset.sim.ts_s, np.zeros(3), np.empty(13))  # a new dt
+    reference_step(0.0, 0.0, preset.sim.ts_s, 1, 1)  # Autopilot.fly's
     ekf.update_gps(np.concatenate([state.x, state.v]))
     ekf.update_baro(5.0)
     ekf.update_mag(np.asarray(sens.mag_field_ned))

@@ -32,11 +32,12 @@ from autopilot.supervisor import Event, Law, Variant
 from mavcontract.hil import rotor_thrusts_from_controls
 from mavcontract.presets import NOISE_PRESETS, Home, Preset, SensorParams
 from mavcontract.trajectory import Trajectory, make_trajectory
+from sim import stretch
 from sim.metrics import hover_power_w, rmse, rotor_power_w
 from sim.sensors import Reading
 from sim.start import release_state
+from sim.stretch import END_CHECK, END_DONE, step_end
 from sim.wind import Gust, wind_for
-from sim import stretch
 from sim.world import SimulatedVehicle
 
 __all__ = ["ExitStatus", "FlightLog", "FlightResult", "fly"]
@@ -267,6 +268,12 @@ def _rows(rows: list[np.ndarray] | None, width: int, count: int | None = None) -
     return np.frombuffer(data, dtype=np.float64).reshape(count, width)
 
 
+def _off_course(truth: np.ndarray, ref: np.ndarray, limit2: float) -> bool:
+    """fly()'s divergence test: the position error's square above ``limit2`` [m^2]."""
+    e = truth[0:3] - ref[0:3]
+    return bool(e.dot(e) > limit2)
+
+
 def to_measurement(r: Reading) -> Measurement:
     """The autopilot's view of a simulated sensor reading."""
     return Measurement(_KINDS[r.kind], r.t, r.z, r.fix_type)
@@ -376,8 +383,14 @@ def fly(
             and not ap.controller._classes
             and all(type(law) in _FUSED for law in ap.controller._pair)):  # fmt: skip
         logs.blocks = True
-        st = stretch.Stretcher(world, ap, substeps, max_steps, n,
-                               (state_log, ref_log, rotor_log, law_log, p_log, psi_log, est_log))
+        st = stretch.Stretcher(
+            world,
+            ap,
+            substeps,
+            max_steps,
+            n,
+            (state_log, ref_log, rotor_log, law_log, p_log, psi_log, est_log),
+        )
     queue = est._queue if est is not None else None
     jn = 0  # the next step
     while True:
@@ -394,15 +407,15 @@ def fly(
             if m:
                 k = st.k_last
                 flown = k + 1
-                if k % 10 == 0:
+                ends = step_end(k, n)
+                if ends & END_CHECK:
                     truth, ref = state_log[-1], st.grid[k]
                     if truth.ndim == 2:  # a block of rows: its last
                         truth = truth[-1]
-                    e = truth[0:3] - ref[0:3]
-                    if e.dot(e) > limit2:
+                    if _off_course(truth, ref, limit2):
                         status = ExitStatus.DIVERGED
                         break
-                if flown >= n:
+                if ends & END_DONE:
                     break
                 jn += m
                 if not resumed:
@@ -443,7 +456,7 @@ def fly(
         if wire is None:
             if est is None:
                 flown_on = State(truth)
-            k = -1 if ap.t_arm is None else int(round((t - ap.t_arm) / ts))  # ap.flight_step(t)
+            k = ap.flight_step(t)
             if act_k is not None:  # its controller run by the stretch kernel
                 act = act_k
             else:
@@ -477,12 +490,11 @@ def fly(
             if nees_log is not None:
                 nees_log.append(math.nan if flown_on is None else _nees(est, truth))  # type: ignore[arg-type]
         flown = k + 1
-        if k % 10 == 0:
-            e = truth[0:3] - ref[0:3]
-            if e.dot(e) > limit2:
-                status = ExitStatus.DIVERGED
-                break
-        if flown >= n:
+        ends = step_end(k, n)
+        if ends & END_CHECK and _off_course(truth, ref, limit2):
+            status = ExitStatus.DIVERGED
+            break
+        if ends & END_DONE:
             break
     log = logs.flight_log(flown, ts)
     wall = time.perf_counter() - wall0

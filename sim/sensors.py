@@ -43,23 +43,82 @@ class Reading(NamedTuple):
     satellites: int = 0
 
 
+_INF = math.inf
 _new_reading = tuple.__new__  # Reading(...) without its Python-level __new__ (every step)
 
 
-class _Clock:
-    """Fires at a fixed rate on a simulation clock."""
+#: :attr:`SensorSuite.clocks`: the next sample times [s] of the IMU, GPS, barometer and
+#: magnetometer (their periods at +4), the last sample's time, the GPS latency [s] and
+#: the bias walk's step of the last booking (scratch)
+C_IMU, C_GPS, C_BARO, C_MAG, C_LAST, C_LATENCY, C_DT = 0, 1, 2, 3, 8, 9, 10
+N_CLOCKS = 11
 
-    def __init__(self, rate_hz: float) -> None:
-        self.period = 1.0 / rate_hz
-        self.next_t = 0.0
 
-    def due(self, t: float) -> bool:
-        if t + 1e-9 < self.next_t:
-            return False
-        self.next_t += self.period
-        if self.next_t <= t:  # a gap: realign instead of bursting
-            self.next_t = t + self.period
-        return True
+@njit(cache=True)
+def book(clk: np.ndarray, c: int, t: float) -> None:  # pragma: no cover - compiled
+    """Book a sample of sensor ``c`` at ``t`` [s]: its next time one period on, realigned
+    after a gap instead of bursting."""
+    nt = clk[c] + clk[4 + c]
+    if nt <= t:
+        nt = t + clk[4 + c]
+    clk[c] = nt
+
+
+@njit(cache=True)
+def due(clk: np.ndarray, c: int, t: float) -> bool:  # pragma: no cover - compiled
+    """Whether sensor ``c`` samples at ``t`` [s] (then booked)."""
+    if t + 1e-9 < clk[c]:
+        return False
+    book(clk, c, t)
+    return True
+
+
+@njit(cache=True)
+def walk_dt(clk: np.ndarray, t: float) -> float:  # pragma: no cover - compiled
+    """The bias walk's step [s] of a sample at ``t``: since the last one, not negative."""
+    dt = t - clk[C_LAST]
+    return dt if dt > 0.0 else 0.0
+
+
+@njit(cache=True)
+def due_all(clk: np.ndarray, t: float) -> int:  # pragma: no cover - compiled
+    """:meth:`SensorSuite.sample`'s clocks at ``t`` [s]: the walk's step to ``clk[C_DT]``,
+    ``t`` booked as the last sample, and each sensor due booked; bit ``c`` set where
+    sensor ``c`` is due."""
+    clk[C_DT] = walk_dt(clk, t)
+    clk[C_LAST] = t
+    out = 0
+    for c in range(4):
+        if due(clk, c, t):
+            out |= 1 << c
+    return out
+
+
+@njit(cache=True)
+def fix_out(clk: np.ndarray, t: float, t_fix: float) -> bool:  # pragma: no cover - compiled
+    """Whether a GPS fix taken at ``t_fix`` [s] comes out of the latency queue at ``t``."""
+    return t_fix <= t - clk[C_LATENCY] + 1e-9
+
+
+@njit(cache=True)
+def imu_alone_dt(clk: np.ndarray, t: float, q_front: float, i: int, block: int) -> float:
+    """-1.0 unless the readings due at ``t`` [s] are the IMU sample alone (no GPS fix is
+    taken, none comes out of the latency queue whose oldest fix was taken at ``q_front``
+    [s] (inf: empty), no barometer or magnetometer sample) and the noise block (its
+    numbers used up to ``i`` of ``block``) holds its 13 numbers; else its walk's step."""
+    e = t + 1e-9
+    if e < clk[C_IMU] or e >= clk[C_GPS] or e >= clk[C_BARO] or e >= clk[C_MAG]:
+        return -1.0
+    if fix_out(clk, t, q_front) or i + 13 > block:
+        return -1.0
+    return walk_dt(clk, t)
+
+
+@njit(cache=True)
+def book_imu(clk: np.ndarray, t: float) -> None:  # pragma: no cover - compiled
+    """Book the IMU sample at ``t`` [s] that :func:`imu_alone_dt` allowed."""
+    clk[C_LAST] = t
+    book(clk, C_IMU, t)
 
 
 @njit(cache=True)
@@ -189,12 +248,13 @@ class SensorSuite:
             ]
         )
         self._mag_ned = np.asarray(prm.mag_field_ned, dtype=float)
-        self._imu = _Clock(prm.imu_rate_hz)
-        self._gps = _Clock(prm.gps_rate_hz)
-        self._baro = _Clock(prm.baro_rate_hz)
-        self._mag = _Clock(prm.mag_rate_hz)
+        #: the sensors' clocks (C_IMU ...): compiled code books them (:func:`due_all`)
+        self.clocks = np.zeros(N_CLOCKS)
+        rates = (prm.imu_rate_hz, prm.gps_rate_hz, prm.baro_rate_hz, prm.mag_rate_hz)
+        for c, rate in enumerate(rates):
+            self.clocks[4 + c] = 1.0 / rate
+        self.clocks[C_LATENCY] = prm.gps_latency_s
         self._gps_queue: deque[tuple[float, np.ndarray]] = deque()
-        self._last_t = 0.0
         self.gps_enabled = True  # tests switch it off to simulate a dropout
         self._gps_sigma = np.array(
             [prm.gps_pos_noise_m] * 2 + [prm.gps_alt_noise_m] + [prm.gps_vel_noise_m_s] * 3
@@ -215,19 +275,10 @@ class SensorSuite:
         flight), and the noise block holds its 13 numbers: the sample's bias-walk step
         dt [s] and where its numbers start in :meth:`noise_block`, for a caller that
         runs :func:`_walk_and_imu_thrusting` itself (then :meth:`took_imu`). Else
-        None. Changes nothing: the comparisons of :meth:`sample`, made ahead."""
-        if t + 1e-9 < self._imu.next_t or t + 1e-9 >= self._gps.next_t:
-            return None  # no IMU sample, or a GPS fix is taken
-        if t + 1e-9 >= self._baro.next_t or t + 1e-9 >= self._mag.next_t:
-            return None
-        queue = self._gps_queue
-        if queue and queue[0][0] <= t - self.prm.gps_latency_s + 1e-9:
-            return None  # a fix comes out of the latency queue
-        nb = self._n
-        if nb._i + 13 > nb._block:
-            return None
-        dt = t - self._last_t
-        return (dt if dt > 0.0 else 0.0), nb._i
+        None. Changes nothing (:func:`imu_alone_dt`)."""
+        queue, nb = self._gps_queue, self._n
+        dt = imu_alone_dt(self.clocks, t, queue[0][0] if queue else _INF, nb._i, nb._block)
+        return None if dt < 0.0 else (dt, nb._i)
 
     def noise_block(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The arrays :func:`_walk_and_imu_thrusting` reads and walks: the biases (walked
@@ -237,11 +288,7 @@ class SensorSuite:
     def took_imu(self, t: float) -> None:
         """Book the IMU sample at ``t`` [s] whose numbers :meth:`imu_alone` placed, as
         :meth:`sample` books its own (the clock, the block's position, the time)."""
-        self._last_t = t
-        clock = self._imu
-        clock.next_t += clock.period
-        if clock.next_t <= t:
-            clock.next_t = t + clock.period
+        book_imu(self.clocks, t)
         self._n._i += 13
 
     def sample(
@@ -250,16 +297,10 @@ class SensorSuite:
         """Readings due at ``t`` [s] for the true ``state`` (13,) and the body specific
         force [m/s^2] (3,), or what it is made of in flight (:class:`Thrusting`)."""
         prm, normal = self.prm, self._n.take
-        dt = t - self._last_t
-        if not dt > 0.0:  # max(0.0, dt), as a comparison: this runs every step
-            dt = 0.0
-        self._last_t = t
-        clock = self._imu  # clock.due(t), inlined
-        imu_due = t + 1e-9 >= clock.next_t
-        if imu_due:
-            clock.next_t += clock.period
-            if clock.next_t <= t:
-                clock.next_t = t + clock.period
+        clk = self.clocks
+        sampled = due_all(clk, t)
+        dt = float(clk[C_DT])
+        imu_due = sampled & 1 != 0
         z = np.empty(6)
         nb = self._n
         if nb._i + 13 <= nb._block:  # normal(7), normal(6) from one block: the kernel slices
@@ -277,22 +318,21 @@ class SensorSuite:
             _walk_and_imu(self.biases, self._sig, normal(7), normal(6), dt, specific_force,
                           state[10:13], imu_due, z)  # fmt: skip
         out = [_new_reading(Reading, ("imu", t, z, 0, 0))] if imu_due else []
-        # the slower sensors, on plain float clocks (each one's _Clock.due, inlined:
-        # this runs every step, and they are due on one step in five or ten)
+        # the slower sensors (booked by due_all)
         queue = self._gps_queue
-        if t + 1e-9 >= self._gps.next_t and self._gps.due(t):
+        if sampled & 2:
             noise = normal(6) * self._gps_sigma
             queue.append((t, state[0:6] + noise))
-        while queue and queue[0][0] <= t - prm.gps_latency_s + 1e-9:
+        while queue and fix_out(clk, t, queue[0][0]):
             t_fix, z = queue.popleft()
             if self.gps_enabled:
                 out.append(_new_reading(Reading, ("gps", t_fix, z, 3, prm.gps_satellites)))
-        if t + 1e-9 < self._baro.next_t and t + 1e-9 < self._mag.next_t:
+        if not sampled & 12:
             return out
-        if self._baro.due(t):
+        if sampled & 4:
             alt = -state[2] + self.biases[6] + prm.baro_noise_m * nb.one()
             out.append(_new_reading(Reading, ("baro", t, np.array([alt]), 0, 0)))
-        if self._mag.due(t):
+        if sampled & 8:
             m = world_to_body(state[6:10]) @ self._mag_ned + prm.mag_noise_gauss * normal(3)
             out.append(_new_reading(Reading, ("mag", t, m, 0, 0)))
         return out

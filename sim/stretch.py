@@ -27,8 +27,8 @@ from numba import njit, types
 
 from autopilot.control.types import Command, reference_of, state_of
 from autopilot.controller import _FUSED, StepResult, _law_and_mix
-from autopilot.core import Actuation
-from autopilot.estimation.ekf import _predict_if_finite
+from autopilot.core import REF_GRID, Actuation, reference_step
+from autopilot.estimation.ekf import Q_MISSING, Q_NONFINITE, predict_q_if_finite
 from autopilot.supervisor import (
     D_CHANGED,
     D_TRANSITION,
@@ -38,8 +38,9 @@ from autopilot.supervisor import (
     _both_indices,
     decide_core,
 )
-from sim.sensors import _walk_and_imu_thrusting
+from sim.sensors import _walk_and_imu_thrusting, book_imu, imu_alone_dt
 from sim.vehicle import _step
+from sim.wind import gust_force
 
 #: fly() uses the stretch kernel when True (A/B switch of the prototype; SIM_STRETCH=0 in
 #: the environment starts it False, for benchmarks that time the Python path)
@@ -63,6 +64,7 @@ I_BI, I_BSIZE, I_NSTEPS, I_KEND, I_CODE, I_LAW, I_PWAS, I_PSIWAS, I_SUB, I_WIND 
 I_J0, I_JMAX, I_N, I_KIND, I_M, I_QIDX, I_HASZ, I_REASON, I_KLAST, I_CTRL_NS, I_EST_NS = range(
     10, 21
 )
+I_QN, I_KSTOP = 21, 22
 
 
 @njit(cache=True)
@@ -71,13 +73,18 @@ def _now(tsp: np.ndarray) -> int:  # pragma: no cover - compiled
     return tsp[0] * 1000000000 + tsp[1]
 
 
+#: :func:`step_end`'s bits: the divergence check is due, the flight is flown
+END_CHECK, END_DONE = 1, 2
+
+
 @njit(cache=True)
-def _gust(f: np.ndarray, tt: float, axis: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
-    """sim.wind.Gust.force(tt), its operations in its order."""
-    s = math.sin(2.0 * math.pi * f[F_WFREQ] * tt + f[F_WPH])
-    a = f[F_WAMP] * s
-    for i in range(3):
-        out[i] = a * axis[i]
+def step_end(k: int, n: int) -> int:  # pragma: no cover - compiled
+    """What :func:`sim.run.fly` does at the end of reference step ``k`` of ``n``: the
+    divergence check (every tenth step, END_CHECK) and the end of the flight (END_DONE)."""
+    out = END_CHECK if k % 10 == 0 else 0
+    if k + 1 >= n:
+        out |= END_DONE
+    return out
 
 
 @njit(cache=True)
@@ -90,6 +97,7 @@ def _stretch(
     axis: np.ndarray, state0: np.ndarray, z: np.ndarray, tbuf: np.ndarray,
     ebuf: np.ndarray, rbuf: np.ndarray, pbuf: np.ndarray, psibuf: np.ndarray,
     cmd: np.ndarray, moment: np.ndarray, tsp: np.ndarray, dc: np.ndarray, tierbuf: np.ndarray,
+    clk: np.ndarray,
 ) -> None:  # pragma: no cover - compiled  # fmt: skip
     ts = f[F_TS]
     j = n[I_J0]
@@ -114,8 +122,8 @@ def _stretch(
             reason = 0
             break
         t = j * ts
-        k = int(np.rint((t - f[F_TARM]) / ts))
-        if k >= n[I_NSTEPS] or k >= n[I_KEND]:
+        k, which = reference_step(t, f[F_TARM], ts, n[I_NSTEPS], n[I_KEND])
+        if which != REF_GRID:
             reason = 1
             break
         t_imu = f[F_TIMU]
@@ -123,28 +131,19 @@ def _stretch(
             reason = 2
             break
         dt = t - t_imu
-        if dt == q_dt:
-            qstep = qd
-            idx = -2
-        else:
-            idx = -1
-            for i in range(qdts.size):
-                if qdts[i] == dt:
-                    idx = i
-                    break
-            if idx < 0:
-                reason = 3
-                break
-            qstep = qdiags[idx]
         est = ebuf[j]
         c0 = _now(tsp)
-        ok = _predict_if_finite(nom, jac, cov, qstep, z, dt, f[F_G], pprior, rate, est)
+        row = predict_q_if_finite(nom, jac, cov, qd, q_dt, qdts, qdiags, n[I_QN], z, dt, f[F_G],
+                                  pprior, rate, est)  # fmt: skip
         est_ns += _now(tsp) - c0
-        if not ok:
+        if row == Q_MISSING:
+            reason = 3
+            break
+        if row == Q_NONFINITE:
             reason = 4
             break
-        if idx >= 0:
-            q_dt, qd, qidx = dt, qstep, idx
+        if row >= 0:
+            q_dt, qd, qidx = dt, qdiags[row], row
         f[F_TIMU] = t
         # -- the controller (Autopilot.fly -> FlightController.step), stops are kind 1
         c0 = _now(tsp)
@@ -181,48 +180,23 @@ def _stretch(
         new = tbuf[j + 1]
         fa_save[:] = f_actual
         if has_wind:
-            _gust(f, t - f[F_TREL], axis, force)
+            gust_force(f[F_WAMP], f[F_WFREQ], f[F_WPH], axis, t - f[F_TREL], force)
         _step(old, f_actual, cmd, force, vp, ts, n[I_SUB], f[F_VFMAX], f[F_TAU], new)
         if new[2] >= 0.0:
             f_actual[:] = fa_save
             kind, reason = 2, 8
+            n[I_KSTOP] = k
             f[F_THRUST] = thrust
             break
         tn = (j + 1) * ts
-        e = tn + 1e-9
-        alone = not (
-            e < f[F_IMUN]
-            or e >= f[F_GPSN]
-            or e >= f[F_BARON]
-            or e >= f[F_MAGN]
-            or f[F_QFRONT] <= tn - f[F_LAT] + 1e-9
-            or n[I_BI] + 13 > n[I_BSIZE]
-        )
+        dtw = imu_alone_dt(clk, tn, f[F_QFRONT], n[I_BI], n[I_BSIZE])
+        alone = dtw >= 0.0
         if alone:
-            dtw = tn - f[F_LASTT]
-            if not dtw > 0.0:
-                dtw = 0.0
             if has_wind:
-                _gust(f, tn - f[F_TREL], axis, force_next)
-            _walk_and_imu_thrusting(
-                biases,
-                sig,
-                buf,
-                n[I_BI],
-                dtw,
-                new,
-                f_actual,
-                force_next,
-                f[F_MASS],
-                f[F_VG],
-                True,
-                z,
-            )
-            f[F_LASTT] = tn
-            nt = f[F_IMUN] + f[F_IMUP]
-            if nt <= tn:
-                nt = tn + f[F_IMUP]
-            f[F_IMUN] = nt
+                gust_force(f[F_WAMP], f[F_WFREQ], f[F_WPH], axis, tn - f[F_TREL], force_next)
+            _walk_and_imu_thrusting(biases, sig, buf, n[I_BI], dtw, new, f_actual, force_next,
+                                    f[F_MASS], f[F_VG], True, z)  # fmt: skip
+            book_imu(clk, tn)
             n[I_BI] += 13
         rbuf[j, :] = f_actual
         m += 1
@@ -231,10 +205,11 @@ def _stretch(
         if not alone:
             reason = 9
             break
-        if k % 10 == 0:
+        ends = step_end(k, n[I_N])
+        if ends & END_CHECK:
             reason = 10
             break
-        if k + 1 >= n[I_N]:
+        if ends & END_DONE:
             reason = 11
             break
     n[I_KIND] = kind
@@ -293,10 +268,7 @@ class Stretcher:
         nn[I_WIND] = wind is not None
         self.axis = np.zeros(3)
         if wind is not None:
-            f[F_WAMP], f[F_WFREQ], f[F_WPH] = wind.amplitude_n, wind.frequency_hz, wind.phase_rad
-            self.axis = wind._axis
-        f[F_IMUP] = sens._imu.period
-        f[F_LAT] = sens.prm.gps_latency_s
+            f[F_WAMP], f[F_WFREQ], f[F_WPH], self.axis = wind.figures()
         nn[I_BSIZE] = sens._n._block
         nn[I_NSTEPS], nn[I_KEND] = ap.n_steps, ap._k_end  # type: ignore[attr-defined]
         nn[I_SUB], nn[I_JMAX], nn[I_N] = substeps, max_steps, n
@@ -309,8 +281,6 @@ class Stretcher:
         self.tierbuf = np.zeros(rows, dtype=np.int64)
         self.cmd, self.moment, self.tsp = np.empty(4), np.empty(3), np.zeros(2, dtype=np.int64)
         self.z = np.empty(6)
-        self._qn = -1
-        self.qdts, self.qdiags = np.zeros(0), np.zeros((0, 15))
         self.off = False  # past the reference's end: no more stretches
         self.k_last = -1
 
@@ -325,13 +295,8 @@ class Stretcher:
         f[F_QDT] = ekf._q_dt
         f[F_T0] = sup._t0
         f[F_TREL] = world.t_release
-        f[F_IMUN] = sens._imu.next_t
-        f[F_GPSN] = sens._gps.next_t
-        f[F_BARON] = sens._baro.next_t
-        f[F_MAGN] = sens._mag.next_t
         queue = sens._gps_queue
         f[F_QFRONT] = queue[0][0] if queue else _INF
-        f[F_LASTT] = sens._last_t
         nn[I_BI] = sens._n._i
         geo = sup.law is not Law.EULER
         law = ctrl._pair[1 if geo else 0]
@@ -339,19 +304,16 @@ class Stretcher:
         nn[I_LAW] = geo
         nn[I_PWAS], nn[I_PSIWAS] = sup._p_was, sup._psi_was
         nn[I_J0] = j
-        qd = ekf._q_by_dt
-        if len(qd) != self._qn:
-            self._qn = len(qd)
-            self.qdts = np.array(list(qd.keys()), dtype=float)
-            self.qdiags = np.array(list(qd.values())) if qd else np.zeros((0, 15))
+        nn[I_QN] = len(ekf._q_rows)
         self.z[:] = z_next
         state0 = veh.state
         pro = sup.proactive
         _stretch(f, nn, ekf.nominal, ekf.F, ekf.P, ekf._p_prior, est._rate, ekf._q_diag,
-                 self.qdts, self.qdiags, pro._h, pro._window, pro._c, law.gains, self.trans,
+                 ekf._q_dts, ekf._q_diags, pro._h, pro._window, pro._c, law.gains, self.trans,
                  self.grid, sens.biases, sens._sig, sens._n._buf, self.vp, veh.rotor_thrusts,
                  self.axis, state0, self.z, self.tbuf, self.ebuf, self.rbuf, self.pbuf,
-                 self.psibuf, self.cmd, self.moment, self.tsp, self.dc, self.tierbuf)  # fmt: skip
+                 self.psibuf, self.cmd, self.moment, self.tsp, self.dc, self.tierbuf,
+                 sens.clocks)  # fmt: skip
         m, kind = int(nn[I_M]), int(nn[I_KIND])
         if STOPS is not None:
             r = REASONS[nn[I_REASON]]
@@ -359,8 +321,6 @@ class Stretcher:
         if nn[I_REASON] <= 1 and m == 0 and kind == 0:
             self.off = True
         # sensors (unchanged numbers where nothing was sensed)
-        sens._last_t = float(f[F_LASTT])
-        sens._imu.next_t = float(f[F_IMUN])
         sens._n._i = int(nn[I_BI])
         ts = self.ts
         if m:
@@ -388,15 +348,14 @@ class Stretcher:
             est._t_imu = float(f[F_TIMU])
             if nn[I_QIDX] >= 0:
                 dt = float(f[F_QDT])
-                ekf._set_q(dt, qd[dt])
+                ekf._set_q(dt, ekf._q_rows[int(nn[I_QIDX])])
             ekf.x_prior = ekf.x
             ekf.P_prior = ekf._p_prior
             ap.estimate = state_of(self.ebuf[j + m]) if kind else state_of(self.ebuf[j + m - 1])
         act = None
         if kind == 2:  # the controller of step j + m done: Autopilot.fly's and step's ends
             jj = j + m
-            t = jj * ts
-            k = int(round((t - ap.t_arm) / ts))
+            k = int(nn[I_KSTOP])
             ap._last_k = k
             ap.last_reference = reference_of(self.grid[k])
             ctrl._t = k * ts

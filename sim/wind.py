@@ -11,8 +11,20 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
-__all__ = ["SCENARIO_WIND", "Gust", "wind_for"]
+__all__ = ["SCENARIO_WIND", "Gust", "gust_force", "wind_for"]
+
+
+@njit(cache=True)
+def gust_force(
+    amplitude: float, frequency: float, phase: float, axis: np.ndarray, t: float, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """``out`` = ``amplitude sin(2 pi frequency t + phase) axis`` (:meth:`Gust.force`, and
+    the compiled flight stretch's)."""
+    a = amplitude * math.sin(2.0 * math.pi * frequency * t + phase)
+    for i in range(3):
+        out[i] = a * axis[i]
 
 
 @dataclass(frozen=True)
@@ -30,8 +42,14 @@ class Gust:
 
     def force(self, t: float) -> np.ndarray:
         """World NED force [N] at time ``t`` [s]."""
-        s = math.sin(2.0 * math.pi * self.frequency_hz * t + self.phase_rad)
-        return (self.amplitude_n * s) * self._axis
+        out = np.empty(3)
+        gust_force(self.amplitude_n, self.frequency_hz, self.phase_rad, self._axis, t, out)
+        return out
+
+    def figures(self) -> tuple[float, float, float, np.ndarray]:
+        """:func:`gust_force`'s amplitude [N], frequency [Hz], phase [rad] and axis (3,)
+        (the array itself: read only)."""
+        return self.amplitude_n, self.frequency_hz, self.phase_rad, self._axis
 
 
 T3_GUST = Gust(amplitude_n=2.5, frequency_hz=1.0, axis_ned=(1.0, 0.0, 0.0))

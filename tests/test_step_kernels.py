@@ -38,7 +38,7 @@ from autopilot.estimation.ekf import (
 from autopilot.estimation.estimator import Estimator
 from mavcontract.presets import NOISE_PRESETS, get_preset
 from sim.run import to_measurement
-from sim.sensors import Reading, SensorSuite, _Normals
+from sim.sensors import C_BARO, C_MAG, Reading, SensorSuite, _Normals, due
 from sim.vehicle import hover_state, world_to_body
 from sim.world import SimulatedVehicle
 
@@ -322,10 +322,10 @@ def _slow_sensors_before(suite: SensorSuite, t: float, state: np.ndarray) -> lis
     """SensorSuite.sample's barometer and magnetometer as they were (Reading(...) and
     normal(1)[0]), on a suite whose IMU and GPS have just been sampled at ``t``."""
     prm, normal, out = suite.prm, suite._n.take, []
-    if suite._baro.due(t):
+    if due(suite.clocks, C_BARO, t):
         alt = -state[2] + suite.biases[6] + prm.baro_noise_m * normal(1)[0]
         out.append(Reading("baro", t, np.array([alt])))
-    if suite._mag.due(t):
+    if due(suite.clocks, C_MAG, t):
         m = world_to_body(state[6:10]) @ suite._mag_ned + prm.mag_noise_gauss * normal(3)
         out.append(Reading("mag", t, m))
     return out
@@ -345,10 +345,10 @@ def test_baro_and_mag_readings_are_those_of_the_code_they_replaced(block: int) -
     for j in range(300):
         t = j * 0.01
         got = new.sample(t, state, force)
-        clocks = (old._baro.next_t, old._mag.next_t)
-        old._baro.next_t = old._mag.next_t = math.inf  # its IMU and GPS alone first
+        clocks = old.clocks[[C_BARO, C_MAG]]
+        old.clocks[[C_BARO, C_MAG]] = math.inf  # its IMU and GPS alone first
         want = old.sample(t, state, force)
-        old._baro.next_t, old._mag.next_t = clocks
+        old.clocks[[C_BARO, C_MAG]] = clocks
         want += _slow_sensors_before(old, t, state)
         assert [r[0:2] + r[3:5] for r in got] == [r[0:2] + r[3:5] for r in want]
         assert all(type(g) is Reading and _same(g.z, w.z) for g, w in zip(got, want, strict=True))

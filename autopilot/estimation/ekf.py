@@ -391,6 +391,55 @@ def _predict_if_finite(
     return True
 
 
+#: the most IMU steps whose Q diagonal an EKF keeps (an irregular IMU clock must not
+#: grow the table forever)
+Q_TABLE = 64
+#: :func:`predict_q_if_finite`'s answers below 0 (0 and up: the table's row it used)
+Q_SAME, Q_MISSING, Q_NONFINITE = -1, -2, -3
+
+
+@njit(cache=True)
+def q_index(dts: np.ndarray, n: int, dt: float) -> int:  # pragma: no cover - compiled
+    """The row of the IMU step ``dt`` [s] among the first ``n`` of ``dts`` (-1: none)."""
+    for i in range(n):
+        if dts[i] == dt:
+            return i
+    return -1
+
+
+@njit(cache=True)
+def predict_q_if_finite(
+    nom: np.ndarray,
+    jac: np.ndarray,
+    cov: np.ndarray,
+    q_now: np.ndarray,
+    q_dt: float,
+    dts: np.ndarray,
+    diags: np.ndarray,
+    n: int,
+    z: np.ndarray,
+    dt: float,
+    g: float,
+    cov_prior: np.ndarray,
+    rate: np.ndarray,
+    state: np.ndarray,
+) -> int:  # pragma: no cover - compiled
+    """:func:`_predict_if_finite` with Q's diagonal looked up for ``dt``: ``q_now`` if
+    ``dt`` is its step ``q_dt`` (answer Q_SAME), else the table's row (``dts``, ``diags``,
+    ``n`` rows filled) of ``dt`` (answer: the row). Q_MISSING: ``dt`` not in the table,
+    nothing done; Q_NONFINITE: the sample is not finite, nothing done."""
+    if dt == q_dt:
+        row, qd = Q_SAME, q_now
+    else:
+        row = q_index(dts, n, dt)
+        if row < 0:
+            return Q_MISSING
+        qd = diags[row]
+    if not _predict_if_finite(nom, jac, cov, qd, z, dt, g, cov_prior, rate, state):
+        return Q_NONFINITE
+    return row
+
+
 GPS, BARO, MAG = 0, 1, 2  # the ``kind`` of :func:`_fuse_kernel`
 
 
@@ -468,7 +517,10 @@ class ErrorStateEKF:
     def __init__(self, sensors: SensorParams, est: EstimatorParams, gravity_m_s2: float) -> None:
         self._q_matrix: np.ndarray | None = None
         self._q_diag = np.zeros(DIM)
-        self._q_by_dt: dict[float, np.ndarray] = {}  # Q's diagonal by IMU step (_set_q)
+        # Q's diagonal by IMU step (_q_for): the steps, the diagonals, those rows as arrays
+        self._q_dts = np.zeros(Q_TABLE)
+        self._q_diags = np.zeros((Q_TABLE, DIM))
+        self._q_rows: list[np.ndarray] = []
         # filterpy's ExtendedKalmanFilter(dim_x=15, dim_z=6) attributes, as it sets them
         self.dim_x, self.dim_z = DIM, 6
         self.x = np.zeros((DIM, 1))
@@ -577,16 +629,21 @@ class ErrorStateEKF:
         """Q's diagonal (15,) for an IMU step of ``dt`` [s]. The IMU's time stamps are
         multiples of its period, so dt changes by an ulp on most steps: each dt's
         diagonal is computed once and kept (a flight sees a handful)."""
-        qd = self._q_by_dt.get(dt)
-        if qd is None:
-            sp = self.sp
-            qd = np.zeros(DIM)
-            qd[V_] = (sp.accel_noise_m_s2 * dt) ** 2
-            qd[TH_] = (sp.gyro_noise_rad_s * dt) ** 2
-            qd[BG_] = sp.gyro_bias_walk**2 * dt
-            qd[BA_] = sp.accel_bias_walk**2 * dt
-            if len(self._q_by_dt) < 64:  # an irregular IMU clock must not grow it forever
-                self._q_by_dt[dt] = qd
+        n = len(self._q_rows)
+        row = q_index(self._q_dts, n, dt)
+        if row >= 0:
+            return self._q_rows[row]
+        sp = self.sp
+        qd = np.zeros(DIM)
+        qd[V_] = (sp.accel_noise_m_s2 * dt) ** 2
+        qd[TH_] = (sp.gyro_noise_rad_s * dt) ** 2
+        qd[BG_] = sp.gyro_bias_walk**2 * dt
+        qd[BA_] = sp.accel_bias_walk**2 * dt
+        if n < Q_TABLE:
+            self._q_dts[n] = dt
+            self._q_diags[n] = qd
+            qd = self._q_diags[n]
+            self._q_rows.append(qd)
         return qd
 
     @property
@@ -621,13 +678,19 @@ class ErrorStateEKF:
         """:meth:`propagate_imu` if the sample ``z`` is finite (the plain sum of its six
         numbers is; see :func:`_predict_if_finite`), else nothing at all; whether it ran.
         After a prediction ``state`` (13,) holds [p, v, q, rate] (a State's vector)."""
-        same_q = dt == self._q_dt
-        qd = self._q_diag if same_q else self._q_for(dt)
-        if not _predict_if_finite(self.nominal, self.F, self.P, qd, z, dt, self.g,
-                                  self._p_prior, rate, state):  # fmt: skip
-            return False  # a dropped sample leaves Q as it was
-        if not same_q:
-            self._set_q(dt, qd)
+        row = predict_q_if_finite(self.nominal, self.F, self.P, self._q_diag, self._q_dt,
+                                  self._q_dts, self._q_diags, len(self._q_rows), z, dt, self.g,
+                                  self._p_prior, rate, state)  # fmt: skip
+        if row == Q_MISSING:  # a new step: its diagonal computed (and kept), then as above
+            qd = self._q_for(dt)
+            if not _predict_if_finite(self.nominal, self.F, self.P, qd, z, dt, self.g,
+                                      self._p_prior, rate, state):  # fmt: skip
+                return False  # a dropped sample leaves Q as it was
+            self._q_diag, self._q_dt, self._q_matrix = qd, dt, None
+        elif row == Q_NONFINITE:
+            return False
+        elif row >= 0:
+            self._q_diag, self._q_dt, self._q_matrix = self._q_rows[row], dt, None
         self.x_prior = self.x
         self.P_prior = self._p_prior
         return True

@@ -30,7 +30,7 @@ from autopilot.control.types import Command, Reference, State
 from autopilot.supervisor import Event, Law, Supervisor, SupervisorOutput, Tier, Variant
 from mavcontract.presets import Preset
 
-__all__ = ["LAWS", "ControlLaw", "FlightController", "StepResult"]
+__all__ = ["LAWS", "ControlLaw", "FlightController", "StepResult", "law_and_mix"]
 
 #: a NamedTuple built without its Python-level ``__new__`` (the same tuple, cheaper)
 _new = tuple.__new__
@@ -86,6 +86,12 @@ def _law_and_mix(
     mix(cmd[0], cmd[1:4], d, c, f_max, rotors)
     moment[0], moment[1], moment[2] = cmd[1], cmd[2], cmd[3]
     return cmd[0]
+
+
+#: :func:`_law_and_mix` under a public name: the compiled step of the built-in laws, for a
+#: compiled caller that runs :meth:`FlightController.step`'s built-in case itself from
+#: :meth:`FlightController.hand_over` (``sim.stretch``)
+law_and_mix = _law_and_mix
 
 
 class StepResult(NamedTuple):
@@ -262,6 +268,26 @@ class FlightController:
                 return _new(StepResult, (rotors, cmd, out))
             cmd = law.update(t, state, ref)
         return _new(StepResult, (self.mixer.mix(cmd), cmd, out))  # StepResult(...), every step
+
+    def hand_over(self) -> tuple[int, np.ndarray, float, float, float] | None:
+        """What a compiled caller (``sim.stretch``) needs to run :meth:`step`'s built-in
+        case itself: the law in charge's :func:`_law_and_mix` code, its gains (the array
+        itself: read only) and the mixer's figures; None where :meth:`step` would not
+        take that case (custom law classes, or a law with no compiled code)."""
+        if self._classes or not all(type(law) in _FUSED for law in self._pair):
+            return None
+        law = self._pair[0] if self.supervisor.law is _EULER else self._pair[1]
+        return (_FUSED[type(law)], law.gains, *self.mixer.figures)  # type: ignore[attr-defined]
+
+    def law_name(self) -> str:
+        """The name of the law in charge (its commands' ``law``)."""
+        return (self._pair[0] if self.supervisor.law is _EULER else self._pair[1]).name
+
+    def take_back(self, t: float, out: SupervisorOutput) -> None:
+        """Book a step at ``t`` [s] that a compiled caller ran as :meth:`step` would (from
+        :meth:`hand_over`), its supervisor output ``out``."""
+        self._t = t
+        self._last = out
 
     def step_fixed(self, t: float, state: State, ref: Reference, law: Law) -> StepResult:
         """One step of ``law`` alone: the supervisor is not advanced (a hold)."""

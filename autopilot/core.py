@@ -311,6 +311,31 @@ class Autopilot:
             self.arm(t)
         return self.estimate
 
+    @property
+    def last_step(self) -> int:
+        """The reference step k of the last :meth:`fly` that ran the controller."""
+        return self._last_k
+
+    @property
+    def exact_reference(self) -> bool:
+        """The supervisor measures the reference the laws track (no offsets, no look-ahead)."""
+        return self._exact
+
+    def hand_over(self) -> tuple[float, int, int, np.ndarray]:
+        """What a compiled caller (``sim.stretch``) needs to run :meth:`fly`'s named-
+        reference case itself (:func:`reference_step`): the arming time [s] (armed), the
+        reference's steps, the grid's end (k_end) and its rows (the array: read only)."""
+        assert self.t_arm is not None
+        return self.t_arm, self.n_steps, self._k_end, self.grid.vectors
+
+    def take_back(self, k: int, estimate: State | None) -> None:
+        """Book steps a compiled caller flew as :meth:`fly` would, the last one reference
+        step ``k`` on the grid, and the estimator's estimate now."""
+        self._last_k = k
+        self.last_reference = reference_of(self.grid.vectors[k])
+        if estimate is not None:
+            self.estimate = estimate
+
     def ingest_imu(self, t: float, t_imu: float, z: np.ndarray) -> State | None:
         """:meth:`ingest` of a step whose one measurement is an IMU sample ``z``
         (f_m(3) m/s^2, w_m(3) rad/s, FRD) taken at ``t_imu`` [s] (most steps)."""

@@ -60,7 +60,10 @@ __all__ = [
     "Tier",
     "Transition",
     "Variant",
+    "both_indices",
     "confirmation_index",
+    "decide_core",
+    "law_table",
     "next_law",
 ]
 
@@ -289,6 +292,12 @@ def _both_indices(
     return confirmation_index(t_rel, roll, pitch, s[10:13], decay_lambda)
 
 
+#: :func:`_both_indices` under a public name: both indices of one step, for a compiled
+#: caller that runs :meth:`Supervisor.indices` itself on :meth:`Supervisor.hand_over`'s
+#: arrays (``sim.stretch``)
+both_indices = _both_indices
+
+
 class ProactiveIndex:
     """P from successive reference positions (Eq. 35-38), one sample per step."""
 
@@ -315,6 +324,12 @@ class ProactiveIndex:
     @property
     def window_size(self) -> int:
         return int(self._window.size)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The compiled update's (:func:`_both_indices`) history ``h``, reference window
+        and figures: the arrays themselves, which it works in place (a compiled caller
+        such as ``sim.stretch`` hands them to it as :meth:`Supervisor.indices` does)."""
+        return self._h, self._window, self._c
 
     def restore(self, other: ProactiveIndex) -> None:
         """Take over the history of ``other`` (same window size)."""
@@ -388,6 +403,21 @@ class SupervisorOutput(NamedTuple):
     events: tuple[Event, ...]
 
 
+class SupervisorHandOver(NamedTuple):
+    """:meth:`Supervisor.hand_over`."""
+
+    h: np.ndarray
+    window: np.ndarray
+    proactive: np.ndarray
+    decay_lambda: float
+    t0: float
+    thresholds: np.ndarray
+    table: np.ndarray
+    law: int
+    p_was: bool
+    psi_was: bool
+
+
 class Supervisor:
     """Runs both indices each step and picks the law by the variant's table.
 
@@ -444,6 +474,22 @@ class Supervisor:
         self._absent_since = {P_WARNING: -math.inf, PSI_WARNING: -math.inf}
         self._p_was = self._psi_was = False  # the two of _present, as plain flags
         self.events = []
+
+    def hand_over(self) -> SupervisorHandOver:
+        """What a compiled caller needs to run :meth:`indices` and :meth:`decide` itself
+        (``sim.stretch``) on steps that decide nothing (no cause comes or goes, no
+        transition: it stops before such a step, so nothing needs taking back): the
+        proactive layer's arrays, the decay and start time, :func:`decide_core`'s
+        thresholds and table (the arrays themselves: read only), the law's number and
+        last step's causes."""
+        return SupervisorHandOver(*self.proactive.arrays(), self._lambda, self._t0,
+                                  self._c_array, self._law_table,
+                                  0 if self.law is _EULER else 1, self._p_was,
+                                  self._psi_was)  # fmt: skip
+
+    def quiet_output(self, p: float, psi: float, tier: int) -> SupervisorOutput:
+        """The output of a step that decided nothing, its tier a :data:`TIERS` number."""
+        return _new(SupervisorOutput, (self.law, p, psi, TIERS[tier], ()))
 
     def indices(self, t: float, state: State, ref: Reference) -> tuple[float, float]:
         """P and Psi of this step (advances the proactive layer's history)."""

@@ -25,7 +25,6 @@ import numpy as np
 
 from autopilot.control.custom import LawChoice
 from autopilot.control.types import State
-from autopilot.controller import _FUSED
 from autopilot.core import Actuation, Autopilot, warm_up
 from autopilot.estimation.estimator import Estimator, Kind, Measurement
 from autopilot.supervisor import Event, Law, Variant
@@ -41,6 +40,10 @@ from sim.wind import Gust, wind_for
 from sim.world import SimulatedVehicle
 
 __all__ = ["ExitStatus", "FlightLog", "FlightResult", "fly"]
+
+#: sim.stretch.step_end run as Python: its one definition, without a compiled call's
+#: cost on every step of the loop
+step_end_py = step_end.py_func
 
 
 class ExitStatus(enum.Enum):
@@ -379,9 +382,8 @@ def fly(
     # PROTOTYPE: runs of IMU-only steps in one compiled call (sim.stretch)
     st = None
     if (stretch.ENABLED and est is not None and wire is None and sensors_hook is None
-            and nees_log is None and ap.manager is None and ap._exact
-            and not ap.controller._classes
-            and all(type(law) in _FUSED for law in ap.controller._pair)):  # fmt: skip
+            and nees_log is None and ap.manager is None and ap.exact_reference
+            and ap.controller.hand_over() is not None):  # fmt: skip
         logs.blocks = True
         st = stretch.Stretcher(
             world,
@@ -391,7 +393,6 @@ def fly(
             n,
             (state_log, ref_log, rotor_log, law_log, p_log, psi_log, est_log),
         )
-    queue = est._queue if est is not None else None
     jn = 0  # the next step
     while True:
         if jn >= max_steps:
@@ -400,7 +401,8 @@ def fly(
             break
         resumed, act_k = 0, None
         if (st is not None and z_next is not None and not st.off and ap.armed
-                and world.t_release is not None and not queue):  # fmt: skip
+                and world.t_release is not None and est is not None
+                and not est.queued):  # fmt: skip
             m, resumed, z_next, act_k = st.run(jn, z_next)
             cpu_ns += int(st.n[stretch.I_CTRL_NS])
             est_ns += int(st.n[stretch.I_EST_NS])
@@ -456,7 +458,6 @@ def fly(
         if wire is None:
             if est is None:
                 flown_on = State(truth)
-            k = ap.flight_step(t)
             if act_k is not None:  # its controller run by the stretch kernel
                 act = act_k
             else:
@@ -467,6 +468,7 @@ def fly(
                     status = ExitStatus.NONFINITE
                     break
                 cpu_ns += clock() - c0
+            k = ap.last_step if act.step is not None else -1  # ap.flight_step(t), as fly made it
             if imu_ahead is None:
                 actuate(t, act.armed, act.rotor_thrusts_n, ts, substeps)
             else:
@@ -490,7 +492,7 @@ def fly(
             if nees_log is not None:
                 nees_log.append(math.nan if flown_on is None else _nees(est, truth))  # type: ignore[arg-type]
         flown = k + 1
-        ends = step_end(k, n)
+        ends = step_end_py(k, n)
         if ends & END_CHECK and _off_course(truth, ref, limit2):
             status = ExitStatus.DIVERGED
             break

@@ -280,6 +280,19 @@ class SensorSuite:
         dt = imu_alone_dt(self.clocks, t, queue[0][0] if queue else _INF, nb._i, nb._block)
         return None if dt < 0.0 else (dt, nb._i)
 
+    def imu_hand_over(self) -> tuple[np.ndarray, float, int, int]:
+        """What a compiled caller (``sim.stretch``) needs to make IMU samples itself
+        (:func:`imu_alone_dt`, :func:`_walk_and_imu_thrusting`, :func:`book_imu`), beside
+        :meth:`noise_block`: the clocks (the array, booked in place), when the latency
+        queue's oldest fix was taken (inf: empty), and the noise block's position and
+        size. Then :meth:`imu_take_back`."""
+        queue, nb = self._gps_queue, self._n
+        return self.clocks, queue[0][0] if queue else _INF, nb._i, nb._block
+
+    def imu_take_back(self, i: int) -> None:
+        """Book IMU samples a compiled caller made: the noise block's position now."""
+        self._n._i = i
+
     def noise_block(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The arrays :func:`_walk_and_imu_thrusting` reads and walks: the biases (walked
         in place), the noise figures, and the current block of normal numbers."""

@@ -19,28 +19,28 @@ puts every Python object back as the normal path leaves it.
 
 from __future__ import annotations
 
-import math
 import os
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numba import njit, types
 
-from autopilot.control.types import Command, reference_of, state_of
-from autopilot.controller import _FUSED, StepResult, _law_and_mix
-from autopilot.core import REF_GRID, Actuation, reference_step
+from autopilot.control.types import Command, state_of
+from autopilot.controller import StepResult, law_and_mix
+from autopilot.core import REF_GRID, Actuation, Autopilot, reference_step
 from autopilot.estimation.ekf import Q_MISSING, Q_NONFINITE, predict_q_if_finite
 from autopilot.supervisor import (
     D_CHANGED,
     D_TRANSITION,
-    TIERS,
-    Law,
-    SupervisorOutput,
-    _both_indices,
+    both_indices,
     decide_core,
 )
 from sim.sensors import _walk_and_imu_thrusting, book_imu, imu_alone_dt
 from sim.vehicle import _step
 from sim.wind import gust_force
+
+if TYPE_CHECKING:
+    from sim.world import SimulatedVehicle
 
 #: fly() uses the stretch kernel when True (A/B switch of the prototype; SIM_STRETCH=0 in
 #: the environment starts it False, for benchmarks that time the Python path)
@@ -69,7 +69,7 @@ I_QN, I_KSTOP = 21, 22
 
 @njit(cache=True)
 def _now(tsp: np.ndarray) -> int:  # pragma: no cover - compiled
-    _clock_gettime(_MONOTONIC, tsp.ctypes)
+    _clock_gettime(_MONOTONIC, tsp.ctypes)  # type: ignore[call-overload]
     return tsp[0] * 1000000000 + tsp[1]
 
 
@@ -151,7 +151,7 @@ def _stretch(
         ref = grid[k]
         h_save[:] = h
         w_save[:] = window
-        psi = _both_indices(h, window, supc, est, ref, tc - f[F_T0], f[F_LAM])
+        psi = both_indices(h, window, supc, est, ref, tc - f[F_T0], f[F_LAM])
         if psi != psi:
             kind, reason = 1, 5
             ctrl_ns += _now(tsp) - c0
@@ -171,7 +171,7 @@ def _stretch(
             ctrl_ns += _now(tsp) - c0
             break
         tierbuf[j] = dcode & 3
-        thrust = _law_and_mix(code, est, ref, gains, f[F_D], f[F_C], f[F_FMAX], moment, cmd)
+        thrust = law_and_mix(code, est, ref, gains, f[F_D], f[F_C], f[F_FMAX], moment, cmd)
         ctrl_ns += _now(tsp) - c0
         pbuf[j] = p
         psibuf[j] = psi
@@ -222,59 +222,34 @@ def _stretch(
     f[F_QDT] = q_dt
 
 
-def fused_code(ctrl: object) -> int | None:
-    """The _FUSED code of the law in charge (None: not a built-in law)."""
-    sup = ctrl.supervisor  # type: ignore[attr-defined]
-    pair = ctrl._pair  # type: ignore[attr-defined]
-    law = pair[0] if sup.law is Law.EULER else pair[1]
-    return _FUSED.get(type(law))
-
-
-__all__ = ["ENABLED", "REASONS", "STOPS", "_stretch", "fused_code", "reference_of",
-           "state_of", "SupervisorOutput"]  # fmt: skip
-
-
-_INF = math.inf
+__all__ = ["ENABLED", "END_CHECK", "END_DONE", "REASONS", "STOPS", "Stretcher", "step_end"]
 
 
 class Stretcher:
-    """One flight's buffers and the packing of its objects for :func:`_stretch`."""
+    """One flight's buffers, and the hand-over of its objects to :func:`_stretch` and
+    back: each object gives its arrays and figures through its own documented
+    ``hand_over`` (or ``imu_hand_over``/``prediction_hand_over``) and takes the results
+    back through its ``take_back``; this class reads no private attribute of theirs."""
 
-    def __init__(self, world: object, ap: object, substeps: int, max_steps: int, n: int,
-                 logs: tuple) -> None:  # type: ignore[type-arg]  # fmt: skip
+    def __init__(self, world: SimulatedVehicle, ap: Autopilot, substeps: int, max_steps: int,
+                 n: int, logs: tuple[list[Any], ...]) -> None:  # fmt: skip
         self.world, self.ap = world, ap
-        veh, sens = world.vehicle, world.sensors  # type: ignore[attr-defined]
-        est = ap.estimator  # type: ignore[attr-defined]
-        ctrl = ap.controller  # type: ignore[attr-defined]
-        sup = ctrl.supervisor
-        self.est, self.ekf, self.ctrl, self.sup, self.sens, self.veh = (
-            est,
-            est.ekf,
-            ctrl,
-            sup,
-            sens,
-            veh,
-        )
+        assert world.sensors is not None and ap.estimator is not None
+        self.sens, self.veh = world.sensors, world.vehicle
+        self.est, self.ctrl = ap.estimator, ap.controller
+        self.ekf, self.sup = self.est.ekf, self.ctrl.supervisor
         self.logs = logs
         self.f = f = np.zeros(32)
         self.n = nn = np.zeros(24, dtype=np.int64)
-        self.ts = f[F_TS] = ap.ts  # type: ignore[attr-defined]
-        f[F_G] = est.ekf.g
-        f[F_LAM] = sup._lambda
-        f[F_D], f[F_C], f[F_FMAX] = ctrl.mixer.figures
-        self.vp, f[F_VFMAX], f[F_TAU] = veh.figures
-        f[F_MASS], f[F_VG] = veh.mass_kg, veh.gravity_m_s2
-        wind = world.wind  # type: ignore[attr-defined]
+        self.ts = f[F_TS] = ap.ts
+        self.vp, f[F_VFMAX], f[F_TAU] = self.veh.figures
+        f[F_MASS], f[F_VG] = self.veh.mass_kg, self.veh.gravity_m_s2
+        wind = world.wind
         nn[I_WIND] = wind is not None
         self.axis = np.zeros(3)
         if wind is not None:
             f[F_WAMP], f[F_WFREQ], f[F_WPH], self.axis = wind.figures()
-        nn[I_BSIZE] = sens._n._block
-        nn[I_NSTEPS], nn[I_KEND] = ap.n_steps, ap._k_end  # type: ignore[attr-defined]
         nn[I_SUB], nn[I_JMAX], nn[I_N] = substeps, max_steps, n
-        self.trans = sup._law_table
-        self.dc = sup._c_array
-        self.grid = ap.grid.vectors  # type: ignore[attr-defined]
         rows = max_steps + 2
         self.tbuf, self.ebuf = np.zeros((rows, 13)), np.zeros((rows, 13))
         self.rbuf, self.pbuf, self.psibuf = np.zeros((rows, 4)), np.zeros(rows), np.zeros(rows)
@@ -283,46 +258,49 @@ class Stretcher:
         self.z = np.empty(6)
         self.off = False  # past the reference's end: no more stretches
         self.k_last = -1
+        self.grid = np.zeros((0, 14))
 
-    def run(self, j: int, z_next: np.ndarray) -> tuple[int, int, np.ndarray | None, object]:
+    def run(
+        self, j: int, z_next: np.ndarray
+    ) -> tuple[int, int, np.ndarray | None, Actuation | None]:
         """Steps from j on; (m complete steps, kind, the next z or None, the kind-2
         Actuation or None). Commits every object and the m steps' log rows."""
         f, nn, ap, est, ekf, sup, sens, veh, ctrl = (self.f, self.n, self.ap, self.est,
             self.ekf, self.sup, self.sens, self.veh, self.ctrl)  # fmt: skip
-        world = self.world
-        f[F_TARM] = ap.t_arm
-        f[F_TIMU] = est._t_imu
-        f[F_QDT] = ekf._q_dt
-        f[F_T0] = sup._t0
-        f[F_TREL] = world.t_release
-        queue = sens._gps_queue
-        f[F_QFRONT] = queue[0][0] if queue else _INF
-        nn[I_BI] = sens._n._i
-        geo = sup.law is not Law.EULER
-        law = ctrl._pair[1 if geo else 0]
-        nn[I_CODE] = _FUSED[type(law)]
-        nn[I_LAW] = geo
-        nn[I_PWAS], nn[I_PSIWAS] = sup._p_was, sup._psi_was
+        fused = ctrl.hand_over()
+        t_imu, rate = est.imu_hand_over()
+        if fused is None or t_imu is None or self.world.t_release is None:
+            return 0, 0, z_next, None  # (fly() tests these first: never)
+        code, gains, f[F_D], f[F_C], f[F_FMAX] = fused
+        f[F_TARM], nn[I_NSTEPS], nn[I_KEND], self.grid = ap.hand_over()
+        f[F_TIMU] = t_imu
+        pred = ekf.prediction_hand_over()
+        f[F_QDT], f[F_G], nn[I_QN] = pred.q_dt, pred.g, pred.q_rows
+        sh = sup.hand_over()
+        f[F_LAM], f[F_T0] = sh.decay_lambda, sh.t0
+        nn[I_LAW], nn[I_PWAS], nn[I_PSIWAS] = sh.law, sh.p_was, sh.psi_was
+        f[F_TREL] = self.world.t_release
+        clocks, f[F_QFRONT], nn[I_BI], nn[I_BSIZE] = sens.imu_hand_over()
+        biases, sig, buf = sens.noise_block()
+        nn[I_CODE] = code
         nn[I_J0] = j
-        nn[I_QN] = len(ekf._q_rows)
         self.z[:] = z_next
         state0 = veh.state
-        pro = sup.proactive
-        _stretch(f, nn, ekf.nominal, ekf.F, ekf.P, ekf._p_prior, est._rate, ekf._q_diag,
-                 ekf._q_dts, ekf._q_diags, pro._h, pro._window, pro._c, law.gains, self.trans,
-                 self.grid, sens.biases, sens._sig, sens._n._buf, self.vp, veh.rotor_thrusts,
+        _stretch(f, nn, pred.nominal, pred.jacobian, pred.covariance, pred.covariance_prior,
+                 rate, pred.q_now, pred.q_dts, pred.q_diags, sh.h, sh.window, sh.proactive,
+                 gains, sh.table, self.grid, biases, sig, buf, self.vp, veh.rotor_thrusts,
                  self.axis, state0, self.z, self.tbuf, self.ebuf, self.rbuf, self.pbuf,
-                 self.psibuf, self.cmd, self.moment, self.tsp, self.dc, self.tierbuf,
-                 sens.clocks)  # fmt: skip
+                 self.psibuf, self.cmd, self.moment, self.tsp, sh.thresholds, self.tierbuf,
+                 clocks)  # fmt: skip
         m, kind = int(nn[I_M]), int(nn[I_KIND])
         if STOPS is not None:
             r = REASONS[nn[I_REASON]]
             STOPS[r] = STOPS.get(r, 0) + 1
         if nn[I_REASON] <= 1 and m == 0 and kind == 0:
             self.off = True
-        # sensors (unchanged numbers where nothing was sensed)
-        sens._n._i = int(nn[I_BI])
+        sens.imu_take_back(int(nn[I_BI]))
         ts = self.ts
+        geo = sh.law == 1
         if m:
             k_last = self.k_last = int(nn[I_KLAST])
             k0 = k_last - m + 1
@@ -337,33 +315,27 @@ class Stretcher:
             p_log.extend(self.pbuf[j : j + m].tolist())
             psi_log.extend(self.psibuf[j : j + m].tolist())
             est_log.append(self.ebuf[j : j + m])
-            veh.state = self.tbuf[j + m]
-            veh.impact_m_s2 = None
-            ap.last_reference = reference_of(self.grid[k_last])
-            ap._last_k = k_last
-            ctrl._t = k_last * ts
-            p, psi = float(self.pbuf[j + m - 1]), float(self.psibuf[j + m - 1])
-            ctrl._last = SupervisorOutput(sup.law, p, psi, TIERS[self.tierbuf[j + m - 1]], ())
+            veh.stepped(state0 if m == 1 else self.tbuf[j + m - 1], self.tbuf[j + m], ts)
+            last = j + m - 1
+            out = sup.quiet_output(float(self.pbuf[last]), float(self.psibuf[last]),
+                                   int(self.tierbuf[last]))  # fmt: skip
+            ctrl.take_back(k_last * ts, out)
+            ap.take_back(k_last, None if kind else state_of(self.ebuf[last]))
         if m or kind:
-            est._t_imu = float(f[F_TIMU])
-            if nn[I_QIDX] >= 0:
-                dt = float(f[F_QDT])
-                ekf._set_q(dt, ekf._q_rows[int(nn[I_QIDX])])
-            ekf.x_prior = ekf.x
-            ekf.P_prior = ekf._p_prior
-            ap.estimate = state_of(self.ebuf[j + m]) if kind else state_of(self.ebuf[j + m - 1])
+            est.imu_take_back(float(f[F_TIMU]))
+            ekf.take_back(int(nn[I_QIDX]), float(f[F_QDT]))
         act = None
+        if kind:
+            ap.estimate = state_of(self.ebuf[j + m])
         if kind == 2:  # the controller of step j + m done: Autopilot.fly's and step's ends
             jj = j + m
             k = int(nn[I_KSTOP])
-            ap._last_k = k
-            ap.last_reference = reference_of(self.grid[k])
-            ctrl._t = k * ts
-            p, psi = float(self.pbuf[jj]), float(self.psibuf[jj])
-            out = SupervisorOutput(sup.law, p, psi, TIERS[self.tierbuf[jj]], ())
-            ctrl._last = out
+            out = sup.quiet_output(float(self.pbuf[jj]), float(self.psibuf[jj]),
+                                   int(self.tierbuf[jj]))  # fmt: skip
+            ctrl.take_back(k * ts, out)
+            ap.take_back(k, None)
             rotors = self.cmd.copy()
-            cmd = Command(float(f[F_THRUST]), self.moment.copy(), law.name)
+            cmd = Command(float(f[F_THRUST]), self.moment.copy(), ctrl.law_name())
             act = Actuation(True, rotors, StepResult(rotors, cmd, out))
         z = self.z.copy() if nn[I_HASZ] else None
         return m, kind, z, act

@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -485,6 +486,21 @@ def _fuse_kernel(
     return True, d2
 
 
+class PredictionHandOver(NamedTuple):
+    """:meth:`ErrorStateEKF.prediction_hand_over`."""
+
+    nominal: np.ndarray
+    jacobian: np.ndarray
+    covariance: np.ndarray
+    covariance_prior: np.ndarray
+    q_now: np.ndarray
+    q_dt: float
+    q_dts: np.ndarray
+    q_diags: np.ndarray
+    q_rows: int
+    g: float
+
+
 @dataclass
 class SensorStats:
     """Per-sensor bookkeeping of the updates."""
@@ -645,6 +661,24 @@ class ErrorStateEKF:
             qd = self._q_diags[n]
             self._q_rows.append(qd)
         return qd
+
+    def prediction_hand_over(self) -> PredictionHandOver:
+        """What a compiled caller (``sim.stretch``) needs to run
+        :meth:`propagate_imu_if_finite` itself through :func:`predict_q_if_finite`: the
+        arrays it works in place or reads (the arrays themselves), the current Q's
+        step, the table's filled rows and gravity. Then :meth:`take_back`."""
+        return PredictionHandOver(self.nominal, self.F, self.P, self._p_prior, self._q_diag,
+                                  self._q_dt, self._q_dts, self._q_diags, len(self._q_rows),
+                                  self.g)  # fmt: skip
+
+    def take_back(self, row: int, dt: float) -> None:
+        """Book predictions a compiled caller made: the last that took Q from the table
+        took row ``row`` (< 0: none did) for step ``dt`` [s]; the prior as
+        :meth:`propagate_imu_if_finite` leaves it."""
+        if row >= 0:
+            self._q_diag, self._q_dt, self._q_matrix = self._q_rows[row], dt, None
+        self.x_prior = self.x
+        self.P_prior = self._p_prior
 
     @property
     def Q(self) -> np.ndarray:  # noqa: N802 - filterpy's name

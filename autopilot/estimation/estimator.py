@@ -154,6 +154,22 @@ class Estimator:
         self._predict = {k: functools.partial(self._predicted, k) for k in self.stuck}
         self._stuck_news: list[tuple[str, bool, float, str]] = []
 
+    @property
+    def queued(self) -> bool:
+        """Measurements wait for the next :meth:`step`."""
+        return bool(self._queue)
+
+    def imu_hand_over(self) -> tuple[float | None, np.ndarray]:
+        """What a compiled caller (``sim.stretch``) needs to run :meth:`step_imu`'s
+        prediction itself (with the filter's :meth:`ErrorStateEKF.prediction_hand_over`):
+        the last IMU sample's time [s] (None: none yet) and the bias-corrected rate
+        (the array itself, written in place). Then :meth:`imu_take_back`."""
+        return self._t_imu, self._rate
+
+    def imu_take_back(self, t_imu: float) -> None:
+        """Book predictions a compiled caller made, the last on a sample at ``t_imu``."""
+        self._t_imu = t_imu
+
     def push(self, m: Measurement) -> None:
         """Queue a measurement for the next :meth:`step`."""
         self._queue.append(m)

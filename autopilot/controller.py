@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from time import perf_counter_ns
 from types import MappingProxyType
 from typing import NamedTuple, Protocol
 
@@ -27,6 +28,7 @@ from autopilot.control.euler import EulerPD, euler_pd_step
 from autopilot.control.geometric import GeometricSE3, geometric_step
 from autopilot.control.mixer import Mixer, mix
 from autopilot.control.types import Command, Reference, State
+from autopilot.cputime import M_NS, now_ns
 from autopilot.supervisor import Event, Law, Supervisor, SupervisorOutput, Tier, Variant
 from mavcontract.presets import Preset
 
@@ -88,6 +90,18 @@ def _law_and_mix(
     return cmd[0]
 
 
+@njit(cache=True)
+def law_and_mix_timed(
+    meter: np.ndarray, code: int, s: np.ndarray, r: np.ndarray, k: np.ndarray, d: float,
+    c: float, f_max: float, moment: np.ndarray, rotors: np.ndarray,
+) -> float:  # pragma: no cover - compiled  # fmt: skip
+    """:func:`_law_and_mix`, its duration added to ``meter`` (``autopilot.cputime``)."""
+    t0 = now_ns(meter)
+    thrust = _law_and_mix(code, s, r, k, d, c, f_max, moment, rotors)
+    meter[M_NS] += now_ns(meter) - t0
+    return thrust
+
+
 #: :func:`_law_and_mix` under a public name: the compiled step of the built-in laws, for a
 #: compiled caller that runs :meth:`FlightController.step`'s built-in case itself from
 #: :meth:`FlightController.hand_over` (``sim.stretch``)
@@ -135,6 +149,8 @@ class FlightController:
         self.supervisor = Supervisor(
             preset.supervisor, variant, preset.sim.ts_s, preset.vehicle.gravity_m_s2
         )
+        #: CPU of the compiled controller work, the supervisor's included (autopilot.cputime)
+        self.meter = self.supervisor.meter
         self._last = SupervisorOutput(self.supervisor.law, 0.0, 0.0, Tier.LOW, ())
         self._t = 0.0  # time [s] of the last step
         self._unsaid: Event | None = None  # a fault the next step's output must carry
@@ -253,21 +269,28 @@ class FlightController:
             if out.law is not before:
                 self._reset(t, out.law)
         if self._classes:
+            t0 = perf_counter_ns()  # a law in Python: its time is its call's (the meter's)
             cmd = self._update(t, state, ref, self.supervisor.law)
+            rotors = self.mixer.mix(cmd)
+            self.meter[M_NS] += perf_counter_ns() - t0
             out = self._last = self._say_fault(out)
-        else:  # built-in laws only: _update's and _say_fault's plain case, inlined
-            self._t = t
-            law = self._pair[0] if self.supervisor.law is _EULER else self._pair[1]
-            code = _FUSED.get(type(law))
-            if code is not None:  # law.update and self.mixer.mix in one compiled call
-                moment, rotors = np.empty(3), np.empty(4)
-                d, c, f_max = self.mixer.figures
-                thrust = _law_and_mix(code, state.vector, ref.vector, law.gains,  # type: ignore[attr-defined]
-                                      d, c, f_max, moment, rotors)  # fmt: skip
-                cmd = _new(Command, (thrust, moment, law.name))
-                return _new(StepResult, (rotors, cmd, out))
-            cmd = law.update(t, state, ref)
-        return _new(StepResult, (self.mixer.mix(cmd), cmd, out))  # StepResult(...), every step
+            return _new(StepResult, (rotors, cmd, out))
+        # built-in laws only: _update's and _say_fault's plain case, inlined
+        self._t = t
+        law = self._pair[0] if self.supervisor.law is _EULER else self._pair[1]
+        code = _FUSED.get(type(law))
+        if code is not None:  # law.update and self.mixer.mix in one compiled call
+            moment, rotors = np.empty(3), np.empty(4)
+            d, c, f_max = self.mixer.figures
+            thrust = law_and_mix_timed(self.meter, code, state.vector, ref.vector,
+                                       law.gains, d, c, f_max, moment, rotors)  # type: ignore[attr-defined]  # fmt: skip
+            cmd = _new(Command, (thrust, moment, law.name))
+            return _new(StepResult, (rotors, cmd, out))
+        t0 = perf_counter_ns()
+        cmd = law.update(t, state, ref)
+        rotors = self.mixer.mix(cmd)
+        self.meter[M_NS] += perf_counter_ns() - t0
+        return _new(StepResult, (rotors, cmd, out))  # StepResult(...), every step
 
     def hand_over(self) -> tuple[int, np.ndarray, float, float, float] | None:
         """What a compiled caller (``sim.stretch``) needs to run :meth:`step`'s built-in
@@ -295,10 +318,13 @@ class FlightController:
             raise ValueError("non-finite state or reference given to the flight controller")
         if self.fault is not None:
             law = Law.EULER
+        t0 = perf_counter_ns()
         cmd = self._update(t, state, ref, law)
+        rotors = self.mixer.mix(cmd)
+        self.meter[M_NS] += perf_counter_ns() - t0
         out = SupervisorOutput(law, self._last.p, self._last.psi, self._last.tier, ())
         out = self._say_fault(out)
-        return StepResult(self.mixer.mix(cmd), cmd, out)
+        return StepResult(rotors, cmd, out)
 
 
 def _why(exc: BaseException) -> str:

@@ -37,6 +37,7 @@ import enum
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from time import perf_counter_ns
 from typing import NamedTuple
 
 import numpy as np
@@ -44,6 +45,7 @@ from numba import njit
 
 from autopilot.control.rotation import quat_to_euler
 from autopilot.control.types import Reference, State
+from autopilot.cputime import M_NS, new_meter, now_ns
 from mavcontract.presets import SupervisorParams
 from mavcontract.streams import Law, Tier, Variant
 
@@ -292,6 +294,30 @@ def _both_indices(
     return confirmation_index(t_rel, roll, pitch, s[10:13], decay_lambda)
 
 
+@njit(cache=True)
+def indices_timed(
+    meter: np.ndarray, h: np.ndarray, window: np.ndarray, c: np.ndarray, s: np.ndarray,
+    r: np.ndarray, t_rel: float, decay_lambda: float,
+) -> float:  # pragma: no cover - compiled  # fmt: skip
+    """:func:`_both_indices`, its duration added to ``meter`` (``autopilot.cputime``)."""
+    t0 = now_ns(meter)
+    psi = _both_indices(h, window, c, s, r, t_rel, decay_lambda)
+    meter[M_NS] += now_ns(meter) - t0
+    return psi
+
+
+@njit(cache=True)
+def decide_timed(
+    meter: np.ndarray, c: np.ndarray, p: float, psi: float, law: int, p_was: bool,
+    psi_was: bool, table: np.ndarray,
+) -> int:  # pragma: no cover - compiled  # fmt: skip
+    """:func:`decide_core`, its duration added to ``meter`` (``autopilot.cputime``)."""
+    t0 = now_ns(meter)
+    code = decide_core(c, p, psi, law, p_was, psi_was, table)
+    meter[M_NS] += now_ns(meter) - t0
+    return code
+
+
 #: :func:`_both_indices` under a public name: both indices of one step, for a compiled
 #: caller that runs :meth:`Supervisor.indices` itself on :meth:`Supervisor.hand_over`'s
 #: arrays (``sim.stretch``)
@@ -438,6 +464,8 @@ class Supervisor:
         self._set_rule(prm, variant)
         self.proactive = ProactiveIndex(prm, ts_s, gravity_m_s2)
         self.events: list[Event] = []
+        #: CPU of the compiled indices and decisions (``autopilot.cputime``)
+        self.meter = new_meter()
         self.reset()
 
     def _set_rule(self, prm: SupervisorParams, variant: Variant) -> None:
@@ -494,7 +522,7 @@ class Supervisor:
     def indices(self, t: float, state: State, ref: Reference) -> tuple[float, float]:
         """P and Psi of this step (advances the proactive layer's history)."""
         pro = self.proactive  # pro.update_with_psi(t - self._t0, state, ref, ...), inlined
-        psi = _both_indices(pro._h, pro._window, pro._c, state.vector, ref.vector,
+        psi = indices_timed(self.meter, pro._h, pro._window, pro._c, state.vector, ref.vector,
                             t - self._t0, self._lambda)  # fmt: skip
         if psi != psi:
             raise ValueError("non-finite state or reference given to the supervisor")
@@ -512,8 +540,10 @@ class Supervisor:
         s = state.vector
         if not (np.isfinite(s).all() and np.isfinite(ref.vector).all() and math.isfinite(p)):
             raise ValueError("non-finite state, reference or P given to the supervisor")
+        t0 = perf_counter_ns()
         roll, pitch, _ = quat_to_euler(s[6:10])
         psi = confirmation_index(t - self._t0, roll, pitch, s[10:13], self.prm.decay_lambda)
+        self.meter[M_NS] += perf_counter_ns() - t0
         return self.decide(t, p, float(psi))
 
     def decide(self, t: float, p: float, psi: float) -> SupervisorOutput:
@@ -521,7 +551,7 @@ class Supervisor:
         indices ``p`` and ``psi`` at time ``t`` [s]. The thresholds act only here, so
         re-deciding logged indices with other thresholds replays a flight (what-if)."""
         geo = 0 if self.law is _EULER else 1
-        code = decide_core(self._c_array, p, psi, geo, self._p_was, self._psi_was,
+        code = decide_timed(self.meter, self._c_array, p, psi, geo, self._p_was, self._psi_was,
                            self._law_table)  # fmt: skip
         tier = TIERS[code & 3]
         new: list[Event] = []

@@ -26,6 +26,7 @@ import numpy as np
 from autopilot.control.custom import LawChoice
 from autopilot.control.types import State
 from autopilot.core import Actuation, Autopilot, warm_up
+from autopilot.cputime import M_NS
 from autopilot.estimation.estimator import Estimator, Kind, Measurement
 from autopilot.supervisor import Event, Law, Variant
 from mavcontract.hil import rotor_thrusts_from_controls
@@ -359,10 +360,12 @@ def fly(
     limit2 = preset.sim.diverged_error_m**2
     status = ExitStatus.COMPLETE
     geometric = Law.GEOMETRIC
-    cpu_ns = est_ns = 0
+    # CPU of the compiled controller and estimator work, on their meters (autopilot.cputime):
+    # one definition whichever path runs a step (the stretch kernel calls the same timed calls)
+    c_meter, e_meter = ap.controller.meter, ap.estimator.ekf.meter
+    c_start, e_start = int(c_meter[M_NS]), int(e_meter[M_NS])
     flown = 0
     max_steps = n + int(math.ceil(4.0 * preset.estimator.align_s / ts)) + 10
-    clock = time.perf_counter_ns
     # to_measurement, inlined in the loop (tuple.__new__: without the NamedTuple's __new__)
     kinds, measurement, new = _KINDS, Measurement, tuple.__new__
     wall0 = time.perf_counter()
@@ -404,8 +407,6 @@ def fly(
                 and world.t_release is not None and est is not None
                 and not est.queued):  # fmt: skip
             m, resumed, z_next, act_k = st.run(jn, z_next)
-            cpu_ns += int(st.n[stretch.I_CTRL_NS])
-            est_ns += int(st.n[stretch.I_EST_NS])
             if m:
                 k = st.k_last
                 flown = k + 1
@@ -434,9 +435,7 @@ def fly(
         else:  # an EKF run-in step: only its log reads the carried state (made below)
             truth = _RUN_IN
         if wire is not None:
-            c0 = clock()
             act, rotors, flown_on = wire.step(j, t, truth)
-            cpu_ns += clock() - c0
             k = ap.flight_step(j * wire.step_us * 1e-6)
             world.actuate(t, act.armed, rotors, ts, substeps)
         elif est is not None and resumed:  # its prediction made by the stretch kernel
@@ -446,7 +445,6 @@ def fly(
                 readings = sense(t)
                 if sensors_hook is not None and ap.armed:
                     readings = sensors_hook(t - (ap.t_arm or 0.0), readings)
-            e0 = clock()
             if z_next is not None:  # sense(t) was this IMU sample alone, taken ahead
                 flown_on = ingest_imu(t, t, z_next)
             elif len(readings) == 1 and readings[0][0] == "imu":  # most other steps
@@ -454,20 +452,17 @@ def fly(
             else:
                 flown_on = ingest(t, [new(measurement, (kinds[r[0]], r[1], r[2], r[3]))
                                       for r in readings])  # fmt: skip
-            est_ns += clock() - e0
         if wire is None:
             if est is None:
                 flown_on = State(truth)
             if act_k is not None:  # its controller run by the stretch kernel
                 act = act_k
             else:
-                c0 = clock()
                 try:
                     act = ap_fly(t, flown_on)
                 except ValueError:  # the state (or its estimate) is no longer finite
                     status = ExitStatus.NONFINITE
                     break
-                cpu_ns += clock() - c0
             k = ap.last_step if act.step is not None else -1  # ap.flight_step(t), as fly made it
             if imu_ahead is None:
                 actuate(t, act.armed, act.rotor_thrusts_n, ts, substeps)
@@ -499,6 +494,8 @@ def fly(
         if ends & END_DONE:
             break
     log = logs.flight_log(flown, ts)
+    cpu_ns = int(c_meter[M_NS]) - c_start
+    est_ns = int(e_meter[M_NS]) - e_start
     wall = time.perf_counter() - wall0
     ctrl = ap.controller
 

@@ -23,17 +23,18 @@ import os
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numba import njit, types
+from numba import njit
 
 from autopilot.control.types import Command, state_of
-from autopilot.controller import StepResult, law_and_mix
+from autopilot.controller import StepResult, law_and_mix_timed
 from autopilot.core import REF_GRID, Actuation, Autopilot, reference_step
+from autopilot.cputime import M_NS
 from autopilot.estimation.ekf import Q_MISSING, Q_NONFINITE, predict_q_if_finite
 from autopilot.supervisor import (
     D_CHANGED,
     D_TRANSITION,
-    both_indices,
-    decide_core,
+    decide_timed,
+    indices_timed,
 )
 from sim.sensors import _walk_and_imu_thrusting, book_imu, imu_alone_dt
 from sim.vehicle import _step
@@ -52,8 +53,6 @@ REASONS = ("max_steps", "k_end", "t_imu", "q_miss", "nonfinite_imu", "psi_nan",
            "warning_cause", "transition", "touchdown", "next_not_imu_alone",
            "div_check", "flown_n")  # fmt: skip
 
-_clock_gettime = types.ExternalFunction("clock_gettime", types.int32(types.int32, types.voidptr))
-_MONOTONIC = 1
 
 # f (float64 scalars, in/out)
 F_TS, F_TARM, F_TIMU, F_QDT, F_G, F_T0, F_LAM, F_PTH, F_PBACK, F_PSIH, F_PSIM = range(11)
@@ -61,16 +60,10 @@ F_D, F_C, F_FMAX, F_VFMAX, F_TAU, F_MASS, F_VG, F_TREL, F_WAMP, F_WFREQ, F_WPH =
 F_IMUN, F_IMUP, F_GPSN, F_BARON, F_MAGN, F_QFRONT, F_LAT, F_LASTT, F_THRUST = range(22, 31)
 # n (int64, in/out)
 I_BI, I_BSIZE, I_NSTEPS, I_KEND, I_CODE, I_LAW, I_PWAS, I_PSIWAS, I_SUB, I_WIND = range(10)
-I_J0, I_JMAX, I_N, I_KIND, I_M, I_QIDX, I_HASZ, I_REASON, I_KLAST, I_CTRL_NS, I_EST_NS = range(
+I_J0, I_JMAX, I_N, I_KIND, I_M, I_QIDX, I_HASZ, I_REASON, I_KLAST, _I_FREE1, _I_FREE2 = range(
     10, 21
 )
 I_QN, I_KSTOP = 21, 22
-
-
-@njit(cache=True)
-def _now(tsp: np.ndarray) -> int:  # pragma: no cover - compiled
-    _clock_gettime(_MONOTONIC, tsp.ctypes)  # type: ignore[call-overload]
-    return tsp[0] * 1000000000 + tsp[1]
 
 
 #: :func:`step_end`'s bits: the divergence check is due, the flight is flown
@@ -96,8 +89,8 @@ def _stretch(
     sig: np.ndarray, buf: np.ndarray, vp: np.ndarray, f_actual: np.ndarray,
     axis: np.ndarray, state0: np.ndarray, z: np.ndarray, tbuf: np.ndarray,
     ebuf: np.ndarray, rbuf: np.ndarray, pbuf: np.ndarray, psibuf: np.ndarray,
-    cmd: np.ndarray, moment: np.ndarray, tsp: np.ndarray, dc: np.ndarray, tierbuf: np.ndarray,
-    clk: np.ndarray,
+    cmd: np.ndarray, moment: np.ndarray, cmeter: np.ndarray, emeter: np.ndarray,
+    dc: np.ndarray, tierbuf: np.ndarray, clk: np.ndarray,
 ) -> None:  # pragma: no cover - compiled  # fmt: skip
     ts = f[F_TS]
     j = n[I_J0]
@@ -115,8 +108,6 @@ def _stretch(
     code = n[I_CODE]
     law = n[I_LAW]
     has_wind = n[I_WIND] != 0
-    ctrl_ns = 0
-    est_ns = 0
     while True:
         if j >= n[I_JMAX]:
             reason = 0
@@ -132,47 +123,44 @@ def _stretch(
             break
         dt = t - t_imu
         est = ebuf[j]
-        c0 = _now(tsp)
-        row = predict_q_if_finite(nom, jac, cov, qd, q_dt, qdts, qdiags, n[I_QN], z, dt, f[F_G],
-                                  pprior, rate, est)  # fmt: skip
-        est_ns += _now(tsp) - c0
+        # (a stop leaves the step to Python, which redoes and times it: the meters are
+        # put back to what they counted before it, so each step is counted once)
+        e0 = emeter[M_NS]
+        row = predict_q_if_finite(emeter, nom, jac, cov, qd, q_dt, qdts, qdiags, n[I_QN], z, dt,
+                                  f[F_G], pprior, rate, est)  # fmt: skip
         if row == Q_MISSING:
+            emeter[M_NS] = e0
             reason = 3
             break
         if row == Q_NONFINITE:
+            emeter[M_NS] = e0
             reason = 4
             break
         if row >= 0:
             q_dt, qd, qidx = dt, qdiags[row], row
         f[F_TIMU] = t
         # -- the controller (Autopilot.fly -> FlightController.step), stops are kind 1
-        c0 = _now(tsp)
+        c0 = cmeter[M_NS]
         tc = k * ts
         ref = grid[k]
         h_save[:] = h
         w_save[:] = window
-        psi = both_indices(h, window, supc, est, ref, tc - f[F_T0], f[F_LAM])
+        psi = indices_timed(cmeter, h, window, supc, est, ref, tc - f[F_T0], f[F_LAM])
         if psi != psi:
+            cmeter[M_NS] = c0
             kind, reason = 1, 5
-            ctrl_ns += _now(tsp) - c0
             break
         p = h[13]
-        dcode = decide_core(dc, p, psi, law, n[I_PWAS] != 0, n[I_PSIWAS] != 0, trans)
-        if dcode & D_CHANGED:
+        dcode = decide_timed(cmeter, dc, p, psi, law, n[I_PWAS] != 0, n[I_PSIWAS] != 0, trans)
+        if dcode & (D_CHANGED | D_TRANSITION):
             h[:] = h_save
             window[:] = w_save
-            kind, reason = 1, 6
-            ctrl_ns += _now(tsp) - c0
-            break
-        if dcode & D_TRANSITION:
-            h[:] = h_save
-            window[:] = w_save
-            kind, reason = 1, 7
-            ctrl_ns += _now(tsp) - c0
+            cmeter[M_NS] = c0
+            kind, reason = 1, 6 if dcode & D_CHANGED else 7
             break
         tierbuf[j] = dcode & 3
-        thrust = law_and_mix(code, est, ref, gains, f[F_D], f[F_C], f[F_FMAX], moment, cmd)
-        ctrl_ns += _now(tsp) - c0
+        thrust = law_and_mix_timed(cmeter, code, est, ref, gains, f[F_D], f[F_C], f[F_FMAX],
+                                   moment, cmd)  # fmt: skip
         pbuf[j] = p
         psibuf[j] = psi
         # -- the vehicle (SimulatedVehicle.actuate_then_imu), a touchdown is kind 2
@@ -217,8 +205,6 @@ def _stretch(
     n[I_REASON] = reason
     n[I_QIDX] = qidx
     n[I_HASZ] = 1 if (kind == 0 and reason != 9) else 0
-    n[I_CTRL_NS] = ctrl_ns
-    n[I_EST_NS] = est_ns
     f[F_QDT] = q_dt
 
 
@@ -254,7 +240,7 @@ class Stretcher:
         self.tbuf, self.ebuf = np.zeros((rows, 13)), np.zeros((rows, 13))
         self.rbuf, self.pbuf, self.psibuf = np.zeros((rows, 4)), np.zeros(rows), np.zeros(rows)
         self.tierbuf = np.zeros(rows, dtype=np.int64)
-        self.cmd, self.moment, self.tsp = np.empty(4), np.empty(3), np.zeros(2, dtype=np.int64)
+        self.cmd, self.moment = np.empty(4), np.empty(3)
         self.z = np.empty(6)
         self.off = False  # past the reference's end: no more stretches
         self.k_last = -1
@@ -290,8 +276,8 @@ class Stretcher:
                  rate, pred.q_now, pred.q_dts, pred.q_diags, sh.h, sh.window, sh.proactive,
                  gains, sh.table, self.grid, biases, sig, buf, self.vp, veh.rotor_thrusts,
                  self.axis, state0, self.z, self.tbuf, self.ebuf, self.rbuf, self.pbuf,
-                 self.psibuf, self.cmd, self.moment, self.tsp, sh.thresholds, self.tierbuf,
-                 clocks)  # fmt: skip
+                 self.psibuf, self.cmd, self.moment, ctrl.meter, ekf.meter, sh.thresholds,
+                 self.tierbuf, clocks)  # fmt: skip
         m, kind = int(nn[I_M]), int(nn[I_KIND])
         if STOPS is not None:
             r = REASONS[nn[I_REASON]]

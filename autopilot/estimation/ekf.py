@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from time import perf_counter_ns
 from typing import NamedTuple
 
 import numpy as np
@@ -45,6 +46,7 @@ from numba import njit
 from scipy.special import gammaincinv
 
 from autopilot.control.rotation import hat, quat_to_rot
+from autopilot.cputime import M_NS, new_meter, now_ns
 from mavcontract.presets import EstimatorParams, SensorParams
 
 __all__ = ["ErrorStateEKF", "SensorStats", "chi2_quantile"]
@@ -410,6 +412,7 @@ def q_index(dts: np.ndarray, n: int, dt: float) -> int:  # pragma: no cover - co
 
 @njit(cache=True)
 def predict_q_if_finite(
+    meter: np.ndarray,
     nom: np.ndarray,
     jac: np.ndarray,
     cov: np.ndarray,
@@ -428,7 +431,20 @@ def predict_q_if_finite(
     """:func:`_predict_if_finite` with Q's diagonal looked up for ``dt``: ``q_now`` if
     ``dt`` is its step ``q_dt`` (answer Q_SAME), else the table's row (``dts``, ``diags``,
     ``n`` rows filled) of ``dt`` (answer: the row). Q_MISSING: ``dt`` not in the table,
-    nothing done; Q_NONFINITE: the sample is not finite, nothing done."""
+    nothing done; Q_NONFINITE: the sample is not finite, nothing done. Its duration is
+    added to ``meter`` (``autopilot.cputime``)."""
+    t0 = now_ns(meter)
+    row = _predict_q(nom, jac, cov, q_now, q_dt, dts, diags, n, z, dt, g, cov_prior, rate, state)
+    meter[M_NS] += now_ns(meter) - t0
+    return row
+
+
+@njit(cache=True)
+def _predict_q(
+    nom: np.ndarray, jac: np.ndarray, cov: np.ndarray, q_now: np.ndarray, q_dt: float,
+    dts: np.ndarray, diags: np.ndarray, n: int, z: np.ndarray, dt: float, g: float,
+    cov_prior: np.ndarray, rate: np.ndarray, state: np.ndarray,
+) -> int:  # pragma: no cover - compiled  # fmt: skip
     if dt == q_dt:
         row, qd = Q_SAME, q_now
     else:
@@ -486,6 +502,19 @@ def _fuse_kernel(
     return True, d2
 
 
+@njit(cache=True)
+def _fuse_timed(
+    meter: np.ndarray, kind: int, cov: np.ndarray, x: np.ndarray, nom: np.ndarray,
+    h: np.ndarray, r: np.ndarray, z: np.ndarray, hx: np.ndarray, gate: float,
+    s_out: np.ndarray, si_out: np.ndarray, k_out: np.ndarray, y: np.ndarray,
+) -> tuple[bool, float]:  # pragma: no cover - compiled  # fmt: skip
+    """:func:`_fuse_kernel`, its duration added to ``meter`` (``autopilot.cputime``)."""
+    t0 = now_ns(meter)
+    out = _fuse_kernel(kind, cov, x, nom, h, r, z, hx, gate, s_out, si_out, k_out, y)
+    meter[M_NS] += now_ns(meter) - t0
+    return out
+
+
 class PredictionHandOver(NamedTuple):
     """:meth:`ErrorStateEKF.prediction_hand_over`."""
 
@@ -533,6 +562,8 @@ class ErrorStateEKF:
     def __init__(self, sensors: SensorParams, est: EstimatorParams, gravity_m_s2: float) -> None:
         self._q_matrix: np.ndarray | None = None
         self._q_diag = np.zeros(DIM)
+        #: CPU of the compiled predictions (``autopilot.cputime``)
+        self.meter = new_meter()
         # Q's diagonal by IMU step (_q_for): the steps, the diagonals, those rows as arrays
         self._q_dts = np.zeros(Q_TABLE)
         self._q_diags = np.zeros((Q_TABLE, DIM))
@@ -702,7 +733,9 @@ class ErrorStateEKF:
         ``P_prior`` is a buffer the next prediction overwrites."""
         if dt != self._q_dt:
             self._set_q(dt)
+        t0 = perf_counter_ns()
         _predict(self.nominal, self.F, self.P, self._q_diag, z, dt, self.g, self._p_prior, rate)
+        self.meter[M_NS] += perf_counter_ns() - t0
         self.x_prior = self.x
         self.P_prior = self._p_prior
 
@@ -712,13 +745,15 @@ class ErrorStateEKF:
         """:meth:`propagate_imu` if the sample ``z`` is finite (the plain sum of its six
         numbers is; see :func:`_predict_if_finite`), else nothing at all; whether it ran.
         After a prediction ``state`` (13,) holds [p, v, q, rate] (a State's vector)."""
-        row = predict_q_if_finite(self.nominal, self.F, self.P, self._q_diag, self._q_dt,
-                                  self._q_dts, self._q_diags, len(self._q_rows), z, dt, self.g,
-                                  self._p_prior, rate, state)  # fmt: skip
+        row = predict_q_if_finite(self.meter, self.nominal, self.F, self.P, self._q_diag,
+                                  self._q_dt, self._q_dts, self._q_diags, len(self._q_rows), z,
+                                  dt, self.g, self._p_prior, rate, state)  # fmt: skip
         if row == Q_MISSING:  # a new step: its diagonal computed (and kept), then as above
             qd = self._q_for(dt)
-            if not _predict_if_finite(self.nominal, self.F, self.P, qd, z, dt, self.g,
-                                      self._p_prior, rate, state):  # fmt: skip
+            row = predict_q_if_finite(self.meter, self.nominal, self.F, self.P, qd, dt,
+                                      self._q_dts, self._q_diags, len(self._q_rows), z, dt,
+                                      self.g, self._p_prior, rate, state)  # fmt: skip
+            if row == Q_NONFINITE:
                 return False  # a dropped sample leaves Q as it was
             self._q_diag, self._q_dt, self._q_matrix = qd, dt, None
         elif row == Q_NONFINITE:
@@ -753,7 +788,9 @@ class ErrorStateEKF:
         if m not in self._buffers:
             self._buffers[m] = (np.zeros((m, m)), np.zeros((m, m)), np.zeros((DIM, m)))
         s, si, k = self._buffers[m]
+        t0 = perf_counter_ns()
         d2 = _update(self.P, self.x, h, R, y, math.inf if gate is None else gate, s, si, k)
+        self.meter[M_NS] += perf_counter_ns() - t0
         self._d2 = d2
         if gate is not None and not d2 <= gate:
             return False
@@ -791,8 +828,8 @@ class ErrorStateEKF:
         z = np.asarray(z, dtype=float)
         s, si, k, y = self._fast[kind]
         gate = self._gate[z.size]
-        finite, d2 = _fuse_kernel(code, self.P, self.x, self.nominal, h, r, z, hx, gate,
-                                  s, si, k, y)  # fmt: skip
+        finite, d2 = _fuse_timed(self.meter, code, self.P, self.x, self.nominal, h, r, z, hx,
+                                 gate, s, si, k, y)  # fmt: skip
         if not finite:
             st.non_finite += 1
             return False

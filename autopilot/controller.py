@@ -28,7 +28,7 @@ from autopilot.control.euler import EulerPD, euler_pd_step
 from autopilot.control.geometric import GeometricSE3, geometric_step
 from autopilot.control.mixer import Mixer, mix
 from autopilot.control.types import Command, Reference, State
-from autopilot.cputime import M_NS, now_ns
+from autopilot.cputime import charge, charge_since, now_ns
 from autopilot.supervisor import Event, Law, Supervisor, SupervisorOutput, Tier, Variant
 from mavcontract.presets import Preset
 
@@ -98,7 +98,7 @@ def law_and_mix_timed(
     """:func:`_law_and_mix`, its duration added to ``meter`` (``autopilot.cputime``)."""
     t0 = now_ns(meter)
     thrust = _law_and_mix(code, s, r, k, d, c, f_max, moment, rotors)
-    meter[M_NS] += now_ns(meter) - t0
+    charge(meter, t0)
     return thrust
 
 
@@ -272,7 +272,7 @@ class FlightController:
             t0 = perf_counter_ns()  # a law in Python: its time is its call's (the meter's)
             cmd = self._update(t, state, ref, self.supervisor.law)
             rotors = self.mixer.mix(cmd)
-            self.meter[M_NS] += perf_counter_ns() - t0
+            charge_since(self.meter, t0)
             out = self._last = self._say_fault(out)
             return _new(StepResult, (rotors, cmd, out))
         # built-in laws only: _update's and _say_fault's plain case, inlined
@@ -289,7 +289,7 @@ class FlightController:
         t0 = perf_counter_ns()
         cmd = law.update(t, state, ref)
         rotors = self.mixer.mix(cmd)
-        self.meter[M_NS] += perf_counter_ns() - t0
+        charge_since(self.meter, t0)
         return _new(StepResult, (rotors, cmd, out))  # StepResult(...), every step
 
     def hand_over(self) -> tuple[int, np.ndarray, float, float, float] | None:
@@ -321,7 +321,7 @@ class FlightController:
         t0 = perf_counter_ns()
         cmd = self._update(t, state, ref, law)
         rotors = self.mixer.mix(cmd)
-        self.meter[M_NS] += perf_counter_ns() - t0
+        charge_since(self.meter, t0)
         out = SupervisorOutput(law, self._last.p, self._last.psi, self._last.tier, ())
         out = self._say_fault(out)
         return StepResult(rotors, cmd, out)

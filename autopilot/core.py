@@ -24,6 +24,7 @@ from numba import njit
 
 from autopilot.control.types import Reference, State, reference_of
 from autopilot.controller import FlightController, StepResult
+from autopilot.cputime import charge, new_meter, now_ns, rewind
 from autopilot.estimation.estimator import Estimator, Measurement, rotvec_between
 from autopilot.flight.descent import DescentSpeeds
 from autopilot.flight.manager import FlightManager, StepReport
@@ -386,3 +387,6 @@ def warm_up(preset: Preset) -> None:
     ekf.update_baro(5.0)
     ekf.update_mag(np.asarray(sens.mag_field_ned))
     rotvec_between(state.q, state.q)  # the alignment's (quat_multiply, from Python)
+    meter = new_meter()  # the CPU meters' kernels, called only from compiled code in flight
+    charge(meter, now_ns(meter))
+    rewind(meter, 0, 0)

@@ -45,7 +45,7 @@ from numba import njit
 
 from autopilot.control.rotation import quat_to_euler
 from autopilot.control.types import Reference, State
-from autopilot.cputime import M_NS, new_meter, now_ns
+from autopilot.cputime import charge, charge_since, new_meter, now_ns
 from mavcontract.presets import SupervisorParams
 from mavcontract.streams import Law, Tier, Variant
 
@@ -302,7 +302,7 @@ def indices_timed(
     """:func:`_both_indices`, its duration added to ``meter`` (``autopilot.cputime``)."""
     t0 = now_ns(meter)
     psi = _both_indices(h, window, c, s, r, t_rel, decay_lambda)
-    meter[M_NS] += now_ns(meter) - t0
+    charge(meter, t0)
     return psi
 
 
@@ -314,7 +314,7 @@ def decide_timed(
     """:func:`decide_core`, its duration added to ``meter`` (``autopilot.cputime``)."""
     t0 = now_ns(meter)
     code = decide_core(c, p, psi, law, p_was, psi_was, table)
-    meter[M_NS] += now_ns(meter) - t0
+    charge(meter, t0)
     return code
 
 
@@ -543,7 +543,7 @@ class Supervisor:
         t0 = perf_counter_ns()
         roll, pitch, _ = quat_to_euler(s[6:10])
         psi = confirmation_index(t - self._t0, roll, pitch, s[10:13], self.prm.decay_lambda)
-        self.meter[M_NS] += perf_counter_ns() - t0
+        charge_since(self.meter, t0)
         return self.decide(t, p, float(psi))
 
     def decide(self, t: float, p: float, psi: float) -> SupervisorOutput:

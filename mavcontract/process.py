@@ -253,15 +253,16 @@ _CACHED_KERNEL = re.compile(r"^\s*@njit\(cache=True", re.MULTILINE)
 
 
 def kernels_cold(*packages: Path) -> bool:
-    """True if a numba kernel (``@njit(cache=True)``) in these package directories has
-    no cache index newer than its source, so its first call compiles it.
+    """True if a numba kernel (``@njit(cache=True)``) in these package directories (or
+    these modules, a path ending ``.py``) has no cache index newer than its source, so
+    its first call compiles it.
 
     Read from the files only (numba's ``__pycache__/<module>.<kernel>-<line>.py*.nbi``,
     or under ``NUMBA_CACHE_DIR``): no numba import.
     """
     cache_dir = os.environ.get("NUMBA_CACHE_DIR")
     for pkg in packages:
-        for src in pkg.rglob("*.py"):
+        for src in [pkg] if pkg.suffix == ".py" else pkg.rglob("*.py"):
             text = src.read_text(encoding="utf-8", errors="replace")
             if not _CACHED_KERNEL.search(text):  # a decorator line, not a mention in a docstring
                 continue

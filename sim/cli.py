@@ -118,9 +118,15 @@ ROOT = Path(__file__).resolve().parent.parent
 @click.pass_context
 def cli(ctx: click.Context) -> None:
     """The simulated vehicle: in-process flights (run), the SITL vehicle (serve), campaigns."""
-    if ctx.invoked_subcommand in ("run", "reproduce") and not {"-h", "--help"} & set(ctx.args):
-        say_if_compiling(lambda text: click.echo(f"sim: {text}", err=True),
-                         ROOT / "sim", ROOT / "autopilot")  # fmt: skip
+    if ctx.invoked_subcommand == "reproduce" and not {"-h", "--help"} & set(ctx.args):
+        _say_if_compiling()
+
+
+def _say_if_compiling() -> None:
+    """One line on stderr if the flight kernels' caches are cold (``run`` says it once its
+    command line is good, so a mistake is one line still)."""
+    say_if_compiling(lambda text: click.echo(f"sim: {text}", err=True),
+                     ROOT / "sim", ROOT / "autopilot")  # fmt: skip
 
 
 @cli.command()
@@ -205,18 +211,20 @@ def run(
 
     if all_ and trajectory is not None:
         raise click.UsageError(f"give a TRAJECTORY ({trajectory}) or --all, not both")
-    chosen = law_choice(law, euler_law, geometric_law, get_preset(preset.lower()))
-    if all_:
-        click.echo(_table8(preset.lower(), seed, estimator.lower(), noise.lower()))
-        return
     if plot_estimate is not None and estimator.lower() != "ekf":
         raise click.UsageError("--plot-estimate needs --estimator ekf")
     if wire and estimator.lower() != "ekf":
         raise click.UsageError("--wire needs --estimator ekf (the SITL flies on the EKF)")
-    if trajectory is None:
+    if trajectory is None and not all_:
         raise click.UsageError(
             "give a TRAJECTORY (one of " + ", ".join(TRAJECTORIES) + ") or --all"
         )
+    chosen = law_choice(law, euler_law, geometric_law, get_preset(preset.lower()))
+    _say_if_compiling()  # the command line is good: flights follow
+    if all_:
+        click.echo(_table8(preset.lower(), seed, estimator.lower(), noise.lower()))
+        return
+    assert trajectory is not None
     from sim.run import fly
 
     result = fly(

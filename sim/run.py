@@ -222,7 +222,7 @@ class _Logs:
         self.lists: tuple[Any, ...] = (
             [], [], [], [], [], [], [] if estimates else None, [] if nees else None,
         )  # fmt: skip
-        self.blocks = False  # PROTOTYPE: some entries of the row logs are blocks of rows
+        self.blocks = False  # some entries of the row logs are blocks of rows (sim.stretch)
 
     def resize(self, k: int) -> None:
         """Make step ``k`` the next entry: a step skipped gets the empty rows the
@@ -236,8 +236,8 @@ class _Logs:
 
     def flight_log(self, flown: int, ts: float) -> FlightLog:
         """The histories of the first ``flown`` steps as arrays."""
-        # (PROTOTYPE: the stretch kernel appends blocks of rows, so the row logs are
-        # taken whole: they hold exactly the flown steps' rows)
+        # (the stretch kernel appends blocks of rows, so those row logs are taken
+        # whole: they hold exactly the flown steps' rows)
         cut = None if self.blocks else flown
         states, refs, rotors, laws, ps, psis, ests, nees = (
             None if log is None else log[:cut] if i in (0, 1, 2, 6) else log[:flown]
@@ -382,7 +382,7 @@ def fly(
     log_state, log_law, log_p, log_psi = (state_log.append, law_log.append, p_log.append,
                                           psi_log.append)  # fmt: skip
     log_rotors, log_ref = rotor_log.append, ref_log.append
-    # PROTOTYPE: runs of IMU-only steps in one compiled call (sim.stretch)
+    # runs of IMU-only steps in one compiled call (sim.stretch), where the flight allows
     st = None
     if (stretch.ENABLED and est is not None and wire is None and sensors_hook is None
             and nees_log is None and ap.manager is None and ap.exact_reference

@@ -45,7 +45,8 @@ def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
     link = Endpoint(opts.connect, SYSTEM_ID, COMPONENT_ID)
     core = None
     try:
-        say_if_compiling(_say, Path(__file__).resolve().parent)
+        here = Path(__file__).resolve().parent  # (sim.stretch: in-process flights only)
+        say_if_compiling(_say, *sorted(set(here.rglob("*.py")) - {here / "stretch.py"}))
         core = VehicleCore(opts)  # loads (or compiles) the kernels
         note = pin_to_cpu(opts.cpu)  # after the start-up, which may use every CPU
         start_up_ends()

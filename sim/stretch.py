@@ -1,10 +1,13 @@
-"""PROTOTYPE (measurement branch): consecutive IMU-only EKF steps of ``fly()`` in one
-compiled call.
+"""The IMU-only steps of an in-process EKF flight, run back to back in one compiled call.
 
-:func:`_stretch` runs steps j0, j0+1, ... of an in-process EKF flight as the loop of
-:func:`sim.run.fly` would (estimator prediction, supervisor indices, law and mixer,
-vehicle step and the next step's IMU sample), calling the very kernels the Python
-path calls, and returns at the first step it cannot do exactly as Python would:
+Four steps in five of :func:`sim.run.fly` on the EKF read the IMU sample alone: the
+filter predicts, the supervisor computes its indices and decides nothing, the law in
+charge and the mixer answer, the vehicle steps and its sensors take the next sample.
+Python's cost per step there is the interpreter's dispatch between compiled kernels,
+not their maths. :func:`_stretch` runs such steps j0, j0+1, ... calling the very
+kernels the Python path calls (each decision has one home: ``decide_core``, the
+sensors' clocks, ``reference_step``, ``gust_force``, ``step_end``), and returns at
+the first step it cannot do exactly as Python would:
 
 - kind 0: stopped at the start of step j0 + m (nothing of it done);
 - kind 1: step j0 + m's prediction done (its estimate in ``ebuf[j0 + m]``), the
@@ -13,8 +16,14 @@ path calls, and returns at the first step it cannot do exactly as Python would:
 - kind 2: step j0 + m's prediction and controller done, the vehicle step left to
   Python (it would touch down; the rotor thrusts are restored).
 
-Steps j0 .. j0+m-1 are complete; their log rows are in the buffers. :func:`commit`
-puts every Python object back as the normal path leaves it.
+Steps j0 .. j0+m-1 are complete; their log rows are in the buffers.
+:meth:`Stretcher.run` hands each object's arrays over through its own documented
+``hand_over`` method and gives the results back through its ``take_back``, so every
+object is left as the Python path leaves it: a flight is the same to the bit with the
+stretch on or off (``tests/test_stretch.py``). The CPU meters (``autopilot.cputime``)
+count the same calls either way. ``SIM_STRETCH=0`` in the environment turns it off
+(to time the Python path); flights it cannot take (true state, ``--wire``, a sensor
+hook, custom laws, look-ahead or supervisor offsets, NEES) never enter it.
 """
 
 from __future__ import annotations
@@ -28,7 +37,7 @@ from numba import njit
 from autopilot.control.types import Command, state_of
 from autopilot.controller import StepResult, law_and_mix_timed
 from autopilot.core import REF_GRID, Actuation, Autopilot, reference_step
-from autopilot.cputime import M_NS
+from autopilot.cputime import M_CALLS, M_NS, rewind
 from autopilot.estimation.ekf import Q_MISSING, Q_NONFINITE, predict_q_if_finite
 from autopilot.supervisor import (
     D_CHANGED,
@@ -43,8 +52,8 @@ from sim.wind import gust_force
 if TYPE_CHECKING:
     from sim.world import SimulatedVehicle
 
-#: fly() uses the stretch kernel when True (A/B switch of the prototype; SIM_STRETCH=0 in
-#: the environment starts it False, for benchmarks that time the Python path)
+#: fly() uses the stretch kernel when True (SIM_STRETCH=0 in the environment starts it
+#: False, for benchmarks that time the Python path)
 ENABLED = os.environ.get("SIM_STRETCH", "1") != "0"
 #: stop reasons counted per kernel call when a dict is put here (diagnostics)
 STOPS: dict[str, int] | None = None
@@ -60,10 +69,7 @@ F_D, F_C, F_FMAX, F_VFMAX, F_TAU, F_MASS, F_VG, F_TREL, F_WAMP, F_WFREQ, F_WPH =
 F_IMUN, F_IMUP, F_GPSN, F_BARON, F_MAGN, F_QFRONT, F_LAT, F_LASTT, F_THRUST = range(22, 31)
 # n (int64, in/out)
 I_BI, I_BSIZE, I_NSTEPS, I_KEND, I_CODE, I_LAW, I_PWAS, I_PSIWAS, I_SUB, I_WIND = range(10)
-I_J0, I_JMAX, I_N, I_KIND, I_M, I_QIDX, I_HASZ, I_REASON, I_KLAST, _I_FREE1, _I_FREE2 = range(
-    10, 21
-)
-I_QN, I_KSTOP = 21, 22
+I_J0, I_JMAX, I_N, I_KIND, I_M, I_QIDX, I_HASZ, I_REASON, I_KLAST, I_QN, I_KSTOP = range(10, 21)
 
 
 #: :func:`step_end`'s bits: the divergence check is due, the flight is flown
@@ -125,29 +131,29 @@ def _stretch(
         est = ebuf[j]
         # (a stop leaves the step to Python, which redoes and times it: the meters are
         # put back to what they counted before it, so each step is counted once)
-        e0 = emeter[M_NS]
+        e_ns, e_calls = emeter[M_NS], emeter[M_CALLS]
         row = predict_q_if_finite(emeter, nom, jac, cov, qd, q_dt, qdts, qdiags, n[I_QN], z, dt,
                                   f[F_G], pprior, rate, est)  # fmt: skip
         if row == Q_MISSING:
-            emeter[M_NS] = e0
+            rewind(emeter, e_ns, e_calls)
             reason = 3
             break
         if row == Q_NONFINITE:
-            emeter[M_NS] = e0
+            rewind(emeter, e_ns, e_calls)
             reason = 4
             break
         if row >= 0:
             q_dt, qd, qidx = dt, qdiags[row], row
         f[F_TIMU] = t
         # -- the controller (Autopilot.fly -> FlightController.step), stops are kind 1
-        c0 = cmeter[M_NS]
+        c_ns, c_calls = cmeter[M_NS], cmeter[M_CALLS]
         tc = k * ts
         ref = grid[k]
         h_save[:] = h
         w_save[:] = window
         psi = indices_timed(cmeter, h, window, supc, est, ref, tc - f[F_T0], f[F_LAM])
         if psi != psi:
-            cmeter[M_NS] = c0
+            rewind(cmeter, c_ns, c_calls)
             kind, reason = 1, 5
             break
         p = h[13]
@@ -155,7 +161,7 @@ def _stretch(
         if dcode & (D_CHANGED | D_TRANSITION):
             h[:] = h_save
             window[:] = w_save
-            cmeter[M_NS] = c0
+            rewind(cmeter, c_ns, c_calls)
             kind, reason = 1, 6 if dcode & D_CHANGED else 7
             break
         tierbuf[j] = dcode & 3

@@ -61,3 +61,11 @@ def test_it_is_said_once_and_only_when_cold(
     (pkg / "kern.py").write_text("X = 2\n")  # no kernel left
     say_if_compiling(said.append, pkg)
     assert said == [COMPILING]
+
+
+def test_a_module_path_is_checked_alone(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the vehicle process checks sim's modules but sim.stretch (in-process flights only)
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    pkg = _package(tmp_path)
+    assert kernels_cold(pkg / "kern.py") and kernels_cold(pkg)
+    assert not kernels_cold(pkg / "plain.py", pkg / "mention.py")

@@ -46,7 +46,7 @@ from numba import njit
 from scipy.special import gammaincinv
 
 from autopilot.control.rotation import hat, quat_to_rot
-from autopilot.cputime import M_NS, new_meter, now_ns
+from autopilot.cputime import charge, charge_since, new_meter, now_ns
 from mavcontract.presets import EstimatorParams, SensorParams
 
 __all__ = ["ErrorStateEKF", "SensorStats", "chi2_quantile"]
@@ -435,7 +435,7 @@ def predict_q_if_finite(
     added to ``meter`` (``autopilot.cputime``)."""
     t0 = now_ns(meter)
     row = _predict_q(nom, jac, cov, q_now, q_dt, dts, diags, n, z, dt, g, cov_prior, rate, state)
-    meter[M_NS] += now_ns(meter) - t0
+    charge(meter, t0)
     return row
 
 
@@ -511,7 +511,7 @@ def _fuse_timed(
     """:func:`_fuse_kernel`, its duration added to ``meter`` (``autopilot.cputime``)."""
     t0 = now_ns(meter)
     out = _fuse_kernel(kind, cov, x, nom, h, r, z, hx, gate, s_out, si_out, k_out, y)
-    meter[M_NS] += now_ns(meter) - t0
+    charge(meter, t0)
     return out
 
 
@@ -562,7 +562,7 @@ class ErrorStateEKF:
     def __init__(self, sensors: SensorParams, est: EstimatorParams, gravity_m_s2: float) -> None:
         self._q_matrix: np.ndarray | None = None
         self._q_diag = np.zeros(DIM)
-        #: CPU of the compiled predictions (``autopilot.cputime``)
+        #: CPU of the compiled predictions and fusions (``autopilot.cputime``)
         self.meter = new_meter()
         # Q's diagonal by IMU step (_q_for): the steps, the diagonals, those rows as arrays
         self._q_dts = np.zeros(Q_TABLE)
@@ -735,7 +735,7 @@ class ErrorStateEKF:
             self._set_q(dt)
         t0 = perf_counter_ns()
         _predict(self.nominal, self.F, self.P, self._q_diag, z, dt, self.g, self._p_prior, rate)
-        self.meter[M_NS] += perf_counter_ns() - t0
+        charge_since(self.meter, t0)
         self.x_prior = self.x
         self.P_prior = self._p_prior
 
@@ -790,7 +790,7 @@ class ErrorStateEKF:
         s, si, k = self._buffers[m]
         t0 = perf_counter_ns()
         d2 = _update(self.P, self.x, h, R, y, math.inf if gate is None else gate, s, si, k)
-        self.meter[M_NS] += perf_counter_ns() - t0
+        charge_since(self.meter, t0)
         self._d2 = d2
         if gate is not None and not d2 <= gate:
             return False

@@ -38,7 +38,8 @@ def _means(out: Path) -> pd.DataFrame:
     """Table 8's per-flight means by (trajectory, law), paper preset."""
     rows = load_rows(out, "table8")
     rows = rows[rows["preset"] == "paper"]
-    cols = ["rmse_m", "energy_kj", "hover_floor_kj", "switches", "lead_warning_to_switch_ms"]
+    cols = ["rmse_m", "energy_kj", "hover_floor_kj", "switches", "lead_warning_to_switch_ms",
+            "cpu_ms"]  # fmt: skip
     return rows.groupby(["trajectory", "law"])[cols].mean()
 
 
@@ -79,11 +80,21 @@ def _cpu_row(m: pd.DataFrame, out: Path) -> tuple[str, str, str]:
     switches = int(m.loc[(["T2", "T4"], "switched"), "switches"].max())
     runs = json.loads((out / "step_cost.json").read_text())["runs"]
     ratios = [r["ratio_median"] for r in runs]
+    cpu = m["cpu_ms"].unstack()  # per flight: the controller's compiled work, supervisor included
+    saved = {p: 100.0 * (1.0 - cpu.loc[p, "switched"] / cpu.loc[p, "geometric"])
+             for p in ("T1", "T2", "T3", "T4")}  # fmt: skip
+
+    def span(a: str, b: str) -> str:
+        return f"-{min(saved[a], saved[b]):.0f} to -{max(saved[a], saved[b]):.0f} %"
+
     return (
         "-28 % CPU vs geometric",
-        f"the switched law flies Euler throughout T2/T4 ({switches} switches); the laws cost "
-        f"microseconds per step, geometric {min(ratios):.2f}-{max(ratios):.2f}x Euler",
-        "not measurable as claimed",
+        f"per flight {span('T2', 'T4')} on T2/T4, where the switched law flies Euler "
+        f"throughout ({switches} switches), {span('T1', 'T3')} on T1/T3; the laws alone: "
+        f"geometric {min(ratios):.2f}-{max(ratios):.2f}x Euler",
+        "yes, and more: it seldom runs the costly law"
+        if min(saved.values()) >= 28.0
+        else "in part",
     )
 
 

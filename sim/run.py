@@ -36,7 +36,7 @@ from sim import stretch
 from sim.metrics import hover_power_w, rmse, rotor_power_w
 from sim.sensors import Reading
 from sim.start import release_state
-from sim.stretch import END_CHECK, END_DONE, step_end
+from sim.stretch import END_CHECK, END_DONE, off_course, step_end
 from sim.wind import Gust, wind_for
 from sim.world import SimulatedVehicle
 
@@ -272,12 +272,6 @@ def _rows(rows: list[np.ndarray] | None, width: int, count: int | None = None) -
     return np.frombuffer(data, dtype=np.float64).reshape(count, width)
 
 
-def _off_course(truth: np.ndarray, ref: np.ndarray, limit2: float) -> bool:
-    """fly()'s divergence test: the position error's square above ``limit2`` [m^2]."""
-    e = truth[0:3] - ref[0:3]
-    return bool(e.dot(e) > limit2)
-
-
 def to_measurement(r: Reading) -> Measurement:
     """The autopilot's view of a simulated sensor reading."""
     return Measurement(_KINDS[r.kind], r.t, r.z, r.fix_type)
@@ -395,18 +389,24 @@ def fly(
             max_steps,
             n,
             (state_log, ref_log, rotor_log, law_log, p_log, psi_log, est_log),
+            limit2,
         )
     jn = 0  # the next step
+    given: tuple[int, int, Actuation | None] | None = None  # a stretch from an aiding step
     while True:
         if jn >= max_steps:
             if not ap.armed:
                 status = ExitStatus.NOT_ARMED
             break
         resumed, act_k = 0, None
-        if (st is not None and z_next is not None and not st.off and ap.armed
+        if st is not None and (given is not None or (
+                z_next is not None and not st.off and ap.armed
                 and world.t_release is not None and est is not None
-                and not est.queued):  # fmt: skip
-            m, resumed, z_next, act_k = st.run(jn, z_next)
+                and not est.queued)):  # fmt: skip
+            if given is not None:  # its steps already flown (below): book them here
+                (m, resumed, act_k), given = given, None
+            else:
+                m, resumed, z_next, act_k = st.run(jn, z_next)
             if m:
                 k = st.k_last
                 flown = k + 1
@@ -415,7 +415,7 @@ def fly(
                     truth, ref = state_log[-1], st.grid[k]
                     if truth.ndim == 2:  # a block of rows: its last
                         truth = truth[-1]
-                    if _off_course(truth, ref, limit2):
+                    if off_course(truth, ref, limit2):
                         status = ExitStatus.DIVERGED
                         break
                 if ends & END_DONE:
@@ -452,6 +452,13 @@ def fly(
             else:
                 flown_on = ingest(t, [new(measurement, (kinds[r[0]], r[1], r[2], r[3]))
                                       for r in readings])  # fmt: skip
+                if (st is not None and flown_on is not None and not st.off and ap.armed
+                        and world.t_release is not None and not est.queued):  # fmt: skip
+                    # the kernel from this step's controller on, on the estimate just made
+                    m, resumed, z_next, act_k = st.run(j, None, flown_on.vector)
+                    if m:  # steps j, j+1, ... flown: booked at the loop's top
+                        given, jn = (m, resumed, act_k), j
+                        continue
         if wire is None:
             if est is None:
                 flown_on = State(truth)
@@ -488,7 +495,7 @@ def fly(
                 nees_log.append(math.nan if flown_on is None else _nees(est, truth))  # type: ignore[arg-type]
         flown = k + 1
         ends = step_end_py(k, n)
-        if ends & END_CHECK and _off_course(truth, ref, limit2):
+        if ends & END_CHECK and off_course(truth, ref, limit2):
             status = ExitStatus.DIVERGED
             break
         if ends & END_DONE:

@@ -16,6 +16,11 @@ the first step it cannot do exactly as Python would:
 - kind 2: step j0 + m's prediction and controller done, the vehicle step left to
   Python (it would touch down; the rotor thrusts are restored).
 
+A step whose readings carry baro, mag or GPS is left to Python's sensors and
+estimator, and the kernel is entered again at its controller, on the estimate
+they made (``given``): so each call runs from one aiding step's controller to the
+next aiding step. The divergence check (:func:`off_course`) is made inside too.
+
 Steps j0 .. j0+m-1 are complete; their log rows are in the buffers.
 :meth:`Stretcher.run` hands each object's arrays over through its own documented
 ``hand_over`` method and gives the results back through its ``take_back``, so every
@@ -66,14 +71,24 @@ REASONS = ("max_steps", "k_end", "t_imu", "q_miss", "nonfinite_imu", "psi_nan",
 # f (float64 scalars, in/out)
 F_TS, F_TARM, F_TIMU, F_QDT, F_G, F_T0, F_LAM, F_PTH, F_PBACK, F_PSIH, F_PSIM = range(11)
 F_D, F_C, F_FMAX, F_VFMAX, F_TAU, F_MASS, F_VG, F_TREL, F_WAMP, F_WFREQ, F_WPH = range(11, 22)
-F_IMUN, F_IMUP, F_GPSN, F_BARON, F_MAGN, F_QFRONT, F_LAT, F_LASTT, F_THRUST = range(22, 31)
+F_IMUN, F_IMUP, F_GPSN, F_BARON, F_MAGN, F_QFRONT, F_LAT, F_LASTT, F_THRUST, F_LIM2 = range(22, 32)
 # n (int64, in/out)
 I_BI, I_BSIZE, I_NSTEPS, I_KEND, I_CODE, I_LAW, I_PWAS, I_PSIWAS, I_SUB, I_WIND = range(10)
 I_J0, I_JMAX, I_N, I_KIND, I_M, I_QIDX, I_HASZ, I_REASON, I_KLAST, I_QN, I_KSTOP = range(10, 21)
+I_GIVEN, I_NPRED = 21, 22  # in: step j0's estimate is given (ebuf[j0]); out: predictions made
 
 
 #: :func:`step_end`'s bits: the divergence check is due, the flight is flown
 END_CHECK, END_DONE = 1, 2
+
+
+@njit(cache=True)
+def off_course(truth: np.ndarray, ref: np.ndarray, limit2: float) -> bool:  # pragma: no cover
+    """fly()'s divergence test: the square of the position error of the state ``truth``
+    from the reference ``ref`` above ``limit2`` [m^2] (both paths call this compiled
+    function: the same arithmetic)."""
+    e0, e1, e2 = truth[0] - ref[0], truth[1] - ref[1], truth[2] - ref[2]
+    return e0 * e0 + e1 * e1 + e2 * e2 > limit2
 
 
 @njit(cache=True)
@@ -114,6 +129,7 @@ def _stretch(
     code = n[I_CODE]
     law = n[I_LAW]
     has_wind = n[I_WIND] != 0
+    preds = 0
     while True:
         if j >= n[I_JMAX]:
             reason = 0
@@ -123,28 +139,30 @@ def _stretch(
         if which != REF_GRID:
             reason = 1
             break
-        t_imu = f[F_TIMU]
-        if not t > t_imu:
-            reason = 2
-            break
-        dt = t - t_imu
         est = ebuf[j]
-        # (a stop leaves the step to Python, which redoes and times it: the meters are
-        # put back to what they counted before it, so each step is counted once)
-        e_ns, e_calls = emeter[M_NS], emeter[M_CALLS]
-        row = predict_q_if_finite(emeter, nom, jac, cov, qd, q_dt, qdts, qdiags, n[I_QN], z, dt,
-                                  f[F_G], pprior, rate, est)  # fmt: skip
-        if row == Q_MISSING:
-            rewind(emeter, e_ns, e_calls)
-            reason = 3
-            break
-        if row == Q_NONFINITE:
-            rewind(emeter, e_ns, e_calls)
-            reason = 4
-            break
-        if row >= 0:
-            q_dt, qd, qidx = dt, qdiags[row], row
-        f[F_TIMU] = t
+        if m > 0 or n[I_GIVEN] == 0:  # (given: Python's estimator made step j0's estimate)
+            t_imu = f[F_TIMU]
+            if not t > t_imu:
+                reason = 2
+                break
+            dt = t - t_imu
+            # (a stop leaves the step to Python, which redoes and times it: the meters are
+            # put back to what they counted before it, so each step is counted once)
+            e_ns, e_calls = emeter[M_NS], emeter[M_CALLS]
+            row = predict_q_if_finite(emeter, nom, jac, cov, qd, q_dt, qdts, qdiags, n[I_QN],
+                                      z, dt, f[F_G], pprior, rate, est)  # fmt: skip
+            if row == Q_MISSING:
+                rewind(emeter, e_ns, e_calls)
+                reason = 3
+                break
+            if row == Q_NONFINITE:
+                rewind(emeter, e_ns, e_calls)
+                reason = 4
+                break
+            if row >= 0:
+                q_dt, qd, qidx = dt, qdiags[row], row
+            f[F_TIMU] = t
+            preds += 1
         # -- the controller (Autopilot.fly -> FlightController.step), stops are kind 1
         c_ns, c_calls = cmeter[M_NS], cmeter[M_CALLS]
         tc = k * ts
@@ -200,7 +218,7 @@ def _stretch(
             reason = 9
             break
         ends = step_end(k, n[I_N])
-        if ends & END_CHECK:
+        if ends & END_CHECK and off_course(old, ref, f[F_LIM2]):
             reason = 10
             break
         if ends & END_DONE:
@@ -210,11 +228,22 @@ def _stretch(
     n[I_M] = m
     n[I_REASON] = reason
     n[I_QIDX] = qidx
-    n[I_HASZ] = 1 if (kind == 0 and reason != 9) else 0
+    n[I_NPRED] = preds
+    # z holds step j0+m's IMU sample (a given step j0 came with none)
+    n[I_HASZ] = 1 if (kind == 0 and reason != 9 and (m > 0 or n[I_GIVEN] == 0)) else 0
     f[F_QDT] = q_dt
 
 
-__all__ = ["ENABLED", "END_CHECK", "END_DONE", "REASONS", "STOPS", "Stretcher", "step_end"]
+__all__ = [
+    "ENABLED",
+    "END_CHECK",
+    "END_DONE",
+    "REASONS",
+    "STOPS",
+    "Stretcher",
+    "off_course",
+    "step_end",
+]
 
 
 class Stretcher:
@@ -224,7 +253,7 @@ class Stretcher:
     back through its ``take_back``; this class reads no private attribute of theirs."""
 
     def __init__(self, world: SimulatedVehicle, ap: Autopilot, substeps: int, max_steps: int,
-                 n: int, logs: tuple[list[Any], ...]) -> None:  # fmt: skip
+                 n: int, logs: tuple[list[Any], ...], limit2: float) -> None:  # fmt: skip
         self.world, self.ap = world, ap
         assert world.sensors is not None and ap.estimator is not None
         self.sens, self.veh = world.sensors, world.vehicle
@@ -234,6 +263,7 @@ class Stretcher:
         self.f = f = np.zeros(32)
         self.n = nn = np.zeros(24, dtype=np.int64)
         self.ts = f[F_TS] = ap.ts
+        f[F_LIM2] = limit2  # the divergence test's (off_course)
         self.vp, f[F_VFMAX], f[F_TAU] = self.veh.figures
         f[F_MASS], f[F_VG] = self.veh.mass_kg, self.veh.gravity_m_s2
         wind = world.wind
@@ -253,10 +283,12 @@ class Stretcher:
         self.grid = np.zeros((0, 14))
 
     def run(
-        self, j: int, z_next: np.ndarray
+        self, j: int, z_next: np.ndarray | None, given: np.ndarray | None = None
     ) -> tuple[int, int, np.ndarray | None, Actuation | None]:
         """Steps from j on; (m complete steps, kind, the next z or None, the kind-2
-        Actuation or None). Commits every object and the m steps' log rows."""
+        Actuation or None). Commits every object and the m steps' log rows. Step j's IMU
+        sample is ``z_next``; or its estimate is ``given`` (13,), made by the estimator
+        from this step's readings, and the kernel starts at its controller."""
         f, nn, ap, est, ekf, sup, sens, veh, ctrl = (self.f, self.n, self.ap, self.est,
             self.ekf, self.sup, self.sens, self.veh, self.ctrl)  # fmt: skip
         fused = ctrl.hand_over()
@@ -276,7 +308,11 @@ class Stretcher:
         biases, sig, buf = sens.noise_block()
         nn[I_CODE] = code
         nn[I_J0] = j
-        self.z[:] = z_next
+        nn[I_GIVEN] = given is not None
+        if given is not None:
+            self.ebuf[j] = given
+        else:
+            self.z[:] = z_next
         state0 = veh.state
         _stretch(f, nn, pred.nominal, pred.jacobian, pred.covariance, pred.covariance_prior,
                  rate, pred.q_now, pred.q_dts, pred.q_diags, sh.h, sh.window, sh.proactive,
@@ -313,7 +349,7 @@ class Stretcher:
                                    int(self.tierbuf[last]))  # fmt: skip
             ctrl.take_back(k_last * ts, out)
             ap.take_back(k_last, None if kind else state_of(self.ebuf[last]))
-        if m or kind:
+        if nn[I_NPRED]:
             est.imu_take_back(float(f[F_TIMU]))
             ekf.take_back(int(nn[I_QIDX]), float(f[F_QDT]))
         act = None

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from autopilot.flight.descent import BELOW_GROUND_M, Descent, DescentSpeeds
+from autopilot.flight.descent import BELOW_GROUND_M, OMEGA_RAD_S, Descent, DescentSpeeds
 from autopilot.flight.manager import FlightManager
 from autopilot.flight.modes import Mode
 from mavcontract.presets import MissionParams
@@ -80,7 +80,12 @@ def test_any_parameters_give_a_smooth_descent_to_the_ground(sp: DescentSpeeds, h
     ts, z, v, a, j = profile(d, d.duration_s + 2.0)
     assert np.all(np.isfinite(np.stack([z, v, a, j])))
     assert np.all(np.diff(z) >= -1e-9)  # never climbs
-    assert np.abs(np.diff(v)).max() < 0.05 and np.abs(np.diff(a)).max() < 0.1  # no jumps
+    # no jumps: from rest the response's jerk is omega^2 times the speed it heads for (at
+    # most the fast speed: 10.2 m/s^3 at 4 m/s), so a step's acceleration change is of
+    # that order times TS; a jump would not shrink with the step
+    jerk_scale = OMEGA_RAD_S**2 * max(sp.fast_m_s, sp.land_m_s)
+    assert np.abs(np.diff(v)).max() < 0.05
+    assert np.abs(np.diff(a)).max() < 2.0 * jerk_scale * TS
     assert z[-1] > 0.0  # it reaches the ground
 
 

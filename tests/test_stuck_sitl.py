@@ -164,8 +164,9 @@ def test_mag_stuck_in_a_turn_flies_on_the_gyros(g: Ground) -> None:
     # turn 90 degrees on the spot: the frozen mag says the heading stays
     yaw0 = _true_yaw(g)
     target = math.remainder(yaw0 + math.pi / 2.0, 2.0 * math.pi)
-    assert g.command(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, target, math.nan, math.nan,
-                     math.nan) == M.MAV_RESULT_ACCEPTED  # fmt: skip
+    result = g.command(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, target, math.nan, math.nan, math.nan)
+    # (refused while a failsafe holds a safer mode: what the autopilot said tells which)
+    assert result == M.MAV_RESULT_ACCEPTED, [text for ts, text in g.texts if ts >= t0 - 5.0]
     g.wait(lambda: g.said("mag stuck", t0), 5.0, "mag stuck")
     g.wait(lambda: g.said("mag data stopped", t0), 2.0, "mag data stopped")
     g.wait(lambda: not health(g, M.MAV_SYS_STATUS_SENSOR_3D_MAG), 2.0, "the mag health bit")

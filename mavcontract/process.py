@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gc
+import hashlib
 import importlib
 import math
 import os
@@ -254,23 +255,27 @@ _CACHED_KERNEL = re.compile(r"^\s*@njit\(cache=True", re.MULTILINE)
 
 def kernels_cold(*packages: Path) -> bool:
     """True if a numba kernel (``@njit(cache=True)``) in these package directories (or
-    these modules, a path ending ``.py``) has no cache index newer than its source, so
+    these modules, a path ending ``.py``) has no cache index for its source as it is, so
     its first call compiles it.
 
     Read from the files only (numba's ``__pycache__/<module>.<kernel>-<line>.py*.nbi``,
-    or under ``NUMBA_CACHE_DIR``): no numba import.
+    or under ``NUMBA_CACHE_DIR``): no numba import. numba stamps an index with the
+    SHA-256 of the module's source (so a checkout that rewrites a file unchanged keeps
+    its caches): an index holding that digest is warm. An index newer than the source
+    counts as warm too (older numba versions stamped the modification time instead).
     """
     cache_dir = os.environ.get("NUMBA_CACHE_DIR")
     for pkg in packages:
         for src in [pkg] if pkg.suffix == ".py" else pkg.rglob("*.py"):
-            text = src.read_text(encoding="utf-8", errors="replace")
+            source = src.read_bytes()
+            text = source.decode("utf-8", errors="replace")
             if not _CACHED_KERNEL.search(text):  # a decorator line, not a mention in a docstring
                 continue
             pattern = f"{src.stem}.*.nbi"
             index = (Path(cache_dir).rglob(pattern) if cache_dir
                      else (src.parent / "__pycache__").glob(pattern))  # fmt: skip
-            stamp = src.stat().st_mtime
-            if not any(f.stat().st_mtime >= stamp for f in index):
+            digest, stamp = hashlib.sha256(source).digest(), src.stat().st_mtime
+            if not any(f.stat().st_mtime >= stamp or digest in f.read_bytes() for f in index):
                 return True
     return False
 

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -69,3 +72,47 @@ def test_a_module_path_is_checked_alone(tmp_path: Path, monkeypatch: pytest.Monk
     pkg = _package(tmp_path)
     assert kernels_cold(pkg / "kern.py") and kernels_cold(pkg)
     assert not kernels_cold(pkg / "plain.py", pkg / "mention.py")
+
+
+def test_an_index_holding_the_sources_digest_is_warm_whatever_the_times(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # numba stamps an index with the SHA-256 of the source: a checkout that rewrites an
+    # unchanged file (a newer modification time) leaves its cache warm
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    pkg = _package(tmp_path)
+    src = pkg / "kern.py"
+    index = pkg / "__pycache__" / "kern.f-4.py311.nbi"
+    index.parent.mkdir()
+    index.write_bytes(b"version" + hashlib.sha256(src.read_bytes()).digest() + b"overloads")
+    t = src.stat().st_mtime
+    os.utime(index, (t - 10.0, t - 10.0))
+    assert not kernels_cold(pkg)
+    src.write_text(KERNEL + "# another source, another digest\n")
+    os.utime(index, (t - 10.0, t - 10.0))
+    assert kernels_cold(pkg)
+
+
+def test_the_installed_numba_agrees(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # a real kernel compiled into its cache: warm; its file rewritten unchanged: warm still;
+    # changed: cold until its next call compiles it again
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    pkg = _package(tmp_path)
+    call = [sys.executable, "-c", "import kern; kern.f(1)"]
+
+    def compile_it() -> None:
+        subprocess.run(call, cwd=pkg, check=True, timeout=120, capture_output=True)
+
+    assert kernels_cold(pkg)
+    compile_it()
+    assert not kernels_cold(pkg)
+    src = pkg / "kern.py"
+    src.write_bytes(src.read_bytes())  # as a checkout rewrites it: newer, the same
+    later = src.stat().st_mtime + 60.0
+    os.utime(src, (later, later))
+    assert not kernels_cold(pkg)
+    src.write_text(KERNEL.replace("return x", "return x + 1"))
+    os.utime(src, (later + 60.0, later + 60.0))
+    assert kernels_cold(pkg)
+    compile_it()
+    assert not kernels_cold(pkg)

@@ -707,7 +707,7 @@ class ErrorStateEKF:
         took row ``row`` (< 0: none did) for step ``dt`` [s]; the prior as
         :meth:`propagate_imu_if_finite` leaves it."""
         if row >= 0:
-            self._q_diag, self._q_dt, self._q_matrix = self._q_rows[row], dt, None
+            self._set_q(dt, self._q_rows[row])
         self.x_prior = self.x
         self.P_prior = self._p_prior
 
@@ -755,11 +755,11 @@ class ErrorStateEKF:
                                       self.g, self._p_prior, rate, state)  # fmt: skip
             if row == Q_NONFINITE:
                 return False  # a dropped sample leaves Q as it was
-            self._q_diag, self._q_dt, self._q_matrix = qd, dt, None
+            self._set_q(dt, qd)
         elif row == Q_NONFINITE:
             return False
         elif row >= 0:
-            self._q_diag, self._q_dt, self._q_matrix = self._q_rows[row], dt, None
+            self._set_q(dt, self._q_rows[row])
         self.x_prior = self.x
         self.P_prior = self._p_prior
         return True

@@ -62,7 +62,6 @@ __all__ = [
     "Tier",
     "Transition",
     "Variant",
-    "both_indices",
     "confirmation_index",
     "decide_core",
     "law_table",
@@ -174,6 +173,21 @@ def law_table(compiled: Mapping[tuple[Law, int], tuple[Law, Transition | None]])
 
 
 @njit(cache=True)
+def tier_number(psi: float, psi_high: float, psi_med: float) -> int:  # pragma: no cover
+    """The Table 4 tier of ``psi`` as a :data:`TIERS` number (0 LOW, 1 MEDIUM, 2 HIGH)."""
+    return 2 if psi >= psi_high else 1 if psi >= psi_med else 0
+
+
+@njit(cache=True)
+def condition_mask(
+    p: float, psi: float, p_th: float, p_back: float, psi_high: float, psi_med: float
+) -> int:  # pragma: no cover - compiled
+    """The condition bits (order of ``_BITS``) of indices ``p`` and ``psi``."""
+    return ((1 if p > p_th else 0) | (1 if p < p_back else 0) << 1
+            | (1 if psi >= psi_high else 0) << 2 | (1 if psi < psi_med else 0) << 3)  # fmt: skip
+
+
+@njit(cache=True)
 def decide_core(
     c: np.ndarray, p: float, psi: float, law: int, p_was: bool, psi_was: bool, table: np.ndarray
 ) -> int:  # pragma: no cover - compiled
@@ -184,11 +198,10 @@ def decide_core(
     (:data:`TIERS`), D_CHANGED a cause came or went, D_P_HIGH and D_PSI_UP the causes
     now, D_TRANSITION a transition taken (D_GEOMETRIC: to the geometric law), bits 8-11
     the condition mask (order of ``_BITS``)."""
-    tier = 2 if psi >= c[2] else 1 if psi >= c[3] else 0
+    tier = tier_number(psi, c[2], c[3])
     p_high = p > c[0]
     psi_up = tier != 0
-    mask = ((1 if p_high else 0) | (1 if p < c[1] else 0) << 1
-            | (1 if psi >= c[2] else 0) << 2 | (1 if psi < c[3] else 0) << 3)  # fmt: skip
+    mask = condition_mask(p, psi, c[0], c[1], c[2], c[3])
     out = tier | mask << 8
     if p_high != p_was or psi_up != psi_was:
         out |= D_CHANGED
@@ -204,25 +217,17 @@ def decide_core(
     return out
 
 
-def _mask(p: float, psi: float, p_th: float, p_back: float, psi_high: float, psi_med: float) -> int:
-    """The condition bits (order of ``_BITS``) of indices ``p`` and ``psi``."""
-    return (p > p_th) | (p < p_back) << 1 | (psi >= psi_high) << 2 | (psi < psi_med) << 3
-
-
 def conditions_of(p: float, psi: float, prm: SupervisorParams) -> Condition:
-    """The :class:`Condition` flags of indices ``p`` and ``psi``."""
+    """The :class:`Condition` flags of indices ``p`` and ``psi`` (:func:`decide_core`'s)."""
     return Condition(
-        _mask(p, psi, prm.p_th, prm.hysteresis * prm.p_th, prm.psi_high, prm.psi_medium)
-    )
+        condition_mask(p, psi, prm.p_th, prm.hysteresis * prm.p_th, prm.psi_high,
+                       prm.psi_medium)
+    )  # fmt: skip
 
 
 def tier_of(psi: float, prm: SupervisorParams) -> Tier:
-    """The Table 4 tier of ``psi``."""
-    if psi >= prm.psi_high:
-        return Tier.HIGH
-    if psi >= prm.psi_medium:
-        return Tier.MEDIUM
-    return Tier.LOW
+    """The Table 4 tier of ``psi`` (:func:`decide_core`'s)."""
+    return TIERS[tier_number(psi, prm.psi_high, prm.psi_medium)]
 
 
 @njit(cache=True)
@@ -316,12 +321,6 @@ def decide_timed(
     code = decide_core(c, p, psi, law, p_was, psi_was, table)
     charge(meter, t0)
     return code
-
-
-#: :func:`_both_indices` under a public name: both indices of one step, for a compiled
-#: caller that runs :meth:`Supervisor.indices` itself on :meth:`Supervisor.hand_over`'s
-#: arrays (``sim.stretch``)
-both_indices = _both_indices
 
 
 class ProactiveIndex:

@@ -32,7 +32,7 @@ from autopilot.cputime import charge, charge_since, now_ns
 from autopilot.supervisor import Event, Law, Supervisor, SupervisorOutput, Tier, Variant
 from mavcontract.presets import Preset
 
-__all__ = ["LAWS", "ControlLaw", "FlightController", "StepResult", "law_and_mix"]
+__all__ = ["LAWS", "ControlLaw", "FlightController", "StepResult", "law_and_mix_timed"]
 
 #: a NamedTuple built without its Python-level ``__new__`` (the same tuple, cheaper)
 _new = tuple.__new__
@@ -100,12 +100,6 @@ def law_and_mix_timed(
     thrust = _law_and_mix(code, s, r, k, d, c, f_max, moment, rotors)
     charge(meter, t0)
     return thrust
-
-
-#: :func:`_law_and_mix` under a public name: the compiled step of the built-in laws, for a
-#: compiled caller that runs :meth:`FlightController.step`'s built-in case itself from
-#: :meth:`FlightController.hand_over` (``sim.stretch``)
-law_and_mix = _law_and_mix
 
 
 class StepResult(NamedTuple):
@@ -277,7 +271,7 @@ class FlightController:
             return _new(StepResult, (rotors, cmd, out))
         # built-in laws only: _update's and _say_fault's plain case, inlined
         self._t = t
-        law = self._pair[0] if self.supervisor.law is _EULER else self._pair[1]
+        law = self._in_charge()
         code = _FUSED.get(type(law))
         if code is not None:  # law.update and self.mixer.mix in one compiled call
             moment, rotors = np.empty(3), np.empty(4)
@@ -299,12 +293,16 @@ class FlightController:
         take that case (custom law classes, or a law with no compiled code)."""
         if self._classes or not all(type(law) in _FUSED for law in self._pair):
             return None
-        law = self._pair[0] if self.supervisor.law is _EULER else self._pair[1]
+        law = self._in_charge()
         return (_FUSED[type(law)], law.gains, *self.mixer.figures)  # type: ignore[attr-defined]
 
     def law_name(self) -> str:
         """The name of the law in charge (its commands' ``law``)."""
-        return (self._pair[0] if self.supervisor.law is _EULER else self._pair[1]).name
+        return self._in_charge().name
+
+    def _in_charge(self) -> ControlLaw:
+        """The built-in law the supervisor has in charge."""
+        return self._pair[0] if self.supervisor.law is _EULER else self._pair[1]
 
     def take_back(self, t: float, out: SupervisorOutput) -> None:
         """Book a step at ``t`` [s] that a compiled caller ran as :meth:`step` would (from

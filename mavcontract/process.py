@@ -274,8 +274,11 @@ def kernels_cold(*packages: Path) -> bool:
             pattern = f"{src.stem}.*.nbi"
             index = (Path(cache_dir).rglob(pattern) if cache_dir
                      else (src.parent / "__pycache__").glob(pattern))  # fmt: skip
-            digest, stamp = hashlib.sha256(source).digest(), src.stat().st_mtime
-            if not any(f.stat().st_mtime >= stamp or digest in f.read_bytes() for f in index):
+            stamp, files = src.stat().st_mtime, list(index)
+            if any(f.stat().st_mtime >= stamp for f in files):
+                continue
+            digest = hashlib.sha256(source).digest()  # (only where the times do not tell)
+            if not any(digest in f.read_bytes() for f in files):
                 return True
     return False
 

@@ -392,37 +392,15 @@ def fly(
             limit2,
         )
     jn = 0  # the next step
-    given: tuple[int, int, Actuation | None] | None = None  # a stretch from an aiding step
+    # where the kernel left the next step (sim.stretch: 1 its prediction made, 2 its
+    # controller too, with its Actuation)
+    carried: tuple[int, Actuation | None] = (0, None)
     while True:
         if jn >= max_steps:
             if not ap.armed:
                 status = ExitStatus.NOT_ARMED
             break
-        resumed, act_k = 0, None
-        if st is not None and (given is not None or (
-                z_next is not None and not st.off and ap.armed
-                and world.t_release is not None and est is not None
-                and not est.queued)):  # fmt: skip
-            if given is not None:  # its steps already flown (below): book them here
-                (m, resumed, act_k), given = given, None
-            else:
-                m, resumed, z_next, act_k = st.run(jn, z_next)
-            if m:
-                k = st.k_last
-                flown = k + 1
-                ends = step_end(k, n)
-                if ends & END_CHECK:
-                    truth, ref = state_log[-1], st.grid[k]
-                    if truth.ndim == 2:  # a block of rows: its last
-                        truth = truth[-1]
-                    if off_course(truth, ref, limit2):
-                        status = ExitStatus.DIVERGED
-                        break
-                if ends & END_DONE:
-                    break
-                jn += m
-                if not resumed:
-                    continue  # the next step: the kernel again, or the normal path
+        (resumed, act_k), carried = carried, (0, None)
         j = jn
         jn += 1
         t = j * ts
@@ -452,13 +430,25 @@ def fly(
             else:
                 flown_on = ingest(t, [new(measurement, (kinds[r[0]], r[1], r[2], r[3]))
                                       for r in readings])  # fmt: skip
-                if (st is not None and flown_on is not None and not st.off and ap.armed
-                        and world.t_release is not None and not est.queued):  # fmt: skip
-                    # the kernel from this step's controller on, on the estimate just made
-                    m, resumed, z_next, act_k = st.run(j, None, flown_on.vector)
-                    if m:  # steps j, j+1, ... flown: booked at the loop's top
-                        given, jn = (m, resumed, act_k), j
-                        continue
+            if (st is not None and flown_on is not None and not st.off and ap.armed
+                    and world.t_release is not None and not est.queued):  # fmt: skip
+                # the kernel from this step's controller on, on the estimate just made
+                m, left, z_next, act_k = st.run(j, flown_on.vector)
+                if m:  # steps j .. j+m-1 flown, and logged: their ends, as below
+                    k = st.k_last
+                    flown = k + 1
+                    ends = step_end(k, n)
+                    if ends & END_CHECK:
+                        truth = state_log[-1]
+                        if truth.ndim == 2:  # a block of rows: its last
+                            truth = truth[-1]
+                        if off_course(truth, st.grid[k], limit2):
+                            status = ExitStatus.DIVERGED
+                            break
+                    if ends & END_DONE:
+                        break
+                    jn, carried = j + m, (left, act_k)
+                    continue
         if wire is None:
             if est is None:
                 flown_on = State(truth)

@@ -1,25 +1,24 @@
-"""The IMU-only steps of an in-process EKF flight, run back to back in one compiled call.
+"""The steps of an in-process EKF flight between aiding readings, in one compiled call.
 
 Four steps in five of :func:`sim.run.fly` on the EKF read the IMU sample alone: the
 filter predicts, the supervisor computes its indices and decides nothing, the law in
 charge and the mixer answer, the vehicle steps and its sensors take the next sample.
 Python's cost per step there is the interpreter's dispatch between compiled kernels,
-not their maths. :func:`_stretch` runs such steps j0, j0+1, ... calling the very
+not their maths. Python's sensors and estimator make step j0's estimate (``given``,
+from whatever readings it had); :func:`_stretch` then runs step j0 from its
+controller on, and the steps after it from their prediction, calling the very
 kernels the Python path calls (each decision has one home: ``decide_core``, the
-sensors' clocks, ``reference_step``, ``gust_force``, ``step_end``), and returns at
-the first step it cannot do exactly as Python would:
+sensors' clocks, ``reference_step``, ``gust_force``, ``step_end``, :func:`off_course`),
+and returns at the first step it cannot do exactly as Python would, the next one with
+a baro, mag or GPS reading most often:
 
-- kind 0: stopped at the start of step j0 + m (nothing of it done);
+- kind 0: stopped at the start of step j0 + m (nothing of it done; if m > 0 its IMU
+  sample was taken);
 - kind 1: step j0 + m's prediction done (its estimate in ``ebuf[j0 + m]``), the
   controller part left to Python (a warning cause came or went, a law transition,
   or a non-finite index: the supervisor's history is restored);
 - kind 2: step j0 + m's prediction and controller done, the vehicle step left to
   Python (it would touch down; the rotor thrusts are restored).
-
-A step whose readings carry baro, mag or GPS is left to Python's sensors and
-estimator, and the kernel is entered again at its controller, on the estimate
-they made (``given``): so each call runs from one aiding step's controller to the
-next aiding step. The divergence check (:func:`off_course`) is made inside too.
 
 Steps j0 .. j0+m-1 are complete; their log rows are in the buffers.
 :meth:`Stretcher.run` hands each object's arrays over through its own documented
@@ -75,7 +74,7 @@ F_IMUN, F_IMUP, F_GPSN, F_BARON, F_MAGN, F_QFRONT, F_LAT, F_LASTT, F_THRUST, F_L
 # n (int64, in/out)
 I_BI, I_BSIZE, I_NSTEPS, I_KEND, I_CODE, I_LAW, I_PWAS, I_PSIWAS, I_SUB, I_WIND = range(10)
 I_J0, I_JMAX, I_N, I_KIND, I_M, I_QIDX, I_HASZ, I_REASON, I_KLAST, I_QN, I_KSTOP = range(10, 21)
-I_GIVEN, I_NPRED = 21, 22  # in: step j0's estimate is given (ebuf[j0]); out: predictions made
+I_NPRED = 21  # out: the predictions made
 
 
 #: :func:`step_end`'s bits: the divergence check is due, the flight is flown
@@ -140,7 +139,7 @@ def _stretch(
             reason = 1
             break
         est = ebuf[j]
-        if m > 0 or n[I_GIVEN] == 0:  # (given: Python's estimator made step j0's estimate)
+        if m > 0:  # (step j0's estimate is given: Python's estimator made it)
             t_imu = f[F_TIMU]
             if not t > t_imu:
                 reason = 2
@@ -229,8 +228,8 @@ def _stretch(
     n[I_REASON] = reason
     n[I_QIDX] = qidx
     n[I_NPRED] = preds
-    # z holds step j0+m's IMU sample (a given step j0 came with none)
-    n[I_HASZ] = 1 if (kind == 0 and reason != 9 and (m > 0 or n[I_GIVEN] == 0)) else 0
+    # z holds step j0+m's IMU sample (taken at the end of step j0+m-1)
+    n[I_HASZ] = 1 if (kind == 0 and reason != 9 and m > 0) else 0
     f[F_QDT] = q_dt
 
 
@@ -277,24 +276,24 @@ class Stretcher:
         self.rbuf, self.pbuf, self.psibuf = np.zeros((rows, 4)), np.zeros(rows), np.zeros(rows)
         self.tierbuf = np.zeros(rows, dtype=np.int64)
         self.cmd, self.moment = np.empty(4), np.empty(3)
-        self.z = np.empty(6)
+        self.z = np.empty(6)  # the IMU sample the kernel takes for its next step
         self.off = False  # past the reference's end: no more stretches
         self.k_last = -1
         self.grid = np.zeros((0, 14))
 
     def run(
-        self, j: int, z_next: np.ndarray | None, given: np.ndarray | None = None
+        self, j: int, given: np.ndarray
     ) -> tuple[int, int, np.ndarray | None, Actuation | None]:
-        """Steps from j on; (m complete steps, kind, the next z or None, the kind-2
-        Actuation or None). Commits every object and the m steps' log rows. Step j's IMU
-        sample is ``z_next``; or its estimate is ``given`` (13,), made by the estimator
-        from this step's readings, and the kernel starts at its controller."""
+        """Steps from j's controller on, on its estimate ``given`` (13,), which the
+        estimator made from its readings; (m complete steps, kind, the IMU sample of
+        step j + m or None, the kind-2 Actuation or None). Commits every object and the
+        m steps' log rows."""
         f, nn, ap, est, ekf, sup, sens, veh, ctrl = (self.f, self.n, self.ap, self.est,
             self.ekf, self.sup, self.sens, self.veh, self.ctrl)  # fmt: skip
         fused = ctrl.hand_over()
         t_imu, rate = est.imu_hand_over()
         if fused is None or t_imu is None or self.world.t_release is None:
-            return 0, 0, z_next, None  # (fly() tests these first: never)
+            return 0, 0, None, None  # (fly() tests these first: never)
         code, gains, f[F_D], f[F_C], f[F_FMAX] = fused
         f[F_TARM], nn[I_NSTEPS], nn[I_KEND], self.grid = ap.hand_over()
         f[F_TIMU] = t_imu
@@ -308,11 +307,7 @@ class Stretcher:
         biases, sig, buf = sens.noise_block()
         nn[I_CODE] = code
         nn[I_J0] = j
-        nn[I_GIVEN] = given is not None
-        if given is not None:
-            self.ebuf[j] = given
-        else:
-            self.z[:] = z_next
+        self.ebuf[j] = given
         state0 = veh.state
         _stretch(f, nn, pred.nominal, pred.jacobian, pred.covariance, pred.covariance_prior,
                  rate, pred.q_now, pred.q_dts, pred.q_diags, sh.h, sh.window, sh.proactive,

@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numba import njit
 
-from autopilot.control.types import Command, state_of
+from autopilot.control.types import Command, State, state_of
 from autopilot.controller import StepResult, law_and_mix_timed
 from autopilot.core import REF_GRID, Actuation, Autopilot, reference_step
 from autopilot.cputime import M_CALLS, M_NS, rewind
@@ -46,6 +46,7 @@ from autopilot.estimation.ekf import Q_MISSING, Q_NONFINITE, predict_q_if_finite
 from autopilot.supervisor import (
     D_CHANGED,
     D_TRANSITION,
+    SupervisorOutput,
     decide_timed,
     indices_timed,
 )
@@ -340,10 +341,7 @@ class Stretcher:
             est_log.append(self.ebuf[j : j + m])
             veh.stepped(state0 if m == 1 else self.tbuf[j + m - 1], self.tbuf[j + m], ts)
             last = j + m - 1
-            out = sup.quiet_output(float(self.pbuf[last]), float(self.psibuf[last]),
-                                   int(self.tierbuf[last]))  # fmt: skip
-            ctrl.take_back(k_last * ts, out)
-            ap.take_back(k_last, None if kind else state_of(self.ebuf[last]))
+            self._took_controller(last, k_last, None if kind else state_of(self.ebuf[last]))
         if nn[I_NPRED]:
             est.imu_take_back(float(f[F_TIMU]))
             ekf.take_back(int(nn[I_QIDX]), float(f[F_QDT]))
@@ -351,14 +349,19 @@ class Stretcher:
         if kind:
             ap.estimate = state_of(self.ebuf[j + m])
         if kind == 2:  # the controller of step j + m done: Autopilot.fly's and step's ends
-            jj = j + m
-            k = int(nn[I_KSTOP])
-            out = sup.quiet_output(float(self.pbuf[jj]), float(self.psibuf[jj]),
-                                   int(self.tierbuf[jj]))  # fmt: skip
-            ctrl.take_back(k * ts, out)
-            ap.take_back(k, None)
+            out = self._took_controller(j + m, int(nn[I_KSTOP]), None)
             rotors = self.cmd.copy()
             cmd = Command(float(f[F_THRUST]), self.moment.copy(), ctrl.law_name())
             act = Actuation(True, rotors, StepResult(rotors, cmd, out))
         z = self.z.copy() if nn[I_HASZ] else None
         return m, kind, z, act
+
+    def _took_controller(self, row: int, k: int, estimate: State | None) -> SupervisorOutput:
+        """Book the controller step the kernel ran on reference step ``k`` (its indices and
+        tier at buffer row ``row``) as :meth:`Autopilot.fly` leaves it, and the estimate
+        now (None: as it is); its supervisor output."""
+        out = self.sup.quiet_output(float(self.pbuf[row]), float(self.psibuf[row]),
+                                    int(self.tierbuf[row]))  # fmt: skip
+        self.ctrl.take_back(k * self.ts, out)
+        self.ap.take_back(k, estimate)
+        return out

@@ -36,6 +36,13 @@ def _say(text: str) -> None:
     print(f"sim: {text}", flush=True)
 
 
+def _loaded(package: str) -> list[Path]:
+    """The source files of the modules of ``package`` imported so far."""
+    files = (getattr(module, "__file__", None) for name, module in list(sys.modules.items())
+             if name.split(".")[0] == package)  # fmt: skip
+    return sorted(Path(f) for f in files if f)
+
+
 def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
     """Run the vehicle until ``duration_s`` of simulation time, loss, or a signal.
 
@@ -45,8 +52,8 @@ def serve(opts: ServeOptions, stop: Callable[[], bool] = lambda: False) -> int:
     link = Endpoint(opts.connect, SYSTEM_ID, COMPONENT_ID)
     core = None
     try:
-        here = Path(__file__).resolve().parent  # (sim.stretch: in-process flights only)
-        say_if_compiling(_say, *sorted(set(here.rglob("*.py")) - {here / "stretch.py"}))
+        # the kernels of the modules this process loaded (not sim.stretch: in process only)
+        say_if_compiling(_say, *_loaded("sim"))
         core = VehicleCore(opts)  # loads (or compiles) the kernels
         note = pin_to_cpu(opts.cpu)  # after the start-up, which may use every CPU
         start_up_ends()

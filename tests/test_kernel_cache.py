@@ -116,3 +116,12 @@ def test_the_installed_numba_agrees(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     assert kernels_cold(pkg)
     compile_it()
     assert not kernels_cold(pkg)
+
+
+def test_the_vehicle_process_checks_the_kernels_it_loads() -> None:
+    # sim serve looks at its own modules' caches: the vehicle's, not sim.stretch's (in
+    # process flights only, never compiled by the vehicle), in a fresh interpreter
+    code = "from sim.serve import _loaded; print(' '.join(p.name for p in _loaded('sim')))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60, check=True).stdout.split()  # fmt: skip
+    assert {"vehicle.py", "sensors.py", "world.py"} <= set(out) and "stretch.py" not in out

@@ -1,6 +1,6 @@
 """Stuck sensors in flight, against the SITL: GPS, baro and mag frozen by MAV_CMD_INJECT_FAILURE.
 
-One SITL (``--speed 8``) for the module and one pymavlink ground station
+One SITL (``--speed max``) for the module and one pymavlink ground station
 (``tests/sim_ground.py``: every wait bounded in autopilot time). A stuck
 sensor keeps sending its reading of the moment of injection, with new time
 stamps (:mod:`sim.failures`). The autopilot finds it when the reading stays
@@ -48,11 +48,12 @@ ARM = M.MAV_CMD_COMPONENT_ARM_DISARM
 def g(free_udp_port) -> Iterator[Ground]:  # type: ignore[no-untyped-def]
     port = free_udp_port()
     ground = Ground(port)
-    # 8x, not max: between two commands the ground's own delay is sim time the vehicle
-    # flies, and a mag frozen in the hover fails the estimator's innovation test after
-    # about 23 s (the failsafe lands, refusing the turn's Go to): at max speed a loaded
-    # machine's 0.6 s of delay was enough, at 8x it takes about 3 s
-    with Sitl(SitlConfig(fly="none", speed="8", gcs=[f"udpout:127.0.0.1:{port}"])):
+    # max speed: the ground's own delay between two commands is sim time the vehicle
+    # flies, and these tests depend on it both ways (see the issue's note): a mag
+    # frozen in the hover fails the estimator's innovation test after about 23 s (a
+    # loaded machine's 0.6 s of delay at max speed did it once), while a baro frozen
+    # only 1.5 s before the climb (8x: 4 runs in 5) is found after the estimator fails
+    with Sitl(SitlConfig(fly="none", speed="max", gcs=[f"udpout:127.0.0.1:{port}"])):
         try:
             ground.wait(ground.connected, 30.0, "the autopilot's clock")
             assert ground.request_interval(M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION, 10.0) == 0

@@ -1,6 +1,6 @@
 """Stuck sensors in flight, against the SITL: GPS, baro and mag frozen by MAV_CMD_INJECT_FAILURE.
 
-One SITL (``--speed max``) for the module and one pymavlink ground station
+One SITL (``--speed 8``) for each test and one pymavlink ground station
 (``tests/sim_ground.py``: every wait bounded in autopilot time). A stuck
 sensor keeps sending its reading of the moment of injection, with new time
 stamps (:mod:`sim.failures`). The autopilot finds it when the reading stays
@@ -44,16 +44,19 @@ OK, STUCK = M.FAILURE_TYPE_OK, M.FAILURE_TYPE_STUCK
 ARM = M.MAV_CMD_COMPONENT_ARM_DISARM
 
 
-@pytest.fixture(scope="module")
-def g(free_udp_port) -> Iterator[Ground]:  # type: ignore[no-untyped-def]
-    port = free_udp_port()
-    ground = Ground(port)
-    # max speed: the ground's own delay between two commands is sim time the vehicle
-    # flies, and these tests depend on it both ways (see the issue's note): a mag
-    # frozen in the hover fails the estimator's innovation test after about 23 s (a
-    # loaded machine's 0.6 s of delay at max speed did it once), while a baro frozen
-    # only 1.5 s before the climb (8x: 4 runs in 5) is found after the estimator fails
-    with Sitl(SitlConfig(fly="none", speed="max", gcs=[f"udpout:127.0.0.1:{port}"])):
+@pytest.fixture
+def g(udp_port: int) -> Iterator[Ground]:
+    """A SITL of its own for each test, at 8x, and a ground station on it.
+
+    Its own: a test must not start from the estimator another test's failure left
+    behind. A GPS stuck on a mission, its landing on baro and the GPS restored
+    leave the next takeoff's GPS test ratios at 1-2.5 for several seconds (the
+    baro test's climb then ended in the estimator failsafe at 8x). 8x, not max:
+    the ground's own delay between two commands is sim time the vehicle flies
+    (0.6 s of a loaded machine is 5 s at 8x, over 20 s at max), and a mag frozen
+    in the hover fails the estimator's innovation test after about 23 s."""
+    ground = Ground(udp_port)
+    with Sitl(SitlConfig(fly="none", speed="8", gcs=[f"udpout:127.0.0.1:{udp_port}"])):
         try:
             ground.wait(ground.connected, 30.0, "the autopilot's clock")
             assert ground.request_interval(M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION, 10.0) == 0
@@ -61,6 +64,11 @@ def g(free_udp_port) -> Iterator[Ground]:  # type: ignore[no-untyped-def]
             yield ground
         finally:
             ground.close()
+
+
+def _since(g: Ground, t0: float) -> list[str]:
+    """What the autopilot said from sim time ``t0`` [s] on, each with its time."""
+    return [f"{ts:.2f} {text}" for ts, text in g.texts if ts >= t0]
 
 
 def _heights(g: Ground, since: int) -> list[float]:
@@ -149,7 +157,7 @@ def test_baro_stuck_in_a_climb_flies_on_gps_height(g: Ground) -> None:
     # no failsafe: the height comes from GPS (PX4's height fallback) and the climb goes on
     t1 = g.t_s
     g.wait(lambda: g.t_s > t1 + 6.0, 8.0, "6 s more")
-    assert not g.said("Failsafe", t0) and g.armed()
+    assert not g.said("Failsafe", t0) and g.armed(), _since(g, t0)
     reached = g.truth_alt_m(HOME.alt_m)
     assert abs(reached - target) < 1.0, (reached, target)
     stuck = next(text for ts, text in g.texts if ts >= t0 and text.startswith("baro stuck"))
@@ -171,13 +179,13 @@ def test_mag_stuck_in_a_turn_flies_on_the_gyros(g: Ground) -> None:
     target = math.remainder(yaw0 + math.pi / 2.0, 2.0 * math.pi)
     result = g.command(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, target, math.nan, math.nan, math.nan)
     # (refused while a failsafe holds a safer mode: what the autopilot said tells which)
-    assert result == M.MAV_RESULT_ACCEPTED, [text for ts, text in g.texts if ts >= t0 - 5.0]
+    assert result == M.MAV_RESULT_ACCEPTED, _since(g, t0 - 5.0)
     g.wait(lambda: g.said("mag stuck", t0), 5.0, "mag stuck")
     g.wait(lambda: g.said("mag data stopped", t0), 2.0, "mag data stopped")
     g.wait(lambda: not health(g, M.MAV_SYS_STATUS_SENSOR_3D_MAG), 2.0, "the mag health bit")
     t1 = g.t_s
     g.wait(lambda: g.t_s > t1 + 4.0, 6.0, "4 s more")
-    assert not g.said("Failsafe", t0) and g.armed()
+    assert not g.said("Failsafe", t0) and g.armed(), _since(g, t0)
     off = math.degrees(abs(math.remainder(_true_yaw(g) - target, 2.0 * math.pi)))
     assert off < 10.0, off  # [deg] the heading asked, on the gyros
     stuck = next(text for ts, text in g.texts if ts >= t0 and text.startswith("mag stuck"))

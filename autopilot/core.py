@@ -26,6 +26,7 @@ from autopilot.control.types import Reference, State, reference_of
 from autopilot.controller import FlightController, StepResult
 from autopilot.cputime import charge, new_meter, now_ns, rewind
 from autopilot.estimation.estimator import Estimator, Measurement, rotvec_between
+from autopilot.flight.brake import BrakeLimits
 from autopilot.flight.descent import DescentSpeeds
 from autopilot.flight.manager import FlightManager, StepReport
 from autopilot.flight.modes import MODE_OF_REQUEST, Mode, Request
@@ -150,7 +151,8 @@ class Autopilot:
             )
             self.manager = FlightManager(mis.takeoff_alt_m, mis.speed_m_s, 0.5 * lateral,
                                          2.0 * preset.supervisor.jerk_limit_m_s3,
-                                         stream, DescentSpeeds.of(mis), self.ts)  # fmt: skip
+                                         stream, DescentSpeeds.of(mis), self.ts,
+                                         BrakeLimits.of(mis))  # fmt: skip
         else:
             self._ref_duration = trajectory.duration_s
             seconds = trajectory.duration_s if duration_s is None else duration_s
@@ -263,6 +265,7 @@ class Autopilot:
         if self.manager is not None:
             self.manager.takeoff_alt_m = preset.mission.takeoff_alt_m
             self.manager.descent = DescentSpeeds.of(preset.mission)
+            self.manager.brake = BrakeLimits.of(preset.mission)
             self.manager.setpoints.loss_s = preset.safety.offboard_loss_s
             index = self.manager.setpoints.index
             if index is not None and index.prm != preset.supervisor:

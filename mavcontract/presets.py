@@ -377,7 +377,8 @@ class SystemParams:
 class MissionParams:
     """Takeoff, missions and landing: the takeoff altitude, the speed of a mission, the
     distance limits every upload (and the pre-arm check) holds a mission to (0 turns a
-    limit off), and the LAND descent's speeds by height, as PX4's."""
+    limit off), the LAND descent's speeds by height and the brake to rest before
+    LAND or RTL, as PX4's."""
 
     # fmt: off
     takeoff_alt_m: float = _spec(2.5, "m", 0.5, 100.0, "PX4 name and default",
@@ -396,6 +397,11 @@ class MissionParams:
                                "land: height above home where the descent starts to slow")
     land_alt2_m: float = _spec(5.0, "m", 0.0, 122.0, "PX4 name and default", "MPC_LAND_ALT2",
                                "land: height above home from which MPC_LAND_SPEED holds")
+    # land and RTL entered in flight first brake to rest (autopilot.flight.brake)
+    brake_accel_m_s2: float = _spec(3.0, "m/s^2", 2.0, 15.0, "PX4 name and default",
+                                    "MPC_ACC_HOR", "land/RTL: braking deceleration")
+    brake_jerk_m_s3: float = _spec(4.0, "m/s^3", 1.0, 80.0, "PX4 name and default",
+                                   "MPC_JERK_AUTO", "land/RTL: braking jerk limit")
     # fmt: on
 
 

@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from autopilot.flight.brake import Braked
 from autopilot.flight.descent import BELOW_GROUND_M, OMEGA_RAD_S, Descent, DescentSpeeds
 from autopilot.flight.manager import FlightManager
 from autopilot.flight.modes import Mode
@@ -94,7 +95,9 @@ def test_the_manager_lands_with_the_parameters_it_is_given() -> None:
     fm = FlightManager(2.5, 5.0, 9.3, descent=slow, ts_s=TS)
     x = np.array([0.0, 0.0, -8.0])
     fm._enter(Mode.LAND, 0.0, _state(x))  # as a LAND request enters it
-    assert isinstance(fm._plan, Descent) and fm._plan.speeds == slow
+    plan = fm._plan  # at rest: no brake, the descent from where it is
+    assert isinstance(plan, Braked) and plan.brake_s == 0.0
+    assert isinstance(plan.then, Descent) and plan.then.speeds == slow
 
 
 def _state(x: np.ndarray):  # type: ignore[no-untyped-def]

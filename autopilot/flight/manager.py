@@ -31,11 +31,13 @@ horizontally from where the vehicle is (PX4's RTL_TYPE 0), then lands there.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from autopilot.control.types import Reference, State
+from autopilot.flight.brake import Braked, BrakeLimits, Plan
 from autopilot.flight.descent import Descent, DescentSpeeds
 from autopilot.flight.goto import GotoPlan
 from autopilot.flight.land_detector import LandDetector
@@ -101,10 +103,12 @@ class FlightManager:
         self, takeoff_alt_m: float, default_speed_m_s: float, max_accel_m_s2: float,
         max_jerk_m_s3: float = math.inf, setpoints: SetpointStream | None = None,
         descent: DescentSpeeds | None = None, ts_s: float = SimParams.ts_s,
+        brake: BrakeLimits | None = None,
     ) -> None:  # fmt: skip
         self.takeoff_alt_m = takeoff_alt_m
         #: LAND's descent speeds by height (PX4's parameters; their defaults if not given)
         self.descent = DescentSpeeds.of(MissionParams()) if descent is None else descent
+        self.brake = BrakeLimits.of(MissionParams()) if brake is None else brake
         self.ts_s = ts_s  # the control step [s]: the grid LAND's descent is computed on
         self.speed = default_speed_m_s
         self.max_accel = max_accel_m_s2
@@ -122,7 +126,7 @@ class FlightManager:
         self._mission_land = False  # the LAND flown is the mission's NAV_LAND
         self._current: int | None = None  # to report
         self._finished_now = False
-        self._plan: Hold | PointToPoint | Descent | MissionPlan | GotoPlan | OffboardPlan | None = (
+        self._plan: Hold | PointToPoint | Braked | MissionPlan | GotoPlan | OffboardPlan | None = (
             None
         )
         #: the OFFBOARD setpoints (the ground-station link pushes them)
@@ -239,17 +243,24 @@ class FlightManager:
         if mode is Mode.TAKEOFF:
             self._plan = PointToPoint(x, np.array([x[0], x[1], -self.takeoff_alt_m]), CLIMB_M_S)
         elif mode is Mode.HOLD:
-            self._plan = Hold(x)
+            self._plan = Hold(x)  # a hard stop: a geofence breach holds nearest the fence
         elif mode is Mode.LAND:
-            self._plan = Descent(x, self.descent, self.ts_s)
+            self._plan = self._braked(x, state, lambda p: Descent(p, self.descent, self.ts_s))
         elif mode is Mode.RTL:
-            self._plan = PointToPoint(x, self._rtl_point(x), self.speed)
+            self._plan = self._braked(
+                x, state, lambda p: PointToPoint(p, self._rtl_point(p), self.speed)
+            )
         elif mode is Mode.OFFBOARD:
             # the fastest a DO_CHANGE_SPEED may ask; the lateral acceleration the thrust allows
             self._plan = OffboardPlan(self.setpoints, x, state.euler()[2], t, MAX_SPEED_M_S,
                                       2.0 * self.max_accel)  # fmt: skip
         elif mode is Mode.STANDBY:
             self._plan = None
+
+    def _braked(self, x: np.ndarray, state: State, then: Callable[[np.ndarray], Plan]) -> Braked:
+        """``then``'s plan, made from where the vehicle comes to rest from its velocity
+        (:mod:`autopilot.flight.brake`)."""
+        return Braked(x, np.array(state.v, dtype=float), then, self.brake, self.ts_s)
 
     def reposition(self, point: np.ndarray, speed_m_s: float, yaw: float | None, t: float,
                    state: State | None) -> str | None:  # fmt: skip

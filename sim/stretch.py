@@ -18,7 +18,9 @@ a baro, mag or GPS reading most often:
   controller part left to Python (a warning cause came or went, a law transition,
   or a non-finite index: the supervisor's history is restored);
 - kind 2: step j0 + m's prediction and controller done, the vehicle step left to
-  Python (it would touch down; the rotor thrusts are restored).
+  Python (it would touch down: the sensors then read the impact; the rotor thrusts
+  are restored). A vehicle resting on the ground stays in the kernel (its next
+  sample is an IMU sample as in flight: ``_specific_force`` reads the ground's).
 
 Steps j0 .. j0+m-1 are complete; their log rows are in the buffers.
 :meth:`Stretcher.run` hands each object's arrays over through its own documented
@@ -194,7 +196,10 @@ def _stretch(
         if has_wind:
             gust_force(f[F_WAMP], f[F_WFREQ], f[F_WPH], axis, t - f[F_TREL], force)
         _step(old, f_actual, cmd, force, vp, ts, n[I_SUB], f[F_VFMAX], f[F_TAU], new)
-        if new[2] >= 0.0:
+        # a touchdown: the sensors read its impact (Python's); resting on from rest is
+        # not one (Vehicle.stepped: no impact), and its next sample is the kernel's below
+        if new[2] >= 0.0 and not (old[2] >= 0.0 and old[3] == 0.0 and old[4] == 0.0
+                                  and old[5] == 0.0):  # fmt: skip
             f_actual[:] = fa_save
             kind, reason = 2, 8
             n[I_KSTOP] = k

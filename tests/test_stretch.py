@@ -173,3 +173,20 @@ def test_the_committed_flights_repeat_with_the_stretch(path: str) -> None:
         estimator="ekf",
     )  # fmt: skip
     assert _difference(on, off) is None and calls_on == calls_off and ran > 0
+
+
+def test_a_vehicle_resting_after_a_ground_strike_stays_in_the_kernel() -> None:
+    """T3 on the paper preset strikes the ground and rests there for its last 1.7 s:
+    the touchdown is Python's (its impact reaches the sensors), the resting steps after
+    it are the kernel's, and the flight is the same either way."""
+    flight = dict(trajectory="T3", variant=Variant.DUAL, preset=get_preset("paper"), seed=0,
+                  estimator="ekf")  # fmt: skip
+    with _stretch(True) as (made_on, stops):
+        on = fly(**flight)  # type: ignore[arg-type]
+    with _stretch(False) as (made_off, _):
+        off = fly(**flight)  # type: ignore[arg-type]
+    resting = int(np.sum(on.log.state[1:, 2] >= 0.0))
+    assert resting > 100  # [steps] on the ground
+    assert stops.get("touchdown", 0) == 1, stops  # once, at the strike; never while resting
+    assert _difference(on, off) is None
+    assert [int(m[M_CALLS]) for m in made_on] == [int(m[M_CALLS]) for m in made_off]

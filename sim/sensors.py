@@ -115,6 +115,50 @@ def imu_alone_dt(clk: np.ndarray, t: float, q_front: float, i: int, block: int) 
 
 
 @njit(cache=True)
+def aiding_alone_dt(clk: np.ndarray, t: float, q_front: float, i: int, block: int) -> float:
+    """-1.0 unless the readings due at ``t`` [s] are the IMU sample, a barometer and a
+    magnetometer sample (no GPS fix taken, none out of the latency queue whose oldest
+    fix was taken at ``q_front`` [s]) and the noise block (used up to ``i`` of
+    ``block``) holds their 17 numbers (13, 1 and 3, in :meth:`SensorSuite.sample`'s
+    order); else the walk's step."""
+    e = t + 1e-9
+    if e < clk[C_IMU] or e >= clk[C_GPS] or e < clk[C_BARO] or e < clk[C_MAG]:
+        return -1.0
+    if fix_out(clk, t, q_front) or i + 17 > block:
+        return -1.0
+    return walk_dt(clk, t)
+
+
+@njit(cache=True)
+def book_aiding(clk: np.ndarray, t: float, dt: float) -> None:  # pragma: no cover - compiled
+    """Book the IMU, barometer and magnetometer samples at ``t`` [s] that
+    :func:`aiding_alone_dt` allowed (its walk's step ``dt``), as :func:`due_all` does."""
+    clk[C_DT] = dt
+    clk[C_LAST] = t
+    book(clk, C_IMU, t)
+    book(clk, C_BARO, t)
+    book(clk, C_MAG, t)
+
+
+@njit(cache=True)
+def baro_alt(state: np.ndarray, drift: float, noise_m: float, n: float) -> float:
+    """The barometer's reading [m] above home: -z + drift + noise_m x ``n`` (a standard
+    normal number). Compiled: the one formula :meth:`SensorSuite.sample` and
+    ``sim.stretch`` use."""
+    return -state[2] + drift + noise_m * n
+
+
+@njit(cache=True)
+def body_field(q: np.ndarray, mag_ned: np.ndarray, noise_g: float, n3: np.ndarray,
+               out: np.ndarray) -> None:  # pragma: no cover - compiled  # fmt: skip
+    """The magnetometer's reading [gauss] to ``out`` (3,): R(q)^T m_ned + noise_g x ``n3``
+    (standard normal numbers), FRD. Compiled, as :func:`baro_alt`."""
+    m = world_to_body(q) @ mag_ned
+    for i in range(3):
+        out[i] = m[i] + noise_g * n3[i]
+
+
+@njit(cache=True)
 def book_imu(clk: np.ndarray, t: float) -> None:  # pragma: no cover - compiled
     """Book the IMU sample at ``t`` [s] that :func:`imu_alone_dt` allowed."""
     clk[C_LAST] = t
@@ -343,9 +387,17 @@ class SensorSuite:
         if not sampled & 12:
             return out
         if sampled & 4:
-            alt = -state[2] + self.biases[6] + prm.baro_noise_m * nb.one()
+            alt = baro_alt(state, self.biases[6], prm.baro_noise_m, nb.one())
             out.append(_new_reading(Reading, ("baro", t, np.array([alt]), 0, 0)))
         if sampled & 8:
-            m = world_to_body(state[6:10]) @ self._mag_ned + prm.mag_noise_gauss * normal(3)
+            m = np.empty(3)
+            body_field(state[6:10], self._mag_ned, prm.mag_noise_gauss, normal(3), m)
             out.append(_new_reading(Reading, ("mag", t, m, 0, 0)))
         return out
+
+    def aiding_hand_over(self) -> tuple[float, float, np.ndarray]:
+        """What a compiled caller (``sim.stretch``) needs beside :meth:`imu_hand_over` to
+        make a step's barometer and magnetometer readings itself (:func:`aiding_alone_dt`,
+        :func:`book_aiding`, :func:`baro_alt`, :func:`body_field`): the baro noise [m],
+        the mag noise [gauss] and the field NED [gauss] (the array: read only)."""
+        return self.prm.baro_noise_m, self.prm.mag_noise_gauss, self._mag_ned

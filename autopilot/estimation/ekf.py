@@ -515,6 +515,19 @@ def _fuse_timed(
     return out
 
 
+@njit(cache=True)
+def mag_model(nom: np.ndarray, hat_mag: np.ndarray, mag_ned: np.ndarray, h_mag: np.ndarray,
+              hx: np.ndarray) -> None:  # pragma: no cover - compiled  # fmt: skip
+    """The mag update's model at the nominal attitude ``nom[6:10]``: the attitude block
+    of H, R^T hat(m_ned), to ``h_mag[:, 6:9]``, and the field the estimate predicts,
+    R^T m_ned [gauss], to ``hx`` (3,). Compiled, so :meth:`ErrorStateEKF.update_mag` and
+    ``sim.stretch`` compute it alike."""
+    r = quat_to_rot(nom[6:10])
+    h_mag[:, 6:9] = np.ascontiguousarray(r.T) @ hat_mag
+    for i in range(3):
+        hx[i] = r[0, i] * mag_ned[0] + r[1, i] * mag_ned[1] + r[2, i] * mag_ned[2]
+
+
 class PredictionHandOver(NamedTuple):
     """:meth:`ErrorStateEKF.prediction_hand_over`."""
 
@@ -812,12 +825,16 @@ class ErrorStateEKF:
 
     def update_mag(self, m_body: np.ndarray) -> bool:
         """Body-frame magnetic field [gauss] (3,); True if fused."""
-        r = quat_to_rot(self.nominal[6:10])
+        hx = np.empty(3)
+        mag_model(self.nominal, self._mag_hat(), self.mag_ned, self._h_mag, hx)
+        return self._fuse_fast("mag", MAG, m_body, self._h_mag, self._r_mag, hx)
+
+    def _mag_hat(self) -> np.ndarray:
+        """hat(mag_ned), made once per field."""
         mag_ned = self.mag_ned
-        if self._hat_of is not mag_ned:  # hat(mag_ned), made once per field
+        if self._hat_of is not mag_ned:
             self._hat_mag, self._hat_of = hat(mag_ned), mag_ned
-        self._h_mag[:, TH_] = r.T @ self._hat_mag
-        return self._fuse_fast("mag", MAG, m_body, self._h_mag, self._r_mag, r.T @ mag_ned)
+        return self._hat_mag
 
     def _fuse_fast(self, kind: str, code: int, z: np.ndarray, h: np.ndarray, r: np.ndarray,
                    hx: np.ndarray) -> bool:  # fmt: skip

@@ -373,6 +373,7 @@ def fly(
     imu_ahead = world.actuate_then_imu if est is not None and sensors_hook is None else None
     z_next: np.ndarray | None = None  # this step's IMU sample, taken by the last imu_ahead
     readings: list[Reading] = []
+    pending: list[Reading] | None = None  # the next step's, made by the stretch kernel
     log_state, log_law, log_p, log_psi = (state_log.append, law_log.append, p_log.append,
                                           psi_log.append)  # fmt: skip
     log_rotors, log_ref = rotor_log.append, ref_log.append
@@ -419,7 +420,9 @@ def fly(
         elif est is not None and resumed:  # its prediction made by the stretch kernel
             flown_on = ap.estimate
         elif est is not None:
-            if z_next is None:
+            if pending is not None:  # this step's readings, made by the stretch kernel
+                readings, pending = pending, None
+            elif z_next is None:
                 readings = sense(t)
                 if sensors_hook is not None and ap.armed:
                     readings = sensors_hook(t - (ap.t_arm or 0.0), readings)
@@ -447,7 +450,7 @@ def fly(
                             break
                     if ends & END_DONE:
                         break
-                    jn, carried = j + m, (left, act_k)
+                    jn, carried, pending = j + m, (left, act_k), st.pending
                     continue
         if wire is None:
             if est is None:

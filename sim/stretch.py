@@ -34,6 +34,7 @@ hook, custom laws, look-ahead or supervisor offsets, NEES) never enter it.
 
 from __future__ import annotations
 
+import math
 import os
 from typing import TYPE_CHECKING, Any
 
@@ -44,7 +45,17 @@ from autopilot.control.types import Command, State, state_of
 from autopilot.controller import StepResult, law_and_mix_timed
 from autopilot.core import REF_GRID, Actuation, Autopilot, reference_step
 from autopilot.cputime import M_CALLS, M_NS, rewind
-from autopilot.estimation.ekf import Q_MISSING, Q_NONFINITE, predict_q_if_finite
+from autopilot.estimation.ekf import (
+    AIDING_RECORD,
+    BARO,
+    MAG,
+    Q_MISSING,
+    Q_NONFINITE,
+    _fuse_timed,
+    mag_model,
+    predict_q_if_finite,
+)
+from autopilot.estimation.estimator import Kind
 from autopilot.supervisor import (
     D_CHANGED,
     D_TRANSITION,
@@ -52,7 +63,16 @@ from autopilot.supervisor import (
     decide_timed,
     indices_timed,
 )
-from sim.sensors import _walk_and_imu_thrusting, book_imu, imu_alone_dt
+from sim.sensors import (
+    Reading,
+    _walk_and_imu_thrusting,
+    aiding_alone_dt,
+    baro_alt,
+    body_field,
+    book_aiding,
+    book_imu,
+    imu_alone_dt,
+)
 from sim.vehicle import _step
 from sim.wind import gust_force
 
@@ -67,17 +87,21 @@ STOPS: dict[str, int] | None = None
 
 REASONS = ("max_steps", "k_end", "t_imu", "q_miss", "nonfinite_imu", "psi_nan",
            "warning_cause", "transition", "touchdown", "next_not_imu_alone",
-           "div_check", "flown_n")  # fmt: skip
+           "div_check", "flown_n", "aiding_to_python")  # fmt: skip
 
 
 # f (float64 scalars, in/out)
 F_TS, F_TARM, F_TIMU, F_QDT, F_G, F_T0, F_LAM, F_PTH, F_PBACK, F_PSIH, F_PSIM = range(11)
 F_D, F_C, F_FMAX, F_VFMAX, F_TAU, F_MASS, F_VG, F_TREL, F_WAMP, F_WFREQ, F_WPH = range(11, 22)
 F_IMUN, F_IMUP, F_GPSN, F_BARON, F_MAGN, F_QFRONT, F_LAT, F_LASTT, F_THRUST, F_LIM2 = range(22, 32)
+F_BNOISE, F_MNOISE, F_GATE1, F_GATE3, F_AIDT = range(32, 37)
 # n (int64, in/out)
 I_BI, I_BSIZE, I_NSTEPS, I_KEND, I_CODE, I_LAW, I_PWAS, I_PSIWAS, I_SUB, I_WIND = range(10)
 I_J0, I_JMAX, I_N, I_KIND, I_M, I_QIDX, I_HASZ, I_REASON, I_KLAST, I_QN, I_KSTOP = range(10, 21)
 I_NPRED = 21  # out: the predictions made
+# in: steps with baro and mag readings may be taken; out: step j0+m's readings are made
+# and left to Python (PEND), the steps whose readings the kernel fused (NAID)
+I_AIDOK, I_PEND, I_NAID = 22, 23, 24
 
 
 #: :func:`step_end`'s bits: the divergence check is due, the flight is flown
@@ -104,6 +128,42 @@ def step_end(k: int, n: int) -> int:  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _takes(zb: np.ndarray, zm: np.ndarray, last_b: np.ndarray, last_m: np.ndarray) -> bool:
+    """Whether the kernel may fuse a step's baro ``zb`` (1,) and mag ``zm`` (3,) readings
+    as Estimator.step would with nothing else to do: both finite (as its test, a sum)
+    and each unlike its sensor's last reading (else its StuckCheck has work to do)."""
+    if not math.isfinite(zb[0]) or not math.isfinite(zm[0] + zm[1] + zm[2]):
+        return False
+    if zb[0] == last_b[0]:
+        return False
+    return not (zm[0] == last_m[0] and zm[1] == last_m[1] and zm[2] == last_m[2])
+
+
+@njit(cache=True)
+def _fuse_booked(
+    meter: np.ndarray, code: int, cov: np.ndarray, x: np.ndarray, nom: np.ndarray,
+    h: np.ndarray, r: np.ndarray, z: np.ndarray, hx: np.ndarray, gate: float,
+    s: np.ndarray, si: np.ndarray, k: np.ndarray, y: np.ndarray, rec: np.ndarray, i: int,
+) -> None:  # pragma: no cover - compiled  # fmt: skip
+    """ErrorStateEKF._fuse_fast of kind ``i`` (0 baro, 1 mag): the same compiled update,
+    its bookkeeping added to ``rec`` (ErrorStateEKF.fusions_take_back's layout)."""
+    finite, d2 = _fuse_timed(meter, code, cov, x, nom, h, r, z, hx, gate, s, si, k, y)
+    b = 4 * i
+    if not finite:
+        rec[b] += 1.0
+        return
+    rec[8] = d2
+    rec[b + 3] = d2 / gate
+    if not d2 <= gate:
+        rec[b + 1] += 1.0
+        return
+    rec[b + 2] += 1.0
+    rec[9], rec[10] = i, d2
+    for c in range(z.size):
+        rec[11 + c] = z[c]
+
+
+@njit(cache=True)
 def _stretch(
     f: np.ndarray, n: np.ndarray, nom: np.ndarray, jac: np.ndarray, cov: np.ndarray,
     pprior: np.ndarray, rate: np.ndarray, qcur: np.ndarray, qdts: np.ndarray,
@@ -114,6 +174,12 @@ def _stretch(
     ebuf: np.ndarray, rbuf: np.ndarray, pbuf: np.ndarray, psibuf: np.ndarray,
     cmd: np.ndarray, moment: np.ndarray, cmeter: np.ndarray, emeter: np.ndarray,
     dc: np.ndarray, tierbuf: np.ndarray, clk: np.ndarray,
+    x: np.ndarray, h_baro: np.ndarray, r_baro: np.ndarray, no_hx: np.ndarray,
+    h_mag: np.ndarray, r_mag: np.ndarray, hat_mag: np.ndarray, emag: np.ndarray,
+    b_s: np.ndarray, b_si: np.ndarray, b_k: np.ndarray, b_y: np.ndarray,
+    m_s: np.ndarray, m_si: np.ndarray, m_k: np.ndarray, m_y: np.ndarray,
+    smag: np.ndarray, last_b: np.ndarray, last_m: np.ndarray, zb: np.ndarray,
+    zm: np.ndarray, rec: np.ndarray,
 ) -> None:  # pragma: no cover - compiled  # fmt: skip
     ts = f[F_TS]
     j = n[I_J0]
@@ -132,6 +198,10 @@ def _stretch(
     law = n[I_LAW]
     has_wind = n[I_WIND] != 0
     preds = 0
+    aid_ok = n[I_AIDOK] != 0
+    aiding = False  # step j's baro and mag readings are made (zb, zm), not yet fused
+    hx = np.empty(3)
+    n_aid = 0
     while True:
         if j >= n[I_JMAX]:
             reason = 0
@@ -165,6 +235,18 @@ def _stretch(
                 q_dt, qd, qidx = dt, qdiags[row], row
             f[F_TIMU] = t
             preds += 1
+            if aiding:  # Estimator.step's baro, then mag reading (their checks passed)
+                _fuse_booked(emeter, BARO, cov, x, nom, h_baro, r_baro, zb, no_hx,
+                             f[F_GATE1], b_s, b_si, b_k, b_y, rec, 0)  # fmt: skip
+                mag_model(nom, hat_mag, emag, h_mag, hx)
+                _fuse_booked(emeter, MAG, cov, x, nom, h_mag, r_mag, zm, hx, f[F_GATE3],
+                             m_s, m_si, m_k, m_y, rec, 1)  # fmt: skip
+                est[0:10] = nom[0:10]  # Estimator.state(): the rate is the prediction's
+                last_b[0] = zb[0]
+                last_m[:] = zm
+                f[F_AIDT] = t
+                n_aid += 1
+                aiding = False
         # -- the controller (Autopilot.fly -> FlightController.step), stops are kind 1
         c_ns, c_calls = cmeter[M_NS], cmeter[M_CALLS]
         tc = k * ts
@@ -208,19 +290,31 @@ def _stretch(
         tn = (j + 1) * ts
         dtw = imu_alone_dt(clk, tn, f[F_QFRONT], n[I_BI], n[I_BSIZE])
         alone = dtw >= 0.0
-        if alone:
+        if not alone and aid_ok:  # SensorSuite.sample of an IMU, baro and mag step
+            dtw = aiding_alone_dt(clk, tn, f[F_QFRONT], n[I_BI], n[I_BSIZE])
+            aiding = dtw >= 0.0
+        if alone or aiding:
             if has_wind:
                 gust_force(f[F_WAMP], f[F_WFREQ], f[F_WPH], axis, tn - f[F_TREL], force_next)
             _walk_and_imu_thrusting(biases, sig, buf, n[I_BI], dtw, new, f_actual, force_next,
                                     f[F_MASS], f[F_VG], True, z)  # fmt: skip
-            book_imu(clk, tn)
-            n[I_BI] += 13
+            if alone:
+                book_imu(clk, tn)
+            else:
+                bi = n[I_BI]
+                zb[0] = baro_alt(new, biases[6], f[F_BNOISE], buf[bi + 13])
+                body_field(new[6:10], smag, f[F_MNOISE], buf[bi + 14 : bi + 17], zm)
+                book_aiding(clk, tn, dtw)
+            n[I_BI] += 13 if alone else 17
         rbuf[j, :] = f_actual
         m += 1
         j += 1
         n[I_KLAST] = k
-        if not alone:
+        if not (alone or aiding):
             reason = 9
+            break
+        if aiding and not _takes(zb, zm, last_b, last_m):
+            reason = 12  # Python's estimator takes these readings (StuckCheck, non-finite)
             break
         ends = step_end(k, n[I_N])
         if ends & END_CHECK and off_course(old, ref, f[F_LIM2]):
@@ -232,10 +326,12 @@ def _stretch(
     n[I_KIND] = kind
     n[I_M] = m
     n[I_REASON] = reason
+    n[I_PEND] = 1 if aiding else 0
+    n[I_NAID] = n_aid
     n[I_QIDX] = qidx
     n[I_NPRED] = preds
-    # z holds step j0+m's IMU sample (taken at the end of step j0+m-1)
-    n[I_HASZ] = 1 if (kind == 0 and reason != 9 and m > 0) else 0
+    # z holds step j0+m's IMU sample (taken at the end of step j0+m-1), alone
+    n[I_HASZ] = 1 if (kind == 0 and reason != 9 and m > 0 and not aiding) else 0
     f[F_QDT] = q_dt
 
 
@@ -265,8 +361,8 @@ class Stretcher:
         self.est, self.ctrl = ap.estimator, ap.controller
         self.ekf, self.sup = self.est.ekf, self.ctrl.supervisor
         self.logs = logs
-        self.f = f = np.zeros(32)
-        self.n = nn = np.zeros(24, dtype=np.int64)
+        self.f = f = np.zeros(40)
+        self.n = nn = np.zeros(28, dtype=np.int64)
         self.ts = f[F_TS] = ap.ts
         f[F_LIM2] = limit2  # the divergence test's (off_course)
         self.vp, f[F_VFMAX], f[F_TAU] = self.veh.figures
@@ -286,6 +382,10 @@ class Stretcher:
         self.off = False  # past the reference's end: no more stretches
         self.k_last = -1
         self.grid = np.zeros((0, 14))
+        self.zb, self.zm = np.empty(1), np.empty(3)  # a step's baro and mag readings
+        self.rec = np.empty(AIDING_RECORD)
+        #: the readings of the step after the last run, made and left to Python (or None)
+        self.pending: list[Reading] | None = None
 
     def run(
         self, j: int, given: np.ndarray
@@ -311,6 +411,16 @@ class Stretcher:
         f[F_TREL] = self.world.t_release
         clocks, f[F_QFRONT], nn[I_BI], nn[I_BSIZE] = sens.imu_hand_over()
         biases, sig, buf = sens.noise_block()
+        f[F_BNOISE], f[F_MNOISE], smag = sens.aiding_hand_over()
+        aid = ekf.aiding_hand_over()
+        f[F_GATE1], f[F_GATE3] = aid.gate_1, aid.gate_3
+        checks = est.stuck[Kind.BARO], est.stuck[Kind.MAG]
+        (last_b, b_stuck), (last_m, m_stuck) = checks[0].hand_over(1), checks[1].hand_over(3)
+        nn[I_AIDOK] = not (b_stuck or m_stuck)
+        rec = self.rec
+        rec[:] = 0.0
+        rec[3] = rec[7] = rec[8] = math.nan
+        rec[9] = -1.0
         nn[I_CODE] = code
         nn[I_J0] = j
         self.ebuf[j] = given
@@ -320,11 +430,30 @@ class Stretcher:
                  gains, sh.table, self.grid, biases, sig, buf, self.vp, veh.rotor_thrusts,
                  self.axis, state0, self.z, self.tbuf, self.ebuf, self.rbuf, self.pbuf,
                  self.psibuf, self.cmd, self.moment, ctrl.meter, ekf.meter, sh.thresholds,
-                 self.tierbuf, clocks)  # fmt: skip
+                 self.tierbuf, clocks, aid.x, aid.h_baro, aid.r_baro, aid.no_hx, aid.h_mag,
+                 aid.r_mag, aid.hat_mag, aid.mag_ned, aid.baro_s, aid.baro_si, aid.baro_k,
+                 aid.baro_y, aid.mag_s, aid.mag_si, aid.mag_k, aid.mag_y, smag, last_b,
+                 last_m, self.zb, self.zm, rec)  # fmt: skip
         m, kind = int(nn[I_M]), int(nn[I_KIND])
+        if nn[I_NAID]:  # the last readings each sensor's check took, and the updates
+            t_aid = float(f[F_AIDT])
+            checks[0].took(last_b.tolist(), t_aid)
+            checks[1].took(last_m.tolist(), t_aid)
+            ekf.fusions_take_back(rec)
+        self.pending = None
+        if nn[I_PEND]:  # step j + m's readings, as SensorSuite.sample gives them
+            t_next = (j + m) * self.ts
+            self.pending = [
+                Reading("imu", t_next, self.z.copy()),
+                Reading("baro", t_next, self.zb.copy()),
+                Reading("mag", t_next, self.zm.copy()),
+            ]
         if STOPS is not None:
             r = REASONS[nn[I_REASON]]
             STOPS[r] = STOPS.get(r, 0) + 1
+            if nn[I_PEND]:
+                key = "readings_to_python"
+                STOPS[key] = STOPS.get(key, 0) + 1
         if nn[I_REASON] <= 1 and m == 0 and kind == 0:
             self.off = True
         sens.imu_take_back(int(nn[I_BI]))

@@ -190,3 +190,47 @@ def test_a_vehicle_resting_after_a_ground_strike_stays_in_the_kernel() -> None:
     assert stops.get("touchdown", 0) == 1, stops  # once, at the strike; never while resting
     assert _difference(on, off) is None
     assert [int(m[M_CALLS]) for m in made_on] == [int(m[M_CALLS]) for m in made_off]
+
+
+def test_a_step_with_baro_and_mag_readings_stays_in_the_kernel() -> None:
+    """The kernel makes and fuses a step's baro and mag readings itself: it stops only
+    for the steps with a GPS fix (10 Hz of T2's 21 s), not for every aiding step (20 Hz)."""
+    flight = dict(trajectory="T2", variant=Variant.DUAL, preset=get_preset("paper"), seed=0,
+                  estimator="ekf")  # fmt: skip
+    with _stretch(True) as (made_on, stops):
+        on = fly(**flight)  # type: ignore[arg-type]
+    with _stretch(False) as (made_off, _):
+        off = fly(**flight)  # type: ignore[arg-type]
+    gps_steps = on.duration_s * 10.0
+    assert stops["next_not_imu_alone"] <= gps_steps + 5, stops
+    assert _difference(on, off) is None
+    assert [int(m[M_CALLS]) for m in made_on] == [int(m[M_CALLS]) for m in made_off]
+
+
+def test_readings_the_kernel_made_but_cannot_fuse_go_to_python_s_estimator() -> None:
+    """With baro at 25 Hz and mag at 50 Hz, a new IMU step (0.01 s, computed anew) first
+    meets its Q at an aiding step of every flight: the kernel has made that step's IMU,
+    baro and mag readings and stops at the prediction (q_miss), and Python's estimator
+    ingests the readings it hands over. The flight is the same."""
+    with _sensor_rates(10.0, 25.0, 50.0) as noise:
+        on, off, calls_on, calls_off, _ = _both(
+            trajectory="T2", variant=Variant.DUAL, preset=get_preset("paper"), seed=0,
+            estimator="ekf", noise=noise,
+        )  # fmt: skip
+        with _stretch(True) as (_, stops):
+            fly("T2", Variant.DUAL, get_preset("paper"), 0, estimator="ekf", noise=noise)
+    assert stops.get("readings_to_python", 0) >= 1, stops
+    assert _difference(on, off) is None and calls_on == calls_off
+
+
+def test_the_kernel_leaves_repeated_or_non_finite_readings_to_the_stuck_checks() -> None:
+    """A baro or mag reading equal to its sensor's last one (a StuckCheck's case), or not
+    finite (the estimator's), is not the kernel's to fuse."""
+    nan = math.nan
+    b, mg = np.array([1.5]), np.array([0.2, 0.0, 0.4])
+    assert stretch._takes(b, mg, np.array([nan]), np.full(3, nan))  # the first readings
+    assert stretch._takes(b, mg, np.array([1.4]), np.array([0.2, 0.0, 0.41]))
+    assert not stretch._takes(b, mg, np.array([1.5]), np.array([0.2, 0.1, 0.4]))
+    assert not stretch._takes(b, mg, np.array([1.4]), mg.copy())
+    assert not stretch._takes(np.array([nan]), mg, np.array([1.4]), np.full(3, nan))
+    assert not stretch._takes(b, np.array([0.2, math.inf, 0.4]), np.array([1.4]), mg)

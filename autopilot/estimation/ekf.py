@@ -528,6 +528,33 @@ def mag_model(nom: np.ndarray, hat_mag: np.ndarray, mag_ned: np.ndarray, h_mag: 
         hx[i] = r[0, i] * mag_ned[0] + r[1, i] * mag_ned[1] + r[2, i] * mag_ned[2]
 
 
+#: how many numbers :meth:`ErrorStateEKF.fusions_take_back` reads
+AIDING_RECORD = 14
+
+
+class AidingHandOver(NamedTuple):
+    """:meth:`ErrorStateEKF.aiding_hand_over`."""
+
+    x: np.ndarray
+    h_baro: np.ndarray
+    r_baro: np.ndarray
+    no_hx: np.ndarray
+    h_mag: np.ndarray
+    r_mag: np.ndarray
+    hat_mag: np.ndarray
+    mag_ned: np.ndarray
+    baro_s: np.ndarray
+    baro_si: np.ndarray
+    baro_k: np.ndarray
+    baro_y: np.ndarray
+    mag_s: np.ndarray
+    mag_si: np.ndarray
+    mag_k: np.ndarray
+    mag_y: np.ndarray
+    gate_1: float
+    gate_3: float
+
+
 class PredictionHandOver(NamedTuple):
     """:meth:`ErrorStateEKF.prediction_hand_over`."""
 
@@ -714,6 +741,42 @@ class ErrorStateEKF:
         return PredictionHandOver(self.nominal, self.F, self.P, self._p_prior, self._q_diag,
                                   self._q_dt, self._q_dts, self._q_diags, len(self._q_rows),
                                   self.g)  # fmt: skip
+
+    def aiding_hand_over(self) -> AidingHandOver:
+        """What a compiled caller (``sim.stretch``) needs to run :meth:`update_baro` and
+        :meth:`update_mag` itself (:func:`_fuse_timed`, :func:`mag_model`): the arrays
+        (the arrays themselves: the kernel writes the error state, the covariance and
+        each kind's work arrays in place) and the two gates. Then
+        :meth:`fusions_take_back`."""
+        b_s, b_si, b_k, b_y = self._fast["baro"]
+        m_s, m_si, m_k, m_y = self._fast["mag"]
+        return AidingHandOver(self.x, self._h_baro, self._r_baro, self._no_hx, self._h_mag,
+                              self._r_mag, self._mag_hat(), self.mag_ned, b_s, b_si, b_k,
+                              b_y, m_s, m_si, m_k, m_y, self._gate[1],
+                              self._gate[3])  # fmt: skip
+
+    def fusions_take_back(self, rec: np.ndarray) -> None:
+        """Book baro and mag updates a compiled caller ran, as :meth:`_fuse_fast` leaves
+        the filter: ``rec`` (:data:`AIDING_RECORD` numbers) holds, per kind, the count
+        of non-finite, rejected and accepted updates and the last test ratio (NaN: none
+        finite), then the last finite update's d^2 (NaN: none), the last accepted one's
+        kind (0 baro, 1 mag, -1 none), its d^2 and its measurement."""
+        for i, name in enumerate(("baro", "mag")):
+            st, b = self.stats[name], 4 * i
+            st.non_finite += int(rec[b])
+            st.rejected += int(rec[b + 1])
+            st.accepted += int(rec[b + 2])
+            if rec[b + 3] == rec[b + 3]:
+                st.test_ratio = float(rec[b + 3])
+        if rec[8] == rec[8]:
+            self._d2 = float(rec[8])
+        kind = int(rec[9])
+        if kind >= 0:
+            self.S, self.SI, self.K, self.y = self._fast[("baro", "mag")[kind]]
+            self.z = rec[11:12].copy() if kind == 0 else rec[11:14].copy()
+            self._mahalanobis = math.sqrt(float(rec[10]))
+            self.x_post = self.x
+            self.P_post = self.P
 
     def take_back(self, row: int, dt: float) -> None:
         """Book predictions a compiled caller made: the last that took Q from the table

@@ -89,6 +89,21 @@ class StuckCheck:
         self.news.append((True, self.since, text))
         return True
 
+    def hand_over(self, size: int) -> tuple[np.ndarray, bool]:
+        """What a compiled caller (``sim.stretch``) needs to take readings itself where
+        :meth:`update_values` would only note them: the current run's first reading
+        (size,) (NaN where there is none yet, so any reading differs) and whether the
+        sensor is stuck (then it takes none). Then :meth:`took`."""
+        if self._z is None:
+            return np.full(size, np.nan), self.stuck
+        return np.array(self._z, dtype=float), self.stuck
+
+    def took(self, values: list[float], t: float) -> None:
+        """Book the last of readings a compiled caller took, each unlike the one before
+        it and the sensor not stuck: ``values`` at sim time ``t`` [s] begins a new run,
+        as :meth:`update_values` leaves it."""
+        self._z, self.since, self._h0 = values, t, None
+
     def take(self) -> list[tuple[bool, float, str]]:
         """The changes since the last call: (stuck, sim time [s] the frozen value first
         came or the reading moved again, what to say)."""

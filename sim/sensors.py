@@ -130,14 +130,39 @@ def aiding_alone_dt(clk: np.ndarray, t: float, q_front: float, i: int, block: in
 
 
 @njit(cache=True)
-def book_aiding(clk: np.ndarray, t: float, dt: float) -> None:  # pragma: no cover - compiled
-    """Book the IMU, barometer and magnetometer samples at ``t`` [s] that
-    :func:`aiding_alone_dt` allowed (its walk's step ``dt``), as :func:`due_all` does."""
+def gps_aiding_dt(clk: np.ndarray, t: float, q_front: float, i: int, block: int) -> float:
+    """-1.0 unless the readings due at ``t`` [s] are the IMU sample, a GPS fix that comes
+    out at once (no latency, the queue empty: ``q_front`` inf), a barometer and a
+    magnetometer sample, and the noise block holds their 23 numbers (13, 6, 1, 3);
+    else the walk's step."""
+    e = t + 1e-9
+    if e < clk[C_IMU] or e < clk[C_GPS] or e < clk[C_BARO] or e < clk[C_MAG]:
+        return -1.0
+    if clk[C_LATENCY] != 0.0 or q_front != _INF or i + 23 > block:
+        return -1.0
+    return walk_dt(clk, t)
+
+
+@njit(cache=True)
+def book_aiding(clk: np.ndarray, t: float, dt: float, gps: bool) -> None:  # pragma: no cover
+    """Book the IMU, (GPS,) barometer and magnetometer samples at ``t`` [s] that
+    :func:`aiding_alone_dt` (:func:`gps_aiding_dt`) allowed, its walk's step ``dt``, as
+    :func:`due_all` does."""
     clk[C_DT] = dt
     clk[C_LAST] = t
     book(clk, C_IMU, t)
+    if gps:
+        book(clk, C_GPS, t)
     book(clk, C_BARO, t)
     book(clk, C_MAG, t)
+
+
+@njit(cache=True)
+def gps_fix(state: np.ndarray, sigma: np.ndarray, n6: np.ndarray, out: np.ndarray) -> None:
+    """The GPS fix [m, m/s] to ``out`` (6,): position and velocity NED of ``state`` plus
+    ``sigma`` (6,) x ``n6`` (standard normal numbers). Compiled, as :func:`baro_alt`."""
+    for i in range(6):
+        out[i] = state[i] + n6[i] * sigma[i]
 
 
 @njit(cache=True)
@@ -378,8 +403,9 @@ class SensorSuite:
         # the slower sensors (booked by due_all)
         queue = self._gps_queue
         if sampled & 2:
-            noise = normal(6) * self._gps_sigma
-            queue.append((t, state[0:6] + noise))
+            fix = np.empty(6)
+            gps_fix(state, self._gps_sigma, normal(6), fix)
+            queue.append((t, fix))
         while queue and fix_out(clk, t, queue[0][0]):
             t_fix, z = queue.popleft()
             if self.gps_enabled:
@@ -395,9 +421,13 @@ class SensorSuite:
             out.append(_new_reading(Reading, ("mag", t, m, 0, 0)))
         return out
 
-    def aiding_hand_over(self) -> tuple[float, float, np.ndarray]:
+    def aiding_hand_over(self) -> tuple[float, float, np.ndarray, np.ndarray, bool]:
         """What a compiled caller (``sim.stretch``) needs beside :meth:`imu_hand_over` to
-        make a step's barometer and magnetometer readings itself (:func:`aiding_alone_dt`,
-        :func:`book_aiding`, :func:`baro_alt`, :func:`body_field`): the baro noise [m],
-        the mag noise [gauss] and the field NED [gauss] (the array: read only)."""
-        return self.prm.baro_noise_m, self.prm.mag_noise_gauss, self._mag_ned
+        make a step's GPS, barometer and magnetometer readings itself
+        (:func:`aiding_alone_dt`, :func:`gps_aiding_dt`, :func:`book_aiding`,
+        :func:`gps_fix`, :func:`baro_alt`, :func:`body_field`): the baro noise [m], the
+        mag noise [gauss], the field NED [gauss], the GPS noise (6,) (the arrays: read
+        only) and whether GPS fixes are sent."""
+        prm = self.prm
+        return (prm.baro_noise_m, prm.mag_noise_gauss, self._mag_ned, self._gps_sigma,
+                self.gps_enabled)  # fmt: skip

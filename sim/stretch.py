@@ -1,19 +1,24 @@
-"""The steps of an in-process EKF flight between aiding readings, in one compiled call.
+"""The steps of an in-process EKF flight, in one compiled call.
 
-Four steps in five of :func:`sim.run.fly` on the EKF read the IMU sample alone: the
-filter predicts, the supervisor computes its indices and decides nothing, the law in
-charge and the mixer answer, the vehicle steps and its sensors take the next sample.
-Python's cost per step there is the interpreter's dispatch between compiled kernels,
-not their maths. Python's sensors and estimator make step j0's estimate (``given``,
-from whatever readings it had); :func:`_stretch` then runs step j0 from its
-controller on, and the steps after it from their prediction, calling the very
-kernels the Python path calls (each decision has one home: ``decide_core``, the
-sensors' clocks, ``reference_step``, ``gust_force``, ``step_end``, :func:`off_course`),
-and returns at the first step it cannot do exactly as Python would, the next one with
-a baro, mag or GPS reading most often:
+A step of :func:`sim.run.fly` on the EKF is the sensors' readings, the filter's
+prediction and updates, the supervisor's indices and decision, the law in charge
+and the mixer, and the vehicle's step. Python's cost per step there was the
+interpreter's dispatch between compiled kernels, not their maths. Python's sensors
+and estimator make step j0's estimate (``given``, from whatever readings it had);
+:func:`_stretch` then runs step j0 from its controller on, and the steps after it
+whole, calling the very kernels the Python path calls (each decision has one home:
+``decide_core``, the sensors' clocks and readings (``baro_alt``, ``body_field``,
+``gps_fix``), the filter's updates (``_fuse_timed``, ``mag_model``), the GPS timeout
+(``gps_timeout``, ``gps_reset``), ``reference_step``, ``gust_force``, ``step_end``,
+:func:`off_course`). It takes a step with the IMU sample alone (four in five at the
+default rates), and one with baro and mag readings and maybe a GPS fix that comes out
+at once, where each reading is new and finite (else a StuckCheck or the estimator's
+test has work to do: those readings go to Python's estimator as made,
+:attr:`Stretcher.pending`). It returns at the first step it cannot do exactly as
+Python would:
 
 - kind 0: stopped at the start of step j0 + m (nothing of it done; if m > 0 its IMU
-  sample was taken);
+  sample was taken, and its other readings when :attr:`Stretcher.pending` holds them);
 - kind 1: step j0 + m's prediction done (its estimate in ``ebuf[j0 + m]``), the
   controller part left to Python (a warning cause came or went, a law transition,
   or a non-finite index: the supervisor's history is restored);
@@ -22,7 +27,9 @@ a baro, mag or GPS reading most often:
   are restored). A vehicle resting on the ground stays in the kernel (its next
   sample is an IMU sample as in flight: ``_specific_force`` reads the ground's).
 
-Steps j0 .. j0+m-1 are complete; their log rows are in the buffers.
+Steps j0 .. j0+m-1 are complete; their log rows are in the buffers. (A flight that
+ends, or diverges, at the end of a step whose next readings the kernel had made has
+used those sensor samples, which Python would not have taken: nothing reads them.)
 :meth:`Stretcher.run` hands each object's arrays over through its own documented
 ``hand_over`` method and gives the results back through its ``take_back``, so every
 object is left as the Python path leaves it: a flight is the same to the bit with the
@@ -48,14 +55,21 @@ from autopilot.cputime import M_CALLS, M_NS, rewind
 from autopilot.estimation.ekf import (
     AIDING_RECORD,
     BARO,
+    GPS,
     MAG,
     Q_MISSING,
     Q_NONFINITE,
+    R_D2,
+    R_KD2,
+    R_KIND,
+    R_RESETS,
+    R_Z,
     _fuse_timed,
+    gps_reset,
     mag_model,
     predict_q_if_finite,
 )
-from autopilot.estimation.estimator import Kind
+from autopilot.estimation.estimator import Kind, gps_timeout
 from autopilot.supervisor import (
     D_CHANGED,
     D_TRANSITION,
@@ -71,6 +85,8 @@ from sim.sensors import (
     body_field,
     book_aiding,
     book_imu,
+    gps_aiding_dt,
+    gps_fix,
     imu_alone_dt,
 )
 from sim.vehicle import _step
@@ -94,7 +110,7 @@ REASONS = ("max_steps", "k_end", "t_imu", "q_miss", "nonfinite_imu", "psi_nan",
 F_TS, F_TARM, F_TIMU, F_QDT, F_G, F_T0, F_LAM, F_PTH, F_PBACK, F_PSIH, F_PSIM = range(11)
 F_D, F_C, F_FMAX, F_VFMAX, F_TAU, F_MASS, F_VG, F_TREL, F_WAMP, F_WFREQ, F_WPH = range(11, 22)
 F_IMUN, F_IMUP, F_GPSN, F_BARON, F_MAGN, F_QFRONT, F_LAT, F_LASTT, F_THRUST, F_LIM2 = range(22, 32)
-F_BNOISE, F_MNOISE, F_GATE1, F_GATE3, F_AIDT = range(32, 37)
+F_BNOISE, F_MNOISE, F_GATE1, F_GATE3, F_AIDT, F_GATE6, F_GSINCE, F_GRESET, F_GPST = range(32, 41)
 # n (int64, in/out)
 I_BI, I_BSIZE, I_NSTEPS, I_KEND, I_CODE, I_LAW, I_PWAS, I_PSIWAS, I_SUB, I_WIND = range(10)
 I_J0, I_JMAX, I_N, I_KIND, I_M, I_QIDX, I_HASZ, I_REASON, I_KLAST, I_QN, I_KSTOP = range(10, 21)
@@ -102,6 +118,7 @@ I_NPRED = 21  # out: the predictions made
 # in: steps with baro and mag readings may be taken; out: step j0+m's readings are made
 # and left to Python (PEND), the steps whose readings the kernel fused (NAID)
 I_AIDOK, I_PEND, I_NAID = 22, 23, 24
+I_GPSOK, I_NGPS = 25, 26  # in: steps with a GPS fix may be taken; out: fixes fused
 
 
 #: :func:`step_end`'s bits: the divergence check is due, the flight is flown
@@ -128,15 +145,23 @@ def step_end(k: int, n: int) -> int:  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _new_reading(z: np.ndarray, last: np.ndarray) -> bool:
+    """Whether Estimator.step has nothing else to do with a reading ``z`` before its
+    update: finite (as its test, a sum) and unlike its sensor's last reading ``last``
+    (else its StuckCheck has work to do)."""
+    total = 0.0
+    same = True
+    for i in range(z.size):
+        total += z[i]
+        same = same and z[i] == last[i]
+    return math.isfinite(total) and not same
+
+
+@njit(cache=True)
 def _takes(zb: np.ndarray, zm: np.ndarray, last_b: np.ndarray, last_m: np.ndarray) -> bool:
     """Whether the kernel may fuse a step's baro ``zb`` (1,) and mag ``zm`` (3,) readings
-    as Estimator.step would with nothing else to do: both finite (as its test, a sum)
-    and each unlike its sensor's last reading (else its StuckCheck has work to do)."""
-    if not math.isfinite(zb[0]) or not math.isfinite(zm[0] + zm[1] + zm[2]):
-        return False
-    if zb[0] == last_b[0]:
-        return False
-    return not (zm[0] == last_m[0] and zm[1] == last_m[1] and zm[2] == last_m[2])
+    as Estimator.step would (:func:`_new_reading`, each)."""
+    return _new_reading(zb, last_b) and _new_reading(zm, last_m)
 
 
 @njit(cache=True)
@@ -144,23 +169,25 @@ def _fuse_booked(
     meter: np.ndarray, code: int, cov: np.ndarray, x: np.ndarray, nom: np.ndarray,
     h: np.ndarray, r: np.ndarray, z: np.ndarray, hx: np.ndarray, gate: float,
     s: np.ndarray, si: np.ndarray, k: np.ndarray, y: np.ndarray, rec: np.ndarray, i: int,
-) -> None:  # pragma: no cover - compiled  # fmt: skip
-    """ErrorStateEKF._fuse_fast of kind ``i`` (0 baro, 1 mag): the same compiled update,
-    its bookkeeping added to ``rec`` (ErrorStateEKF.fusions_take_back's layout)."""
+) -> bool:  # pragma: no cover - compiled  # fmt: skip
+    """ErrorStateEKF._fuse_fast of kind ``i`` (0 baro, 1 mag, 2 GPS): the same compiled
+    update, its bookkeeping added to ``rec`` (ErrorStateEKF.fusions_take_back's layout);
+    whether it was fused."""
     finite, d2 = _fuse_timed(meter, code, cov, x, nom, h, r, z, hx, gate, s, si, k, y)
     b = 4 * i
     if not finite:
         rec[b] += 1.0
-        return
-    rec[8] = d2
+        return False
+    rec[R_D2] = d2
     rec[b + 3] = d2 / gate
     if not d2 <= gate:
         rec[b + 1] += 1.0
-        return
+        return False
     rec[b + 2] += 1.0
-    rec[9], rec[10] = i, d2
+    rec[R_KIND], rec[R_KD2] = i, d2
     for c in range(z.size):
-        rec[11 + c] = z[c]
+        rec[R_Z + c] = z[c]
+    return True
 
 
 @njit(cache=True)
@@ -179,7 +206,9 @@ def _stretch(
     b_s: np.ndarray, b_si: np.ndarray, b_k: np.ndarray, b_y: np.ndarray,
     m_s: np.ndarray, m_si: np.ndarray, m_k: np.ndarray, m_y: np.ndarray,
     smag: np.ndarray, last_b: np.ndarray, last_m: np.ndarray, zb: np.ndarray,
-    zm: np.ndarray, rec: np.ndarray,
+    zm: np.ndarray, rec: np.ndarray, h_gps: np.ndarray, r_gps: np.ndarray,
+    g_s: np.ndarray, g_si: np.ndarray, g_k: np.ndarray, g_y: np.ndarray,
+    gsig: np.ndarray, last_g: np.ndarray, zg: np.ndarray,
 ) -> None:  # pragma: no cover - compiled  # fmt: skip
     ts = f[F_TS]
     j = n[I_J0]
@@ -199,7 +228,9 @@ def _stretch(
     has_wind = n[I_WIND] != 0
     preds = 0
     aid_ok = n[I_AIDOK] != 0
+    gps_ok = n[I_GPSOK] != 0
     aiding = False  # step j's baro and mag readings are made (zb, zm), not yet fused
+    gps = False  # and its GPS fix (zg)
     hx = np.empty(3)
     n_aid = 0
     while True:
@@ -235,7 +266,18 @@ def _stretch(
                 q_dt, qd, qidx = dt, qdiags[row], row
             f[F_TIMU] = t
             preds += 1
-            if aiding:  # Estimator.step's baro, then mag reading (their checks passed)
+            if gps:  # Estimator.step's GPS fix (_fuse_aiding, _gps_timeout)
+                fused = _fuse_booked(emeter, GPS, cov, x, nom, h_gps, r_gps, zg, no_hx,
+                                     f[F_GATE6], g_s, g_si, g_k, g_y, rec, 2)  # fmt: skip
+                f[F_GSINCE], reset = gps_timeout(f[F_GSINCE], t, fused, f[F_GRESET])
+                if reset:
+                    gps_reset(nom, cov, r_gps, zg)
+                    rec[R_RESETS] += 1.0
+                last_g[:] = zg
+                f[F_GPST] = t
+                n[I_NGPS] += 1
+                gps = False
+            if aiding:  # then its baro, then mag reading (their checks passed)
                 _fuse_booked(emeter, BARO, cov, x, nom, h_baro, r_baro, zb, no_hx,
                              f[F_GATE1], b_s, b_si, b_k, b_y, rec, 0)  # fmt: skip
                 mag_model(nom, hat_mag, emag, h_mag, hx)
@@ -290,8 +332,11 @@ def _stretch(
         tn = (j + 1) * ts
         dtw = imu_alone_dt(clk, tn, f[F_QFRONT], n[I_BI], n[I_BSIZE])
         alone = dtw >= 0.0
-        if not alone and aid_ok:  # SensorSuite.sample of an IMU, baro and mag step
+        if not alone and aid_ok:  # SensorSuite.sample of an IMU, (GPS,) baro and mag step
             dtw = aiding_alone_dt(clk, tn, f[F_QFRONT], n[I_BI], n[I_BSIZE])
+            if dtw < 0.0 and gps_ok:
+                dtw = gps_aiding_dt(clk, tn, f[F_QFRONT], n[I_BI], n[I_BSIZE])
+                gps = dtw >= 0.0
             aiding = dtw >= 0.0
         if alone or aiding:
             if has_wind:
@@ -300,12 +345,15 @@ def _stretch(
                                     f[F_MASS], f[F_VG], True, z)  # fmt: skip
             if alone:
                 book_imu(clk, tn)
-            else:
-                bi = n[I_BI]
-                zb[0] = baro_alt(new, biases[6], f[F_BNOISE], buf[bi + 13])
-                body_field(new[6:10], smag, f[F_MNOISE], buf[bi + 14 : bi + 17], zm)
-                book_aiding(clk, tn, dtw)
-            n[I_BI] += 13 if alone else 17
+            else:  # the numbers in SensorSuite.sample's order: IMU, GPS, baro, mag
+                bi = n[I_BI] + 13
+                if gps:
+                    gps_fix(new, gsig, buf[bi : bi + 6], zg)
+                    bi += 6
+                zb[0] = baro_alt(new, biases[6], f[F_BNOISE], buf[bi])
+                body_field(new[6:10], smag, f[F_MNOISE], buf[bi + 1 : bi + 4], zm)
+                book_aiding(clk, tn, dtw, gps)
+            n[I_BI] += 13 if alone else (23 if gps else 17)
         rbuf[j, :] = f_actual
         m += 1
         j += 1
@@ -313,7 +361,8 @@ def _stretch(
         if not (alone or aiding):
             reason = 9
             break
-        if aiding and not _takes(zb, zm, last_b, last_m):
+        if aiding and not (_takes(zb, zm, last_b, last_m)
+                           and (not gps or _new_reading(zg, last_g))):  # fmt: skip
             reason = 12  # Python's estimator takes these readings (StuckCheck, non-finite)
             break
         ends = step_end(k, n[I_N])
@@ -326,7 +375,7 @@ def _stretch(
     n[I_KIND] = kind
     n[I_M] = m
     n[I_REASON] = reason
-    n[I_PEND] = 1 if aiding else 0
+    n[I_PEND] = 2 if gps else (1 if aiding else 0)
     n[I_NAID] = n_aid
     n[I_QIDX] = qidx
     n[I_NPRED] = preds
@@ -361,7 +410,7 @@ class Stretcher:
         self.est, self.ctrl = ap.estimator, ap.controller
         self.ekf, self.sup = self.est.ekf, self.ctrl.supervisor
         self.logs = logs
-        self.f = f = np.zeros(40)
+        self.f = f = np.zeros(44)
         self.n = nn = np.zeros(28, dtype=np.int64)
         self.ts = f[F_TS] = ap.ts
         f[F_LIM2] = limit2  # the divergence test's (off_course)
@@ -382,7 +431,8 @@ class Stretcher:
         self.off = False  # past the reference's end: no more stretches
         self.k_last = -1
         self.grid = np.zeros((0, 14))
-        self.zb, self.zm = np.empty(1), np.empty(3)  # a step's baro and mag readings
+        # a step's baro, mag and GPS readings
+        self.zb, self.zm, self.zg = np.empty(1), np.empty(3), np.empty(6)
         self.rec = np.empty(AIDING_RECORD)
         #: the readings of the step after the last run, made and left to Python (or None)
         self.pending: list[Reading] | None = None
@@ -411,16 +461,20 @@ class Stretcher:
         f[F_TREL] = self.world.t_release
         clocks, f[F_QFRONT], nn[I_BI], nn[I_BSIZE] = sens.imu_hand_over()
         biases, sig, buf = sens.noise_block()
-        f[F_BNOISE], f[F_MNOISE], smag = sens.aiding_hand_over()
+        f[F_BNOISE], f[F_MNOISE], smag, gsig, gps_on = sens.aiding_hand_over()
         aid = ekf.aiding_hand_over()
-        f[F_GATE1], f[F_GATE3] = aid.gate_1, aid.gate_3
-        checks = est.stuck[Kind.BARO], est.stuck[Kind.MAG]
+        f[F_GATE1], f[F_GATE3], f[F_GATE6] = aid.gate_1, aid.gate_3, aid.gate_6
+        f[F_GSINCE], f[F_GRESET] = est.gps_hand_over()
+        checks = est.stuck[Kind.BARO], est.stuck[Kind.MAG], est.stuck[Kind.GPS]
         (last_b, b_stuck), (last_m, m_stuck) = checks[0].hand_over(1), checks[1].hand_over(3)
+        last_g, g_stuck = checks[2].hand_over(6)
         nn[I_AIDOK] = not (b_stuck or m_stuck)
+        nn[I_GPSOK] = gps_on and not g_stuck
+        nn[I_NGPS] = 0
         rec = self.rec
         rec[:] = 0.0
-        rec[3] = rec[7] = rec[8] = math.nan
-        rec[9] = -1.0
+        rec[3] = rec[7] = rec[11] = rec[R_D2] = math.nan
+        rec[R_KIND] = -1.0
         nn[I_CODE] = code
         nn[I_J0] = j
         self.ebuf[j] = given
@@ -433,21 +487,26 @@ class Stretcher:
                  self.tierbuf, clocks, aid.x, aid.h_baro, aid.r_baro, aid.no_hx, aid.h_mag,
                  aid.r_mag, aid.hat_mag, aid.mag_ned, aid.baro_s, aid.baro_si, aid.baro_k,
                  aid.baro_y, aid.mag_s, aid.mag_si, aid.mag_k, aid.mag_y, smag, last_b,
-                 last_m, self.zb, self.zm, rec)  # fmt: skip
+                 last_m, self.zb, self.zm, rec, aid.h_gps, aid.r_gps, aid.gps_s, aid.gps_si,
+                 aid.gps_k, aid.gps_y, gsig, last_g, self.zg)  # fmt: skip
         m, kind = int(nn[I_M]), int(nn[I_KIND])
         if nn[I_NAID]:  # the last readings each sensor's check took, and the updates
             t_aid = float(f[F_AIDT])
             checks[0].took(last_b.tolist(), t_aid)
             checks[1].took(last_m.tolist(), t_aid)
+            if nn[I_NGPS]:
+                checks[2].took(last_g.tolist(), float(f[F_GPST]))
+                est.gps_take_back(float(f[F_GSINCE]))
             ekf.fusions_take_back(rec)
         self.pending = None
         if nn[I_PEND]:  # step j + m's readings, as SensorSuite.sample gives them
             t_next = (j + m) * self.ts
-            self.pending = [
-                Reading("imu", t_next, self.z.copy()),
-                Reading("baro", t_next, self.zb.copy()),
-                Reading("mag", t_next, self.zm.copy()),
-            ]
+            pending = [Reading("imu", t_next, self.z.copy())]
+            if nn[I_PEND] == 2:
+                pending.append(Reading("gps", t_next, self.zg.copy(), 3, sens.prm.gps_satellites))
+            pending += [Reading("baro", t_next, self.zb.copy()),
+                        Reading("mag", t_next, self.zm.copy())]  # fmt: skip
+            self.pending = pending
         if STOPS is not None:
             r = REASONS[nn[I_REASON]]
             STOPS[r] = STOPS.get(r, 0) + 1

@@ -132,12 +132,23 @@ def test_a_flight_with_the_stretch_is_the_flight_without_it(
         assert ran > 0 or on.exit_status is not run_module.ExitStatus.COMPLETE
 
 
-def test_the_stretch_runs_most_steps_of_an_ekf_flight_and_none_of_a_truth_flight() -> None:
-    """The stretch is not a path a test can miss: most of T2's EKF steps run in it (its
-    IMU-only steps, 4 in 5), none of a true-state flight's."""
+def test_the_stretch_runs_most_steps_of_an_ekf_flight_and_none_of_a_truth_flight(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The stretch is not a path a test can miss: it flies nearly all of T2's EKF steps
+    (IMU-only and aiding steps alike), in a few calls, and none of a true-state flight's."""
+    flown: list[int] = []
+    run = stretch.Stretcher.run
+
+    def counted(self: stretch.Stretcher, j: int, given: np.ndarray) -> Any:
+        out = run(self, j, given)
+        flown.append(out[0])
+        return out
+
+    monkeypatch.setattr(stretch.Stretcher, "run", counted)
     with _stretch(True) as (_, stops):
-        fly("T2", Variant.DUAL, get_preset("paper"), 0, estimator="ekf")
-    assert sum(stops.values()) > 100
+        res = fly("T2", Variant.DUAL, get_preset("paper"), 0, estimator="ekf")
+    assert sum(flown) > 0.95 * len(res.log.t) and len(flown) < 30, (sum(flown), len(flown))
     with _stretch(True) as (_, stops):
         fly("T2", Variant.DUAL, get_preset("paper"), 0, estimator="truth")
     assert not stops
@@ -192,27 +203,30 @@ def test_a_vehicle_resting_after_a_ground_strike_stays_in_the_kernel() -> None:
     assert [int(m[M_CALLS]) for m in made_on] == [int(m[M_CALLS]) for m in made_off]
 
 
-def test_a_step_with_baro_and_mag_readings_stays_in_the_kernel() -> None:
-    """The kernel makes and fuses a step's baro and mag readings itself: it stops only
-    for the steps with a GPS fix (10 Hz of T2's 21 s), not for every aiding step (20 Hz)."""
+def test_steps_with_aiding_readings_stay_in_the_kernel() -> None:
+    """The kernel makes and fuses a step's GPS, baro and mag readings itself: it stops
+    a few times a flight (a new Q, the first readings), not at every aiding step
+    (20 Hz of T2's 21 s), and the flight is the same."""
     flight = dict(trajectory="T2", variant=Variant.DUAL, preset=get_preset("paper"), seed=0,
                   estimator="ekf")  # fmt: skip
     with _stretch(True) as (made_on, stops):
         on = fly(**flight)  # type: ignore[arg-type]
     with _stretch(False) as (made_off, _):
         off = fly(**flight)  # type: ignore[arg-type]
-    gps_steps = on.duration_s * 10.0
-    assert stops["next_not_imu_alone"] <= gps_steps + 5, stops
+    assert sum(stops.values()) < 20, stops
     assert _difference(on, off) is None
     assert [int(m[M_CALLS]) for m in made_on] == [int(m[M_CALLS]) for m in made_off]
 
 
-def test_readings_the_kernel_made_but_cannot_fuse_go_to_python_s_estimator() -> None:
-    """With baro at 25 Hz and mag at 50 Hz, a new IMU step (0.01 s, computed anew) first
-    meets its Q at an aiding step of every flight: the kernel has made that step's IMU,
-    baro and mag readings and stops at the prediction (q_miss), and Python's estimator
-    ingests the readings it hands over. The flight is the same."""
-    with _sensor_rates(10.0, 25.0, 50.0) as noise:
+@pytest.mark.parametrize("rates", [(10.0, 25.0, 50.0), (50.0, 50.0, 50.0)])
+def test_readings_the_kernel_made_but_cannot_fuse_go_to_python_s_estimator(
+    rates: tuple[float, float, float],
+) -> None:
+    """At these rates a new IMU step (0.01 s, computed anew) first meets its Q at an
+    aiding step (with a GPS fix at 50 Hz): the kernel has made that step's readings and
+    stops at the prediction (q_miss), and Python's estimator ingests the readings it
+    hands over. The flight is the same."""
+    with _sensor_rates(*rates) as noise:
         on, off, calls_on, calls_off, _ = _both(
             trajectory="T2", variant=Variant.DUAL, preset=get_preset("paper"), seed=0,
             estimator="ekf", noise=noise,
@@ -234,3 +248,28 @@ def test_the_kernel_leaves_repeated_or_non_finite_readings_to_the_stuck_checks()
     assert not stretch._takes(b, mg, np.array([1.4]), mg.copy())
     assert not stretch._takes(np.array([nan]), mg, np.array([1.4]), np.full(3, nan))
     assert not stretch._takes(b, np.array([0.2, math.inf, 0.4]), np.array([1.4]), mg)
+
+
+def test_a_gps_rejected_for_its_timeout_resets_in_the_kernel_as_in_python(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A gate so tight that nearly every update fails it: GPS stays rejected for
+    gps_reset_s, and the kernel resets position and velocity onto the fix (the same
+    compiled gps_timeout and gps_reset the estimator runs). The flight is the same."""
+    base = get_preset("paper")
+    tight = dataclasses.replace(
+        base, estimator=dataclasses.replace(base.estimator, gate_probability=0.05)
+    )
+    resets: list[int] = []
+    take_back = ekf_module.ErrorStateEKF.fusions_take_back
+
+    def counted(self: ekf_module.ErrorStateEKF, rec: np.ndarray) -> None:
+        resets.append(int(rec[ekf_module.R_RESETS]))
+        take_back(self, rec)
+
+    monkeypatch.setattr(ekf_module.ErrorStateEKF, "fusions_take_back", counted)
+    on, off, calls_on, calls_off, _ = _both(
+        trajectory="T2", variant=Variant.DUAL, preset=tight, seed=0, estimator="ekf"
+    )
+    assert sum(resets) >= 1 and on.rejected["gps"] > 100, (resets, on.rejected)
+    assert _difference(on, off) is None and calls_on == calls_off

@@ -528,8 +528,23 @@ def mag_model(nom: np.ndarray, hat_mag: np.ndarray, mag_ned: np.ndarray, h_mag: 
         hx[i] = r[0, i] * mag_ned[0] + r[1, i] * mag_ned[1] + r[2, i] * mag_ned[2]
 
 
-#: how many numbers :meth:`ErrorStateEKF.fusions_take_back` reads
-AIDING_RECORD = 14
+@njit(cache=True)
+def gps_reset(nom: np.ndarray, cov: np.ndarray, r_gps: np.ndarray, z: np.ndarray) -> None:
+    """:meth:`ErrorStateEKF.reset_to_gps`'s state change: position and velocity from the
+    GPS sample ``z`` (6,), their covariance its noise ``r_gps``, their correlations 0."""
+    nom[0:6] = z
+    cov[0:6, :] = 0.0
+    cov[:, 0:6] = 0.0
+    cov[0:6, 0:6] = r_gps
+
+
+#: what :meth:`ErrorStateEKF.fusions_take_back` reads: per kind (baro, mag, GPS) the
+#: counts of non-finite, rejected and accepted updates and the last test ratio, then the
+#: last finite update's d^2, the last accepted one's kind, d^2 and measurement (6), and
+#: the GPS resets
+AIDING_RECORD = 22
+R_D2, R_KIND, R_KD2, R_Z, R_RESETS = 12, 13, 14, 15, 21
+AIDING_KINDS = ("baro", "mag", "gps")
 
 
 class AidingHandOver(NamedTuple):
@@ -553,6 +568,13 @@ class AidingHandOver(NamedTuple):
     mag_y: np.ndarray
     gate_1: float
     gate_3: float
+    h_gps: np.ndarray
+    r_gps: np.ndarray
+    gps_s: np.ndarray
+    gps_si: np.ndarray
+    gps_k: np.ndarray
+    gps_y: np.ndarray
+    gate_6: float
 
 
 class PredictionHandOver(NamedTuple):
@@ -750,31 +772,34 @@ class ErrorStateEKF:
         :meth:`fusions_take_back`."""
         b_s, b_si, b_k, b_y = self._fast["baro"]
         m_s, m_si, m_k, m_y = self._fast["mag"]
+        g_s, g_si, g_k, g_y = self._fast["gps"]
         return AidingHandOver(self.x, self._h_baro, self._r_baro, self._no_hx, self._h_mag,
                               self._r_mag, self._mag_hat(), self.mag_ned, b_s, b_si, b_k,
-                              b_y, m_s, m_si, m_k, m_y, self._gate[1],
-                              self._gate[3])  # fmt: skip
+                              b_y, m_s, m_si, m_k, m_y, self._gate[1], self._gate[3],
+                              self._h_gps, self._r_gps, g_s, g_si, g_k, g_y,
+                              self._gate[6])  # fmt: skip
 
     def fusions_take_back(self, rec: np.ndarray) -> None:
-        """Book baro and mag updates a compiled caller ran, as :meth:`_fuse_fast` leaves
-        the filter: ``rec`` (:data:`AIDING_RECORD` numbers) holds, per kind, the count
-        of non-finite, rejected and accepted updates and the last test ratio (NaN: none
-        finite), then the last finite update's d^2 (NaN: none), the last accepted one's
-        kind (0 baro, 1 mag, -1 none), its d^2 and its measurement."""
-        for i, name in enumerate(("baro", "mag")):
+        """Book baro, mag and GPS updates (and GPS resets) a compiled caller ran, as
+        :meth:`_fuse_fast` and :meth:`reset_to_gps` leave the filter; ``rec`` is laid
+        out as :data:`AIDING_RECORD` says (a test ratio or d^2 NaN: none finite; the
+        accepted kind -1: none)."""
+        for i, name in enumerate(AIDING_KINDS):
             st, b = self.stats[name], 4 * i
             st.non_finite += int(rec[b])
             st.rejected += int(rec[b + 1])
             st.accepted += int(rec[b + 2])
             if rec[b + 3] == rec[b + 3]:
                 st.test_ratio = float(rec[b + 3])
-        if rec[8] == rec[8]:
-            self._d2 = float(rec[8])
-        kind = int(rec[9])
+        self.stats["gps"].resets += int(rec[R_RESETS])
+        if rec[R_D2] == rec[R_D2]:
+            self._d2 = float(rec[R_D2])
+        kind = int(rec[R_KIND])
         if kind >= 0:
-            self.S, self.SI, self.K, self.y = self._fast[("baro", "mag")[kind]]
-            self.z = rec[11:12].copy() if kind == 0 else rec[11:14].copy()
-            self._mahalanobis = math.sqrt(float(rec[10]))
+            self.S, self.SI, self.K, self.y = self._fast[AIDING_KINDS[kind]]
+            size = (1, 3, 6)[kind]
+            self.z = rec[R_Z : R_Z + size].copy()
+            self._mahalanobis = math.sqrt(float(rec[R_KD2]))
             self.x_post = self.x
             self.P_post = self.P
 
@@ -933,11 +958,8 @@ class ErrorStateEKF:
         """Take position and velocity from a GPS sample (6,) with its own uncertainty,
         dropping their correlations (attitude and biases are kept): the recovery
         when GPS has been rejected for too long, as PX4's EKF2 resets on a fusion
-        timeout."""
-        self.nominal[0:6] = np.asarray(z, dtype=float)
-        self.P[0:6, :] = 0.0
-        self.P[:, 0:6] = 0.0
-        self.P[0:6, 0:6] = self._r_gps
+        timeout (:func:`gps_reset`)."""
+        gps_reset(self.nominal, self.P, self._r_gps, np.asarray(z, dtype=float))
         self.stats["gps"].resets += 1
 
     # -- outputs ----------------------------------------------------------

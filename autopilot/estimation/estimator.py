@@ -18,6 +18,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from autopilot.control.rotation import euler_to_quat, quat_multiply, quat_to_rot
 from autopilot.control.types import State, state_of
@@ -121,6 +122,20 @@ def align(
     ages = t_now - np.array([x.t for x in gps])
     p = (zg[:, 0:3] + v * ages[:, None]).mean(axis=0)
     return Alignment(p, v, attitude_from(f, m, mag_ned), zi[:, 3:6].mean(axis=0), f, m)
+
+
+@njit(cache=True)
+def gps_timeout(since: float, t: float, fused: bool, reset_s: float) -> tuple[float, bool]:
+    """The GPS timeout's rule on a fix at ``t`` [s] (fused or not): since when GPS is
+    rejected [s] from now on (NaN: it is not), and whether to reset onto this fix (after
+    ``reset_s`` of rejection). Compiled: the estimator and ``sim.stretch`` both run it."""
+    if fused:
+        return math.nan, False
+    if since != since:
+        return t, False
+    if t - since >= reset_s:
+        return math.nan, True
+    return since, False
 
 
 class Estimator:
@@ -341,13 +356,22 @@ class Estimator:
         """Reset position and velocity to GPS once it has been rejected for
         ``gps_reset_s``: one unseen jolt (a hard landing the IMU clips) must not leave
         the filter gating out every later fix while it drifts away."""
-        if fused:
-            self._gps_rejected_since = None
-        elif self._gps_rejected_since is None:
-            self._gps_rejected_since = m.t
-        elif m.t - self._gps_rejected_since >= self.ep.gps_reset_s:
+        since = math.nan if self._gps_rejected_since is None else self._gps_rejected_since
+        since, reset = gps_timeout(since, m.t, fused, self.ep.gps_reset_s)
+        if reset:
             self.ekf.reset_to_gps(m.z)
-            self._gps_rejected_since = None
+        self._gps_rejected_since = None if since != since else since
+
+    def gps_hand_over(self) -> tuple[float, float]:
+        """What a compiled caller (``sim.stretch``) needs to run the GPS timeout
+        (:func:`gps_timeout`) itself: since when GPS has been rejected [s] (NaN: it
+        is not) and ``gps_reset_s``. Then :meth:`gps_take_back`."""
+        since = self._gps_rejected_since
+        return (math.nan if since is None else since), self.ep.gps_reset_s
+
+    def gps_take_back(self, since: float) -> None:
+        """Book the GPS timeout a compiled caller ran: rejected since ``since`` (NaN: not)."""
+        self._gps_rejected_since = None if since != since else since
 
     def state(self) -> State:
         """The current estimate as a :class:`State` (rate = gyro - estimated bias)."""

@@ -100,45 +100,32 @@ def fix_out(clk: np.ndarray, t: float, t_fix: float) -> bool:  # pragma: no cove
     return t_fix <= t - clk[C_LATENCY] + 1e-9
 
 
-@njit(cache=True)
-def imu_alone_dt(clk: np.ndarray, t: float, q_front: float, i: int, block: int) -> float:
-    """-1.0 unless the readings due at ``t`` [s] are the IMU sample alone (no GPS fix is
-    taken, none comes out of the latency queue whose oldest fix was taken at ``q_front``
-    [s] (inf: empty), no barometer or magnetometer sample) and the noise block (its
-    numbers used up to ``i`` of ``block``) holds its 13 numbers; else its walk's step."""
-    e = t + 1e-9
-    if e < clk[C_IMU] or e >= clk[C_GPS] or e >= clk[C_BARO] or e >= clk[C_MAG]:
-        return -1.0
-    if fix_out(clk, t, q_front) or i + 13 > block:
-        return -1.0
-    return walk_dt(clk, t)
+#: :func:`readings_dt`'s masks (bit c: sensor c due): the IMU sample alone; with a baro
+#: and a mag sample; with a GPS fix too
+ONLY_IMU, IMU_BARO_MAG, ALL_FOUR = 1, 1 | 4 | 8, 15
 
 
 @njit(cache=True)
-def aiding_alone_dt(clk: np.ndarray, t: float, q_front: float, i: int, block: int) -> float:
-    """-1.0 unless the readings due at ``t`` [s] are the IMU sample, a barometer and a
-    magnetometer sample (no GPS fix taken, none out of the latency queue whose oldest
-    fix was taken at ``q_front`` [s]) and the noise block (used up to ``i`` of
-    ``block``) holds their 17 numbers (13, 1 and 3, in :meth:`SensorSuite.sample`'s
-    order); else the walk's step."""
+def readings_dt(clk: np.ndarray, t: float, q_front: float, i: int, block: int,
+                mask: int) -> float:  # pragma: no cover - compiled  # fmt: skip
+    """-1.0 unless the sensors due at ``t`` [s] are exactly those of ``mask`` (bit c:
+    sensor c; :data:`ONLY_IMU`, :data:`IMU_BARO_MAG`, :data:`ALL_FOUR`), a GPS fix comes
+    out of the latency queue (whose oldest fix was taken at ``q_front`` [s], inf: empty)
+    only when ``mask`` has one, taken now with no latency, and the noise block (used up
+    to ``i`` of ``block``) holds their numbers (IMU 13, GPS 6, baro 1, mag 3, in
+    :meth:`SensorSuite.sample`'s order); else the walk's step. Changes nothing."""
     e = t + 1e-9
-    if e < clk[C_IMU] or e >= clk[C_GPS] or e < clk[C_BARO] or e < clk[C_MAG]:
+    for c in range(4):
+        if (e >= clk[c]) != ((mask >> c) & 1 == 1):
+            return -1.0
+    gps = mask & 2 != 0
+    if gps:
+        if clk[C_LATENCY] != 0.0 or q_front != _INF:
+            return -1.0
+    elif fix_out(clk, t, q_front):
         return -1.0
-    if fix_out(clk, t, q_front) or i + 17 > block:
-        return -1.0
-    return walk_dt(clk, t)
-
-
-@njit(cache=True)
-def gps_aiding_dt(clk: np.ndarray, t: float, q_front: float, i: int, block: int) -> float:
-    """-1.0 unless the readings due at ``t`` [s] are the IMU sample, a GPS fix that comes
-    out at once (no latency, the queue empty: ``q_front`` inf), a barometer and a
-    magnetometer sample, and the noise block holds their 23 numbers (13, 6, 1, 3);
-    else the walk's step."""
-    e = t + 1e-9
-    if e < clk[C_IMU] or e < clk[C_GPS] or e < clk[C_BARO] or e < clk[C_MAG]:
-        return -1.0
-    if clk[C_LATENCY] != 0.0 or q_front != _INF or i + 23 > block:
+    need = 13 + (6 if gps else 0) + (1 if mask & 4 else 0) + (3 if mask & 8 else 0)
+    if i + need > block:
         return -1.0
     return walk_dt(clk, t)
 
@@ -146,7 +133,7 @@ def gps_aiding_dt(clk: np.ndarray, t: float, q_front: float, i: int, block: int)
 @njit(cache=True)
 def book_aiding(clk: np.ndarray, t: float, dt: float, gps: bool) -> None:  # pragma: no cover
     """Book the IMU, (GPS,) barometer and magnetometer samples at ``t`` [s] that
-    :func:`aiding_alone_dt` (:func:`gps_aiding_dt`) allowed, its walk's step ``dt``, as
+    :func:`readings_dt` allowed (mask IMU_BARO_MAG or ALL_FOUR), its walk's step ``dt``, as
     :func:`due_all` does."""
     clk[C_DT] = dt
     clk[C_LAST] = t
@@ -185,7 +172,7 @@ def body_field(q: np.ndarray, mag_ned: np.ndarray, noise_g: float, n3: np.ndarra
 
 @njit(cache=True)
 def book_imu(clk: np.ndarray, t: float) -> None:  # pragma: no cover - compiled
-    """Book the IMU sample at ``t`` [s] that :func:`imu_alone_dt` allowed."""
+    """Book the IMU sample at ``t`` [s] that :func:`readings_dt` allowed (ONLY_IMU)."""
     clk[C_LAST] = t
     book(clk, C_IMU, t)
 
@@ -344,14 +331,15 @@ class SensorSuite:
         flight), and the noise block holds its 13 numbers: the sample's bias-walk step
         dt [s] and where its numbers start in :meth:`noise_block`, for a caller that
         runs :func:`_walk_and_imu_thrusting` itself (then :meth:`took_imu`). Else
-        None. Changes nothing (:func:`imu_alone_dt`)."""
+        None. Changes nothing (:func:`readings_dt`)."""
         queue, nb = self._gps_queue, self._n
-        dt = imu_alone_dt(self.clocks, t, queue[0][0] if queue else _INF, nb._i, nb._block)
+        dt = readings_dt(self.clocks, t, queue[0][0] if queue else _INF, nb._i, nb._block,
+                         ONLY_IMU)  # fmt: skip
         return None if dt < 0.0 else (dt, nb._i)
 
     def imu_hand_over(self) -> tuple[np.ndarray, float, int, int]:
         """What a compiled caller (``sim.stretch``) needs to make IMU samples itself
-        (:func:`imu_alone_dt`, :func:`_walk_and_imu_thrusting`, :func:`book_imu`), beside
+        (:func:`readings_dt`, :func:`_walk_and_imu_thrusting`, :func:`book_imu`), beside
         :meth:`noise_block`: the clocks (the array, booked in place), when the latency
         queue's oldest fix was taken (inf: empty), and the noise block's position and
         size. Then :meth:`imu_take_back`."""
@@ -424,7 +412,7 @@ class SensorSuite:
     def aiding_hand_over(self) -> tuple[float, float, np.ndarray, np.ndarray, bool]:
         """What a compiled caller (``sim.stretch``) needs beside :meth:`imu_hand_over` to
         make a step's GPS, barometer and magnetometer readings itself
-        (:func:`aiding_alone_dt`, :func:`gps_aiding_dt`, :func:`book_aiding`,
+        (:func:`readings_dt`, :func:`book_aiding`,
         :func:`gps_fix`, :func:`baro_alt`, :func:`body_field`): the baro noise [m], the
         mag noise [gauss], the field NED [gauss], the GPS noise (6,) (the arrays: read
         only) and whether GPS fixes are sent."""

@@ -78,16 +78,17 @@ from autopilot.supervisor import (
     indices_timed,
 )
 from sim.sensors import (
+    ALL_FOUR,
+    IMU_BARO_MAG,
+    ONLY_IMU,
     Reading,
     _walk_and_imu_thrusting,
-    aiding_alone_dt,
     baro_alt,
     body_field,
     book_aiding,
     book_imu,
-    gps_aiding_dt,
     gps_fix,
-    imu_alone_dt,
+    readings_dt,
 )
 from sim.vehicle import _step
 from sim.wind import gust_force
@@ -330,12 +331,12 @@ def _stretch(
             f[F_THRUST] = thrust
             break
         tn = (j + 1) * ts
-        dtw = imu_alone_dt(clk, tn, f[F_QFRONT], n[I_BI], n[I_BSIZE])
+        dtw = readings_dt(clk, tn, f[F_QFRONT], n[I_BI], n[I_BSIZE], ONLY_IMU)
         alone = dtw >= 0.0
         if not alone and aid_ok:  # SensorSuite.sample of an IMU, (GPS,) baro and mag step
-            dtw = aiding_alone_dt(clk, tn, f[F_QFRONT], n[I_BI], n[I_BSIZE])
+            dtw = readings_dt(clk, tn, f[F_QFRONT], n[I_BI], n[I_BSIZE], IMU_BARO_MAG)
             if dtw < 0.0 and gps_ok:
-                dtw = gps_aiding_dt(clk, tn, f[F_QFRONT], n[I_BI], n[I_BSIZE])
+                dtw = readings_dt(clk, tn, f[F_QFRONT], n[I_BI], n[I_BSIZE], ALL_FOUR)
                 gps = dtw >= 0.0
             aiding = dtw >= 0.0
         if alone or aiding:

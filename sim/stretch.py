@@ -103,7 +103,7 @@ ENABLED = os.environ.get("SIM_STRETCH", "1") != "0"
 STOPS: dict[str, int] | None = None
 
 REASONS = ("max_steps", "k_end", "t_imu", "q_miss", "nonfinite_imu", "psi_nan",
-           "warning_cause", "transition", "touchdown", "next_not_imu_alone",
+           "warning_cause", "transition", "touchdown", "next_readings_python",
            "div_check", "flown_n", "aiding_to_python")  # fmt: skip
 
 

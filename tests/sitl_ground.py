@@ -2,9 +2,11 @@
 
 As PX4's MAVSDK tester does, a wait is given in simulated seconds: the clock
 is the autopilot's own ``time_boot_ms`` (ATTITUDE, GLOBAL_POSITION_INT and
-the other timed streams), so a test holds at any lockstep speed. A wall-time
-cap (``WALL_CAP_S`` per simulated second, generous) only stops a test whose
-SITL has died or stalled.
+the other timed streams), so a test holds at any lockstep speed. Only a SITL
+whose clock stops (dead, or starved for ``STALLED_WALL_S`` wall seconds) fails
+a wait on the wall clock. (A cap of 6 wall seconds per simulated second failed
+two waits in CI while the clock crawled at about 0.1x real time, its SITL's one
+CPU shared with a busy loop and a numba compile.)
 
 Everything heard is kept in order with the sim time it arrived at
 (:attr:`Ground.log`), so a test asserts on the flight after it is flown.
@@ -21,9 +23,8 @@ from typing import Any
 from pymavlink import mavutil
 
 M = mavutil.mavlink
-#: wall seconds allowed per simulated second waited (a stalled SITL fails, a slow one does not)
-WALL_CAP_S = 6.0
-WALL_FLOOR_S = 30.0
+#: wall seconds with no new autopilot time: the SITL is gone (a slow one does not fail)
+STALLED_WALL_S = 60.0
 
 
 class Ground:
@@ -71,13 +72,22 @@ class Ground:
         """Pump until ``cond()``; fail after ``sim_s`` of autopilot time (and at least
         ``wall_min_s`` of wall time: a HEARTBEAT comes once a wall second at any speed)."""
         start = time.monotonic()
-        t0, wall_end = self.t_s, start + max(WALL_FLOOR_S, WALL_CAP_S * sim_s)
+        t0 = seen = self.t_s
+        seen_wall = start
         while not cond():
-            patient = time.monotonic() - start < wall_min_s
-            if (self.t_s - t0 > sim_s and not patient) or time.monotonic() > wall_end:
+            now = time.monotonic()
+            patient = now - start < wall_min_s
+            if self.t_s - t0 > sim_s and not patient:
                 raise AssertionError(
                     f"no {what} within {sim_s:g} s of autopilot time "
                     f"(t={self.t_s:.1f} s); texts: {self.texts[-8:]}"
+                )
+            if self.t_s > seen:
+                seen, seen_wall = self.t_s, now
+            elif now - seen_wall > STALLED_WALL_S:
+                raise AssertionError(
+                    f"autopilot time stopped at {self.t_s:.1f} s waiting for {what}; "
+                    f"texts: {self.texts[-8:]}"
                 )
             self.pump()
 

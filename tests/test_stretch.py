@@ -85,15 +85,17 @@ def _sensor_rates(gps_hz: float, baro_hz: float, mag_hz: float) -> Iterator[str]
         del NOISE_PRESETS[name]
 
 
-def _both(**flight: Any) -> tuple[FlightResult, FlightResult, list[int], list[int], int]:
+def _both(
+    **flight: Any,
+) -> tuple[FlightResult, FlightResult, list[int], list[int], dict[str, int]]:
     """The flight with the stretch on and off: both results, both meters' call counts,
-    and how many stretches ran."""
+    and the stretches' stop reasons counted (one a stretch, ``readings_to_python`` too)."""
     with _stretch(True) as (made_on, stops):
         on = fly(**flight)
     with _stretch(False) as (made_off, _):
         off = fly(**flight)
     calls = [[int(m[M_CALLS]) for m in made] for made in (made_on, made_off)]
-    return on, off, calls[0], calls[1], sum(stops.values())
+    return on, off, calls[0], calls[1], stops
 
 
 @settings(max_examples=25, deadline=None)
@@ -122,10 +124,11 @@ def test_a_flight_with_the_stretch_is_the_flight_without_it(
     base = get_preset(preset)
     prm = dataclasses.replace(base, sim=dataclasses.replace(base.sim, diverged_error_m=limit_m))
     with _sensor_rates(*(rates or (10.0, 25.0, 50.0))) as noise:
-        on, off, calls_on, calls_off, ran = _both(
+        on, off, calls_on, calls_off, stops = _both(
             trajectory=path, variant=variant, preset=prm, seed=seed, estimator="ekf",
             noise=noise if rates else "mems", **options,
         )  # fmt: skip
+    ran = sum(stops.values())
     assert _difference(on, off) is None
     assert calls_on == calls_off and sum(calls_on) > 0
     if "lookahead_s" not in options:  # (the look-ahead supervisor is not in the stretch)
@@ -179,43 +182,37 @@ def test_a_meter_counts_each_charged_call_and_rewinds() -> None:
 @pytest.mark.parametrize("path", ["T2", "T3"])
 def test_the_committed_flights_repeat_with_the_stretch(path: str) -> None:
     """The campaigns' default flight (switched law, paper preset, EKF) on and off."""
-    on, off, calls_on, calls_off, ran = _both(
+    on, off, calls_on, calls_off, stops = _both(
         trajectory=path, variant=Variant.DUAL, preset=get_preset("paper"), seed=1,
         estimator="ekf",
     )  # fmt: skip
-    assert _difference(on, off) is None and calls_on == calls_off and ran > 0
+    assert _difference(on, off) is None and calls_on == calls_off and sum(stops.values()) > 0
 
 
 def test_a_vehicle_resting_after_a_ground_strike_stays_in_the_kernel() -> None:
     """T3 on the paper preset strikes the ground and rests there for its last 1.7 s:
     the touchdown is Python's (its impact reaches the sensors), the resting steps after
     it are the kernel's, and the flight is the same either way."""
-    flight = dict(trajectory="T3", variant=Variant.DUAL, preset=get_preset("paper"), seed=0,
-                  estimator="ekf")  # fmt: skip
-    with _stretch(True) as (made_on, stops):
-        on = fly(**flight)  # type: ignore[arg-type]
-    with _stretch(False) as (made_off, _):
-        off = fly(**flight)  # type: ignore[arg-type]
+    on, off, calls_on, calls_off, stops = _both(
+        trajectory="T3", variant=Variant.DUAL, preset=get_preset("paper"), seed=0,
+        estimator="ekf",
+    )  # fmt: skip
     resting = int(np.sum(on.log.state[1:, 2] >= 0.0))
     assert resting > 100  # [steps] on the ground
     assert stops.get("touchdown", 0) == 1, stops  # once, at the strike; never while resting
-    assert _difference(on, off) is None
-    assert [int(m[M_CALLS]) for m in made_on] == [int(m[M_CALLS]) for m in made_off]
+    assert _difference(on, off) is None and calls_on == calls_off
 
 
 def test_steps_with_aiding_readings_stay_in_the_kernel() -> None:
     """The kernel makes and fuses a step's GPS, baro and mag readings itself: it stops
     a few times a flight (a new Q, the first readings), not at every aiding step
     (20 Hz of T2's 21 s), and the flight is the same."""
-    flight = dict(trajectory="T2", variant=Variant.DUAL, preset=get_preset("paper"), seed=0,
-                  estimator="ekf")  # fmt: skip
-    with _stretch(True) as (made_on, stops):
-        on = fly(**flight)  # type: ignore[arg-type]
-    with _stretch(False) as (made_off, _):
-        off = fly(**flight)  # type: ignore[arg-type]
+    on, off, calls_on, calls_off, stops = _both(
+        trajectory="T2", variant=Variant.DUAL, preset=get_preset("paper"), seed=0,
+        estimator="ekf",
+    )  # fmt: skip
     assert sum(stops.values()) < 20, stops
-    assert _difference(on, off) is None
-    assert [int(m[M_CALLS]) for m in made_on] == [int(m[M_CALLS]) for m in made_off]
+    assert _difference(on, off) is None and calls_on == calls_off
 
 
 @pytest.mark.parametrize("rates", [(10.0, 25.0, 50.0), (50.0, 50.0, 50.0)])
@@ -227,12 +224,10 @@ def test_readings_the_kernel_made_but_cannot_fuse_go_to_python_s_estimator(
     stops at the prediction (q_miss), and Python's estimator ingests the readings it
     hands over. The flight is the same."""
     with _sensor_rates(*rates) as noise:
-        on, off, calls_on, calls_off, _ = _both(
+        on, off, calls_on, calls_off, stops = _both(
             trajectory="T2", variant=Variant.DUAL, preset=get_preset("paper"), seed=0,
             estimator="ekf", noise=noise,
         )  # fmt: skip
-        with _stretch(True) as (_, stops):
-            fly("T2", Variant.DUAL, get_preset("paper"), 0, estimator="ekf", noise=noise)
     assert stops.get("readings_to_python", 0) >= 1, stops
     assert _difference(on, off) is None and calls_on == calls_off
 

@@ -25,7 +25,15 @@ from numba import njit
 from autopilot.control.types import Reference, State, reference_of
 from autopilot.controller import FlightController, StepResult
 from autopilot.cputime import charge, new_meter, now_ns, rewind
-from autopilot.estimation.estimator import Estimator, Measurement, rotvec_between
+from autopilot.estimation.ekf import (
+    A_BARO,
+    AIDING_RECORD,
+    BARO,
+    clear_aiding_record,
+    finite_sum,
+    fuse_booked,
+)
+from autopilot.estimation.estimator import Estimator, Measurement, gps_timeout, rotvec_between
 from autopilot.flight.brake import BrakeLimits
 from autopilot.flight.descent import DescentSpeeds
 from autopilot.flight.manager import FlightManager, StepReport
@@ -389,6 +397,17 @@ def warm_up(preset: Preset) -> None:
     ekf.update_gps(np.concatenate([state.x, state.v]))
     ekf.update_baro(5.0)
     ekf.update_mag(np.asarray(sens.mag_field_ned))
+    # the EKF's kernels that only compiled code (sim.stretch) calls in flight: a caller
+    # compiled from a cold cache would otherwise add their signatures mid-flight
+    aid = ekf.aiding_hand_over()
+    rec = np.empty(AIDING_RECORD)
+    clear_aiding_record(rec)
+    fuse_booked(ekf.meter, BARO, ekf.P, aid.x, ekf.nominal, aid.h_baro, aid.r_baro,
+                np.array([5.0]), aid.no_hx, aid.gate_1, aid.baro_s, aid.baro_si, aid.baro_k,
+                aid.baro_y, rec, A_BARO)  # fmt: skip
+    finite_sum(imu)
+    gps_timeout(math.nan, 0.0, False, 1.0)
+    ekf.reset_to_gps(np.concatenate([state.x, state.v]))  # gps_reset
     rotvec_between(state.q, state.q)  # the alignment's (quat_multiply, from Python)
     meter = new_meter()  # the CPU meters' kernels, called only from compiled code in flight
     charge(meter, now_ns(meter))

@@ -41,7 +41,6 @@ hook, custom laws, look-ahead or supervisor offsets, NEES) never enter it.
 
 from __future__ import annotations
 
-import math
 import os
 from typing import TYPE_CHECKING, Any
 
@@ -53,18 +52,19 @@ from autopilot.controller import StepResult, law_and_mix_timed
 from autopilot.core import REF_GRID, Actuation, Autopilot, reference_step
 from autopilot.cputime import M_CALLS, M_NS, rewind
 from autopilot.estimation.ekf import (
+    A_BARO,
+    A_GPS,
+    A_MAG,
     AIDING_RECORD,
     BARO,
     GPS,
     MAG,
     Q_MISSING,
     Q_NONFINITE,
-    R_D2,
-    R_KD2,
-    R_KIND,
     R_RESETS,
-    R_Z,
-    _fuse_timed,
+    clear_aiding_record,
+    finite_sum,
+    fuse_booked,
     gps_reset,
     mag_model,
     predict_q_if_finite,
@@ -150,12 +150,7 @@ def _new_reading(z: np.ndarray, last: np.ndarray) -> bool:
     """Whether Estimator.step has nothing else to do with a reading ``z`` before its
     update: finite (as its test, a sum) and unlike its sensor's last reading ``last``
     (else its StuckCheck has work to do)."""
-    total = 0.0
-    same = True
-    for i in range(z.size):
-        total += z[i]
-        same = same and z[i] == last[i]
-    return math.isfinite(total) and not same
+    return finite_sum(z) and bool(np.any(z != last))
 
 
 @njit(cache=True)
@@ -163,32 +158,6 @@ def _takes(zb: np.ndarray, zm: np.ndarray, last_b: np.ndarray, last_m: np.ndarra
     """Whether the kernel may fuse a step's baro ``zb`` (1,) and mag ``zm`` (3,) readings
     as Estimator.step would (:func:`_new_reading`, each)."""
     return _new_reading(zb, last_b) and _new_reading(zm, last_m)
-
-
-@njit(cache=True)
-def _fuse_booked(
-    meter: np.ndarray, code: int, cov: np.ndarray, x: np.ndarray, nom: np.ndarray,
-    h: np.ndarray, r: np.ndarray, z: np.ndarray, hx: np.ndarray, gate: float,
-    s: np.ndarray, si: np.ndarray, k: np.ndarray, y: np.ndarray, rec: np.ndarray, i: int,
-) -> bool:  # pragma: no cover - compiled  # fmt: skip
-    """ErrorStateEKF._fuse_fast of kind ``i`` (0 baro, 1 mag, 2 GPS): the same compiled
-    update, its bookkeeping added to ``rec`` (ErrorStateEKF.fusions_take_back's layout);
-    whether it was fused."""
-    finite, d2 = _fuse_timed(meter, code, cov, x, nom, h, r, z, hx, gate, s, si, k, y)
-    b = 4 * i
-    if not finite:
-        rec[b] += 1.0
-        return False
-    rec[R_D2] = d2
-    rec[b + 3] = d2 / gate
-    if not d2 <= gate:
-        rec[b + 1] += 1.0
-        return False
-    rec[b + 2] += 1.0
-    rec[R_KIND], rec[R_KD2] = i, d2
-    for c in range(z.size):
-        rec[R_Z + c] = z[c]
-    return True
 
 
 @njit(cache=True)
@@ -234,6 +203,10 @@ def _stretch(
     gps = False  # and its GPS fix (zg)
     hx = np.empty(3)
     n_aid = 0
+    # the updates' kinds as plain int64 (a constant would make fuse_booked compile a
+    # literal-typed signature for each, beside the one warm_up loads)
+    c_baro, c_mag, c_gps = int(BARO), int(MAG), int(GPS)
+    s_baro, s_mag, s_gps = int(A_BARO), int(A_MAG), int(A_GPS)
     while True:
         if j >= n[I_JMAX]:
             reason = 0
@@ -268,8 +241,8 @@ def _stretch(
             f[F_TIMU] = t
             preds += 1
             if gps:  # Estimator.step's GPS fix (_fuse_aiding, _gps_timeout)
-                fused = _fuse_booked(emeter, GPS, cov, x, nom, h_gps, r_gps, zg, no_hx,
-                                     f[F_GATE6], g_s, g_si, g_k, g_y, rec, 2)  # fmt: skip
+                fused = fuse_booked(emeter, c_gps, cov, x, nom, h_gps, r_gps, zg, no_hx,
+                                     f[F_GATE6], g_s, g_si, g_k, g_y, rec, s_gps)  # fmt: skip
                 f[F_GSINCE], reset = gps_timeout(f[F_GSINCE], t, fused, f[F_GRESET])
                 if reset:
                     gps_reset(nom, cov, r_gps, zg)
@@ -279,11 +252,11 @@ def _stretch(
                 n[I_NGPS] += 1
                 gps = False
             if aiding:  # then its baro, then mag reading (their checks passed)
-                _fuse_booked(emeter, BARO, cov, x, nom, h_baro, r_baro, zb, no_hx,
-                             f[F_GATE1], b_s, b_si, b_k, b_y, rec, 0)  # fmt: skip
+                fuse_booked(emeter, c_baro, cov, x, nom, h_baro, r_baro, zb, no_hx,
+                             f[F_GATE1], b_s, b_si, b_k, b_y, rec, s_baro)  # fmt: skip
                 mag_model(nom, hat_mag, emag, h_mag, hx)
-                _fuse_booked(emeter, MAG, cov, x, nom, h_mag, r_mag, zm, hx, f[F_GATE3],
-                             m_s, m_si, m_k, m_y, rec, 1)  # fmt: skip
+                fuse_booked(emeter, c_mag, cov, x, nom, h_mag, r_mag, zm, hx, f[F_GATE3],
+                             m_s, m_si, m_k, m_y, rec, s_mag)  # fmt: skip
                 est[0:10] = nom[0:10]  # Estimator.state(): the rate is the prediction's
                 last_b[0] = zb[0]
                 last_m[:] = zm
@@ -473,9 +446,7 @@ class Stretcher:
         nn[I_GPSOK] = gps_on and not g_stuck
         nn[I_NGPS] = 0
         rec = self.rec
-        rec[:] = 0.0
-        rec[3] = rec[7] = rec[11] = rec[R_D2] = math.nan
-        rec[R_KIND] = -1.0
+        clear_aiding_record(rec)
         nn[I_CODE] = code
         nn[I_J0] = j
         self.ebuf[j] = given

@@ -364,6 +364,16 @@ def _predict(
 
 
 @njit(cache=True)
+def finite_sum(z: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """The estimator's test of a reading ``z``, ``math.isfinite(sum(z.tolist()))``: the
+    plain sum of its values, in order from 0.0, is finite (an overflowing sum is not)."""
+    total = 0.0
+    for i in range(z.size):
+        total += z[i]
+    return math.isfinite(total)
+
+
+@njit(cache=True)
 def _predict_if_finite(
     nom: np.ndarray,
     jac: np.ndarray,
@@ -381,10 +391,7 @@ def _predict_if_finite(
     plain sum of the six, in order from 0.0, is finite (an overflowing sum is not).
     After a prediction ``state`` (13,) holds the estimate [p, v, q (the nominal's first
     ten), rate]."""
-    total = 0.0
-    for i in range(6):
-        total += z[i]
-    if not math.isfinite(total):
+    if not finite_sum(z):
         return False
     _predict(nom, jac, cov, qdiag, z, dt, g, cov_prior, rate)
     for i in range(10):
@@ -545,6 +552,44 @@ def gps_reset(nom: np.ndarray, cov: np.ndarray, r_gps: np.ndarray, z: np.ndarray
 AIDING_RECORD = 22
 R_D2, R_KIND, R_KD2, R_Z, R_RESETS = 12, 13, 14, 15, 21
 AIDING_KINDS = ("baro", "mag", "gps")
+A_BARO, A_MAG, A_GPS = range(3)  # their slots in the record (fuse_booked's ``i``)
+
+
+def clear_aiding_record(rec: np.ndarray) -> None:
+    """An :data:`AIDING_RECORD` with nothing booked: no counts, no test ratio or d^2
+    (NaN), no accepted kind (-1)."""
+    rec[:] = 0.0
+    for i in range(len(AIDING_KINDS)):
+        rec[4 * i + 3] = math.nan
+    rec[R_D2] = math.nan
+    rec[R_KIND] = -1.0
+
+
+@njit(cache=True)
+def fuse_booked(
+    meter: np.ndarray, code: int, cov: np.ndarray, x: np.ndarray, nom: np.ndarray,
+    h: np.ndarray, r: np.ndarray, z: np.ndarray, hx: np.ndarray, gate: float,
+    s: np.ndarray, si: np.ndarray, k: np.ndarray, y: np.ndarray, rec: np.ndarray, i: int,
+) -> bool:  # pragma: no cover - compiled  # fmt: skip
+    """:meth:`ErrorStateEKF._fuse_fast` for a compiled caller (``sim.stretch``), of kind
+    ``i`` (0 baro, 1 mag, 2 GPS, :data:`AIDING_KINDS`): the same compiled update, its
+    bookkeeping added to ``rec`` (:data:`AIDING_RECORD`, read back by
+    :meth:`ErrorStateEKF.fusions_take_back`); whether it was fused."""
+    finite, d2 = _fuse_timed(meter, code, cov, x, nom, h, r, z, hx, gate, s, si, k, y)
+    b = 4 * i
+    if not finite:
+        rec[b] += 1.0
+        return False
+    rec[R_D2] = d2
+    rec[b + 3] = d2 / gate
+    if not d2 <= gate:
+        rec[b + 1] += 1.0
+        return False
+    rec[b + 2] += 1.0
+    rec[R_KIND], rec[R_KD2] = i, d2
+    for c in range(z.size):
+        rec[R_Z + c] = z[c]
+    return True
 
 
 class AidingHandOver(NamedTuple):

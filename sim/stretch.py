@@ -90,7 +90,7 @@ from sim.sensors import (
     gps_fix,
     readings_dt,
 )
-from sim.vehicle import _step
+from sim.vehicle import _step, resting
 from sim.wind import gust_force
 
 if TYPE_CHECKING:
@@ -296,8 +296,7 @@ def _stretch(
         _step(old, f_actual, cmd, force, vp, ts, n[I_SUB], f[F_VFMAX], f[F_TAU], new)
         # a touchdown: the sensors read its impact (Python's); resting on from rest is
         # not one (Vehicle.stepped: no impact), and its next sample is the kernel's below
-        if new[2] >= 0.0 and not (old[2] >= 0.0 and old[3] == 0.0 and old[4] == 0.0
-                                  and old[5] == 0.0):  # fmt: skip
+        if new[2] >= 0.0 and not resting(old):
             f_actual[:] = fa_save
             kind, reason = 2, 8
             n[I_KSTOP] = k

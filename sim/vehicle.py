@@ -163,12 +163,19 @@ def world_to_body(q: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def resting(s: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """Whether the state ``s`` (13,) rests on the ground plane: at or below it and not
+    moving (the contact model holds it there)."""
+    return s[2] >= 0.0 and s[3] == 0.0 and s[4] == 0.0 and s[5] == 0.0
+
+
+@njit(cache=True)
 def _specific_force(
     s: np.ndarray, rotors: np.ndarray, f_ext: np.ndarray, mass: float, g: float, out: np.ndarray
 ) -> None:  # pragma: no cover - compiled
     thrust = rotors[0] + rotors[1] + rotors[2] + rotors[3]
     rt = world_to_body(s[6:10])
-    on_ground = s[2] >= 0.0 and s[3] == 0.0 and s[4] == 0.0 and s[5] == 0.0
+    on_ground = resting(s)
     for i in range(3):
         if on_ground:
             out[i] = -g * rt[i, 2]
@@ -280,14 +287,13 @@ class Vehicle:
         # acceleration (world NED) an accelerometer feels once, as a real one does.
         # In flight (z < 0) one comparison decides it: this is the hot path.
         self.impact_m_s2 = None
-        if new[2] >= 0.0 and self.on_ground and not (old[2] >= 0.0 and not old[3:6].any()):
+        if new[2] >= 0.0 and resting(new) and not resting(old):
             self.impact_m_s2 = -old[3:6] / dt
 
     @property
     def on_ground(self) -> bool:
         """Resting on the ground plane (held by the contact model)."""
-        s = self.state
-        return bool(s[2] >= 0.0 and not s[3:6].any())
+        return bool(resting(self.state))
 
     def specific_force(self, f_ext_n: np.ndarray | None = None) -> np.ndarray:
         """What an ideal accelerometer reads now: R^T (a - g e3), body FRD [m/s^2].

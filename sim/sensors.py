@@ -44,6 +44,7 @@ class Reading(NamedTuple):
 
 
 _INF = math.inf
+FIX_3D = 3  # the fix type of every GPS reading (MAVLink's GPS_FIX_TYPE_3D_FIX)
 _new_reading = tuple.__new__  # Reading(...) without its Python-level __new__ (every step)
 
 
@@ -397,7 +398,7 @@ class SensorSuite:
         while queue and fix_out(clk, t, queue[0][0]):
             t_fix, z = queue.popleft()
             if self.gps_enabled:
-                out.append(_new_reading(Reading, ("gps", t_fix, z, 3, prm.gps_satellites)))
+                out.append(_new_reading(Reading, ("gps", t_fix, z, FIX_3D, prm.gps_satellites)))
         if not sampled & 12:
             return out
         if sampled & 4:

@@ -79,6 +79,7 @@ from autopilot.supervisor import (
 )
 from sim.sensors import (
     ALL_FOUR,
+    FIX_3D,
     IMU_BARO_MAG,
     ONLY_IMU,
     Reading,
@@ -474,7 +475,8 @@ class Stretcher:
             t_next = (j + m) * self.ts
             pending = [Reading("imu", t_next, self.z.copy())]
             if nn[I_PEND] == 2:
-                pending.append(Reading("gps", t_next, self.zg.copy(), 3, sens.prm.gps_satellites))
+                pending.append(Reading("gps", t_next, self.zg.copy(), FIX_3D,
+                                       sens.prm.gps_satellites))  # fmt: skip
             pending += [Reading("baro", t_next, self.zb.copy()),
                         Reading("mag", t_next, self.zm.copy())]  # fmt: skip
             self.pending = pending
